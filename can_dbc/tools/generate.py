@@ -1,0 +1,166 @@
+"""Regenerate ``can_dbc/uav_formation.dbc`` from the table below.
+
+The DBC is the contract and is committed; this script exists because the per-peer frames
+repeat 16 times and writing them by hand invites typos. ``tests/test_contract.py`` checks that
+the committed DBC equals what this script produces, so the two never drift.
+
+Run: ``python can_dbc/tools/generate.py > can_dbc/uav_formation.dbc``
+"""
+
+from __future__ import annotations
+
+import sys
+
+from cantools.database import Database, Message, Node, Signal
+from cantools.database.can.formats.dbc import DbcSpecifics
+from cantools.database.conversion import BaseConversion
+
+MAX_PEERS = 16
+PEER_POSITION_BASE = 0x200
+PEER_MOTION_BASE = 0x220
+
+# name, start, length, signed, scale, offset, min, max, unit, comment, choices
+S = tuple
+
+
+def sig(name, start, length, signed=False, scale=1, offset=0, lo=None, hi=None, unit=None,
+        comment=None, choices=None, receivers=None):
+    return Signal(
+        name=name, start=start, length=length, byte_order="little_endian", is_signed=signed,
+        conversion=BaseConversion.factory(scale=scale, offset=offset, choices=choices),
+        minimum=lo, maximum=hi, unit=unit, comment=comment, receivers=receivers or [],
+    )
+
+
+def e2e(receivers):
+    return [
+        sig("CRC", 0, 8, lo=0, hi=255, comment="CRC-8 SAE J1850 over data id (CAN id, low byte "
+            "first) and bytes 1..7, AUTOSAR E2E profile 1 style", receivers=receivers),
+        sig("AliveCounter", 8, 4, lo=0, hi=14, comment="Increments by 1 modulo 15 per frame",
+            receivers=receivers),
+    ]
+
+
+def lat_lon(receivers):
+    return [
+        sig("Latitude", 0, 32, True, 1e-7, 0, -90, 90, "deg", "WGS84 latitude", receivers=receivers),
+        sig("Longitude", 32, 32, True, 1e-7, 0, -180, 180, "deg", "WGS84 longitude",
+            receivers=receivers),
+    ]
+
+
+def motion(receivers):
+    return [
+        sig("Altitude", 0, 16, False, 0.2, -500, -500, 12607, "m", "Altitude above mean sea level",
+            receivers=receivers),
+        sig("Course", 16, 16, False, 0.01, 0, 0, 359.99, "deg", "True course over ground",
+            receivers=receivers),
+        sig("GroundSpeed", 32, 16, False, 0.01, 0, 0, 100, "m/s", "Ground speed",
+            receivers=receivers),
+        sig("TimeOfValidity", 48, 16, False, 1, 0, 0, 65535, "ms",
+            "GPS time of week of this state, modulo 65536 ms", receivers=receivers),
+    ]
+
+
+MODE_CHOICES = {0: "UNKNOWN", 1: "MANUAL", 2: "STABILIZE", 3: "MISSION", 4: "GUIDED",
+                5: "LOITER", 6: "RETURN_HOME", 7: "FAILSAFE"}
+SUP_STATE = {0: "INIT", 1: "STANDBY", 2: "ACTIVE", 3: "FAILSAFE", 4: "AGENT_OFF", 5: "FAULT"}
+MODULES = {0: "NONE", 1: "FORMATION", 2: "COLLISION_AVOIDANCE", 3: "NAVIGATION", 4: "BLEND",
+           5: "FAILSAFE"}
+FMODES = {0: "UNATTENDED", 1: "SYNCHRONIZATION", 2: "MAINTAIN", 3: "COLLISION_AVOIDANCE",
+          4: "NAVIGATION", 5: "FAILSAFE"}
+OPS = {0: "NONE", 1: "AGENT_ON", 2: "AGENT_OFF", 3: "RETURN_HOME", 4: "CHANGE_FORMATION",
+       5: "CHANGE_LEADER", 6: "RESUME"}
+
+
+def msg(frame_id, name, senders, signals, cycle_ms, comment):
+    return Message(frame_id=frame_id, name=name, length=8, signals=signals, senders=senders,
+                   cycle_time=cycle_ms, comment=comment, strict=True)
+
+
+def build() -> Database:
+    sup, ap, radio = ["SUP"], ["AP"], ["RADIO"]
+    messages = [
+        msg(0x070, "GND_OperatorCommand", ["RADIO"], e2e(sup) + [
+            sig("Command", 12, 4, lo=0, hi=6, choices=OPS, receivers=sup),
+            sig("TargetAircraft", 16, 8, lo=0, hi=255, comment="Aircraft id, 255 = all",
+                receivers=sup),
+            sig("Argument", 24, 8, lo=0, hi=255,
+                comment="Formation index for CHANGE_FORMATION, aircraft id for CHANGE_LEADER",
+                receivers=sup),
+            sig("Sequence", 32, 16, lo=0, hi=65535, comment="Operator command number",
+                receivers=sup),
+        ], 0, "Operator command from the ground link (event, repeated 3 times)"),
+        msg(0x080, "SUP_Command", sup, e2e(ap) + [
+            sig("InControl", 12, 1, lo=0, hi=1, comment="1: supervisor targets apply",
+                receivers=ap),
+            sig("HoldHeading", 13, 1, lo=0, hi=1, receivers=ap),
+            sig("HoldAltitude", 14, 1, lo=0, hi=1, receivers=ap),
+            sig("HoldSpeed", 15, 1, lo=0, hi=1, receivers=ap),
+            sig("TargetHeading", 16, 16, False, 0.01, 0, 0, 359.99, "deg", "True heading target",
+                receivers=ap),
+            sig("TargetAltitude", 32, 16, False, 0.2, -500, -500, 12607, "m", "Altitude target",
+                receivers=ap),
+            sig("TargetSpeed", 48, 16, False, 0.01, 0, 0, 100, "m/s", "Airspeed target",
+                receivers=ap),
+        ], 100, "Targets for the autopilot"),
+        msg(0x090, "SUP_Status", sup, e2e(["AP", "RADIO"]) + [
+            sig("SupState", 12, 4, lo=0, hi=5, choices=SUP_STATE),
+            sig("ActiveModule", 16, 4, lo=0, hi=5, choices=MODULES),
+            sig("FormationMode", 20, 4, lo=0, hi=5, choices=FMODES),
+            sig("FaultBits", 24, 16, lo=0, hi=65535, comment="See can_dbc/README.md"),
+            sig("LeaderId", 40, 5, lo=0, hi=31, comment="31 = no leader"),
+            sig("AircraftId", 45, 5, lo=0, hi=31),
+            sig("Role", 50, 2, lo=0, hi=2, choices={0: "NONE", 1: "LEADER", 2: "FOLLOWER"}),
+        ], 500, "Supervisor heartbeat"),
+        msg(0x091, "SUP_Counters", sup, e2e(["AP", "RADIO"]) + [
+            sig("RxBadFrames", 16, 16, lo=0, hi=65535, comment="Saturating"),
+            sig("TxFailures", 32, 16, lo=0, hi=65535, comment="Saturating"),
+            sig("BusRestarts", 48, 8, lo=0, hi=255, comment="Saturating"),
+            sig("RuleFaults", 56, 8, lo=0, hi=255, comment="Saturating"),
+        ], 1000, "Supervisor counters"),
+        msg(0x100, "AP_Position", ap, lat_lon(sup), 100, "Autopilot telemetry: position"),
+        msg(0x101, "AP_Kinematics", ap, [
+            sig("Altitude", 0, 16, False, 0.2, -500, -500, 12607, "m", receivers=sup),
+            sig("GroundSpeed", 16, 16, False, 0.01, 0, 0, 100, "m/s", receivers=sup),
+            sig("Course", 32, 16, False, 0.01, 0, 0, 359.99, "deg", "True course", receivers=sup),
+            sig("VerticalSpeed", 48, 16, True, 0.01, 0, -50, 50, "m/s", "Up positive",
+                receivers=sup),
+        ], 100, "Autopilot telemetry: altitude and velocity"),
+        msg(0x102, "AP_Attitude", ap, [
+            sig("Roll", 0, 16, True, 0.01, 0, -180, 180, "deg", receivers=sup),
+            sig("Pitch", 16, 16, True, 0.01, 0, -90, 90, "deg", receivers=sup),
+            sig("TrueHeading", 32, 16, False, 0.01, 0, 0, 359.99, "deg", receivers=sup),
+            sig("Airspeed", 48, 16, False, 0.01, 0, 0, 100, "m/s", receivers=sup),
+        ], 100, "Autopilot telemetry: attitude and airspeed"),
+        msg(0x103, "AP_Status", ap, [
+            sig("GpsTimeOfWeek", 0, 32, False, 1, 0, 0, 604799999, "ms",
+                "GPS time of validity of this sample", receivers=sup),
+            sig("AutopilotMode", 32, 4, lo=0, hi=7, choices=MODE_CHOICES, receivers=sup),
+            sig("GpsFix", 36, 3, lo=0, hi=6, comment="0 none, 2 2D, 3 3D, 4+ DGPS/RTK",
+                receivers=sup),
+            sig("Armed", 39, 1, lo=0, hi=1, receivers=sup),
+            sig("BatteryPercent", 40, 7, False, 1, 0, 0, 100, "%", receivers=sup),
+            sig("BatteryVoltage", 47, 9, False, 0.1, 0, 0, 51.1, "V", receivers=sup),
+        ], 100, "Autopilot telemetry: time of validity and status; sent last, closes a sample"),
+        msg(0x1F0, "SUP_OwnPosition", sup, lat_lon(radio), 100, "Own state for the radio"),
+        msg(0x1F1, "SUP_OwnMotion", sup, motion(radio), 100, "Own state for the radio"),
+    ]
+    for k in range(MAX_PEERS):
+        messages.append(msg(PEER_POSITION_BASE + k, f"RADIO_PeerPosition{k:02d}", radio,
+                            lat_lon(sup), 100, f"State of peer aircraft {k} from the radio"))
+        messages.append(msg(PEER_MOTION_BASE + k, f"RADIO_PeerMotion{k:02d}", radio,
+                            motion(sup), 100, f"State of peer aircraft {k} from the radio"))
+    messages.sort(key=lambda m: m.frame_id)
+    nodes = [Node("AP", "Aircraft autopilot"), Node("SUP", "Mission supervisor (Raspberry Pi)"),
+             Node("RADIO", "Inter-aircraft radio modem and ground link")]
+    return Database(messages=messages, nodes=nodes, version="1.0",
+                    dbc_specifics=DbcSpecifics())
+
+
+def main() -> None:
+    sys.stdout.write(build().as_dbc_string())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""The ``supervisor`` command line: one module per subcommand (``cmd_<name>.py``)."""

@@ -1,0 +1,69 @@
+"""Entry point of the ``supervisor`` command.
+
+Each subcommand lives in its own module ``supervisor.cli.cmd_<name>`` that defines
+``register(subparsers) -> None`` (adds its parser and sets ``func``) and is discovered here,
+so adding a subcommand never touches this file. Errors the user can fix (bad config, bad
+files) reach the terminal as one line and exit code 2; no traceback reaches a user for bad
+input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from collections.abc import Sequence
+from types import ModuleType
+
+from supervisor import __version__
+from supervisor.errors import SupervisorError
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+
+
+def _subcommand_modules(package: str) -> list[ModuleType]:
+    pkg = importlib.import_module(package)
+    names = sorted(
+        m.name for m in pkgutil.iter_modules(pkg.__path__) if m.name.startswith("cmd_")
+    )
+    return [importlib.import_module(f"{package}.{name}") for name in names]
+
+
+def build_parser(prog: str, description: str, package: str, version: str) -> argparse.ArgumentParser:
+    """A parser whose subcommands are the ``cmd_*`` modules of ``package``."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version}")
+    sub = parser.add_subparsers(title="commands", metavar="COMMAND", required=True)
+    for module in _subcommand_modules(package):
+        module.register(sub)
+    return parser
+
+
+def dispatch(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
+    """Parse ``argv``, run the chosen subcommand, and turn user errors into one line."""
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except SupervisorError as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return 130
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``supervisor`` command."""
+    parser = build_parser(
+        "supervisor",
+        "On-board mission supervisor for UAV formation flight over CAN.",
+        "supervisor.cli",
+        __version__,
+    )
+    return dispatch(parser, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
