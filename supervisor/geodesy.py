@@ -1,0 +1,81 @@
+"""WGS84 geodesy: LLA <-> ECEF <-> local ENU, via pymap3d.
+
+All formation geometry is done in a local East-North-Up frame around a reference point
+(the thesis decided left/right from ECEF x/y, which is only right near its test site). The
+conversions are pymap3d's (well kept, exact to well under a millimetre at formation ranges);
+this module only fixes the conventions (degrees at the edge, metres inside) and vectorises.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pymap3d
+
+from supervisor.model import GeoState, LocalState
+
+_ELL = pymap3d.Ellipsoid.from_name("wgs84")
+
+FloatOrArray = float | npt.NDArray[np.float64]
+
+
+def lla_to_ecef(lat_deg: FloatOrArray, lon_deg: FloatOrArray, alt_m: FloatOrArray
+                ) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
+    """Geodetic WGS84 (degrees, metres above the ellipsoid) to ECEF metres."""
+    return pymap3d.geodetic2ecef(lat_deg, lon_deg, alt_m, ell=_ELL, deg=True)  # type: ignore[no-any-return]
+
+
+def ecef_to_lla(x: FloatOrArray, y: FloatOrArray, z: FloatOrArray
+                ) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
+    """ECEF metres to geodetic WGS84 (degrees, metres)."""
+    return pymap3d.ecef2geodetic(x, y, z, ell=_ELL, deg=True)  # type: ignore[no-any-return]
+
+
+@dataclass(frozen=True, slots=True)
+class LocalFrame:
+    """A local ENU tangent frame at a reference point (degrees, metres).
+
+    Heights are treated as WGS84 ellipsoidal heights; the bench and the autopilot both report
+    the same kind of altitude, so the geoid offset cancels out of every relative quantity.
+    """
+
+    lat0_deg: float
+    lon0_deg: float
+    alt0_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.lat0_deg) and -90.0 <= self.lat0_deg <= 90.0):
+            raise ValueError(f"reference latitude {self.lat0_deg!r} is not in [-90, 90] deg")
+        if not (math.isfinite(self.lon0_deg) and -180.0 <= self.lon0_deg <= 180.0):
+            raise ValueError(f"reference longitude {self.lon0_deg!r} is not in [-180, 180] deg")
+        if not math.isfinite(self.alt0_m):
+            raise ValueError(f"reference altitude {self.alt0_m!r} is not finite")
+
+    def to_enu(self, lat_deg: FloatOrArray, lon_deg: FloatOrArray, alt_m: FloatOrArray
+               ) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
+        """Geodetic (deg, deg, m) to local (east, north, up) metres; arrays broadcast."""
+        return pymap3d.geodetic2enu(  # type: ignore[no-any-return]
+            lat_deg, lon_deg, alt_m, self.lat0_deg, self.lon0_deg, self.alt0_m, ell=_ELL, deg=True
+        )
+
+    def to_lla(self, east: FloatOrArray, north: FloatOrArray, up: FloatOrArray
+               ) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
+        """Local (east, north, up) metres to geodetic (deg, deg, m); arrays broadcast."""
+        return pymap3d.enu2geodetic(  # type: ignore[no-any-return]
+            east, north, up, self.lat0_deg, self.lon0_deg, self.alt0_m, ell=_ELL, deg=True
+        )
+
+    def to_local(self, geo: GeoState, turn_rate: float = 0.0) -> LocalState:
+        """A geodetic state as a local state (courses are unchanged near the reference)."""
+        e, n, u = self.to_enu(geo.lat_deg, geo.lon_deg, geo.alt_m)
+        return LocalState(float(e), float(n), float(u), geo.ground_speed, geo.course,
+                          geo.vertical_speed, geo.t_valid, turn_rate)
+
+    def to_geo(self, state: LocalState) -> GeoState:
+        """A local state as a geodetic state."""
+        lat, lon, alt = self.to_lla(state.x, state.y, state.z)
+        return GeoState(float(lat), float(lon), float(alt), state.ground_speed, state.course,
+                        state.vertical_speed, state.t)
