@@ -22,16 +22,34 @@ _ELL = pymap3d.Ellipsoid.from_name("wgs84")
 FloatOrArray = float | npt.NDArray[np.float64]
 
 
+def _broadcast(a: FloatOrArray, b: FloatOrArray, c: FloatOrArray
+               ) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
+    """Give mixed scalar/array inputs one common shape.
+
+    pymap3d's ``ecef2geodetic`` (used by ``ecef2geodetic`` and ``enu2geodetic``) indexes its
+    inputs with a mask built from another input, so a scalar next to an array raises
+    ``IndexError``; broadcasting first makes "arrays broadcast" true. All-scalar input is
+    passed through untouched.
+    """
+    if np.ndim(a) == 0 and np.ndim(b) == 0 and np.ndim(c) == 0:
+        return a, b, c
+    x, y, z = np.broadcast_arrays(np.asarray(a, dtype=np.float64),
+                                  np.asarray(b, dtype=np.float64),
+                                  np.asarray(c, dtype=np.float64))
+    return x, y, z
+
+
 def lla_to_ecef(lat_deg: FloatOrArray, lon_deg: FloatOrArray, alt_m: FloatOrArray
                 ) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
     """Geodetic WGS84 (degrees, metres above the ellipsoid) to ECEF metres."""
-    return pymap3d.geodetic2ecef(lat_deg, lon_deg, alt_m, ell=_ELL, deg=True)  # type: ignore[no-any-return]
+    return pymap3d.geodetic2ecef(lat_deg, lon_deg, alt_m, ell=_ELL, deg=True)
 
 
 def ecef_to_lla(x: FloatOrArray, y: FloatOrArray, z: FloatOrArray
                 ) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
-    """ECEF metres to geodetic WGS84 (degrees, metres)."""
-    return pymap3d.ecef2geodetic(x, y, z, ell=_ELL, deg=True)  # type: ignore[no-any-return]
+    """ECEF metres to geodetic WGS84 (degrees, metres); arrays broadcast."""
+    x, y, z = _broadcast(x, y, z)
+    return pymap3d.ecef2geodetic(x, y, z, ell=_ELL, deg=True)
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,14 +75,15 @@ class LocalFrame:
     def to_enu(self, lat_deg: FloatOrArray, lon_deg: FloatOrArray, alt_m: FloatOrArray
                ) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
         """Geodetic (deg, deg, m) to local (east, north, up) metres; arrays broadcast."""
-        return pymap3d.geodetic2enu(  # type: ignore[no-any-return]
+        return pymap3d.geodetic2enu(
             lat_deg, lon_deg, alt_m, self.lat0_deg, self.lon0_deg, self.alt0_m, ell=_ELL, deg=True
         )
 
     def to_lla(self, east: FloatOrArray, north: FloatOrArray, up: FloatOrArray
                ) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
         """Local (east, north, up) metres to geodetic (deg, deg, m); arrays broadcast."""
-        return pymap3d.enu2geodetic(  # type: ignore[no-any-return]
+        east, north, up = _broadcast(east, north, up)
+        return pymap3d.enu2geodetic(
             east, north, up, self.lat0_deg, self.lon0_deg, self.alt0_m, ell=_ELL, deg=True
         )
 
