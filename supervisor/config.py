@@ -1,0 +1,266 @@
+"""The supervisor's TOML configuration, checked field by field.
+
+Every field is validated with a message that names it (``can.channel: ...``); unknown
+sections and keys are errors (strict by default, so a misspelt key is not silently ignored).
+All problems are collected and reported together, one per line. Relative paths are resolved
+against the config file's directory. Feet and knots never appear here: SI units and degrees
+for angles given by people (converted to radians on load).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from supervisor.errors import ConfigError
+from supervisor.io.bus import KNOWN_INTERFACES, BusConfig
+from supervisor.model import AircraftLimits
+
+FORMATION_ALGORITHMS = ("predictive", "thesis")
+
+
+class ConfigProblems(ConfigError):
+    """Several problems in one config file; ``problems`` holds one line each."""
+
+    def __init__(self, source: str, problems: list[str]) -> None:
+        self.problems = [f"{source}: {p}" for p in problems]
+        super().__init__("\n".join(self.problems))
+
+
+@dataclass(frozen=True, slots=True)
+class Timeouts:
+    """Data ages (s) that trigger the failsafe stages; see rules/README.md."""
+
+    telemetry_stale_s: float = 1.0
+    leader_stale_s: float = 2.0
+    leader_hold_s: float = 10.0
+    loiter_s: float = 60.0
+    leader_lost_s: float = 15.0
+    ready_grace_s: float = 10.0
+
+
+@dataclass(frozen=True, slots=True)
+class Config:
+    """A validated supervisor configuration."""
+
+    source: Path
+    name: str
+    aircraft_id: int
+    can: BusConfig
+    dbc: Path | None
+    formation_file: Path | None
+    formation_drone: str
+    algorithm: str
+    rules_dir: Path | None
+    mission_file: Path | None
+    loop_hz: float
+    heartbeat_hz: float
+    own_state_hz: float
+    limits: AircraftLimits
+    timeouts: Timeouts
+    low_battery_percent: float
+    home: tuple[float, float, float] | None
+    params: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+_SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], bool]]] = {
+    # section -> key -> (types, required)
+    "aircraft": {"name": (str, True), "id": (int, True), "home": (list, False)},
+    "can": {"interface": (str, False), "channel": (str, False), "bitrate": (int, False),
+            "dbc": (str, False), "kernel_filters": (bool, False),
+            "tx_timeout_s": ((int, float), False),
+            "options": (dict, False)},
+    "formation": {"file": (str, False), "drone": (str, False), "algorithm": (str, False),
+                  "params": (dict, False)},
+    "rules": {"dir": (str, False)},
+    "mission": {"file": (str, False)},
+    "loop": {"rate_hz": ((int, float), False), "heartbeat_hz": ((int, float), False),
+             "own_state_hz": ((int, float), False)},
+    "limits": {"min_speed": ((int, float), False), "cruise_speed": ((int, float), False),
+               "max_speed": ((int, float), False), "max_bank_deg": ((int, float), False),
+               "max_climb_rate": ((int, float), False), "max_sink_rate": ((int, float), False)},
+    "timeouts": {k: ((int, float), False) for k in Timeouts.__dataclass_fields__},
+    "battery": {"low_percent": ((int, float), False)},
+    "avoidance": {"params": (dict, False)},
+}
+
+
+def _type_name(t: type | tuple[type, ...]) -> str:
+    names = {int: "an integer", float: "a number", str: "a string", bool: "true/false",
+             list: "a list", dict: "a table"}
+    if isinstance(t, tuple):
+        return "a number" if set(t) == {int, float} else " or ".join(names[x] for x in t)
+    return names[t]
+
+
+class _Reader:
+    def __init__(self, data: dict[str, Any], base: Path) -> None:
+        self.data = data
+        self.base = base
+        self.problems: list[str] = []
+
+    def check_shape(self) -> None:
+        for section, body in self.data.items():
+            if section not in _SCHEMA:
+                self.problems.append(f"unknown section [{section}] (known: {', '.join(_SCHEMA)})")
+                continue
+            if not isinstance(body, dict):
+                self.problems.append(f"{section}: must be a table")
+                continue
+            for key, value in body.items():
+                spec = _SCHEMA[section].get(key)
+                if spec is None:
+                    self.problems.append(f"{section}.{key}: unknown key")
+                    continue
+                types = spec[0] if isinstance(spec[0], tuple) else (spec[0],)
+                if isinstance(value, bool) and bool not in types:
+                    self.problems.append(f"{section}.{key}: must be {_type_name(spec[0])}")
+                elif not isinstance(value, types):
+                    self.problems.append(f"{section}.{key}: must be {_type_name(spec[0])}, "
+                                         f"got {value!r}")
+        for section, keys in _SCHEMA.items():
+            for key, (_, required) in keys.items():
+                if required and key not in self.data.get(section, {}):
+                    self.problems.append(f"{section}.{key}: required")
+
+    def get(self, section: str, key: str, default: Any) -> Any:
+        body = self.data.get(section)
+        if not isinstance(body, dict):
+            return default
+        value = body.get(key, default)
+        spec = _SCHEMA[section][key][0]
+        types = spec if isinstance(spec, tuple) else (spec,)
+        if isinstance(value, bool) and bool not in types:
+            return default
+        return value if isinstance(value, types) else default
+
+    def number(self, section: str, key: str, default: float, lo: float, hi: float) -> float:
+        value = float(self.get(section, key, default))
+        if not (math.isfinite(value) and lo <= value <= hi):
+            self.problems.append(f"{section}.{key}: {value:g} is not in [{lo:g}, {hi:g}]")
+            return default
+        return value
+
+    def path(self, section: str, key: str, *, must_be_dir: bool = False) -> Path | None:
+        raw = self.get(section, key, None)
+        if raw is None or raw == "":
+            return None
+        p = Path(raw)
+        p = p if p.is_absolute() else (self.base / p)
+        if must_be_dir and not p.is_dir():
+            self.problems.append(f"{section}.{key}: directory {p} does not exist")
+        elif not must_be_dir and not p.is_file():
+            self.problems.append(f"{section}.{key}: file {p} does not exist")
+        return p
+
+
+def parse_config(data: dict[str, Any], source: Path) -> Config:
+    """Validate parsed TOML ``data`` read from ``source``."""
+    r = _Reader(data, source.parent)
+    r.check_shape()
+    name = r.get("aircraft", "name", "")
+    if "aircraft" in data and isinstance(name, str) and not name.strip():
+        r.problems.append("aircraft.name: must not be empty")
+    aircraft_id = r.get("aircraft", "id", 0)
+    if not 0 <= aircraft_id <= 15:
+        r.problems.append(f"aircraft.id: {aircraft_id} is not in [0, 15] (the contract carries "
+                          "16 peers)")
+    home = None
+    raw_home = r.get("aircraft", "home", None)
+    if raw_home is not None:
+        if (len(raw_home) != 3 or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                                          for v in raw_home)):
+            r.problems.append("aircraft.home: must be [latitude_deg, longitude_deg, altitude_m]")
+        elif not (-90 <= raw_home[0] <= 90 and -180 <= raw_home[1] <= 180
+                  and all(math.isfinite(v) for v in raw_home)):
+            r.problems.append(f"aircraft.home: {raw_home} is not a valid position")
+        else:
+            home = (float(raw_home[0]), float(raw_home[1]), float(raw_home[2]))
+    interface = r.get("can", "interface", "socketcan")
+    if not interface:
+        r.problems.append("can.interface: must not be empty")
+    elif interface not in KNOWN_INTERFACES:
+        import can  # python-can knows the full list of backends
+
+        if interface not in can.interfaces.VALID_INTERFACES:
+            r.problems.append(f"can.interface: unknown python-can interface {interface!r} "
+                              f"(e.g. {', '.join(KNOWN_INTERFACES)})")
+    channel = r.get("can", "channel", "can0")
+    if not channel:
+        r.problems.append("can.channel: must not be empty")
+    bitrate = r.get("can", "bitrate", 500_000)
+    if bitrate not in (10_000, 20_000, 50_000, 100_000, 125_000, 250_000, 500_000, 800_000,
+                       1_000_000):
+        r.problems.append(f"can.bitrate: {bitrate} is not a standard CAN bitrate")
+    bus = BusConfig(
+        interface=interface, channel=channel, bitrate=bitrate,
+        tx_timeout_s=r.number("can", "tx_timeout_s", 0.005, 0.0, 1.0),
+        kernel_filters=r.get("can", "kernel_filters", True),
+        options=r.get("can", "options", {}),
+    )
+    algorithm = r.get("formation", "algorithm", "predictive")
+    if algorithm not in FORMATION_ALGORITHMS:
+        r.problems.append(f"formation.algorithm: {algorithm!r} is not one of "
+                          f"{', '.join(FORMATION_ALGORITHMS)}")
+    loop_hz = r.number("loop", "rate_hz", 10.0, 1.0, 100.0)
+    heartbeat_hz = r.number("loop", "heartbeat_hz", 2.0, 0.2, 20.0)
+    own_state_hz = r.number("loop", "own_state_hz", 10.0, 0.5, 50.0)
+    if heartbeat_hz > loop_hz:
+        r.problems.append(f"loop.heartbeat_hz: {heartbeat_hz:g} is above loop.rate_hz {loop_hz:g}")
+    if own_state_hz > loop_hz:
+        r.problems.append(f"loop.own_state_hz: {own_state_hz:g} is above loop.rate_hz "
+                          f"{loop_hz:g}")
+    d = AircraftLimits()
+    limits = AircraftLimits(
+        min_speed=r.number("limits", "min_speed", d.min_speed, 5.0, 100.0),
+        cruise_speed=r.number("limits", "cruise_speed", d.cruise_speed, 5.0, 100.0),
+        max_speed=r.number("limits", "max_speed", d.max_speed, 5.0, 100.0),
+        max_bank=math.radians(r.number("limits", "max_bank_deg", math.degrees(d.max_bank), 5.0,
+                                       60.0)),
+        max_climb_rate=r.number("limits", "max_climb_rate", d.max_climb_rate, 0.1, 20.0),
+        max_sink_rate=r.number("limits", "max_sink_rate", d.max_sink_rate, 0.1, 20.0),
+    )
+    if not limits.min_speed < limits.cruise_speed < limits.max_speed:
+        r.problems.append("limits: need min_speed < cruise_speed < max_speed, got "
+                          f"{limits.min_speed:g}, {limits.cruise_speed:g}, {limits.max_speed:g}")
+    t = Timeouts()
+    timeouts = Timeouts(**{
+        k: r.number("timeouts", k, getattr(t, k), 0.05, 3600.0)
+        for k in Timeouts.__dataclass_fields__
+    })
+    if not timeouts.leader_stale_s < timeouts.leader_lost_s:
+        r.problems.append("timeouts: leader_stale_s must be below leader_lost_s")
+    formation_file = r.path("formation", "file")
+    rules_dir = r.path("rules", "dir", must_be_dir=True)
+    mission_file = r.path("mission", "file")
+    dbc = r.path("can", "dbc")
+    if r.problems:
+        raise ConfigProblems(str(source), r.problems)
+    return Config(
+        source=source, name=name, aircraft_id=aircraft_id, can=bus, dbc=dbc,
+        formation_file=formation_file, formation_drone=r.get("formation", "drone", name),
+        algorithm=algorithm, rules_dir=rules_dir, mission_file=mission_file, loop_hz=loop_hz,
+        heartbeat_hz=heartbeat_hz, own_state_hz=own_state_hz, limits=limits, timeouts=timeouts,
+        low_battery_percent=r.number("battery", "low_percent", 20.0, 0.0, 100.0), home=home,
+        params={"formation": r.get("formation", "params", {}),
+                "avoidance": r.get("avoidance", "params", {})},
+    )
+
+
+def load_config(path: str | Path) -> Config:
+    """Read and validate the config file at ``path``."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError as exc:
+        raise ConfigError("config file not found", str(p)) from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read config file: {exc}", str(p)) from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"TOML syntax error: {exc}", str(p)) from exc
+    return parse_config(data, p)

@@ -1,0 +1,75 @@
+"""Opening a python-can bus from configuration.
+
+Backends of one bus interface, as python-can has them: ``socketcan`` (the default, ``can0``
+on the Pi), ``virtual`` (in-process, the default in tests and on the bench), ``slcan``
+(USB-serial adapters such as a CANable, through pyserial), or any other python-can interface
+by name. Kernel receive filters for the contract's ids are installed where the backend has
+them (SocketCAN); python-can applies the same filters in software elsewhere.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import can
+
+from supervisor.errors import BusError
+
+KNOWN_INTERFACES = ("socketcan", "virtual", "slcan")
+
+
+@dataclass(frozen=True, slots=True)
+class BusConfig:
+    """How to reach the CAN bus.
+
+    ``bitrate`` is applied where the backend sets it (slcan); SocketCAN's bitrate is set by
+    the system (systemd-networkd), and the supervisor only reports it. ``options`` pass
+    through to ``can.Bus`` for any other interface.
+    """
+
+    interface: str = "socketcan"
+    channel: str = "can0"
+    bitrate: int = 500_000
+    tx_timeout_s: float = 0.005
+    kernel_filters: bool = True
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+def _filters(frame_ids: Iterable[int]) -> list[dict[str, Any]]:
+    """Exact-match 11-bit filters, merged into masks where ids share a block."""
+    ids = sorted(set(frame_ids))
+    filters: list[dict[str, Any]] = []
+    i = 0
+    while i < len(ids):
+        # Merge aligned blocks of 16 consecutive ids (the peer frames) into one mask.
+        base = ids[i] & ~0xF
+        block = [x for x in ids[i:i + 16] if x & ~0xF == base]
+        if len(block) == 16:
+            filters.append({"can_id": base, "can_mask": 0x7F0, "extended": False})
+            i += 16
+        else:
+            filters.append({"can_id": ids[i], "can_mask": 0x7FF, "extended": False})
+            i += 1
+    return filters
+
+
+def open_bus(config: BusConfig, frame_ids: Iterable[int] | None = None) -> can.BusABC:
+    """Open the bus described by ``config``, filtered to ``frame_ids`` if given.
+
+    Raises ``BusError`` (an ``OSError``) with the interface and channel in the message.
+    """
+    kwargs: dict[str, Any] = dict(config.options)
+    if frame_ids is not None and config.kernel_filters:
+        kwargs["can_filters"] = _filters(frame_ids)
+    if config.interface == "slcan":
+        kwargs.setdefault("bitrate", config.bitrate)
+    if config.interface == "virtual":
+        kwargs.setdefault("receive_own_messages", False)
+    try:
+        return can.Bus(interface=config.interface, channel=config.channel, **kwargs)
+    except (can.CanError, OSError, ValueError, ImportError) as exc:
+        raise BusError(
+            f"cannot open CAN interface {config.interface!r} channel {config.channel!r}: {exc}"
+        ) from exc

@@ -1,0 +1,332 @@
+"""The IO manager: the supervisor's only door to the CAN bus.
+
+A receive thread (python-can's ``Notifier``) decodes every frame with the contract and keeps
+the latest of each frame with its receive time; event frames (operator commands) are also
+queued so that none is lost between two control ticks. Bad input is counted by kind and
+dropped, never raised into the loop. Send failures are counted; a bus that fails (interface
+down, bus-off, a receive thread that died) is closed and reopened with exponential back-off
+from the control loop's ``service()`` call, and the heartbeat says so through ``health``.
+
+For the bench's lock-step mode the manager runs without a thread: the caller drains the bus
+with ``poll()`` at each step, so a run is deterministic.
+"""
+
+from __future__ import annotations
+
+import errno
+import logging
+import threading
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import can
+
+from supervisor import lifecycle
+from supervisor.errors import BusError, ContractError, FrameError
+from supervisor.io.bus import BusConfig, open_bus
+from supervisor.io.contract import BAD_FRAME_KINDS, Contract
+
+log = logging.getLogger("supervisor.io")
+
+CAN_ERR_BUSOFF = 0x40
+_BUS_DOWN_ERRNOS = {errno.ENETDOWN, errno.ENODEV, errno.ENXIO, errno.EBADF, errno.ENETUNREACH}
+EVENT_QUEUE_LEN = 64
+
+
+@dataclass(frozen=True, slots=True)
+class Received:
+    """One decoded frame: its values (SI per the DBC's units), receive time and count."""
+
+    name: str
+    values: dict[str, float]
+    t: float
+    seq: int
+    peer_id: int | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class BusHealth:
+    """The bus as the heartbeat reports it."""
+
+    up: bool
+    restarts: int
+    bus_off: int
+    last_error: str | None
+
+
+class _Listener(can.Listener):
+    def __init__(self, manager: IOManager) -> None:
+        self._m = manager
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self._m._ingest(msg)
+
+    def on_error(self, exc: Exception) -> None:
+        self._m._fail(f"receive failed: {exc}")
+        time.sleep(0.05)  # the Notifier retries at once; don't spin while the loop reopens
+
+
+class IOManager:
+    """Receive, check, store and send the contract's frames on one bus.
+
+    ``clock`` stamps receive times (monotonic seconds by default; the bench passes its
+    simulated clock). ``bus`` injects an already open bus (tests, bench); the manager then
+    does not reopen it on failure but still counts. ``event_frames`` are queued as well as
+    stored.
+    """
+
+    def __init__(
+        self,
+        contract: Contract,
+        config: BusConfig | None = None,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        threaded: bool = True,
+        bus: can.BusABC | None = None,
+        event_frames: tuple[str, ...] = ("GND_OperatorCommand",),
+        backoff_s: tuple[float, float] = (0.2, 5.0),
+    ) -> None:
+        self.contract = contract
+        self.config = config or BusConfig()
+        self._clock = clock
+        self._threaded = threaded
+        self._injected = bus
+        self._bus: can.BusABC | None = None
+        self._notifier: can.Notifier | None = None
+        self._latest: dict[str, Received] = {}
+        self._seq: Counter[str] = Counter()
+        self._events: dict[str, deque[Received]] = {
+            n: deque(maxlen=EVENT_QUEUE_LEN) for n in event_frames
+        }
+        self._bad: Counter[str] = Counter({k: 0 for k in BAD_FRAME_KINDS})
+        self._stats: Counter[str] = Counter(
+            rx_frames=0, tx_frames=0, tx_failures=0, bus_restarts=0, bus_off=0,
+            events_dropped=0, open_failures=0,
+        )
+        self._up = False
+        self._down_reason: str | None = None
+        self._last_error: str | None = None
+        self._backoff_min, self._backoff_max = backoff_s
+        self._backoff = self._backoff_min
+        self._next_open = 0.0
+        self._warned_at: dict[str, float] = {}
+        self._lock = threading.Lock()
+        self._closed = False
+
+    # -- life cycle -------------------------------------------------------------------
+    def start(self) -> bool:
+        """Open the bus and start receiving. Returns False (and keeps retrying from
+        ``service()``) if the interface cannot be opened yet."""
+        lifecycle.track(self, f"IO manager on {self.config.interface}:{self.config.channel}")
+        return self._open()
+
+    def _open(self) -> bool:
+        try:
+            bus = self._injected or open_bus(self.config, self.contract.frame_ids)
+        except BusError as exc:
+            self._stats["open_failures"] += 1
+            self._down(str(exc))
+            self._schedule_reopen()
+            return False
+        self._bus = bus
+        self.contract.reset_receivers()
+        if self._threaded:
+            self._notifier = can.Notifier(bus, [_Listener(self)], timeout=0.1)
+        self._up = True
+        self._down_reason = None
+        self._backoff = self._backoff_min
+        return True
+
+    def _close_bus(self) -> None:
+        if self._notifier is not None:
+            self._notifier.stop(timeout=1.0)
+            self._notifier = None
+        if self._bus is not None and self._injected is None:
+            try:
+                self._bus.shutdown()
+            except Exception as exc:  # closing a broken bus may fail; nothing left to do
+                log.debug("closing bus: %s", exc)
+        self._bus = None
+
+    def shutdown(self) -> None:
+        """Stop receiving and close the bus (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._close_bus()
+        self._up = False
+        lifecycle.untrack(self)
+
+    def __enter__(self) -> IOManager:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.shutdown()
+
+    # -- health -----------------------------------------------------------------------
+    def _fail(self, reason: str) -> None:
+        with self._lock:
+            if self._up:
+                self._down(reason)
+
+    def _down(self, reason: str) -> None:
+        self._up = False
+        self._down_reason = reason
+        self._last_error = reason
+        self._warn("bus", f"CAN bus {self.config.interface}:{self.config.channel} down: {reason}")
+
+    def _schedule_reopen(self) -> None:
+        self._next_open = self._clock() + self._backoff
+        self._backoff = min(self._backoff * 2.0, self._backoff_max)
+
+    def service(self, now: float | None = None) -> None:
+        """Called once per control tick: notice a dead receive thread, reopen with back-off."""
+        if self._closed:
+            return
+        now = self._clock() if now is None else now
+        n = self._notifier
+        if self._up and n is not None and n.exception is not None and n.stopped is False:
+            threads = getattr(n, "_readers", [])
+            if any(isinstance(t, threading.Thread) and not t.is_alive() for t in threads):
+                self._fail(f"receive thread died: {n.exception}")
+        if self._up or self._injected is not None or now < self._next_open:
+            return
+        self._close_bus()
+        if self._open():
+            self._stats["bus_restarts"] += 1
+            log.warning("CAN bus %s:%s reopened", self.config.interface, self.config.channel)
+        else:
+            self._next_open = now + self._backoff
+
+    @property
+    def health(self) -> BusHealth:
+        """Whether the bus is up, how often it was reopened, and the last error."""
+        return BusHealth(self._up, self._stats["bus_restarts"], self._stats["bus_off"],
+                         self._last_error)
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """Receive/transmit statistics; rejected frames as ``rx_bad_<kind>``."""
+        out = dict(self._stats)
+        out.update({f"rx_bad_{k}": v for k, v in self._bad.items()})
+        out["rx_bad_total"] = sum(self._bad.values())
+        return out
+
+    # -- receive ----------------------------------------------------------------------
+    def poll(self, max_frames: int = 100_000) -> int:
+        """Drain the bus without a thread (lock-step mode); returns frames processed."""
+        bus = self._bus
+        if bus is None:
+            return 0
+        n = 0
+        try:
+            while n < max_frames and (msg := bus.recv(0.0)) is not None:
+                self._ingest(msg)
+                n += 1
+        except (can.CanError, OSError) as exc:
+            self._fail(f"receive failed: {exc}")
+        return n
+
+    def _ingest(self, msg: can.Message) -> None:
+        now = self._clock()
+        try:
+            spec, values = self.contract.decode(
+                msg.arbitration_id, msg.data, is_error_frame=msg.is_error_frame,
+                is_remote_frame=msg.is_remote_frame, is_extended_id=msg.is_extended_id,
+            )
+        except FrameError as exc:
+            self._bad[exc.kind] += 1
+            if exc.kind == "error_frame" and msg.arbitration_id & CAN_ERR_BUSOFF:
+                self._stats["bus_off"] += 1
+                self._last_error = "bus-off"
+            self._warn(exc.kind, str(exc))
+            return
+        name = spec.message.name
+        self._seq[name] += 1
+        rec = Received(name, values, now, self._seq[name], spec.peer_id)
+        self._latest[name] = rec
+        self._stats["rx_frames"] += 1
+        q = self._events.get(name)
+        if q is not None:
+            if len(q) == q.maxlen:
+                self._stats["events_dropped"] += 1
+            q.append(rec)
+
+    def latest(self, name: str) -> Received | None:
+        """The last accepted frame called ``name``, or None if none arrived yet."""
+        return self._latest.get(name)
+
+    def age(self, name: str, now: float) -> float:
+        """Seconds since frame ``name`` was last accepted (infinity if never)."""
+        rec = self._latest.get(name)
+        return float("inf") if rec is None else now - rec.t
+
+    def events(self, name: str) -> list[Received]:
+        """Take every queued event frame called ``name`` (oldest first)."""
+        q = self._events[name]
+        out = []
+        while q:
+            out.append(q.popleft())
+        return out
+
+    # -- send -------------------------------------------------------------------------
+    def send(self, name: str, values: dict[str, float]) -> bool:
+        """Encode and send one frame; False (counted, logged) if it could not be sent."""
+        try:
+            frame_id, data = self.contract.encode(name, values)
+        except ContractError as exc:
+            self._stats["tx_failures"] += 1
+            self._warn(f"encode:{name}", str(exc))
+            return False
+        bus = self._bus
+        if bus is None or not self._up:
+            self._stats["tx_failures"] += 1
+            return False
+        msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+        try:
+            bus.send(msg, timeout=self.config.tx_timeout_s)
+        except (can.CanError, OSError) as exc:
+            self._stats["tx_failures"] += 1
+            code = getattr(exc, "error_code", None) or getattr(exc, "errno", None)
+            if code in _BUS_DOWN_ERRNOS:
+                self._fail(f"send failed: {exc}")
+            else:
+                self._warn("send", f"send {name} failed: {exc}")
+            return False
+        self._stats["tx_frames"] += 1
+        return True
+
+    def send_raw(self, msg: can.Message) -> bool:
+        """Send a frame as is (bench and tests); False if it could not be sent."""
+        bus = self._bus
+        if bus is None:
+            return False
+        try:
+            bus.send(msg, timeout=self.config.tx_timeout_s)
+        except (can.CanError, OSError):
+            self._stats["tx_failures"] += 1
+            return False
+        return True
+
+    # -- logging ----------------------------------------------------------------------
+    def _warn(self, key: str, text: str, every_s: float = 10.0) -> None:
+        """Log a warning at most once per ``every_s`` per key (bad frames come in floods)."""
+        now = time.monotonic()
+        last = self._warned_at.get(key)
+        if last is None or now - last >= every_s:
+            self._warned_at[key] = now
+            log.warning("%s", text)
+
+    @property
+    def bus(self) -> can.BusABC | None:
+        """The open bus, if any (bench and tests)."""
+        return self._bus
+
+    def channel_info(self) -> dict[str, Any]:
+        """What the heartbeat and ``doctor`` say about the interface."""
+        return {"interface": self.config.interface, "channel": self.config.channel,
+                "up": self._up, "reason": self._down_reason}

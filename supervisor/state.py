@@ -1,0 +1,191 @@
+"""The UAV state manager: turns decoded frames into the aircraft's and its peers' states.
+
+It is the one place that knows how frames fit together (the autopilot's four telemetry
+frames form one sample, closed by ``AP_Status``; a peer's position and motion frames form
+one state), how old each state is (GPS time of validity against the aircraft's own GPS time),
+and whether a value is plausible. Implausible or incomplete data is counted by kind and not
+used, so modules only ever see states they can trust, each with its time of validity.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+from supervisor.geodesy import LocalFrame
+from supervisor.io.manager import IOManager, Received
+from supervisor.model import AircraftLimits, GeoState, LocalState, wrap_pi
+
+GPS_WEEK_MS = 604_800_000
+TOW16 = 65_536
+SAMPLE_SKEW_S = 0.5  # telemetry frames older than this at AP_Status are not part of the sample
+MAX_PEER_AGE_S = 30.0  # a state claiming to be older is not worth dead-reckoning
+MAX_FUTURE_S = 0.5  # clock skew tolerated before a peer's time of validity is implausible
+MAX_PEERS = 16
+
+
+@dataclass(frozen=True, slots=True)
+class OwnTelemetry:
+    """One complete telemetry sample from the autopilot."""
+
+    geo: GeoState
+    local: LocalState
+    airspeed: float
+    roll: float
+    pitch: float
+    heading: float
+    battery_percent: float
+    battery_voltage: float
+    autopilot_mode: int
+    gps_fix: int
+    gps_tow_ms: int
+    received_at: float
+
+
+@dataclass(frozen=True, slots=True)
+class PeerTrack:
+    """The latest trusted state of a peer aircraft (time of validity in ``local.t``)."""
+
+    peer_id: int
+    geo: GeoState
+    local: LocalState
+    received_at: float
+
+
+class StateManager:
+    """Keeps own and peer states from an ``IOManager``'s latest frames.
+
+    The local frame is ``frame`` if given (the configured home), else the first own fix.
+    """
+
+    def __init__(self, io: IOManager, own_id: int, limits: AircraftLimits,
+                 frame: LocalFrame | None = None) -> None:
+        self.io = io
+        self.own_id = own_id
+        self.limits = limits
+        self.frame = frame
+        self.own: OwnTelemetry | None = None
+        self.peers: dict[int, PeerTrack] = {}
+        self.counters: Counter[str] = Counter()
+        self._status_seq = 0
+        self._peer_seq: dict[int, int] = {}
+        self._tow_ref: tuple[float, int] | None = None  # (supervisor time, GPS tow ms)
+
+    # -- time -------------------------------------------------------------------------
+    def gps_time_ms(self, now: float) -> float | None:
+        """The GPS time of week (ms) at supervisor time ``now``, from the last sample."""
+        if self._tow_ref is None:
+            return None
+        t0, tow = self._tow_ref
+        return (tow + (now - t0) * 1000.0) % GPS_WEEK_MS
+
+    def own_age(self, now: float) -> float:
+        """Seconds since the last complete own telemetry sample (infinity if none)."""
+        return math.inf if self.own is None else now - self.own.received_at
+
+    # -- update -----------------------------------------------------------------------
+    def update(self, now: float) -> None:
+        """Pull new frames from the IO manager."""
+        status = self.io.latest("AP_Status")
+        if status is not None and status.seq != self._status_seq:
+            self._status_seq = status.seq
+            self._take_sample(status)
+        for peer_id in range(MAX_PEERS):
+            if peer_id == self.own_id:
+                continue
+            pos_name, mot_name = self.io.contract.peer_frame_names(peer_id)
+            motion = self.io.latest(mot_name)
+            if motion is None or motion.seq == self._peer_seq.get(peer_id):
+                continue
+            self._peer_seq[peer_id] = motion.seq
+            position = self.io.latest(pos_name)
+            if position is None or abs(motion.t - position.t) > SAMPLE_SKEW_S:
+                self.counters["peer_incomplete"] += 1
+                continue
+            self._take_peer(peer_id, position, motion, now)
+
+    def _take_sample(self, status: Received) -> None:
+        parts = [self.io.latest(n) for n in ("AP_Position", "AP_Kinematics", "AP_Attitude")]
+        if any(p is None or status.t - p.t > SAMPLE_SKEW_S for p in parts):
+            self.counters["telemetry_incomplete"] += 1
+            return
+        pos, kin, att = (p.values for p in parts if p is not None)
+        s = status.values
+        if int(s["GpsFix"]) < 2:
+            self.counters["telemetry_no_fix"] += 1
+            return
+        tow = int(s["GpsTimeOfWeek"])
+        geo = GeoState(pos["Latitude"], pos["Longitude"], kin["Altitude"], kin["GroundSpeed"],
+                       math.radians(kin["Course"]), kin["VerticalSpeed"], status.t)
+        if self.frame is None:
+            self.frame = LocalFrame(geo.lat_deg, geo.lon_deg, geo.alt_m)
+        prev = self.own
+        turn_rate = 0.0
+        if prev is not None:
+            dt = (tow - prev.gps_tow_ms) % GPS_WEEK_MS / 1000.0
+            local_new = self.frame.to_local(geo)
+            if dt <= 0.0:
+                self.counters["telemetry_repeated_time"] += 1
+                return
+            jump = math.hypot(local_new.x - prev.local.x, local_new.y - prev.local.y)
+            if jump > 2.0 * self.limits.max_speed * dt + 30.0:
+                self.counters["telemetry_position_jump"] += 1
+                return
+            if dt < 2.0:
+                turn_rate = wrap_pi(geo.course - prev.geo.course) / dt
+        self._tow_ref = (status.t, tow)
+        self.own = OwnTelemetry(
+            geo=geo,
+            local=self.frame.to_local(geo, turn_rate),
+            airspeed=att["Airspeed"], roll=math.radians(att["Roll"]),
+            pitch=math.radians(att["Pitch"]), heading=math.radians(att["TrueHeading"]),
+            battery_percent=s["BatteryPercent"], battery_voltage=s["BatteryVoltage"],
+            autopilot_mode=int(s["AutopilotMode"]), gps_fix=int(s["GpsFix"]), gps_tow_ms=tow,
+            received_at=status.t,
+        )
+
+    def _take_peer(self, peer_id: int, position: Received, motion: Received, now: float) -> None:
+        m = motion.values
+        gps_now = self.gps_time_ms(motion.t)
+        if gps_now is None:
+            self.counters["peer_no_own_time"] += 1
+            return
+        # The frame carries the time of validity modulo 65.536 s; unwrap it against our own
+        # GPS time: the difference is the state's age when it was received.
+        diff = (int(m["TimeOfValidity"]) - int(gps_now) % TOW16 + TOW16 // 2) % TOW16 - TOW16 // 2
+        age_at_rx = -diff / 1000.0
+        if age_at_rx < -MAX_FUTURE_S or age_at_rx > MAX_PEER_AGE_S:
+            self.counters["peer_implausible_time"] += 1
+            return
+        if m["GroundSpeed"] > 2.0 * self.limits.max_speed:
+            self.counters["peer_implausible_speed"] += 1
+            return
+        t_valid = motion.t - max(age_at_rx, 0.0)
+        geo = GeoState(position.values["Latitude"], position.values["Longitude"], m["Altitude"],
+                       m["GroundSpeed"], math.radians(m["Course"]), 0.0, t_valid)
+        if self.frame is None:
+            self.counters["peer_no_frame"] += 1
+            return
+        prev = self.peers.get(peer_id)
+        turn_rate = vertical = 0.0
+        if prev is not None:
+            dt = t_valid - prev.local.t
+            if dt <= 0.0:
+                self.counters["peer_out_of_order"] += 1
+                return
+            if dt < 3.0:
+                turn_rate = wrap_pi(geo.course - prev.geo.course) / dt
+                vertical = (geo.alt_m - prev.geo.alt_m) / dt
+                # smooth the estimates: the radio delivers at a few hertz with jitter
+                turn_rate = 0.5 * turn_rate + 0.5 * prev.local.turn_rate
+                vertical = 0.5 * vertical + 0.5 * prev.local.vertical_speed
+        geo = GeoState(geo.lat_deg, geo.lon_deg, geo.alt_m, geo.ground_speed, geo.course,
+                       vertical, t_valid)
+        self.peers[peer_id] = PeerTrack(peer_id, geo, self.frame.to_local(geo, turn_rate),
+                                        motion.t)
+
+    def peer_age(self, peer_id: int, now: float) -> float:
+        """Age (s) of a peer's state at ``now`` (infinity if never heard)."""
+        p = self.peers.get(peer_id)
+        return math.inf if p is None else now - p.local.t
