@@ -4,7 +4,10 @@ Backends of one bus interface, as python-can has them: ``socketcan`` (the defaul
 on the Pi), ``virtual`` (in-process, the default in tests and on the bench), ``slcan``
 (USB-serial adapters such as a CANable, through pyserial), or any other python-can interface
 by name. Kernel receive filters for the contract's ids are installed where the backend has
-them (SocketCAN); python-can applies the same filters in software elsewhere.
+them (SocketCAN). Other backends get no filters: python-can would only apply them in
+software, where a foreign id costs the same as a rejected one, and a filtered frame makes a
+non-blocking ``recv(0)`` return None early (which would end a lock-step drain too soon).
+Foreign ids are then counted as ``unknown_id``.
 """
 
 from __future__ import annotations
@@ -61,7 +64,7 @@ def open_bus(config: BusConfig, frame_ids: Iterable[int] | None = None) -> can.B
     Raises ``BusError`` (an ``OSError``) with the interface and channel in the message.
     """
     kwargs: dict[str, Any] = dict(config.options)
-    if frame_ids is not None and config.kernel_filters:
+    if frame_ids is not None and config.kernel_filters and config.interface == "socketcan":
         kwargs["can_filters"] = _filters(frame_ids)
     if config.interface == "slcan":
         kwargs.setdefault("bitrate", config.bitrate)

@@ -157,7 +157,9 @@ class Contract:
                 raise FrameError("counter", arbitration_id, f"{m.name}: alive counter "
                                  f"{result.value.replace('_', ' ')}")
         try:
-            values: dict[str, Any] = m.decode(bytes(data), decode_choices=False, scaling=True)
+            values: dict[str, Any] = m.decode(  # type: ignore[assignment]
+                bytes(data), decode_choices=False, scaling=True
+            )
         except Exception as exc:
             raise FrameError("decode", arbitration_id, f"{m.name}: {exc}") from exc
         if spec.has_float:
@@ -202,4 +204,6 @@ class Contract:
     def signal_range(self, frame: str, signal: str) -> tuple[float, float]:
         """The ``[min, max]`` of a signal, for clamping before encoding."""
         s = self.by_name[frame].get_signal_by_name(signal)
+        if s.minimum is None or s.maximum is None:
+            raise ContractError(f"{self.path}: {frame}.{signal} has no range")
         return float(s.minimum), float(s.maximum)
