@@ -143,7 +143,7 @@ def test_missing_or_broken_dbc_is_a_clear_error(tmp_path: Path) -> None:
         Contract.load(tmp_path / "nope.dbc")
     broken = tmp_path / "broken.dbc"
     broken.write_text("BO_ 12 Foo: 8 X\n SG_ garbage\n")
-    with pytest.raises(ContractError, match="broken.dbc"):
+    with pytest.raises(ContractError, match=r"broken\.dbc"):
         Contract.load(broken)
     partial = tmp_path / "partial.dbc"
     partial.write_text(DBC.read_text().replace("SUP_Command", "SUP_Kommand"))

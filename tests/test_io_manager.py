@@ -3,6 +3,7 @@ and a failing bus is reopened with back-off while the caller keeps running."""
 
 from __future__ import annotations
 
+import itertools
 import random
 import time
 from collections import Counter
@@ -238,7 +239,7 @@ def test_bus_going_down_is_counted_and_reopened_with_backoff(
             m.send("SUP_Status", status)
         assert m.health.up and m.health.restarts == 1
         assert m.counters["open_failures"] == 2
-        gaps = [b - a for a, b in zip(opens[1:], opens[2:], strict=False)]
+        gaps = [b - a for a, b in itertools.pairwise(opens[1:])]
         assert gaps == sorted(gaps) and gaps[-1] > gaps[0]  # back-off grows
         assert m.counters["tx_failures"] >= 2
         assert FlakyBus.instances[-1].sent, "sending resumed on the reopened bus"
