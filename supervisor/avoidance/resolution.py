@@ -1,0 +1,599 @@
+"""The collision avoidance module: assess every peer, choose a fixed-wing-flyable escape.
+
+Thesis §4.3/§4.4: around each aircraft lie an *emergency space*, where collision avoidance
+takes full control, and a *personal space*, where its output and the formation's have equal
+priority and are merged. Chapter 4.4 asks for "a repel routine on the horizontal plane without
+changing the altitude" or, in an emergency, "a more evasive manoeuvre like detach by climbing
+or descending".
+
+How it works, per tick (see docs/collision-avoidance.md for the reasoning):
+
+1. *Assess.* Each peer is dead-reckoned from its time of validity to ``now`` (its data age);
+   both spheres grow by ``margin_per_second_of_age`` per second of age. The peer's zone comes
+   from its current distance and from its closest point of approach (CPA) within the horizon,
+   so a peer on a collision course is a threat while still far away.
+2. *Resolve* (only with a peer in personal or emergency space). Candidate (heading, speed)
+   pairs on a fixed grid around the current course, all in ``[min_speed, max_speed]`` (a fixed
+   wing cannot stop), are flown forward over the horizon with the bank-limited turn rate and
+   scored: penetration of every watched peer's emergency and personal space (the
+   velocity-obstacle test done by sampling, so it handles turns and several peers at once)
+   plus deviation from the formation's ``preferred`` proposal, from the last output, a
+   tie-break and the side commitment. The cheapest wins.
+3. *Tie-break and commit.* The *passing side* of a candidate with respect to a peer is the
+   side of the peer on which the relative motion passes. It is reciprocal: both aircraft of a
+   pair compute the same side, so preferring "pass to the right" (aviation's head-on rule:
+   each turns right) can never make two aircraft mirror each other into a collision. Once
+   chosen, a side is held for ``commit_s`` after the last tick that confirmed it, unless
+   holding it would enter emergency space. Co-located aircraft (no side defined) split by
+   id: the lower id turns right, the higher left.
+4. *Detach vertically* in emergency space: the aircraft that is above climbs and the one below
+   descends; when they are within a quarter of the emergency radius of co-altitude the
+   LOWER id counts as above, so it climbs and the higher id descends. The rule is
+   antisymmetric, so both aircraft of a pair agree. Bounded by the climb/sink rates over the
+   horizon and ``min_altitude``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from supervisor.avoidance.cpa import FloatArray, cpa, cpa_arrays
+from supervisor.avoidance.params import AvoidanceParams
+from supervisor.errors import ConfigError
+from supervisor.model import (
+    AircraftLimits,
+    LocalState,
+    Mode,
+    Module,
+    Proposal,
+    Zone,
+    wrap_2pi,
+    wrap_pi,
+)
+
+#: Above this many peers :meth:`CollisionAvoidance.assess` uses numpy (measured break-even,
+#: ``benchmarks/bench_modules.py``).
+VECTOR_THRESHOLD = 8
+
+#: Urgency of the proposal per worst zone (the rule engine blends on it).
+URGENCY = {Zone.EMERGENCY: 1.0, Zone.PERSONAL: 0.5}
+
+_ZONE_RANK = {Zone.EMERGENCY: 0, Zone.PERSONAL: 1, Zone.SYNCHRONIZATION: 2, Zone.FAR: 3}
+
+# Cost weights of the resolution (dimensionless; penetrations are fractions of a radius).
+_W_EMERGENCY = 100.0  # mean emergency-space penetration over the horizon
+_W_EMERGENCY_MIN = 200.0  # deepest emergency-space penetration
+_W_PERSONAL = 10.0  # mean personal-space penetration
+_W_HEADING = 1.0  # (heading - preferred)^2 / pi^2
+_W_SPEED = 0.3  # ((speed - preferred) / speed range)^2
+_W_PREVIOUS = 0.3  # (heading - last output)^2 / pi^2: no chatter between ticks
+_W_COMMIT = 3.0  # per peer passed on the side opposite to the committed one
+_W_TIE = 0.05  # per threat passed on its left (prefer passing right: each turns right)
+_CLEAR_FACTOR = 1.25  # hysteresis on the predicted miss of a committed peer
+_SIDE_EPS = 1e-3  # |sin| of the angle below which a passing side is undefined
+
+
+class Side(IntEnum):
+    """Side of a peer on which own relative motion passes it."""
+
+    LEFT = -1
+    NONE = 0
+    RIGHT = 1
+
+
+@dataclass(frozen=True, slots=True)
+class Threat:
+    """One peer as the avoidance module sees it at ``now``.
+
+    Distances in metres (``vertical_distance`` signed, positive when the peer is above),
+    ``tcpa`` seconds from now (>= 0) and ``dcpa`` the miss distance, both from the projected
+    states; ``age`` how old the peer's data is (s); ``zone`` already accounts for the age
+    margin and for a predicted conflict within the horizon.
+    """
+
+    peer_id: int
+    distance: float
+    horizontal_distance: float
+    vertical_distance: float
+    zone: Zone
+    tcpa: float
+    dcpa: float
+    age: float
+
+
+@dataclass(frozen=True, slots=True)
+class AvoidanceOutput:
+    """Result of one :meth:`CollisionAvoidance.update`.
+
+    ``proposal`` is ``None`` (no opinion) unless a peer is in personal or emergency space.
+    ``threats`` has one entry per valid peer, worst first. ``resolution`` names what was done
+    (``clear``, ``pass-right``, ``pass-left``, ``turn-right``/``turn-left`` for co-located
+    peers, ``hold`` when no turn is needed, plus ``+climb``/``+descend``).
+    ``predicted_separation`` is the smallest distance to a watched peer over the horizon if
+    the proposal is flown (``inf`` without proposal).
+    """
+
+    proposal: Proposal | None
+    threats: tuple[Threat, ...]
+    worst_zone: Zone
+    resolution: str
+    predicted_separation: float = math.inf
+
+
+@dataclass(slots=True)
+class _Commit:
+    value: int
+    until: float
+
+
+@dataclass(slots=True)
+class _Assessment:
+    own: LocalState
+    threats: list[Threat]
+    ids: list[int]
+    pos: FloatArray  # (n, 3) peers projected to now
+    vel: FloatArray  # (n, 3)
+    margin: FloatArray  # (n,)
+    zones: list[Zone]
+
+
+def _finite(s: LocalState) -> bool:
+    return all(
+        math.isfinite(v)
+        for v in (s.x, s.y, s.z, s.ground_speed, s.course, s.vertical_speed, s.t, s.turn_rate)
+    )
+
+
+class CollisionAvoidance:
+    """Per-aircraft collision avoidance (one instance per supervisor, ``own_id`` its drone).
+
+    Keeps only the side/vertical commitments and the last output between ticks; everything
+    else is computed from the arguments. Time is passed in (``now``); never read here.
+    ``counters`` books rejected input and decisions for the status report.
+    """
+
+    def __init__(self, own_id: int, limits: AircraftLimits, params: AvoidanceParams) -> None:
+        if isinstance(own_id, bool) or not isinstance(own_id, int):
+            raise ConfigError(f"own id must be an integer (got {own_id!r})", "avoidance.own_id")
+        if not 0.0 < limits.min_speed <= limits.max_speed:
+            raise ConfigError(
+                f"need 0 < min_speed <= max_speed (got {limits.min_speed}, {limits.max_speed})",
+                "avoidance.limits",
+            )
+        self.own_id = own_id
+        self.limits = limits
+        self.params = params
+        self.counters: dict[str, int] = {
+            "ticks": 0,
+            "rejected_own": 0,
+            "rejected_peer": 0,
+            "emergency_ticks": 0,
+            "personal_ticks": 0,
+            "side_switches": 0,
+        }
+        self._sides: dict[int, _Commit] = {}
+        self._vertical: dict[int, _Commit] = {}
+        self._last_heading: float | None = None
+        self._last_time: float = -math.inf
+        n = max(1, math.ceil(params.horizon_s / params.step_s - 1e-9))
+        self._times = params.step_s * np.arange(1, n + 1, dtype=float)
+        self._mid_times = self._times - 0.5 * params.step_s
+        self._speed_grid = np.linspace(limits.min_speed, limits.max_speed, params.speed_samples)
+
+    def reset(self) -> None:
+        """Forget commitments and the last output (e.g. after the supervisor re-engages)."""
+        self._sides.clear()
+        self._vertical.clear()
+        self._last_heading = None
+        self._last_time = -math.inf
+
+    # ------------------------------------------------------------------ assessment
+
+    def assess(
+        self,
+        own: LocalState,
+        peers: Mapping[int, LocalState],
+        now: float,
+        extra_margin: float = 0.0,
+    ) -> list[Threat]:
+        """One :class:`Threat` per valid peer (own id and non-finite states skipped), worst first.
+
+        ``extra_margin`` (m) grows both spheres, e.g. when the rule engine knows the link is
+        degraded.
+        """
+        a = self._assess(own, peers, now, extra_margin)
+        return [] if a is None else a.threats
+
+    def _assess(
+        self,
+        own: LocalState,
+        peers: Mapping[int, LocalState],
+        now: float,
+        extra_margin: float,
+    ) -> _Assessment | None:
+        if not _finite(own) or not math.isfinite(now):
+            self.counters["rejected_own"] += 1
+            return None
+        self._expire(now)
+        if not math.isfinite(extra_margin) or extra_margin < 0.0:
+            extra_margin = 0.0
+        own_now = own.predict(now)
+        own_margin = extra_margin + self.params.margin_per_second_of_age * max(0.0, now - own.t)
+        ids: list[int] = []
+        states: list[LocalState] = []
+        for pid, s in peers.items():
+            if pid == self.own_id:
+                continue
+            if not _finite(s):
+                self.counters["rejected_peer"] += 1
+                continue
+            ids.append(pid)
+            states.append(s)
+        if len(states) > VECTOR_THRESHOLD:
+            return self._assess_vector(own_now, ids, states, now, own_margin)
+        return self._assess_scalar(own_now, ids, states, now, own_margin)
+
+    def _classify(self, pid: int, d: float, tcpa: float, dcpa: float, margin: float) -> Zone:
+        """Zone of a peer from its current distance and its CPA within the horizon.
+
+        A predicted miss inside emergency space within ``emergency_horizon_s`` is an
+        emergency; a predicted miss inside personal space within ``horizon_s`` makes the
+        peer a personal-space threat. A peer with a live side commitment keeps being a
+        threat until its predicted miss clears personal space by ``_CLEAR_FACTOR`` (hysteresis,
+        so the escape is not dropped the tick it first looks sufficient).
+        """
+        p = self.params
+        emergency = p.emergency_space + margin
+        personal = p.personal_space + margin
+        if d < emergency:
+            return Zone.EMERGENCY
+        if d < personal:
+            return Zone.PERSONAL
+        if tcpa <= p.horizon_s:
+            if dcpa < emergency and tcpa <= p.emergency_horizon_s:
+                return Zone.EMERGENCY
+            if pid in self._sides:
+                personal *= _CLEAR_FACTOR
+            if dcpa < personal:
+                return Zone.PERSONAL
+        if d < p.watch_space + margin:
+            return Zone.SYNCHRONIZATION
+        return Zone.FAR
+
+    def _assess_scalar(
+        self,
+        own: LocalState,
+        ids: list[int],
+        states: list[LocalState],
+        now: float,
+        own_margin: float,
+    ) -> _Assessment:
+        n = len(states)
+        pos = np.empty((n, 3))
+        vel = np.empty((n, 3))
+        margin = np.empty(n)
+        threats: list[Threat] = []
+        rate = self.params.margin_per_second_of_age
+        for i, (pid, s) in enumerate(zip(ids, states, strict=True)):
+            age = now - s.t
+            q = s.predict(now)
+            m = own_margin + rate * max(0.0, age)
+            dx, dy, dz = q.x - own.x, q.y - own.y, q.z - own.z
+            dh = math.hypot(dx, dy)
+            d = math.sqrt(dh * dh + dz * dz)
+            tcpa, dcpa = cpa(own, q)
+            threats.append(
+                Threat(pid, d, dh, dz, self._classify(pid, d, tcpa, dcpa, m), tcpa, dcpa, age)
+            )
+            pos[i] = (q.x, q.y, q.z)
+            vel[i] = (q.ve, q.vn, q.vertical_speed)
+            margin[i] = m
+        return self._finish(own, ids, threats, pos, vel, margin)
+
+    def _assess_vector(
+        self,
+        own: LocalState,
+        ids: list[int],
+        states: list[LocalState],
+        now: float,
+        own_margin: float,
+    ) -> _Assessment:
+        raw = np.array(
+            [
+                (s.x, s.y, s.z, s.ground_speed, s.course, s.vertical_speed, s.t, s.turn_rate)
+                for s in states
+            ]
+        )
+        x, y, z, v, c, vs, t, w = raw.T
+        dt = now - t
+        turning = np.abs(w) >= 1e-6
+        w_safe = np.where(turning, w, 1.0)
+        c2 = np.where(turning, c + w * dt, c)
+        sc, cc = np.sin(c), np.cos(c)
+        dx = np.where(turning, v / w_safe * (cc - np.cos(c2)), v * sc * dt)
+        dy = np.where(turning, v / w_safe * (np.sin(c2) - sc), v * cc * dt)
+        dx = np.where(dt == 0.0, 0.0, dx)
+        dy = np.where(dt == 0.0, 0.0, dy)
+        c2 = np.where(dt == 0.0, c, c2)
+        pos = np.column_stack((x + dx, y + dy, z + vs * dt))
+        vel = np.column_stack((v * np.sin(c2), v * np.cos(c2), vs))
+        own_pos = np.array([own.x, own.y, own.z])
+        own_vel = np.array([own.ve, own.vn, own.vertical_speed])
+        rel = pos - own_pos
+        tcpa, dcpa = cpa_arrays(rel, vel - own_vel)
+        dh = np.hypot(rel[:, 0], rel[:, 1])
+        d = np.sqrt(dh * dh + rel[:, 2] * rel[:, 2])
+        margin = own_margin + self.params.margin_per_second_of_age * np.maximum(0.0, dt)
+        threats = [
+            Threat(
+                pid,
+                float(d[i]),
+                float(dh[i]),
+                float(rel[i, 2]),
+                self._classify(pid, float(d[i]), float(tcpa[i]), float(dcpa[i]), float(margin[i])),
+                float(tcpa[i]),
+                float(dcpa[i]),
+                float(dt[i]),
+            )
+            for i, pid in enumerate(ids)
+        ]
+        return self._finish(own, ids, threats, pos, vel, margin)
+
+    @staticmethod
+    def _finish(
+        own: LocalState,
+        ids: list[int],
+        threats: list[Threat],
+        pos: FloatArray,
+        vel: FloatArray,
+        margin: FloatArray,
+    ) -> _Assessment:
+        zones = [th.zone for th in threats]
+        ordered = sorted(threats, key=lambda th: (_ZONE_RANK[th.zone], th.distance, th.peer_id))
+        return _Assessment(own, ordered, ids, pos, vel, margin, zones)
+
+    # ------------------------------------------------------------------ update
+
+    def update(
+        self,
+        own: LocalState,
+        peers: Mapping[int, LocalState],
+        now: float,
+        preferred: Proposal | None = None,
+        extra_margin: float = 0.0,
+    ) -> AvoidanceOutput:
+        """Assess the peers and, if any is in personal or emergency space, propose an escape.
+
+        ``preferred`` is what the formation module wants (its heading/speed/altitude are the
+        reference the escape deviates from as little as safety allows); ``None`` means "keep
+        the current course, speed and altitude". Never raises on bad states: a non-finite own
+        state gives no opinion (``resolution == "invalid-own-state"``), non-finite peers are
+        skipped; both are counted.
+        """
+        self.counters["ticks"] += 1
+        a = self._assess(own, peers, now, extra_margin)
+        if a is None:
+            return AvoidanceOutput(None, (), Zone.FAR, "invalid-own-state")
+        threats = tuple(a.threats)
+        worst = threats[0].zone if threats else Zone.FAR
+        if worst not in URGENCY:
+            self._last_heading = None
+            return AvoidanceOutput(None, threats, worst, "clear")
+        self.counters["emergency_ticks" if worst is Zone.EMERGENCY else "personal_ticks"] += 1
+        return self._resolve(a, now, worst, preferred)
+
+    def _expire(self, now: float) -> None:
+        for store in (self._sides, self._vertical):
+            for pid in [k for k, c in store.items() if c.until < now]:
+                del store[pid]
+
+    def _vertical_plan(
+        self, a: _Assessment, now: float, worst: Zone, preferred: Proposal | None
+    ) -> tuple[float | None, int]:
+        """Target altitude (None: no opinion) and the detach direction (+1/-1, 0 = none)."""
+        own, p, lim = a.own, self.params, self.limits
+        pref_alt = None
+        if preferred is not None and preferred.altitude is not None:
+            pref_alt = preferred.altitude if math.isfinite(preferred.altitude) else None
+        index = {pid: i for i, pid in enumerate(a.ids)}
+        if worst is not Zone.EMERGENCY:
+            if pref_alt is None:
+                return None, 0
+            # Horizontal repel only: never close the vertical gap to a peer in personal space.
+            for th in a.threats:
+                if th.zone not in URGENCY:
+                    break
+                pz = float(a.pos[index[th.peer_id], 2])
+                if abs(pref_alt - pz) < abs(own.z - pz):
+                    return own.z, 0
+            return pref_alt, 0
+        emergencies = [th for th in a.threats if th.zone is Zone.EMERGENCY]
+        first = emergencies[0]
+        direction = self._detach_direction(first, own, float(a.pos[index[first.peer_id], 2]))
+        sep = p.detach_separation
+        target = own.z
+        for th in emergencies:
+            pz = float(a.pos[index[th.peer_id], 2])
+            target = max(target, pz + sep) if direction > 0 else min(target, pz - sep)
+        for th in emergencies:
+            self._vertical[th.peer_id] = _Commit(direction, now + p.commit_s)
+        target = min(
+            max(target, own.z - lim.max_sink_rate * p.horizon_s),
+            own.z + lim.max_climb_rate * p.horizon_s,
+        )
+        if p.min_altitude is not None:
+            target = max(target, min(p.min_altitude, own.z))
+        return target, direction
+
+    def _detach_direction(self, th: Threat, own: LocalState, peer_z: float) -> int:
+        committed = self._vertical.get(th.peer_id)
+        if committed is not None:
+            return committed.value
+        bias = 0.25 * self.params.emergency_space
+        lower_id = self.own_id < th.peer_id
+        s = (own.z - peer_z) + (bias if lower_id else -bias)
+        if s == 0.0:
+            return 1 if lower_id else -1
+        return 1 if s > 0.0 else -1
+
+    def _resolve(
+        self, a: _Assessment, now: float, worst: Zone, preferred: Proposal | None
+    ) -> AvoidanceOutput:
+        own, p, lim = a.own, self.params, self.limits
+        altitude, direction = self._vertical_plan(a, now, worst, preferred)
+
+        # Watched peers: everything not FAR.
+        watch = [i for i, zone in enumerate(a.zones) if zone is not Zone.FAR]
+        threat_idx = [i for i in watch if a.zones[i] in URGENCY]
+        pos, vel, margin = a.pos[watch], a.vel[watch], a.margin[watch]
+        wids = [a.ids[i] for i in watch]
+        is_threat = np.array([a.zones[i] in URGENCY for i in watch])
+
+        # Candidate headings: fixed grid (multiples of heading_step) around the course, plus
+        # the course itself and the preferred heading.
+        course = own.course
+        step = p.heading_step
+        k = math.floor(p.max_heading_offset / step + 1e-9)
+        base = round(course / step) * step
+        heads = [
+            base + j * step
+            for j in range(-k, k + 1)
+            if abs(wrap_pi(base + j * step - course)) <= p.max_heading_offset + 1e-9
+        ]
+        heads.append(course)
+        pref_heading = course
+        if (
+            preferred is not None
+            and preferred.heading is not None
+            and math.isfinite(preferred.heading)
+        ):
+            pref_heading = preferred.heading
+            heads.append(pref_heading)
+        headings = np.array(heads)
+        dpsi = np.array([wrap_pi(h - course) for h in heads])
+
+        v0 = min(max(own.ground_speed, lim.min_speed), lim.max_speed)
+        pref_speed = v0
+        if preferred is not None and preferred.speed is not None and math.isfinite(preferred.speed):
+            pref_speed = min(max(preferred.speed, lim.min_speed), lim.max_speed)
+        speeds = np.unique(np.concatenate((self._speed_grid, [v0, pref_speed])))
+
+        # Own predicted trajectories: turn at the bank-limited rate, then straight.
+        omega = p.turn_rate_fraction * lim.max_turn_rate(v0)
+        tm = self._mid_times
+        psi = course + np.sign(dpsi)[:, None] * np.minimum(omega * tm, np.abs(dpsi)[:, None])
+        ramp = p.speed_change_rate * tm
+        vk = v0 + np.clip(speeds[:, None] - v0, -ramp, ramp)  # (ns, K)
+        dt = p.step_s
+        ox = own.x + np.cumsum(np.sin(psi)[:, None, :] * vk[None, :, :], axis=-1) * dt
+        oy = own.y + np.cumsum(np.cos(psi)[:, None, :] * vk[None, :, :], axis=-1) * dt
+        t = self._times
+        alt_target = own.z if altitude is None else altitude
+        oz = own.z + np.clip(alt_target - own.z, -lim.max_sink_rate * t, lim.max_climb_rate * t)
+
+        # Distances to watched peers: (nh, ns, P, K).
+        px = pos[:, 0:1] + vel[:, 0:1] * t
+        py = pos[:, 1:2] + vel[:, 1:2] * t
+        pz = pos[:, 2:3] + vel[:, 2:3] * t
+        ddx = ox[:, :, None, :] - px[None, None]
+        ddy = oy[:, :, None, :] - py[None, None]
+        ddz = oz[None, None, None, :] - pz[None, None]
+        dist = np.sqrt(ddx * ddx + ddy * ddy + ddz * ddz)
+        r_e = (p.emergency_space + margin)[:, None]
+        r_p = (p.personal_space + margin)[:, None]
+        pen_e = np.clip(r_e - dist, 0.0, None) / r_e
+        pen_p = np.clip(r_p - dist, 0.0, None) / r_p
+        dmin = dist.min(axis=-1)  # (nh, ns, P)
+        cost = (
+            _W_EMERGENCY * pen_e.mean(axis=-1)
+            + _W_PERSONAL * pen_p.mean(axis=-1)
+            + _W_EMERGENCY_MIN * np.clip(r_e[:, 0] - dmin, 0.0, None) / r_e[:, 0]
+        ).sum(axis=-1)
+
+        # Passing side of each candidate w.r.t. each watched peer (reciprocal, see module doc).
+        rx = pos[:, 0] - own.x
+        ry = pos[:, 1] - own.y
+        fvx = speeds[None, :, None] * np.sin(headings)[:, None, None] - vel[None, None, :, 0]
+        fvy = speeds[None, :, None] * np.cos(headings)[:, None, None] - vel[None, None, :, 1]
+        cross = rx * fvy - ry * fvx
+        scale = np.hypot(rx, ry) * np.hypot(fvx, fvy)
+        side = np.where(np.abs(cross) > _SIDE_EPS * scale, -np.sign(cross), 0.0)
+        colocated = np.hypot(rx, ry) < 1e-3 * (p.emergency_space + margin)
+
+        cost = cost + _W_TIE * ((side < 0) & is_threat).sum(axis=-1)
+        for j, pid in enumerate(wids):
+            if colocated[j] and is_threat[j]:
+                # No side defined: split by id, lower id turns right, higher id left.
+                want = 1.0 if self.own_id < pid else -1.0
+                cost = cost + _W_TIE * (np.sign(dpsi) != want)[:, None]
+            committed = self._sides.get(pid)
+            if committed is not None:
+                cost = cost + _W_COMMIT * (side[:, :, j] == -committed.value)
+
+        cost = (
+            cost
+            + _W_HEADING
+            * ((np.array([wrap_pi(h - pref_heading) for h in heads]) / math.pi) ** 2)[:, None]
+        )
+        cost = (
+            cost
+            + _W_SPEED
+            * (((speeds - pref_speed) / max(lim.max_speed - lim.min_speed, 1e-9)) ** 2)[None, :]
+        )
+        if self._last_heading is not None and now - self._last_time <= 1.0:
+            last = self._last_heading
+            cost = (
+                cost
+                + _W_PREVIOUS
+                * ((np.array([wrap_pi(h - last) for h in heads]) / math.pi) ** 2)[:, None]
+            )
+
+        ih, js = np.unravel_index(int(np.argmin(cost)), cost.shape)
+        heading = wrap_2pi(float(headings[ih]))
+        speed = float(speeds[js])
+        separation = float(dmin[ih, js].min()) if dmin.shape[-1] else math.inf
+
+        # Record the passing side for every threat; count switches.
+        chosen_side = side[ih, js]
+        for j in threat_idx:
+            pid = a.ids[j]
+            jj = watch.index(j)
+            s = int(chosen_side[jj])
+            if s == 0:
+                continue
+            old = self._sides.get(pid)
+            if old is not None and old.value != s:
+                self.counters["side_switches"] += 1
+            self._sides[pid] = _Commit(s, now + p.commit_s)
+        self._last_heading = heading
+        self._last_time = now
+
+        first = a.threats[0]
+        jfirst = wids.index(first.peer_id)
+        s_first = int(chosen_side[jfirst])
+        if colocated[jfirst]:
+            turn = float(dpsi[ih])
+            label = "turn-right" if turn > 0 else "turn-left" if turn < 0 else "hold"
+        else:
+            label = {1: "pass-right", -1: "pass-left", 0: "hold"}[s_first]
+        if direction:
+            label += "+climb" if direction > 0 else "+descend"
+        reason = (
+            f"{worst.value}: peer {first.peer_id} at {first.distance:.1f} m, "
+            f"cpa {first.dcpa:.1f} m in {first.tcpa:.1f} s; {label}"
+        )
+        proposal = Proposal(
+            source=Module.COLLISION_AVOIDANCE,
+            heading=heading,
+            altitude=altitude,
+            speed=speed,
+            urgency=URGENCY[worst],
+            mode=Mode.COLLISION_AVOIDANCE,
+            reason=reason,
+        )
+        return AvoidanceOutput(proposal, tuple(a.threats), worst, label, separation)
