@@ -1,0 +1,26 @@
+"""Errors raised by the hardware-in-the-loop bench.
+
+They join the supervisor's exception tree (:class:`supervisor.errors.SupervisorError`) and also
+inherit the matching built-in, so ``except RuntimeError`` or ``except ValueError`` still works
+for callers who do not know the project's classes.
+"""
+
+from __future__ import annotations
+
+from supervisor.errors import SupervisorError
+
+
+class SimulationError(SupervisorError, RuntimeError):
+    """The flight dynamics model failed: it did not load, diverged, or is already shut down."""
+
+
+class PropertyError(SimulationError, LookupError):
+    """A JSBSim property the bench reads or writes does not exist in the loaded model.
+
+    JSBSim silently creates a new property when a misspelt name is written, so the bench checks
+    every name it uses right after loading the model and raises this instead.
+    """
+
+
+class SimulationInputError(SupervisorError, ValueError):
+    """An argument given to the simulator is invalid (not finite, out of range)."""
