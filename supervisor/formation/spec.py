@@ -760,7 +760,7 @@ class _Validator:
                     owner = a if a.emergency_space >= b.emergency_space else b
                     other = b if owner is a else a
                     where = paths.get(other.name) or paths.get(owner.name) or "geometry"
-                    self.err(where, f"slot of {other.name!r} is {_fmt(gap)} m from "
+                    self.err(where, f"slot of {other.name!r} is {gap:.2f} m from "
                              f"{owner.name!r}, inside the emergency space ({_fmt(limit)} m) "
                              f"of {owner.name!r}")
 
