@@ -1,0 +1,275 @@
+"""The default formation algorithm: dead-reckon the leader, fly to a moving slot.
+
+Per update:
+
+1. *Leader now.* The leader's report is valid at its time ``t`` (GPS time), often seconds
+   before ``now``. Its turn rate is estimated from successive courses and their times
+   (first-order filtered; a non-zero reported ``turn_rate`` is used as is), and the report
+   is projected to ``now`` with the constant turn-rate model of
+   :meth:`LocalState.predict` (turning for at most ``turn_extrapolation_s``, then straight:
+   nobody turns forever).
+2. *Slot and its velocity.* The slot point ``P = L + along*f + cross*r`` rotates with the
+   leader, so its velocity is the leader's plus the rotating offset's,
+   ``v_P = (V - w*cross) f + (w*along) r``: inside a turn the slot is slower by
+   ``(R - cross)/R``, outside faster, and a slot behind swings out (fed forward, not waited
+   for).
+3. *Heading.* Course of the slot's track, minus a continuous cross-track correction
+   ``atan(k*e_ct)`` capped at ``max_intercept_angle``, plus the leader's turn rate times
+   ``heading_lead_s`` (the autopilot's heading-loop lag) so the follower rolls with the
+   leader instead of after it.
+4. *Speed.* Slot ground speed minus ``speed_gain`` times the along-track error projected
+   ``lookahead_s`` ahead with the current closing rate; limited so the turn stays within the
+   bank limit (``V <= g tan(bank_max)/w``) and to ``[min_speed, max_speed]``.
+5. *From afar* (farther than ``join_distance`` behind): blend toward a pursuit of the
+   slot's intercept point at ``max_speed`` (thesis §4.3: head for the leader faster than
+   it).
+6. *Altitude.* Leader altitude extrapolated with its (limited) vertical speed, plus the slot
+   offset, plus ``altitude_lead_s`` of the climb to cancel the autopilot's lag.
+7. *Data age.* ``margin = margin_gain * V_leader * age`` grows with age and lowers the
+   intercept angle, the extra closing speed and the urgency; after ``stale_after_s`` the
+   output is flagged stale (still dead-reckoned, urgency halved); after ``lost_after_s``
+   the proposal has no targets so the rule engine's failsafe takes over.
+
+Modes: maintain within ``max(maintain_tolerance, maintain_fraction*|slot|)`` of the slot,
+left again only beyond ``maintain_hysteresis`` times that; synchronization otherwise;
+unattended without a usable leader.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from supervisor.formation.base import (
+    FormationController,
+    FormationOutput,
+    clamp,
+    leader_frame,
+    no_targets,
+    require,
+    slot_errors,
+    slot_is_finite,
+    state_is_finite,
+)
+from supervisor.formation.geometry import SlotGeometry
+from supervisor.model import (
+    AircraftLimits,
+    G,
+    LocalState,
+    Mode,
+    Module,
+    Proposal,
+    wrap_2pi,
+    wrap_pi,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class PredictiveParams:
+    """Tuning of the predictive algorithm (SI: m, s, rad).
+
+    The two ``*_lead_s`` values should match the autopilot's heading- and altitude-loop time
+    constants; the rest are guidance gains and data-age policy.
+    """
+
+    lookahead_s: float = 3.0
+    xtrack_gain: float = 0.03
+    max_intercept_angle: float = math.radians(45.0)
+    speed_gain: float = 0.3
+    heading_lead_s: float = 1.0
+    altitude_lead_s: float = 2.0
+    turn_rate_tau_s: float = 0.4
+    turn_extrapolation_s: float = 5.0
+    stale_after_s: float = 2.0
+    lost_after_s: float = 10.0
+    join_distance: float = 150.0
+    maintain_tolerance: float = 5.0
+    maintain_fraction: float = 0.15
+    maintain_hysteresis: float = 1.5
+    margin_gain: float = 0.1
+    margin_ref: float = 10.0
+    urgency: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("lookahead_s", "xtrack_gain", "speed_gain", "stale_after_s",
+                     "lost_after_s", "join_distance", "maintain_tolerance", "margin_ref"):
+            v = getattr(self, name)
+            require(math.isfinite(v) and v > 0.0, f"{name} {v!r} must be > 0")
+        for name in ("heading_lead_s", "altitude_lead_s", "turn_rate_tau_s",
+                     "turn_extrapolation_s", "maintain_fraction", "margin_gain"):
+            v = getattr(self, name)
+            require(math.isfinite(v) and v >= 0.0, f"{name} {v!r} must be >= 0")
+        require(0.0 < self.max_intercept_angle <= math.pi / 2,
+                f"max_intercept_angle {self.max_intercept_angle!r} rad is not in (0, 90 deg]")
+        require(self.maintain_hysteresis >= 1.0,
+                f"maintain_hysteresis {self.maintain_hysteresis!r} must be >= 1")
+        require(self.lost_after_s > self.stale_after_s,
+                f"lost_after_s {self.lost_after_s!r} must exceed stale_after_s "
+                f"{self.stale_after_s!r}")
+        require(0.0 <= self.urgency <= 1.0, f"urgency {self.urgency!r} is not in [0, 1]")
+
+
+class PredictiveController(FormationController):
+    """Dead-reckoned leader, rotating slot, cross-track and look-ahead speed guidance."""
+
+    name = "predictive"
+
+    def __init__(self, limits: AircraftLimits, params: PredictiveParams | None = None) -> None:
+        super().__init__(limits)
+        self.params = params or PredictiveParams()
+        self._last: LocalState | None = None
+        self._turn_rate = 0.0
+        self._mode = Mode.UNATTENDED
+
+    def reset(self) -> None:
+        self._last = None
+        self._turn_rate = 0.0
+        self._mode = Mode.UNATTENDED
+
+    @property
+    def turn_rate_estimate(self) -> float:
+        """The leader's filtered turn rate (rad/s, positive clockwise)."""
+        return self._turn_rate
+
+    # ------------------------------------------------------------------ leader estimate
+
+    def _ingest(self, leader: LocalState) -> None:
+        """Update the turn-rate estimate with a newer report; older or equal ones are kept out."""
+        last = self._last
+        if last is not None and leader.t <= last.t:
+            return
+        cap = 1.5 * self.limits.max_turn_rate(leader.ground_speed)
+        if last is None:
+            self._turn_rate = clamp(leader.turn_rate, -cap, cap)
+        else:
+            dt = leader.t - last.t
+            raw = (leader.turn_rate if leader.turn_rate != 0.0
+                   else wrap_pi(leader.course - last.course) / dt)
+            raw = clamp(raw, -cap, cap)
+            if dt > self.params.stale_after_s:  # a gap: the old filter state means nothing
+                self._turn_rate = raw
+            else:
+                alpha = dt / (self.params.turn_rate_tau_s + dt)
+                self._turn_rate += alpha * (raw - self._turn_rate)
+        self._last = leader
+
+    def leader_now(self, now: float) -> tuple[LocalState, float]:
+        """The leader projected to ``now`` and the turn rate it has then."""
+        assert self._last is not None
+        p, lim = self.params, self.limits
+        base = replace(self._last, turn_rate=self._turn_rate,
+                       vertical_speed=clamp(self._last.vertical_speed,
+                                            -lim.max_sink_rate, lim.max_climb_rate))
+        age = now - base.t
+        if age <= p.turn_extrapolation_s:
+            return base.predict(now), self._turn_rate
+        bend = base.predict(base.t + p.turn_extrapolation_s)
+        return replace(bend, turn_rate=0.0).predict(now), 0.0
+
+    # ------------------------------------------------------------------ guidance
+
+    def update(self, own: LocalState, leader: LocalState | None, slot: SlotGeometry,
+               now: float) -> FormationOutput:
+        p, lim = self.params, self.limits
+        if not (state_is_finite(own) and slot_is_finite(slot) and math.isfinite(now)):
+            self._mode = Mode.UNATTENDED
+            return no_targets(Mode.UNATTENDED, "non-finite own state, slot or time")
+        if leader is None:
+            self._mode = Mode.UNATTENDED
+            return no_targets(Mode.UNATTENDED, "no leader data")
+        if state_is_finite(leader):
+            self._ingest(leader)
+        if self._last is None:
+            self._mode = Mode.UNATTENDED
+            return no_targets(Mode.UNATTENDED, "leader report not finite")
+        age = now - self._last.t
+        v_leader = max(self._last.ground_speed, 0.0)
+        margin = p.margin_gain * v_leader * max(age, 0.0)
+        if age > p.lost_after_s:
+            self._mode = Mode.UNATTENDED
+            return no_targets(Mode.UNATTENDED,
+                              f"leader lost: data {age:.1f} s old > {p.lost_after_s:.1f} s",
+                              age=age, stale=True, margin=margin)
+        stale = age > p.stale_after_s
+        aggr = 1.0 / (1.0 + margin / p.margin_ref)
+
+        lead, w = self.leader_now(now)
+        errors = slot_errors(own, lead, slot)
+        fwd, right = leader_frame(lead.course)
+        px = lead.x + slot.along * fwd[0] + slot.cross * right[0]
+        py = lead.y + slot.along * fwd[1] + slot.cross * right[1]
+        v_fwd, v_right = lead.ground_speed - w * slot.cross, w * slot.along
+        vsx = v_fwd * fwd[0] + v_right * right[0]
+        vsy = v_fwd * fwd[1] + v_right * right[1]
+        v_slot = math.hypot(vsx, vsy)
+        chi = math.atan2(vsx, vsy) if v_slot > 0.1 else lead.course
+
+        # errors along / across the slot's own track
+        tf, tr = leader_frame(chi)
+        dx, dy = own.x - px, own.y - py
+        e_at = dx * tf[0] + dy * tf[1]
+        e_ct = dx * tr[0] + dy * tr[1]
+
+        own_turn_cap = lim.max_turn_rate(max(own.ground_speed, lim.min_speed))
+        w_ff = clamp(w, -own_turn_cap, own_turn_cap)
+        intercept = p.max_intercept_angle * aggr
+        corr = clamp(math.atan(p.xtrack_gain * e_ct), -intercept, intercept)
+        heading = chi - corr + w_ff * p.heading_lead_s
+
+        v_own_along = own.ground_speed * math.cos(own.course - chi)
+        e_pred = e_at + (v_own_along - v_slot) * p.lookahead_s
+        speed = v_slot - p.speed_gain * e_pred
+
+        dist = math.hypot(dx, dy)
+        if dist > p.join_distance and e_at < 0.0:
+            blend = min((dist - p.join_distance) / p.join_distance, 1.0)
+            v_close = v_slot + (lim.max_speed - v_slot) * aggr
+            t_go = _intercept_time(-dx, -dy, vsx, vsy, max(lim.max_speed, v_slot + 1.0))
+            aim = math.atan2(px + vsx * t_go - own.x, py + vsy * t_go - own.y)
+            heading += blend * wrap_pi(aim - heading)
+            speed += blend * (max(v_close, speed) - speed)
+
+        if abs(w_ff) > 1e-4:  # stay within the bank limit in the turn
+            speed = min(speed, max(G * math.tan(lim.max_bank) / abs(w_ff), lim.min_speed))
+        speed = clamp(speed, lim.min_speed, lim.max_speed)
+        vs = clamp(lead.vertical_speed, -lim.max_sink_rate, lim.max_climb_rate)
+        altitude = lead.z + slot.up + vs * p.altitude_lead_s
+
+        if not all(math.isfinite(v) for v in (heading, speed, altitude)):
+            self._mode = Mode.UNATTENDED
+            return no_targets(Mode.UNATTENDED, "guidance produced a non-finite command",
+                              age=age, stale=stale, margin=margin)
+
+        err = math.sqrt(errors[0] ** 2 + errors[1] ** 2 + errors[2] ** 2)
+        tol = max(p.maintain_tolerance,
+                  p.maintain_fraction * math.sqrt(slot.along**2 + slot.cross**2 + slot.up**2))
+        if self._mode == Mode.MAINTAIN:
+            mode = Mode.MAINTAIN if err <= tol * p.maintain_hysteresis else Mode.SYNCHRONIZATION
+        else:
+            mode = Mode.MAINTAIN if err <= tol else Mode.SYNCHRONIZATION
+        self._mode = mode
+        urgency = p.urgency * aggr * (0.5 if stale else 1.0)
+        why = (f"predictive: slot error {err:.1f} m, leader data {age:.1f} s old"
+               + (" (stale)" if stale else ""))
+        proposal = Proposal(Module.FORMATION, heading=wrap_2pi(heading), altitude=altitude,
+                            speed=speed, urgency=urgency, mode=mode, reason=why)
+        return FormationOutput(proposal, *errors, age, stale, margin)
+
+
+def _intercept_time(rx: float, ry: float, vx: float, vy: float, speed: float) -> float:
+    """Time for a pursuer at ``speed`` to meet a point at ``(rx, ry)`` moving at ``(vx, vy)``.
+
+    Solves ``|r + v t| = speed * t`` for the smallest positive ``t``; with no solution (the
+    point is faster) falls back to the distance over the speed.
+    """
+    a = vx * vx + vy * vy - speed * speed
+    b = 2.0 * (rx * vx + ry * vy)
+    c = rx * rx + ry * ry
+    if abs(a) < 1e-9:
+        return c / -b if b < 0.0 else math.sqrt(c) / speed
+    disc = b * b - 4.0 * a * c
+    if disc < 0.0:
+        return math.sqrt(c) / speed
+    roots = [t for t in ((-b - math.sqrt(disc)) / (2 * a), (-b + math.sqrt(disc)) / (2 * a))
+             if t > 0.0]
+    return min(roots) if roots else math.sqrt(c) / speed
