@@ -410,6 +410,7 @@ class _Validator:
         self.problems: list[str] = []
         self.scale = 1.0
         self.unit = "m"
+        self.mentioned: set[str] = set()  # drones with a geometry entry, valid or not
 
     def err(self, path: str, why: str) -> None:
         self.problems.append(f"{self.source}: {path or '(top level)'}: {why}")
@@ -539,6 +540,8 @@ class _Validator:
                     self.err(f"{path}.id", f"must be an integer 0..{MAX_AIRCRAFT_ID} "
                              f"(the CAN peer id), got {v!r}")
                     aid = None
+                else:
+                    aid = v
             elif i > MAX_AIRCRAFT_ID:
                 self.err(path, f"needs an explicit \"id\": default ids (list position) only go "
                          f"to {MAX_AIRCRAFT_ID}")
@@ -585,6 +588,8 @@ class _Validator:
             n_bad = len(self.problems)
             who = self.string(g, "drone_name", path)
             rel = self.string(g, "relative_to", path)
+            if who is not None:
+                self.mentioned.add(who)
             if who is not None and who not in names:
                 self.err(f"{path}.drone_name", f"unknown drone {who!r}")
             if rel is not None and rel not in names:
@@ -701,7 +706,7 @@ class _Validator:
         for d, p in drones:
             if d.is_leader and d.name in by_drone:
                 self.err(by_drone[d.name], f"the leader {d.name!r} must not have a slot")
-            if not d.is_leader and d.name not in by_drone and d.aircraft_id >= 0:
+            if not d.is_leader and d.name not in self.mentioned and d.aircraft_id >= 0:
                 self.err(p, f"follower {d.name!r} has no slot in \"geometry\"")
         # cycles in relative_to chains
         parent = {s.drone_name: s.relative_to for s, _ in slots}
