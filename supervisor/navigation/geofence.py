@@ -113,8 +113,6 @@ def polygon_problems(points: Sequence[Point]) -> list[str]:
             problems.append(f"vertices {i} and {(i + 1) % n} are the same point")
     if problems:
         return problems
-    if abs(_signed_area(pts)) < 1.0:
-        return ["has no area (all vertices on a line)"]
     for i in range(n):
         a, b, c = pts[i - 1], pts[i], pts[(i + 1) % n]
         cr = _cross(a[0], a[1], b[0], b[1], c[0], c[1])
@@ -128,6 +126,8 @@ def polygon_problems(points: Sequence[Point]) -> list[str]:
                 continue  # adjacent through the closing edge
             if segments_intersect(pts[i], pts[(i + 1) % n], pts[j], pts[(j + 1) % n]):
                 problems.append(f"is self-intersecting (edges {i} and {j} cross)")
+    if not problems and abs(_signed_area(pts)) < 1.0:
+        problems.append("has no area (all vertices on a line)")
     return problems
 
 
