@@ -1,0 +1,533 @@
+"""The CLIPS engine host: facts in, a bounded run, a decision out, every tick.
+
+One :class:`RuleEngine` owns one CLIPS environment. CLIPS is single-threaded, so the engine
+belongs to the thread that first calls :meth:`RuleEngine.tick` (the control loop); other
+threads hand it operator commands through :meth:`RuleEngine.post` (a queue) and ask for a
+reload with :meth:`RuleEngine.request_reload` (a flag, safe from a signal handler).
+
+Each tick:
+
+1. input facts are updated in place: a fact whose slots did not change is not touched, a
+   changed one is ``modify``-ed (CLIPS keeps its index and re-matches only what changed),
+   peers that appear are asserted and peers that vanish are retracted. The benchmark
+   ``benchmarks/bench_rules.py`` compares this with retract-and-assert of every input fact;
+2. operator commands received this tick are asserted (a ``seq`` already seen is dropped);
+3. the engine runs at most ``run_limit`` rule firings;
+4. CLIPS's error output is checked (``env.run()`` does not raise when an action fails,
+   clipspy issue 48), and a run that used the whole limit counts as "did not settle";
+5. the ``decision`` fact, ``request`` facts, ``mode-time`` facts and the ``agent`` fact are
+   read; requests and left-over operator commands are retracted (nothing asserted by the
+   host outlives its tick, so memory does not grow).
+
+On a runtime error, an unsettled run or no decision, the tick's decision is
+:func:`~supervisor.rules.decision.safe_default` with ``fallback`` True; the fault is counted
+in :attr:`RuleEngine.faults`, logged once per distinct message, and kept in
+:meth:`RuleEngine.status` for the heartbeat. The control loop never stalls on the rules.
+
+State that persists across ticks (failsafe stage and timer, agent on/off, elected leader,
+mode times) lives in CLIPS facts owned by the rules. The host keeps only: the operator
+command ``seq`` numbers already seen (so a retransmitted command acts once) and the previous
+tick's ``now`` (for ``clock.dt``).
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import clips
+from clips._clips import ffi, lib
+from clips.values import clips_value
+
+from supervisor import lifecycle
+from supervisor.errors import RuleError
+from supervisor.model import Mode, Module
+from supervisor.rules.decision import Decision, safe_default
+from supervisor.rules.facts import (
+    PROPOSING_MODULES,
+    STATE_TEMPLATES,
+    OperatorCommand,
+    Sanitiser,
+    TickInput,
+)
+from supervisor.rules.source import (
+    CaptureRouter,
+    LoadResult,
+    RuleProblem,
+    clips_message,
+    load_rules,
+    new_environment,
+)
+
+log = logging.getLogger(__name__)
+
+RulesPath = Path | Sequence[Path]
+UpdateStrategy = Literal["modify", "replace"]
+
+_NIL = clips.Symbol("nil")
+_SEEN_SEQS = 64
+
+
+@dataclass(slots=True)
+class RuleFaults:
+    """Counters of what went wrong, for the heartbeat and the status report."""
+
+    runtime_errors: int = 0
+    run_limit_hits: int = 0
+    no_decision: int = 0
+    fallbacks: int = 0
+    ambiguous_decisions: int = 0
+    sanitised_values: int = 0
+    unhandled_commands: int = 0
+    duplicate_commands: int = 0
+    warnings: int = 0
+    reload_failures: int = 0
+    reloads: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class EngineStatus:
+    """The engine's health as the heartbeat reports it."""
+
+    healthy: bool
+    last_fault: str | None
+    last_reload_error: str | None
+    rules: int
+    faults: dict[str, int] = field(default_factory=dict)
+
+
+def format_problems(problems: Sequence[RuleProblem], limit: int = 3) -> str:
+    """Problems as one line: the first few, and how many more."""
+    shown = "; ".join(str(p) for p in problems[:limit])
+    more = len(problems) - limit
+    return shown + (f" (and {more} more)" if more > 0 else "")
+
+
+class _Session:
+    """One loaded CLIPS environment and the host's handles on its input facts."""
+
+    def __init__(self, env: clips.Environment, router: CaptureRouter, loaded: LoadResult):
+        self.env = env
+        self.router = router
+        self.loaded = loaded
+        self.tpl = {t.name: t for t in env.templates() if not t.implied}
+        # key -> (fact, slots last written)
+        self.single: dict[str, tuple[Any, dict[str, object]]] = {}
+        self.peers: dict[int, tuple[Any, dict[str, object]]] = {}
+        self.proposals: dict[str, tuple[Any, dict[str, object]]] = {}
+        self.modifiers: dict[str, Any] = {}
+
+    def close(self) -> None:
+        # Fact handles reference the environment's memory: drop them before it goes.
+        self.single.clear()
+        self.peers.clear()
+        self.proposals.clear()
+        self.tpl.clear()
+        for modifier in self.modifiers.values():
+            lib.FMDispose(modifier)
+        self.modifiers.clear()
+
+
+def _load(rules: RulesPath, allow_override: bool) -> tuple[_Session | None, list[RuleProblem]]:
+    env, router = new_environment()
+    loaded = load_rules(env, router, rules, allow_override=allow_override)
+    if loaded.problems:
+        del env
+        return None, loaded.problems
+    return _Session(env, router, loaded), []
+
+
+class RuleEngine:
+    """Hosts the rules of ``rules_dir`` (one directory, or several loaded in order).
+
+    Refuses to start (``RuleError``) on rules that do not check. ``run_limit`` bounds the rule
+    firings per tick. ``allow_override`` accepts redefinitions across files without the
+    ``; override: NAME`` comment. ``update`` chooses how input facts are refreshed
+    (``"modify"``: in place, only what changed; ``"replace"``: retract and assert all; kept
+    for the benchmark).
+    """
+
+    def __init__(self, rules_dir: RulesPath, *, run_limit: int = 1000,
+                 allow_override: bool = False, update: UpdateStrategy = "modify") -> None:
+        if run_limit < 1:
+            raise RuleError(f"run_limit must be >= 1, got {run_limit}")
+        if update not in ("modify", "replace"):
+            raise RuleError(f"update must be 'modify' or 'replace', got {update!r}")
+        self.rules_dir = rules_dir
+        self.run_limit = run_limit
+        self.allow_override = allow_override
+        self.update = update
+        self.faults = RuleFaults()
+        self.last_reload_error: str | None = None
+        self.last_fault: str | None = None
+        self._logged: set[str] = set()
+        self._owner: int | None = None
+        self._posted: queue.SimpleQueue[OperatorCommand] = queue.SimpleQueue()
+        self._reload_requested = threading.Event()
+        self._seen_seqs: deque[int] = deque(maxlen=_SEEN_SEQS)
+        self._prev_now: float | None = None
+        self._tick_count = 0
+        self._closed = False
+        session, problems = _load(rules_dir, allow_override)
+        if session is None:
+            raise RuleError(f"rules do not check: {format_problems(problems)}")
+        self._session: _Session | None = session
+        lifecycle.track(self, f"rule engine {self._describe(rules_dir)}")
+
+    # ------------------------------------------------------------------ lifecycle
+    def __enter__(self) -> RuleEngine:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.shutdown()
+
+    def shutdown(self) -> None:
+        """Release the CLIPS environment (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+        lifecycle.untrack(self)
+
+    @staticmethod
+    def _describe(rules: RulesPath) -> str:
+        if isinstance(rules, str | Path):
+            return str(rules)
+        return ", ".join(str(p) for p in rules)
+
+    @property
+    def rule_names(self) -> list[str]:
+        """Names of the loaded rules, in load order."""
+        s = self._live()
+        return [c.name for c in s.loaded.rules]
+
+    def _live(self) -> _Session:
+        if self._session is None:
+            raise RuleError("rule engine is shut down")
+        return self._session
+
+    # ------------------------------------------------------------------ other threads
+    def post(self, command: OperatorCommand) -> None:
+        """Queue an operator command from any thread; it enters the rules at the next tick."""
+        self._posted.put(command)
+
+    def request_reload(self) -> None:
+        """Ask for a reload at the start of the next tick (safe from a SIGHUP handler)."""
+        self._reload_requested.set()
+
+    # ------------------------------------------------------------------ reload
+    def reload(self, rules_dir: RulesPath | None = None) -> bool:
+        """Check and load ``rules_dir`` (default: the current one) in a fresh environment.
+
+        On success the new rules replace the old ones and the rules' state facts (agent,
+        failsafe stage, elected leader, mode times, ...) are carried over. On failure the last
+        good rules stay, the reason is logged and kept in :attr:`last_reload_error`, and the
+        result is False.
+        """
+        old = self._live()
+        target = self.rules_dir if rules_dir is None else rules_dir
+        session, problems = _load(target, self.allow_override)
+        if session is None:
+            self.faults.reload_failures += 1
+            self.last_reload_error = (
+                f"reload of {self._describe(target)} rejected, keeping the previous rules: "
+                f"{format_problems(problems)}")
+            log.error("%s", self.last_reload_error)
+            return False
+        try:
+            self._carry_state(old, session)
+        except (clips.CLIPSError, ValueError, TypeError) as exc:
+            session.close()
+            self.faults.reload_failures += 1
+            self.last_reload_error = f"reload rejected: cannot carry rule state over: {exc}"
+            log.error("%s", self.last_reload_error)
+            return False
+        old.close()
+        self._session = session
+        self.rules_dir = target
+        self.last_reload_error = None
+        self.faults.reloads += 1
+        self._logged.clear()
+        log.info("rules reloaded from %s (%d rules)", self._describe(target),
+                 len(session.loaded.rules))
+        return True
+
+    @staticmethod
+    def _carry_state(old: _Session, new: _Session) -> None:
+        for name in STATE_TEMPLATES:
+            old_t, new_t = old.tpl.get(name), new.tpl.get(name)
+            if old_t is None or new_t is None:
+                continue
+            saved = [dict(f) for f in old_t.facts()]
+            if not saved:
+                continue
+            for f in list(new_t.facts()):
+                f.retract()
+            for slots in saved:
+                new_t.assert_fact(**slots)
+
+    # ------------------------------------------------------------------ the tick
+    def tick(self, inp: TickInput) -> Decision:
+        """Run one decision tick (see the module docstring). Never raises for rule faults."""
+        ident = threading.get_ident()
+        if self._owner is None:
+            self._owner = ident
+        elif self._owner != ident:
+            raise RuleError("RuleEngine.tick called from a second thread; CLIPS is "
+                            "single-threaded (feed other threads through post())")
+        if self._reload_requested.is_set():
+            self._reload_requested.clear()
+            self.reload()
+        s = self._live()
+        sanitiser = Sanitiser()
+        commands = list(inp.operator)
+        while True:
+            try:
+                commands.append(self._posted.get_nowait())
+            except queue.Empty:
+                break
+        self._update_inputs(s, inp, sanitiser)
+        asserted = self._assert_commands(s, commands, sanitiser)
+        if sanitiser.count:
+            self.faults.sanitised_values += sanitiser.count
+            self._log_once(logging.WARNING, "sanitised:" + ",".join(sorted(sanitiser.fields)),
+                           "non-finite input replaced before the rules saw it: "
+                           + ", ".join(sorted(sanitiser.fields)))
+        fired = s.env.run(self.run_limit)
+        fault = None
+        errors = s.router.take_errors()
+        warnings = "".join(s.router.warnings)
+        s.router.warnings.clear()
+        output = s.router.take_output()
+        if output.strip():
+            log.debug("rules printed: %s", output.strip())
+        if warnings.strip():
+            self.faults.warnings += 1
+            self._log_once(logging.WARNING, "warn:" + warnings, "rule warning: "
+                           + clips_message(warnings)[0])
+        if errors.strip():
+            self.faults.runtime_errors += 1
+            fault = f"rule runtime error: {clips_message(errors)[0]}"
+        elif fired >= self.run_limit:
+            self.faults.run_limit_hits += 1
+            fault = (f"rules did not settle: run limit of {self.run_limit} firings reached "
+                     f"(a rule loop?)")
+        decision = self._read(s, inp, fault)
+        self._cleanup(s, asserted)
+        self._tick_count += 1
+        return decision
+
+    # ------------------------------------------------------------------ input facts
+    def _set(self, s: _Session, table: dict[Any, tuple[Any, dict[str, object]]], key: Any,
+             template: str, slots: dict[str, object]) -> None:
+        """Write one input fact: modify what changed, or retract and assert (``replace``)."""
+        entry = table.get(key)
+        if entry is not None:
+            fact, last = entry
+            if self.update == "modify":
+                changed = {n: v for n, v in slots.items()
+                           if type(last.get(n)) is not type(v) or last.get(n) != v}
+                if changed:
+                    _modify(s, template, fact, changed)
+                    table[key] = (fact, slots)
+                return
+            fact.retract()
+        table[key] = (s.tpl[template].assert_fact(**slots), slots)
+
+    def _drop(self, table: dict[Any, tuple[Any, dict[str, object]]], key: Any) -> None:
+        entry = table.pop(key, None)
+        if entry is not None and entry[0].exists:
+            entry[0].retract()
+
+    def _update_inputs(self, s: _Session, inp: TickInput, san: Sanitiser) -> None:
+        now = san.age(inp.now, "now")
+        dt = 0.0 if self._prev_now is None else max(0.0, now - self._prev_now)
+        self._prev_now = now
+        self._set(s, s.single, "clock", "clock", {"now": now, "dt": dt, "tick": self._tick_count})
+        self._set(s, s.single, "config", "config", san.config(inp.config))
+        self._set(s, s.single, "own", "own", san.own(inp.own))
+        self._set(s, s.single, "link", "link", san.link(inp.link))
+        self._set(s, s.single, "succession", "succession",
+                  {"order": [int(i) for i in inp.succession]})
+        if inp.leader is None:
+            self._drop(s.single, "leader")
+        else:
+            self._set(s, s.single, "leader", "leader", san.leader(inp.leader))
+        seen: set[int] = set()
+        for p in inp.peers:
+            slots = san.peer(p)
+            pid = int(p.id)
+            if pid in seen:
+                raise RuleError(f"peer {pid} appears twice in one tick")
+            seen.add(pid)
+            self._set(s, s.peers, pid, "peer", slots)
+        for pid in [k for k in s.peers if k not in seen]:
+            self._drop(s.peers, pid)
+        by_module: dict[str, Any] = {}
+        for prop in inp.proposals:
+            name = str(prop.source)
+            if name not in PROPOSING_MODULES:
+                raise RuleError(f"proposal from {name!r}: only {', '.join(PROPOSING_MODULES)} "
+                                "propose")
+            by_module[name] = prop
+        for name in PROPOSING_MODULES:
+            self._set(s, s.proposals, name, "proposal",
+                      san.proposal(name, by_module.get(name)))
+
+    def _assert_commands(self, s: _Session, commands: list[OperatorCommand],
+                         san: Sanitiser) -> list[Any]:
+        asserted = []
+        for cmd in commands:
+            if cmd.seq in self._seen_seqs:
+                self.faults.duplicate_commands += 1
+                continue
+            self._seen_seqs.append(cmd.seq)
+            asserted.append(s.tpl["operator-command"].assert_fact(**san.command(cmd)))
+        return asserted
+
+    def _cleanup(self, s: _Session, commands: list[Any]) -> None:
+        for fact in commands:
+            if fact.exists:
+                self.faults.unhandled_commands += 1
+                cmd = dict(fact)
+                self._log_once(logging.WARNING, f"unhandled:{cmd['command']}",
+                               f"operator command {cmd['command']} (seq {cmd['seq']}) was not "
+                               "handled by any rule")
+                fact.retract()
+        for fact in list(s.tpl["request"].facts()):
+            fact.retract()
+
+    # ------------------------------------------------------------------ reading back
+    def _read(self, s: _Session, inp: TickInput, fault: str | None) -> Decision:
+        agent_enabled = True
+        for f in s.tpl["agent"].facts():
+            agent_enabled = str(f["enabled"]) == "TRUE"
+        mode_times: dict[Mode, float] = {}
+        for f in s.tpl["mode-time"].facts():
+            try:
+                mode_times[Mode(str(f["mode"]))] = float(f["seconds"])
+            except ValueError:
+                continue
+        new_leader: int | None = None
+        formation: int | None = None
+        for f in s.tpl["request"].facts():
+            if str(f["kind"]) == "change-leader":
+                new_leader = int(f["value"])
+            else:
+                formation = int(f["value"])
+        if fault is None:
+            decisions = [dict(f) for f in s.tpl["decision"].facts()]
+            if not decisions:
+                self.faults.no_decision += 1
+                fault = "rules made no decision (no claim; is the default rule missing?)"
+            else:
+                if len(decisions) > 1:
+                    self.faults.ambiguous_decisions += 1
+                    names = ", ".join(sorted(str(d["source"]) for d in decisions))
+                    self._log_once(logging.WARNING, "ambiguous:" + names,
+                                   f"several decisions at once ({names}); using the highest "
+                                   "priority")
+                d = max(decisions, key=lambda d: int(d["priority"]))
+                self.last_fault = None
+                return _decision(d, agent_enabled, new_leader, formation, mode_times)
+        self.faults.fallbacks += 1
+        self.last_fault = fault
+        self._log_once(logging.ERROR, fault, fault + "; using the safe default decision")
+        fb = safe_default(inp, agent_enabled=agent_enabled, reason=fault, mode_times=mode_times)
+        if new_leader is not None or formation is not None:
+            from dataclasses import replace
+
+            fb = replace(fb, new_leader_id=new_leader, formation_index=formation)
+        return fb
+
+    def _log_once(self, level: int, key: str, message: str) -> None:
+        if key in self._logged:
+            return
+        if len(self._logged) > 1000:
+            self._logged.clear()
+        self._logged.add(key)
+        log.log(level, "%s", message)
+
+    # ------------------------------------------------------------------ reporting
+    def status(self) -> EngineStatus:
+        """Health for the heartbeat: healthy unless the last tick fell back."""
+        return EngineStatus(
+            healthy=self.last_fault is None,
+            last_fault=self.last_fault,
+            last_reload_error=self.last_reload_error,
+            rules=len(self._session.loaded.rules) if self._session else 0,
+            faults=asdict(self.faults),
+        )
+
+    def facts(self) -> list[str]:
+        """Every fact in the environment, as CLIPS prints it (for debugging and tests)."""
+        return [str(f) for f in self._live().env.facts()]
+
+
+def _modify(s: _Session, template: str, fact: Any, slots: dict[str, object]) -> None:
+    """``modify`` a fact through a FactModifier kept for its template.
+
+    clipspy shares one CLIPS FactModifier between all templates of an environment; moved
+    between templates of different sizes it mis-counts memory (CLIPS then prints ENVRNMNT8
+    "not fully deallocated" when the environment is destroyed). One modifier per template,
+    disposed in :meth:`_Session.close`, avoids that.
+    """
+    env = s.env._env
+    modifier = s.modifiers.get(template)
+    if modifier is None:
+        modifier = lib.CreateFactModifier(env, ffi.NULL)
+        s.modifiers[template] = modifier
+    if lib.FMSetFact(modifier, fact._fact) != lib.FME_NO_ERROR:
+        raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
+    for name, value in slots.items():
+        ret = lib.FMPutSlot(modifier, name.encode(), clips_value(env, value=value))
+        if ret != 0:
+            lib.FMAbort(modifier)
+            raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
+    if lib.FMModify(modifier) == ffi.NULL:
+        raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
+
+
+def _opt(value: object) -> float | None:
+    return None if isinstance(value, clips.Symbol) else float(value)  # type: ignore[arg-type]
+
+
+def _decision(d: dict[str, Any], agent_enabled: bool, new_leader: int | None,
+              formation: int | None, mode_times: dict[Mode, float]) -> Decision:
+    weights = {
+        Module.FORMATION: float(d["w-formation"]),
+        Module.COLLISION_AVOIDANCE: float(d["w-collision-avoidance"]),
+        Module.NAVIGATION: float(d["w-navigation"]),
+    }
+    module = Module(str(d["module"]))
+    if module in (Module.FORMATION, Module.COLLISION_AVOIDANCE, Module.NAVIGATION) and not any(
+            weights.values()):
+        weights[module] = 1.0
+    total = sum(weights.values())
+    weights = {m: w / total for m, w in weights.items() if w > 0} if total > 0 else {}
+    return Decision(
+        module=module,
+        mode=Mode(str(d["mode"])),
+        in_control=str(d["in-control"]) == "TRUE",
+        action=str(d["action"]),
+        weights=weights,
+        heading=_opt(d["heading"]),
+        altitude=_opt(d["altitude"]),
+        speed=_opt(d["speed"]),
+        new_leader_id=new_leader,
+        formation_index=formation,
+        agent_enabled=agent_enabled,
+        fallback=False,
+        reason=str(d["reason"]),
+        rule=str(d["source"]),
+        priority=int(d["priority"]),
+        mode_times=mode_times,
+    )

@@ -1,0 +1,458 @@
+"""The facts the rules reason about: their templates, the tick's inputs, and sanitising.
+
+The templates are the contract between the supervisor and the rule files, so they are defined
+here, by the host, and built into every rule environment before any rule file
+(``supervisor rules templates`` prints them; ``rules/README.md`` documents them). Rule files
+may define templates of their own for their own bookkeeping, but never redefine these.
+
+Three kinds of fact:
+
+* **input** facts are written by the host every tick (``clock``, ``config``, ``own``,
+  ``leader``, ``peer``, ``link``, ``proposal``, ``succession``, ``operator-command``);
+* **state** facts persist across ticks, are created by the rules' ``deffacts`` and changed
+  only by rules (``agent``, ``leader-failsafe``, ``return-home``, ``leadership``,
+  ``mode-time``, ``mode-clock``); they are carried over when the rules are reloaded;
+* **output** facts are what the host reads back (``claim``, ``decision``, ``request``).
+
+CLIPS cannot read NaN or infinity back, and a NaN compared in a rule is neither above nor below
+a threshold, so every number is sanitised before it is asserted: see :class:`Sanitiser`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import clips
+
+from supervisor.errors import RuleError
+from supervisor.model import Proposal, Zone
+
+#: Stands for "never" or "unknown and far": the value a non-finite age, time or distance
+#: becomes. Large enough to exceed every timeout, small enough for CLIPS to print and read.
+BIG = 1.0e9
+
+#: Roles of the own aircraft.
+ROLES = ("leader", "follower", "none")
+
+#: Operator commands the shipped rules understand (others reach the rules too, and are
+#: counted as unhandled if no rule consumes them).
+OPERATOR_COMMANDS = (
+    "agent-off",
+    "agent-on",
+    "return-home",
+    "resume",
+    "change-formation",
+    "change-leader",
+)
+
+HOST_TEMPLATES = r"""
+;;; ---------------------------------------------------------------- inputs (host, every tick)
+(deftemplate clock "The supervisor's time for this tick."
+  (slot now (type FLOAT))                 ; s, supervisor monotonic clock
+  (slot dt (type FLOAT) (default 0.0))    ; s since the previous tick (0 on the first)
+  (slot tick (type INTEGER) (default 0))) ; tick counter, +1 every tick
+
+(deftemplate config "Timeouts and thresholds, from the supervisor's configuration."
+  (slot leader-stale-s (type FLOAT))      ; leader data older than this: failsafe hold
+  (slot leader-lost-s (type FLOAT))       ; leader data older than this: succession
+  (slot hold-s (type FLOAT))              ; hold the leader's last heading this long
+  (slot loiter-s (type FLOAT))            ; then loiter this long, then return home
+  (slot telemetry-stale-s (type FLOAT))   ; own telemetry older than this: stop commanding
+  (slot low-battery-percent (type FLOAT)))
+
+(deftemplate own "This aircraft."
+  (slot id (type INTEGER))
+  (slot role (type SYMBOL) (allowed-symbols leader follower none))
+  (slot in-formation (type SYMBOL) (allowed-symbols TRUE FALSE))
+  (slot telemetry-age (type FLOAT))       ; s since the autopilot's last telemetry
+  (slot x (type FLOAT)) (slot y (type FLOAT)) (slot z (type FLOAT))  ; m, local ENU
+  (slot speed (type FLOAT))               ; m/s ground speed
+  (slot course (type FLOAT))              ; rad, true
+  (slot altitude (type FLOAT))            ; m
+  (slot battery-percent (type FLOAT))     ; -1.0 when unknown
+  (slot geofence-breach (type SYMBOL) (allowed-symbols TRUE FALSE)))
+
+(deftemplate leader "The formation's leader, as last heard (absent when there is none)."
+  (slot id (type INTEGER))
+  (slot age (type FLOAT))                 ; s since its last broadcast
+  (slot heading (type FLOAT))             ; rad, last known true heading
+  (slot altitude (type FLOAT))            ; m, last known
+  (slot speed (type FLOAT)))              ; m/s, last known
+
+(deftemplate peer "Another aircraft (the leader is also a peer)."
+  (slot id (type INTEGER))
+  (slot distance (type FLOAT))            ; m, now (predicted)
+  (slot zone (type SYMBOL) (allowed-symbols emergency personal synchronization far))
+  (slot tcpa (type FLOAT))                ; s to closest approach (BIG when never)
+  (slot dcpa (type FLOAT))                ; m at closest approach
+  (slot age (type FLOAT)))                ; s since its last broadcast
+
+(deftemplate link "Health of the radio link and the CAN bus."
+  (slot peers-heard (type INTEGER))
+  (slot worst-age (type FLOAT))
+  (slot bus-ok (type SYMBOL) (allowed-symbols TRUE FALSE)))
+
+(deftemplate proposal "One module's suggestion; always present for each of the 3 modules."
+  (slot module (type SYMBOL) (allowed-symbols formation collision_avoidance navigation))
+  (slot opinion (type SYMBOL) (allowed-symbols TRUE FALSE))  ; FALSE: no opinion
+  (slot heading (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
+  (slot altitude (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
+  (slot speed (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
+  (slot urgency (type FLOAT) (default 0.0))  ; 0..1
+  (slot mode (type SYMBOL) (default nil)
+    (allowed-symbols nil unattended synchronization maintain collision_avoidance navigation
+                     failsafe))
+  (slot reason (type STRING) (default "")))
+
+(deftemplate succession "The formation's succession list, first = original leader."
+  (multislot order (type INTEGER)))
+
+(deftemplate operator-command "An operator command received this tick (retracted after it)."
+  (slot seq (type INTEGER))
+  (slot command (type SYMBOL))  ; agent-off agent-on return-home resume change-formation ...
+  (slot argument (type INTEGER FLOAT SYMBOL) (default nil)))
+
+;;; ---------------------------------------------------------------- state (rules, persistent)
+(deftemplate agent "Whether the operator has the AI agent switched on."
+  (slot enabled (type SYMBOL) (allowed-symbols TRUE FALSE) (default TRUE)))
+
+(deftemplate leader-failsafe "Stage of the stale-leader chain: hold, loiter, return home."
+  (slot stage (type SYMBOL) (allowed-symbols none hold loiter return_home) (default none))
+  (slot since (type FLOAT) (default 0.0)))
+
+(deftemplate return-home "Latched return-home request, cleared by the operator's resume."
+  (slot active (type SYMBOL) (allowed-symbols TRUE FALSE) (default FALSE))
+  (slot cause (type STRING) (default ""))
+  (slot since (type FLOAT) (default 0.0)))
+
+(deftemplate leadership "Succession bookkeeping."
+  (slot lost-leader (type INTEGER SYMBOL) (allowed-symbols nil) (default nil))
+  (slot elected (type INTEGER SYMBOL) (allowed-symbols nil) (default nil)))
+
+(deftemplate mode-time "Seconds spent in each mode (thesis Figure 8.3)."
+  (slot mode (type SYMBOL))
+  (slot seconds (type FLOAT) (default 0.0)))
+
+(deftemplate mode-clock "The mode decided at the previous tick, and when."
+  (slot mode (type SYMBOL) (default unattended))
+  (slot at (type FLOAT SYMBOL) (allowed-symbols nil) (default nil)))
+
+;;; ---------------------------------------------------------------- outputs (rules -> host)
+(deftemplate claim "A rule's bid for the decision; the highest priority wins."
+  (slot priority (type INTEGER))
+  (slot source (type SYMBOL))             ; the claiming rule's name
+  (slot module (type SYMBOL)
+    (allowed-symbols none formation collision_avoidance navigation blend failsafe))
+  (slot mode (type SYMBOL)
+    (allowed-symbols unattended synchronization maintain collision_avoidance navigation
+                     failsafe))
+  (slot in-control (type SYMBOL) (allowed-symbols TRUE FALSE))
+  (slot action (type SYMBOL) (allowed-symbols none hold_heading loiter return_home release)
+    (default none))
+  (slot w-formation (type FLOAT) (default 0.0))
+  (slot w-collision-avoidance (type FLOAT) (default 0.0))
+  (slot w-navigation (type FLOAT) (default 0.0))
+  (slot heading (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
+  (slot altitude (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
+  (slot speed (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
+  (slot reason (type STRING) (default "")))
+
+(deftemplate decision "The winning claim, copied by select-decision; read by the host."
+  (slot priority (type INTEGER))
+  (slot source (type SYMBOL))
+  (slot module (type SYMBOL)
+    (allowed-symbols none formation collision_avoidance navigation blend failsafe))
+  (slot mode (type SYMBOL)
+    (allowed-symbols unattended synchronization maintain collision_avoidance navigation
+                     failsafe))
+  (slot in-control (type SYMBOL) (allowed-symbols TRUE FALSE))
+  (slot action (type SYMBOL) (allowed-symbols none hold_heading loiter return_home release)
+    (default none))
+  (slot w-formation (type FLOAT) (default 0.0))
+  (slot w-collision-avoidance (type FLOAT) (default 0.0))
+  (slot w-navigation (type FLOAT) (default 0.0))
+  (slot heading (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
+  (slot altitude (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
+  (slot speed (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
+  (slot reason (type STRING) (default "")))
+
+(deftemplate request "A one-tick request to the host (retracted after it is read)."
+  (slot kind (type SYMBOL) (allowed-symbols change-leader change-formation))
+  (slot value (type INTEGER)))
+"""
+
+INPUT_TEMPLATES = (
+    "clock", "config", "own", "leader", "peer", "link", "proposal", "succession",
+    "operator-command",
+)
+STATE_TEMPLATES = ("agent", "leader-failsafe", "return-home", "leadership", "mode-time",
+                   "mode-clock")
+OUTPUT_TEMPLATES = ("claim", "decision", "request")
+HOST_TEMPLATE_NAMES = frozenset(INPUT_TEMPLATES + STATE_TEMPLATES + OUTPUT_TEMPLATES)
+
+#: Modules that make proposals, as their fact symbols.
+PROPOSING_MODULES = ("formation", "collision_avoidance", "navigation")
+
+
+@dataclass(frozen=True, slots=True)
+class RuleConfig:
+    """Timeouts and thresholds the rules compare against (seconds, percent).
+
+    Defaults follow ArduPilot's plane follower (hold 10 s, then return home), with a loiter
+    stage in between so a short radio outage does not end the mission.
+    """
+
+    leader_stale_s: float = 2.0
+    leader_lost_s: float = 5.0
+    hold_s: float = 10.0
+    loiter_s: float = 30.0
+    telemetry_stale_s: float = 0.5
+    low_battery_percent: float = 20.0
+
+    def __post_init__(self) -> None:
+        for name in ("leader_stale_s", "leader_lost_s", "hold_s", "loiter_s",
+                     "telemetry_stale_s", "low_battery_percent"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise RuleError(f"rule config: {name} must be a finite number >= 0, got {value!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class OwnFacts:
+    """This aircraft, as the state manager knows it (SI units, ENU metres)."""
+
+    aircraft_id: int
+    role: str = "follower"
+    in_formation: bool = True
+    telemetry_age: float = 0.0
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    speed: float = 0.0
+    course: float = 0.0
+    altitude: float = 0.0
+    battery_percent: float = 100.0
+    geofence_breach: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class LeaderFacts:
+    """The leader's last broadcast: who, how old, and what it last said."""
+
+    id: int
+    age: float
+    heading: float = 0.0
+    altitude: float = 0.0
+    speed: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class PeerFacts:
+    """Another aircraft relative to this one."""
+
+    id: int
+    distance: float
+    zone: Zone | str = Zone.FAR
+    tcpa: float = BIG
+    dcpa: float = BIG
+    age: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class LinkFacts:
+    """Radio and bus health."""
+
+    peers_heard: int = 0
+    worst_age: float = 0.0
+    bus_ok: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class OperatorCommand:
+    """A command from the ground station, received this tick.
+
+    ``seq`` identifies the command so a retransmission is acted on once.
+    """
+
+    seq: int
+    command: str
+    argument: int | float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class TickInput:
+    """Everything the rules see in one decision tick. ``now`` is the supervisor's clock (s)."""
+
+    now: float
+    own: OwnFacts
+    leader: LeaderFacts | None = None
+    peers: Sequence[PeerFacts] = ()
+    link: LinkFacts = field(default_factory=LinkFacts)
+    proposals: Sequence[Proposal] = ()
+    operator: Sequence[OperatorCommand] = ()
+    succession: Sequence[int] = ()
+    config: RuleConfig = field(default_factory=RuleConfig)
+
+
+class Sanitiser:
+    """Turns input values into values CLIPS can hold and rules can compare safely.
+
+    Non-finite numbers never reach CLIPS:
+
+    * an age, time or distance that is NaN or infinite becomes :data:`BIG` ("never" /
+      "far"), so every staleness rule treats it as stale;
+    * a non-finite own position, speed, course or altitude makes the own telemetry stale
+      (``telemetry-age`` = BIG): the rules then stop commanding;
+    * a non-finite leader heading, altitude or speed makes the leader data stale (age = BIG);
+    * a non-finite proposal target becomes "no target" (``nil``); urgency becomes 0;
+    * a non-finite battery level becomes -1 ("unknown": no low-battery return home).
+
+    Each replacement is counted in :attr:`count` and named in :attr:`last` so the engine can
+    log it once and report it.
+    """
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.fields: set[str] = set()
+
+    def _bad(self, name: str) -> None:
+        self.count += 1
+        self.fields.add(name)
+
+    def age(self, value: float, name: str) -> float:
+        """An age/time/distance: non-finite or negative-infinite becomes BIG."""
+        v = float(value)
+        if math.isfinite(v):
+            return min(v, BIG)
+        self._bad(name)
+        return BIG
+
+    def finite(self, value: float, name: str) -> float | None:
+        """A value that must be finite; None (and counted) when it is not."""
+        v = float(value)
+        if math.isfinite(v):
+            return v
+        self._bad(name)
+        return None
+
+    def own(self, own: OwnFacts) -> dict[str, object]:
+        """Slots of the ``own`` fact."""
+        if own.role not in ROLES:
+            raise RuleError(f"own.role must be one of {', '.join(ROLES)}, got {own.role!r}")
+        age = self.age(own.telemetry_age, "own.telemetry_age")
+        kin: dict[str, float] = {}
+        for name in ("x", "y", "z", "speed", "course", "altitude"):
+            v = self.finite(getattr(own, name), f"own.{name}")
+            if v is None:
+                age = BIG
+                v = 0.0
+            kin[name] = v
+        battery = self.finite(own.battery_percent, "own.battery_percent")
+        return {
+            "id": int(own.aircraft_id),
+            "role": _sym(own.role),
+            "in-formation": _bool(own.in_formation),
+            "telemetry-age": age,
+            **kin,
+            "battery-percent": -1.0 if battery is None else battery,
+            "geofence-breach": _bool(own.geofence_breach),
+        }
+
+    def leader(self, leader: LeaderFacts) -> dict[str, object]:
+        """Slots of the ``leader`` fact."""
+        age = self.age(leader.age, "leader.age")
+        out: dict[str, object] = {"id": int(leader.id)}
+        for name in ("heading", "altitude", "speed"):
+            v = self.finite(getattr(leader, name), f"leader.{name}")
+            if v is None:
+                age = BIG
+                v = 0.0
+            out[name] = v
+        out["age"] = age
+        return out
+
+    def peer(self, peer: PeerFacts) -> dict[str, object]:
+        """Slots of a ``peer`` fact."""
+        zone = str(peer.zone)
+        if zone not in {z.value for z in Zone}:
+            raise RuleError(f"peer {peer.id}: unknown zone {zone!r}")
+        return {
+            "id": int(peer.id),
+            "distance": self.age(peer.distance, "peer.distance"),
+            "zone": _sym(zone),
+            "tcpa": self.age(peer.tcpa, "peer.tcpa"),
+            "dcpa": self.age(peer.dcpa, "peer.dcpa"),
+            "age": self.age(peer.age, "peer.age"),
+        }
+
+    def link(self, link: LinkFacts) -> dict[str, object]:
+        """Slots of the ``link`` fact."""
+        return {
+            "peers-heard": int(link.peers_heard),
+            "worst-age": self.age(link.worst_age, "link.worst_age"),
+            "bus-ok": _bool(link.bus_ok),
+        }
+
+    def proposal(self, module: str, p: Proposal | None) -> dict[str, object]:
+        """Slots of the ``proposal`` fact of ``module`` (``p`` None: no opinion)."""
+        nil = _sym("nil")
+        if p is None:
+            return {"module": _sym(module), "opinion": _bool(False), "heading": nil,
+                    "altitude": nil, "speed": nil, "urgency": 0.0, "mode": nil, "reason": ""}
+        targets: dict[str, object] = {}
+        for name in ("heading", "altitude", "speed"):
+            raw = getattr(p, name)
+            v = None if raw is None else self.finite(raw, f"proposal.{module}.{name}")
+            targets[name] = nil if v is None else v
+        urgency = self.finite(p.urgency, f"proposal.{module}.urgency")
+        opinion = any(v is not nil for v in targets.values())
+        return {
+            "module": _sym(module),
+            "opinion": _bool(opinion),
+            **targets,
+            "urgency": 0.0 if urgency is None else min(max(urgency, 0.0), 1.0),
+            "mode": _sym(str(p.mode)) if p.mode is not None else nil,
+            "reason": p.reason,
+        }
+
+    def config(self, cfg: RuleConfig) -> dict[str, object]:
+        """Slots of the ``config`` fact."""
+        return {
+            "leader-stale-s": float(cfg.leader_stale_s),
+            "leader-lost-s": float(cfg.leader_lost_s),
+            "hold-s": float(cfg.hold_s),
+            "loiter-s": float(cfg.loiter_s),
+            "telemetry-stale-s": float(cfg.telemetry_stale_s),
+            "low-battery-percent": float(cfg.low_battery_percent),
+        }
+
+    def command(self, cmd: OperatorCommand) -> dict[str, object]:
+        """Slots of an ``operator-command`` fact."""
+        arg: object
+        if cmd.argument is None:
+            arg = _sym("nil")
+        elif isinstance(cmd.argument, bool):
+            raise RuleError(f"operator command {cmd.seq}: argument must be a number")
+        elif isinstance(cmd.argument, int):
+            arg = int(cmd.argument)
+        else:
+            f = self.finite(cmd.argument, "operator.argument")
+            arg = _sym("nil") if f is None else f
+        name = cmd.command.strip().lower()
+        if not name or any(c.isspace() or c in '()";&|~<>?$' for c in name):
+            raise RuleError(f"operator command {cmd.seq}: invalid command name {cmd.command!r}")
+        return {"seq": int(cmd.seq), "command": _sym(name), "argument": arg}
+
+
+def _sym(text: str) -> object:
+    return clips.Symbol(text)
+
+
+_TRUE = clips.Symbol("TRUE")
+_FALSE = clips.Symbol("FALSE")
+
+
+def _bool(flag: bool) -> object:
+    return _TRUE if flag else _FALSE
