@@ -71,6 +71,7 @@ WRITTEN_PROPERTIES: tuple[str, ...] = (
     "atmosphere/turbulence/milspec/severity",
     "atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps",
     "simulation/randomseed",
+    "atmosphere/randomseed",
     "simulation/models/FGPropagate/enabled",
     "ap/target-heading-deg",
     "ap/target-altitude-ft",
@@ -98,7 +99,8 @@ READ_PROPERTIES: tuple[str, ...] = (
     "attitude/psi-rad",
     "aero/alpha-deg",
     "fcs/throttle-pos-norm",
-    "battery/percent",
+    "battery/power-w",
+    "battery/capacity-j",
 )
 """Every property :meth:`JSBSimAircraft.state` reads."""
 
@@ -217,6 +219,8 @@ class JSBSimAircraft:
             raise SimulationInputError(f"speed_mps must be in [5, 40], got {speed}")
         if len(wind) != 3:
             raise SimulationInputError(f"wind_ned_mps must have 3 components, got {len(wind)}")
+        if not 0 <= int(seed) < 2**31 - 2:
+            raise SimulationInputError(f"seed must be in [0, 2**31 - 2), got {seed}")
         if not 0.0 <= turb <= 7.0:
             raise SimulationInputError(f"turbulence must be a Milspec severity 0..7, got {turb}")
         if not 0.0 < bank_limit < math.radians(60.0):
@@ -258,7 +262,10 @@ class JSBSimAircraft:
         """Set initial conditions, wind and autopilot, then spin up the propeller."""
         alpha = math.radians(_interp(speed, _TRIM_SPEED, _TRIM_ALPHA_DEG))
         wn, we, wd = wind
-        self.set_property("simulation/randomseed", seed)
+        # JSBSim's generator (a linear congruential engine) treats seed 0 like seed 1, so the
+        # bench's seed n is passed on as n + 1: every seed gives its own turbulence.
+        self.set_property("simulation/randomseed", seed + 1)
+        self.set_property("atmosphere/randomseed", seed + 1)
         self.set_property("ic/lat-geod-deg", lat)
         self.set_property("ic/long-gc-deg", lon)
         self.set_property("ic/h-sl-ft", alt / FT)
@@ -300,6 +307,10 @@ class JSBSimAircraft:
         self.set_property("ap/climb-pi/initial-integrator-value", alpha)
         self.set_property("ap/pitch-pi/initial-integrator-value",
                           -_interp(speed, _TRIM_SPEED, _TRIM_ELEVATOR))
+        # The energy count starts now (not during spin-up: before its first step JSBSim's
+        # electric engine reports an uninitialised power).
+        self._energy_j = 0.0
+        self._capacity_j = float(fdm["battery/capacity-j"])
         self._t0 = float(fdm["simulation/sim-time-sec"])
 
     def _require(self) -> jsbsim.FGFDMExec:
@@ -363,9 +374,11 @@ class JSBSimAircraft:
         self._pending += seconds
         steps = int(self._pending / self._dt + 1e-9)
         self._pending -= steps * self._dt
+        p0 = fdm["battery/power-w"]
         run = fdm.run
         for _ in range(steps):
             run()
+        self._energy_j += 0.5 * (p0 + fdm["battery/power-w"]) * steps * self._dt
         if not math.isfinite(fdm["position/h-sl-meters"]) or not math.isfinite(
                 fdm["velocities/vtrue-fps"]):
             raise SimulationError(f"{MODEL}: flight dynamics diverged at t={self.time_s:.2f} s")
@@ -388,7 +401,7 @@ class JSBSimAircraft:
             pitch=fdm["attitude/theta-rad"],
             heading=wrap_2pi(fdm["attitude/psi-rad"]),
             throttle=fdm["fcs/throttle-pos-norm"],
-            battery_percent=fdm["battery/percent"],
+            battery_percent=max(0.0, 100.0 * (1.0 - self._energy_j / self._capacity_j)),
             stalled=fdm["aero/alpha-deg"] > STALL_ALPHA_DEG,
         )
 

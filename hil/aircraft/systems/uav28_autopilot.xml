@@ -30,7 +30,7 @@
 
   <!-- Gains. -->
   <property value="0.8">   ap/heading-gain </property>      <!-- deg bank per deg heading error -->
-  <property value="0.25">  ap/altitude-gain </property>     <!-- (m/s climb) per m error -->
+  <property value="0.35">  ap/altitude-gain </property>     <!-- (m/s climb) per m error -->
 
   <channel name="Heading hold">
     <!-- heading error wrapped to [-180, 180): e - 360 floor((e + 180) / 360).
@@ -152,8 +152,8 @@
 
     <pid name="ap/climb-pi">
       <input> ap/climb-error-mps </input>
-      <kp> 0.04 </kp>
-      <ki> 0.015 </ki>
+      <kp> 0.06 </kp>
+      <ki> 0.02 </ki>
       <kd> 0.0 </kd>
       <trigger> ap/climb-windup </trigger>
     </pid>
@@ -278,8 +278,15 @@
       </function>
     </fcs_function>
 
+    <!-- Climb feed-forward: m g (dh/dt) / (efficiency x 1 kW) ~ 0.09 throttle per m/s. -->
+    <pure_gain name="ap/throttle-climb-ff">
+      <input> ap/climb-cmd-mps </input>
+      <gain> 0.09 </gain>
+    </pure_gain>
+
     <summer name="ap/throttle-raw">
       <input> ap/throttle-ff </input>
+      <input> ap/throttle-climb-ff </input>
       <input> ap/speed-pi </input>
     </summer>
 

@@ -2,7 +2,8 @@
 <!--
   Battery of the uav28: 6S 10 Ah lithium-polymer pack (22.2 V nominal,
   222 Wh = 799 kJ). Drawn power = shaft power / 0.85 (motor + ESC
-  efficiency) + 5 W avionics. State of charge is linear in energy used:
+  efficiency) + 5 W avionics. hil/fdm.py integrates battery/power-w over each
+  run_for() call (trapezoid) into the state of charge, linear in energy used:
   simple, monotonic and good enough for the supervisor's low-battery rules.
 -->
 <system name="uav28 battery">
@@ -24,25 +25,6 @@
           <property> battery/avionics-w </property>
         </sum>
       </function>
-    </fcs_function>
-    <integrator name="battery/energy-used-j">
-      <input> battery/power-w </input>
-      <c1> 1.0 </c1>
-    </integrator>
-    <fcs_function name="battery/percent">
-      <function>
-        <product>
-          <value> 100.0 </value>
-          <difference>
-            <value> 1.0 </value>
-            <quotient>
-              <property> battery/energy-used-j </property>
-              <property> battery/capacity-j </property>
-            </quotient>
-          </difference>
-        </product>
-      </function>
-      <clipto> <min> 0 </min> <max> 100 </max> </clipto>
     </fcs_function>
   </channel>
 </system>
