@@ -164,7 +164,7 @@ class FormationRun:
     windows: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def metrics(self, follower: str, window: str = "all") -> Metrics:
-        """Statistics of ``follower`` over the named window (``all``, ``straight``, ``turn``)."""
+        """Statistics of ``follower`` over a window: ``all``, ``before``, ``turn``, ``after``."""
         t0, t1 = self.windows[window]
         idx = [i for i, t in enumerate(self.times) if t0 <= t <= t1]
         if not idx:
@@ -200,8 +200,9 @@ def simulate_formation(algorithm: str, *, delay: float = 0.0, duration: float = 
     vertical speed only: the turn rate is not broadcast) and delivers each sample ``delay``
     seconds later, stamped with its time of validity. Each follower starts at its slot
     (plus ``start_offsets``) and runs ``algorithm`` at ``control_rate_hz``. Windows:
-    ``all`` from ``settle_s`` on, ``straight`` from ``settle_s`` to ``turn_at``, ``turn``
-    from ``turn_at`` for ``turn_window_s``.
+    ``all`` from ``settle_s`` on, ``before`` from ``settle_s`` to ``turn_at``, ``turn`` from
+    ``turn_at`` for ``turn_window_s`` (the turn and the recovery from it), ``after`` from
+    then to the end (straight flight again).
     """
     limits = limits or AircraftLimits()
     slots = slots or v_formation()
@@ -220,8 +221,9 @@ def simulate_formation(algorithm: str, *, delay: float = 0.0, duration: float = 
             LocalState(x + ox, y + oy, z + oz, limits.cruise_speed, 0.0, climb_rate, 0.0), limits)
     ctrls = {name: make_controller(algorithm, limits, **(params or {})) for name in slots}
     run = FormationRun(algorithm, delay)
-    run.windows = {"all": (settle_s, duration), "straight": (settle_s, turn_at),
-                   "turn": (turn_at, turn_at + turn_window_s)}
+    run.windows = {"all": (settle_s, duration), "before": (settle_s, turn_at),
+                   "turn": (turn_at, turn_at + turn_window_s),
+                   "after": (turn_at + turn_window_s, duration)}
     for name in slots:
         run.errors[name], run.modes[name], run.separation[name] = [], [], []
 

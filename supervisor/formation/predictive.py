@@ -78,7 +78,7 @@ class PredictiveParams:
     speed_gain: float = 0.3
     heading_lead_s: float = 1.0
     altitude_lead_s: float = 2.0
-    turn_rate_tau_s: float = 0.4
+    turn_rate_tau_s: float = 0.2
     turn_extrapolation_s: float = 5.0
     stale_after_s: float = 2.0
     lost_after_s: float = 10.0
