@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -89,8 +90,7 @@ def test_90_degree_turn_respects_bank_limit_and_holds_altitude(target_deg: float
     assert reached < 12.0  # ~19.7 deg/s at 35 deg bank and 20 m/s: 90 deg in about 7 s
     assert all(hdg_err_deg(s.heading, target_deg) < 2.0 for s in states if s.t > 15.0)
     # Turn rate at full bank is the coordinated-turn rate g tan(bank) / V.
-    rates = [abs(wrap_pi(b.heading - a.heading)) / 0.1 for a, b in zip(states, states[1:],
-                                                                        strict=False)]
+    rates = [abs(wrap_pi(b.heading - a.heading)) / 0.1 for a, b in itertools.pairwise(states)]
     expected = G * math.tan(math.radians(bank_limit)) / 20.0
     assert max(rates) == pytest.approx(expected, rel=0.15)
 
@@ -195,7 +195,8 @@ def test_instances_are_independent_and_deterministic() -> None:
         a.set_targets(math.radians(60.0), 310.0, 22.0)
         b.set_targets(math.radians(60.0), 310.0, 22.0)
         other.set_targets(math.radians(200.0), 350.0, 28.0)
-        sa, sb = [], []
+        sa: list[AircraftTruth] = []
+        sb: list[AircraftTruth] = []
         for k in range(40):  # interleave the three, as the bench does
             if k == 20:
                 a.set_targets(math.radians(300.0), 295.0, 18.0)
