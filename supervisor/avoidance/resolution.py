@@ -73,7 +73,9 @@ _W_HEADING = 1.0  # (heading - preferred)^2 / pi^2
 _W_SPEED = 0.3  # ((speed - preferred) / speed range)^2
 _W_PREVIOUS = 0.3  # (heading - last output)^2 / pi^2: no chatter between ticks
 _W_COMMIT = 3.0  # per peer passed on the side opposite to the committed one
-_W_TIE = 0.05  # per threat passed on its left (prefer passing right: each turns right)
+_W_RIGHT = 0.05  # per converging threat passed on its left: "each turns right"
+_W_TIE = 1e-3  # co-located peers: split by id
+_CLOSING_SPEED = 1.0  # m/s: below this a peer is station-keeping, not converging
 _CLEAR_FACTOR = 1.25  # hysteresis on the predicted miss of a committed peer
 _SIDE_EPS = 1e-3  # |sin| of the angle below which a passing side is undefined
 
@@ -525,7 +527,14 @@ class CollisionAvoidance:
         side = np.where(np.abs(cross) > _SIDE_EPS * scale, -np.sign(cross), 0.0)
         colocated = np.hypot(rx, ry) < 1e-3 * (p.emergency_space + margin)
 
-        cost = cost + _W_TIE * ((side < 0) & is_threat).sum(axis=-1)
+        # Right-of-way rule for converging threats: pass them on the right (each turns right).
+        # Reciprocal, so both aircraft of a pair prefer the same, compatible manoeuvre; strong
+        # enough to overrule the "turn away and pass behind" instinct that mirrors two
+        # aircraft crossing at an angle, weak against any real penetration.
+        rng = np.maximum(np.hypot(rx, ry), 1e-9)
+        closing = -(rx * (vel[:, 0] - own.ve) + ry * (vel[:, 1] - own.vn)) / rng
+        converging = is_threat & (closing > _CLOSING_SPEED)
+        cost = cost + _W_RIGHT * ((side < 0) & converging).sum(axis=-1)
         for j, pid in enumerate(wids):
             if colocated[j] and is_threat[j]:
                 # No side defined: split by id, lower id turns right, higher id left.

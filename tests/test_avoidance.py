@@ -1,0 +1,716 @@
+"""Collision avoidance: CPA geometry, zones, resolution, and closed-loop encounters.
+
+The closed-loop tests fly two (or more) aircraft with a tiny kinematic integrator (10 Hz,
+bank-limited turn rate, speed held in [min_speed, max_speed], rate-limited climb), each
+running its own :class:`CollisionAvoidance` with its own id, and check the separation that
+was actually flown.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import supervisor.avoidance.resolution as resolution
+from supervisor.avoidance import (
+    URGENCY,
+    AvoidanceParams,
+    CollisionAvoidance,
+    Threat,
+    cpa,
+    cpa_many,
+)
+from supervisor.errors import ConfigError
+from supervisor.model import (
+    AircraftLimits,
+    LocalState,
+    Mode,
+    Module,
+    Proposal,
+    Zone,
+    wrap_2pi,
+    wrap_pi,
+)
+
+LIMITS = AircraftLimits()
+PARAMS = AvoidanceParams(personal_space=20.0, emergency_space=10.0)
+NORTH, EAST, SOUTH, WEST = 0.0, math.pi / 2, math.pi, 3 * math.pi / 2
+
+
+def st_(
+    x: float, y: float, z: float = 100.0, v: float = 20.0, c: float = 0.0, **kw: float
+) -> LocalState:
+    return LocalState(
+        x=x,
+        y=y,
+        z=z,
+        ground_speed=v,
+        course=c,
+        vertical_speed=kw.get("vs", 0.0),
+        t=kw.get("t", 0.0),
+        turn_rate=kw.get("w", 0.0),
+    )
+
+
+def straight(heading: float, altitude: float = 100.0, speed: float = 20.0) -> Proposal:
+    return Proposal(Module.FORMATION, heading=heading, altitude=altitude, speed=speed, urgency=0.5)
+
+
+# ---------------------------------------------------------------------- CPA geometry
+
+
+def test_cpa_head_on() -> None:
+    t, d = cpa(st_(0, -300, c=NORTH), st_(0, 300, c=SOUTH))
+    assert t == pytest.approx(15.0)
+    assert d == pytest.approx(0.0, abs=1e-9)
+
+
+def test_cpa_head_on_with_lateral_and_vertical_offset() -> None:
+    t, d = cpa(st_(0, -300, c=NORTH), st_(30, 300, z=140, c=SOUTH))
+    assert t == pytest.approx(15.0)
+    assert d == pytest.approx(50.0)
+
+
+def test_cpa_crossing_at_right_angles() -> None:
+    t, d = cpa(st_(0, -300, c=NORTH), st_(-300, 0, c=EAST))
+    assert t == pytest.approx(15.0)
+    assert d == pytest.approx(0.0, abs=1e-9)
+    # B 100 m late: at 15 s B is at (-100, 0) and A at (0, 0); true minimum is earlier.
+    t, d = cpa(st_(0, -300, c=NORTH), st_(-400, 0, c=EAST))
+    assert t == pytest.approx(17.5)
+    assert d == pytest.approx(100 / math.sqrt(2))
+
+
+def test_cpa_parallel_same_speed_is_now() -> None:
+    t, d = cpa(st_(0, 0, c=EAST), st_(0, 50, c=EAST))
+    assert t == 0.0
+    assert d == pytest.approx(50.0)
+
+
+def test_cpa_diverging_is_clamped_to_now() -> None:
+    t, d = cpa(st_(0, 0, c=SOUTH), st_(0, 100, c=NORTH))
+    assert t == 0.0
+    assert d == pytest.approx(100.0)
+
+
+def test_cpa_overtaking_and_vertical_convergence() -> None:
+    t, d = cpa(st_(0, -100, v=28, c=NORTH), st_(0, 0, v=16, c=NORTH))
+    assert t == pytest.approx(100 / 12)
+    assert d == pytest.approx(0.0, abs=1e-9)
+    # Same horizontal point, climbing into a peer 30 m above at 3 m/s.
+    t, d = cpa(st_(0, 0, v=20, c=NORTH, vs=3.0), st_(0, 0, z=130, v=20, c=NORTH))
+    assert t == pytest.approx(10.0)
+    assert d == pytest.approx(0.0, abs=1e-9)
+
+
+finite = st.floats(-2000, 2000, allow_nan=False)
+states = st.builds(
+    LocalState,
+    x=finite,
+    y=finite,
+    z=st.floats(0, 500),
+    ground_speed=st.floats(0, 40),
+    course=st.floats(0, 2 * math.pi, exclude_max=True),
+    vertical_speed=st.floats(-5, 5),
+    t=st.just(0.0),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(own=states, others=st.lists(states, min_size=1, max_size=12))
+def test_cpa_many_agrees_with_cpa_and_is_the_minimum(
+    own: LocalState, others: list[LocalState]
+) -> None:
+    tv, dv = cpa_many(own, others)
+    for i, other in enumerate(others):
+        t, d = cpa(own, other)
+        assert tv[i] == pytest.approx(t, rel=1e-9, abs=1e-6)
+        assert dv[i] == pytest.approx(d, rel=1e-9, abs=1e-6)
+        assert t >= 0.0
+        # No sampled future instant is closer than the CPA (it is the minimum).
+        for s in (0.0, 0.5 * t, t + 1.0, 2.0 * t + 5.0):
+            a, b = own.predict(s), other.predict(s)
+            assert math.dist((a.x, a.y, a.z), (b.x, b.y, b.z)) >= d - 1e-6 * (1 + d)
+        # Symmetric.
+        t2, d2 = cpa(other, own)
+        assert (t2, d2) == pytest.approx((t, d), rel=1e-9, abs=1e-9)
+
+
+# ---------------------------------------------------------------------- parameters
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field_name"),
+    [
+        ({"personal_space": 10.0, "emergency_space": 10.0}, "emergency_space"),
+        ({"personal_space": 20.0, "emergency_space": -1.0}, "emergency_space"),
+        ({"personal_space": math.nan, "emergency_space": 5.0}, "personal_space"),
+        ({"personal_space": 20.0, "emergency_space": 10.0, "horizon_s": 0.0}, "horizon_s"),
+        (
+            {"personal_space": 20.0, "emergency_space": 10.0, "vertical_separation": 8.0},
+            "vertical_separation",
+        ),
+        (
+            {"personal_space": 20.0, "emergency_space": 10.0, "synchronization_space": 15.0},
+            "synchronization_space",
+        ),
+        ({"personal_space": 20.0, "emergency_space": 10.0, "speed_samples": 1}, "speed_samples"),
+        ({"personal_space": 20.0, "emergency_space": 10.0, "commit_s": "3"}, "commit_s"),
+        (
+            {"personal_space": 20.0, "emergency_space": 10.0, "turn_rate_fraction": 1.5},
+            "turn_rate_fraction",
+        ),
+    ],
+)
+def test_params_are_validated_with_the_field_named(kwargs: dict, field_name: str) -> None:
+    with pytest.raises(ConfigError, match=rf"avoidance\.{field_name}: "):
+        AvoidanceParams(**kwargs)
+
+
+def test_params_from_mapping() -> None:
+    p = AvoidanceParams.from_mapping(
+        {"personal_space": 25, "emergency_space": 12, "heading_step_deg": 5}, source="sup.toml"
+    )
+    assert p.heading_step == pytest.approx(math.radians(5))
+    assert p.watch_space == 75.0
+    assert p.detach_separation == 25.0
+    with pytest.raises(ConfigError, match=r"sup\.toml: unknown key 'personal'"):
+        AvoidanceParams.from_mapping({"personal": 1, "emergency_space": 1}, source="sup.toml")
+    with pytest.raises(ConfigError, match=r"sup\.toml: missing key 'emergency_space'"):
+        AvoidanceParams.from_mapping({"personal_space": 20}, source="sup.toml")
+    with pytest.raises(ConfigError, match=r"sup\.toml\.emergency_space: must be smaller"):
+        AvoidanceParams.from_mapping(
+            {"personal_space": 20, "emergency_space": 30}, source="sup.toml"
+        )
+
+
+def test_constructor_rejects_bad_id() -> None:
+    with pytest.raises(ConfigError, match="own id"):
+        CollisionAvoidance("1", LIMITS, PARAMS)  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------------- zones
+
+
+def zone_of(own: LocalState, peer: LocalState, now: float = 0.0, extra: float = 0.0) -> Threat:
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    (threat,) = ca.assess(own, {2: peer}, now, extra_margin=extra)
+    return threat
+
+
+@pytest.mark.parametrize(
+    ("peer", "zone"),
+    [
+        (st_(0, 8, c=NORTH), Zone.EMERGENCY),
+        (st_(0, 15, c=NORTH), Zone.PERSONAL),
+        (st_(40, 0, c=NORTH), Zone.SYNCHRONIZATION),  # parallel, watched (< 60 m)
+        (st_(100, 0, c=NORTH), Zone.FAR),
+        (st_(0, 300, c=SOUTH), Zone.PERSONAL),  # collision course, CPA in 7.5 s
+        (st_(0, 100, c=SOUTH), Zone.EMERGENCY),  # collision course, CPA in 2.5 s
+        (st_(0, 500, c=SOUTH), Zone.FAR),  # collision course beyond the 10 s horizon
+        (st_(30, 300, c=SOUTH), Zone.FAR),  # passes 30 m abeam: no conflict
+        (st_(0, 8, z=130, c=NORTH), Zone.SYNCHRONIZATION),  # 30 m above: spheres are 3D
+    ],
+)
+def test_zone_classification(peer: LocalState, zone: Zone) -> None:
+    assert zone_of(st_(0, 0, c=NORTH), peer).zone is zone
+
+
+def test_data_age_projects_and_grows_margin() -> None:
+    own = st_(0, 0, c=NORTH, t=10.0)
+    # Peer's data is 3 s old: it was at 100 m heading south, so it is at 40 m now.
+    th = zone_of(own, st_(0, 100, c=SOUTH, t=7.0), now=10.0)
+    assert th.age == pytest.approx(3.0)
+    assert th.distance == pytest.approx(40.0)
+    assert th.tcpa == pytest.approx(1.0)
+    # A parallel peer 30 m abeam is out of personal space on fresh data, inside it on 3 s
+    # old data (margin 3 s x 5 m/s).
+    assert zone_of(own, st_(30, 0, c=NORTH, t=10.0), now=10.0).zone is Zone.SYNCHRONIZATION
+    assert zone_of(own, st_(30, -60, c=NORTH, t=7.0), now=10.0).zone is Zone.PERSONAL
+    # A turning peer is dead-reckoned on its turn: a quarter circle of radius 60 m around
+    # (0, -100) ends at (0, -40), where a straight line would have put it 60 m away.
+    w = 20.0 / 60.0
+    th = zone_of(own, st_(-60, -100, c=NORTH, w=w, t=10.0 - (math.pi / 2) / w), now=10.0)
+    assert th.horizontal_distance == pytest.approx(40.0, rel=1e-6)
+    # Extra margin from the caller also grows the spheres.
+    assert zone_of(own, st_(30, 0, c=NORTH, t=10.0), now=10.0, extra=15.0).zone is Zone.PERSONAL
+
+
+def test_threats_are_sorted_worst_first_and_skip_bad_peers() -> None:
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    peers = {
+        1: st_(0, 1, c=NORTH),  # own id: ignored
+        2: st_(100, 0, c=NORTH),
+        3: st_(0, 15, c=NORTH),
+        4: st_(math.nan, 0, c=NORTH),
+        5: st_(0, -8, c=NORTH),
+    }
+    threats = ca.assess(st_(0, 0, c=NORTH), peers, 0.0)
+    assert [t.peer_id for t in threats] == [5, 3, 2]
+    assert [t.zone for t in threats] == [Zone.EMERGENCY, Zone.PERSONAL, Zone.FAR]
+    assert ca.counters["rejected_peer"] == 1
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    own=states,
+    peers=st.lists(
+        st.tuples(
+            st.floats(-150, 150),
+            st.floats(-150, 150),
+            st.floats(50, 150),
+            st.floats(15, 28),
+            st.floats(0, 6.28),
+            st.floats(-0.3, 0.3),
+            st.floats(0, 3),
+        ),
+        min_size=9,
+        max_size=20,
+    ),
+)
+def test_scalar_and_vector_assessment_agree(
+    own: LocalState, peers: list[tuple[float, ...]], monkeypatch_module: pytest.MonkeyPatch
+) -> None:
+    own = st_(own.x / 20, own.y / 20, own.z, v=20, c=own.course, t=10.0)
+    table = {
+        i + 2: st_(own.x + x, own.y + y, z, v=v, c=c, w=w, t=10.0 - age)
+        for i, (x, y, z, v, c, w, age) in enumerate(peers)
+    }
+    vector = CollisionAvoidance(1, LIMITS, PARAMS).assess(own, table, 10.0)
+    monkeypatch_module.setattr(resolution, "VECTOR_THRESHOLD", 1000)
+    scalar = CollisionAvoidance(1, LIMITS, PARAMS).assess(own, table, 10.0)
+    monkeypatch_module.undo()
+    assert [t.peer_id for t in vector] == [t.peer_id for t in scalar]
+    for a, b in zip(vector, scalar, strict=True):
+        assert a.zone is b.zone
+        for name in ("distance", "horizontal_distance", "vertical_distance", "tcpa", "dcpa", "age"):
+            assert getattr(a, name) == pytest.approx(getattr(b, name), rel=1e-7, abs=1e-6)
+
+
+@pytest.fixture(scope="module")
+def monkeypatch_module() -> Iterable[pytest.MonkeyPatch]:
+    mp = pytest.MonkeyPatch()
+    yield mp
+    mp.undo()
+
+
+# ---------------------------------------------------------------------- single-tick behaviour
+
+
+def test_no_opinion_when_clear_and_urgency_by_zone() -> None:
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    own = st_(0, 0, c=NORTH)
+    out = ca.update(own, {2: st_(40, 0, c=NORTH)}, 0.0, straight(NORTH))
+    assert out.proposal is None and out.resolution == "clear"
+    assert out.worst_zone is Zone.SYNCHRONIZATION
+    out = ca.update(own, {2: st_(0, 15, c=NORTH)}, 0.1, straight(NORTH))
+    assert out.proposal is not None and out.proposal.urgency == URGENCY[Zone.PERSONAL] == 0.5
+    assert out.proposal.source is Module.COLLISION_AVOIDANCE
+    assert out.proposal.mode is Mode.COLLISION_AVOIDANCE
+    out = ca.update(own, {2: st_(0, 8, c=NORTH)}, 0.2, straight(NORTH))
+    assert out.proposal is not None and out.proposal.urgency == 1.0
+    assert out.worst_zone is Zone.EMERGENCY
+    assert "peer 2" in out.proposal.reason
+
+
+def test_invalid_own_state_gives_no_opinion_and_is_counted() -> None:
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    out = ca.update(st_(0, math.inf, c=NORTH), {2: st_(0, 8, c=NORTH)}, 0.0)
+    assert out.proposal is None and out.resolution == "invalid-own-state"
+    assert ca.counters["rejected_own"] == 1
+
+
+def test_preferred_heading_into_emergency_space_is_overridden() -> None:
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    own = st_(0, 0, c=NORTH)
+    peer = st_(0, 14, v=16, c=NORTH)  # slower, just ahead: the formation wants to ram it
+    wish = straight(NORTH, speed=LIMITS.max_speed)
+    out = ca.update(own, {2: peer}, 0.0, wish)
+    p = out.proposal
+    assert p is not None
+    assert abs(wrap_pi(p.heading - NORTH)) >= math.radians(20) or p.speed < 16.0  # type: ignore[operator]
+    assert out.predicted_separation > PARAMS.emergency_space
+
+
+def test_vertical_detach_lower_id_climbs_higher_id_descends() -> None:
+    own, peer = st_(0, 0, c=NORTH), st_(0, 5, c=NORTH)
+    low = CollisionAvoidance(1, LIMITS, PARAMS).update(own, {2: peer}, 0.0, straight(NORTH))
+    high = CollisionAvoidance(2, LIMITS, PARAMS).update(peer, {1: own}, 0.0, straight(NORTH))
+    assert low.proposal is not None and high.proposal is not None
+    assert low.proposal.altitude is not None and high.proposal.altitude is not None
+    assert low.proposal.altitude > own.z and "+climb" in low.resolution
+    assert high.proposal.altitude < peer.z and "+descend" in high.resolution
+    # Within climb/sink ability over the horizon.
+    assert low.proposal.altitude <= own.z + LIMITS.max_climb_rate * PARAMS.horizon_s
+    assert high.proposal.altitude >= peer.z - LIMITS.max_sink_rate * PARAMS.horizon_s
+
+
+def test_vertical_detach_follows_geometry_when_clearly_stacked() -> None:
+    # Lower id is 6 m BELOW its peer (beyond the co-altitude band): it descends, peer climbs.
+    own, peer = st_(0, 0, z=100, c=NORTH), st_(0, 4, z=106, c=NORTH)
+    low = CollisionAvoidance(1, LIMITS, PARAMS).update(own, {2: peer}, 0.0)
+    high = CollisionAvoidance(2, LIMITS, PARAMS).update(peer, {1: own}, 0.0)
+    assert low.proposal is not None and high.proposal is not None
+    assert low.proposal.altitude < own.z  # type: ignore[operator]
+    assert high.proposal.altitude > peer.z  # type: ignore[operator]
+
+
+def test_min_altitude_floor_is_respected() -> None:
+    params = AvoidanceParams(personal_space=20.0, emergency_space=10.0, min_altitude=95.0)
+    high = CollisionAvoidance(2, LIMITS, params).update(
+        st_(0, 5, c=NORTH), {1: st_(0, 0, c=NORTH)}, 0.0
+    )
+    assert high.proposal is not None and high.proposal.altitude == pytest.approx(95.0)
+
+
+def test_personal_space_does_not_close_vertically() -> None:
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    own, peer = st_(0, 0, z=100, c=NORTH), st_(0, 12, z=110, c=NORTH)
+    out = ca.update(own, {2: peer}, 0.0, straight(NORTH, altitude=110.0))
+    assert out.worst_zone is Zone.PERSONAL
+    assert out.proposal is not None and out.proposal.altitude == 100.0
+    out = ca.update(own, {2: peer}, 0.1, straight(NORTH, altitude=90.0))
+    assert out.proposal is not None and out.proposal.altitude == 90.0
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    own_speed=st.floats(0, 40),
+    own_course=st.floats(0, 6.283),
+    peers=st.lists(
+        st.tuples(
+            st.floats(-40, 40),
+            st.floats(-40, 40),
+            st.floats(-15, 15),
+            st.floats(0, 35),
+            st.floats(0, 6.283),
+        ),
+        min_size=1,
+        max_size=6,
+    ),
+    pref_heading=st.one_of(st.none(), st.floats(-10, 10)),
+    pref_speed=st.one_of(st.none(), st.floats(0, 60), st.just(math.nan)),
+)
+def test_proposals_are_always_flyable(
+    own_speed: float,
+    own_course: float,
+    peers: list[tuple[float, float, float, float, float]],
+    pref_heading: float | None,
+    pref_speed: float | None,
+) -> None:
+    ca = CollisionAvoidance(3, LIMITS, PARAMS)
+    own = st_(0, 0, v=own_speed, c=own_course)
+    table = {10 + i: st_(x, y, 100 + z, v=v, c=c) for i, (x, y, z, v, c) in enumerate(peers)}
+    pref = Proposal(Module.FORMATION, heading=pref_heading, speed=pref_speed, altitude=100.0)
+    for k in range(3):
+        out = ca.update(own, table, 0.1 * k, pref)
+        if out.proposal is None:
+            assert out.worst_zone not in (Zone.EMERGENCY, Zone.PERSONAL)
+            continue
+        p = out.proposal
+        assert p.heading is not None and math.isfinite(p.heading) and 0 <= p.heading < 2 * math.pi
+        assert p.speed is not None and LIMITS.min_speed <= p.speed <= LIMITS.max_speed
+        assert p.altitude is not None and math.isfinite(p.altitude)
+        assert abs(p.altitude - own.z) <= 3.0 * PARAMS.horizon_s + 1e-9
+        assert abs(wrap_pi(p.heading - own.course)) <= PARAMS.max_heading_offset + 1e-9 or (
+            pref_heading is not None and p.heading == pytest.approx(wrap_2pi(pref_heading))
+        )
+
+
+def test_committed_side_is_held_against_a_small_change() -> None:
+    own = st_(0, 0, c=NORTH)
+    # A station-keeping peer 15 m ahead, slightly left: pass it on the right.
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    assert ca.update(own, {2: st_(-2, 15, c=NORTH)}, 0.0, straight(NORTH)).resolution == (
+        "pass-right"
+    )
+    # It drifts to slightly right: on its own, passing left would now be better...
+    moved = {2: st_(2, 15, c=NORTH, t=0.1)}
+    assert (
+        CollisionAvoidance(1, LIMITS, PARAMS).update(own, moved, 0.1, straight(NORTH)).resolution
+        == "pass-left"
+    )
+    # ...but the committed side is held.
+    assert ca.update(own, moved, 0.1, straight(NORTH)).resolution == "pass-right"
+    assert ca.counters["side_switches"] == 0
+    # After commit_s without confirmation the commitment expires.
+    later = {2: st_(2, 15, c=NORTH, t=10.0)}
+    assert ca.update(st_(0, 0, c=NORTH, t=5.0), {}, 5.0).resolution == "clear"
+    own_later = st_(0, 0, c=NORTH, t=10.0)
+    assert ca.update(own_later, later, 10.0, straight(NORTH)).resolution == "pass-left"
+
+
+def test_head_on_tie_break_passes_right() -> None:
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    out = ca.update(st_(0, -150, c=NORTH), {2: st_(0, 150, c=SOUTH)}, 0.0, straight(NORTH))
+    assert out.resolution == "pass-right"
+    assert out.proposal is not None and out.proposal.heading is not None
+    assert 0 < wrap_pi(out.proposal.heading) < math.pi / 2
+
+
+def test_commitment_yields_when_it_would_enter_emergency_space() -> None:
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    own = st_(0, -150, c=NORTH)
+    assert ca.update(own, {2: st_(0, 150, c=SOUTH)}, 0.0).resolution == "pass-right"
+    # A column of aircraft 12 m to the right: holding the side would fly into them.
+    crowd = {10 + k: st_(12, -150 + 15 * k, c=NORTH, t=0.1) for k in range(8)}
+    crowd[2] = st_(0, 140, c=SOUTH, t=0.1)
+    out = ca.update(own, crowd, 0.1)
+    assert out.proposal is not None
+    assert wrap_pi(out.proposal.heading - NORTH) < 0  # type: ignore[operator]  # turns left
+    assert ca.counters["side_switches"] >= 1
+    assert out.predicted_separation > PARAMS.emergency_space
+
+
+# ---------------------------------------------------------------------- closed loop
+
+
+@dataclass
+class Aircraft:
+    """Point-mass fixed wing: first-order heading/altitude tracking within the limits."""
+
+    id: int
+    x: float
+    y: float
+    z: float
+    v: float
+    c: float
+    vs: float = 0.0
+    w: float = 0.0
+
+    def state(self, t: float) -> LocalState:
+        return LocalState(self.x, self.y, self.z, self.v, self.c, self.vs, t, self.w)
+
+    def step(self, p: Proposal, dt: float) -> None:
+        assert p.heading is not None and p.speed is not None and p.altitude is not None
+        w_max = LIMITS.max_turn_rate(self.v)
+        self.w = max(-w_max, min(w_max, wrap_pi(p.heading - self.c)))
+        self.v += max(-dt, min(dt, p.speed - self.v))  # 1 m/s^2
+        self.v = min(max(self.v, LIMITS.min_speed), LIMITS.max_speed)
+        self.vs = max(
+            -LIMITS.max_sink_rate, min(LIMITS.max_climb_rate, 0.5 * (p.altitude - self.z))
+        )
+        self.c = wrap_2pi(self.c + self.w * dt)
+        self.x += self.v * math.sin(self.c) * dt
+        self.y += self.v * math.cos(self.c) * dt
+        self.z += self.vs * dt
+
+
+Wish = Proposal | Callable[[Aircraft, float], Proposal]
+
+
+@dataclass
+class Run:
+    min_distance: float
+    final_distance: float
+    avoiders: dict[int, CollisionAvoidance]
+    labels: dict[int, list[str]] = field(default_factory=dict)
+    path: dict[int, list[tuple[float, float, float]]] = field(default_factory=dict)
+
+
+def fly(
+    aircraft: list[Aircraft],
+    wishes: dict[int, Wish],
+    seconds: float = 40.0,
+    delay: float = 0.0,
+    avoiding: set[int] | None = None,
+    dt: float = 0.1,
+) -> Run:
+    """Fly everyone at 10 Hz; peers see each other's states ``delay`` seconds late."""
+    avoiders = {a.id: CollisionAvoidance(a.id, LIMITS, PARAMS) for a in aircraft}
+    avoiding = set(avoiders) if avoiding is None else avoiding
+    history: list[dict[int, LocalState]] = []
+    lag = round(delay / dt)
+    run = Run(
+        math.inf, math.inf, avoiders, {a.id: [] for a in aircraft}, {a.id: [] for a in aircraft}
+    )
+    for k in range(round(seconds / dt)):
+        t = k * dt
+        history.append({a.id: a.state(t) for a in aircraft})
+        seen = history[max(0, len(history) - 1 - lag)]
+        chosen: dict[int, Proposal] = {}
+        for a in aircraft:
+            wish = wishes[a.id]
+            pref = wish(a, t) if callable(wish) else wish
+            chosen[a.id] = pref
+            if a.id in avoiding:
+                peers = {i: s for i, s in seen.items() if i != a.id}
+                out = avoiders[a.id].update(a.state(t), peers, t, pref)
+                run.labels[a.id].append(out.resolution)
+                if out.proposal is not None:
+                    p = out.proposal
+                    chosen[a.id] = Proposal(
+                        p.source,
+                        p.heading,
+                        p.altitude if p.altitude is not None else pref.altitude,
+                        p.speed,
+                        p.urgency,
+                    )
+        for a in aircraft:
+            a.step(chosen[a.id], dt)
+            run.path[a.id].append((a.x, a.y, a.z))
+        for i, a in enumerate(aircraft):
+            for b in aircraft[i + 1 :]:
+                d = math.dist((a.x, a.y, a.z), (b.x, b.y, b.z))
+                run.min_distance = min(run.min_distance, d)
+                run.final_distance = d
+    return run
+
+
+def side_changes(labels: list[str]) -> int:
+    sides = [s.split("+")[0] for s in labels if s.startswith("pass-")]
+    return sum(1 for a, b in itertools.pairwise(sides) if a != b)
+
+
+def head_on(id_a: int = 1, id_b: int = 2, offset: float = 0.0) -> tuple[list[Aircraft], dict]:
+    a = Aircraft(id_a, offset, -300, 100, 20, NORTH)
+    b = Aircraft(id_b, 0, 300, 100, 20, SOUTH)
+    return [a, b], {id_a: straight(NORTH), id_b: straight(SOUTH)}
+
+
+@pytest.mark.parametrize(("id_a", "id_b", "offset"), [(1, 2, 0.0), (7, 2, 0.0), (1, 2, 3.0)])
+def test_two_followers_converging_head_on(id_a: int, id_b: int, offset: float) -> None:
+    run = fly(*head_on(id_a, id_b, offset))
+    assert run.min_distance > PARAMS.emergency_space
+    assert run.min_distance > 0.75 * PARAMS.personal_space
+    for ca in run.avoiders.values():
+        assert ca.counters["personal_ticks"] > 0  # it did act
+        assert ca.counters["side_switches"] == 0
+    for labels in run.labels.values():
+        assert side_changes(labels) == 0
+
+
+def test_symmetric_head_on_does_not_mirror() -> None:
+    """Mirror-image states (only the ids differ): both turn right and pass port to port."""
+    run = fly(*head_on())
+    (a_path, b_path) = run.path[1], run.path[2]
+    closest = min(range(len(a_path)), key=lambda k: math.dist(a_path[k], b_path[k]))
+    assert a_path[closest][0] > 5.0  # northbound aircraft moved east (its right)
+    assert b_path[closest][0] < -5.0  # southbound aircraft moved west (its right)
+    assert all(s in ("clear", "pass-right") for labels in run.labels.values() for s in labels)
+
+
+def test_identical_states_split_by_id() -> None:
+    """Degenerate: same position and velocity; the ids alone must separate them."""
+    a = Aircraft(1, 0, 0, 100, 20, NORTH)
+    b = Aircraft(2, 0, 0, 100, 20, NORTH)
+    run = fly([a, b], {1: straight(NORTH), 2: straight(NORTH)}, seconds=15.0)
+    assert run.final_distance > PARAMS.personal_space
+    assert run.labels[1][0] == "turn-right+climb"
+    assert run.labels[2][0] == "turn-left+descend"
+    assert a.x > b.x
+    assert max(p[2] for p in run.path[1]) > max(p[2] for p in run.path[2])
+
+
+def test_crossing_at_right_angles() -> None:
+    a = Aircraft(1, 0, -300, 100, 20, NORTH)
+    b = Aircraft(2, -300, 0, 100, 20, EAST)
+    run = fly([a, b], {1: straight(NORTH), 2: straight(EAST)})
+    assert run.min_distance > 0.75 * PARAMS.personal_space
+    assert all(side_changes(labels) == 0 for labels in run.labels.values())
+
+
+@pytest.mark.parametrize("cooperative", [True, False])
+def test_overtaking(cooperative: bool) -> None:
+    fast = Aircraft(1, 0, -200, 100, 28, NORTH)
+    slow = Aircraft(2, 0, 0, 100, 16, NORTH)
+    run = fly(
+        [fast, slow],
+        {1: straight(NORTH, speed=28), 2: straight(NORTH, speed=16)},
+        seconds=60.0,
+        avoiding=None if cooperative else {1},
+    )
+    assert run.min_distance > 0.75 * PARAMS.personal_space
+    assert fast.y > slow.y + 50  # it did get past
+    assert side_changes(run.labels[1]) == 0
+
+
+def test_head_on_against_a_non_cooperative_peer() -> None:
+    aircraft, wishes = head_on()
+    run = fly(aircraft, wishes, avoiding={1})
+    assert run.min_distance > 0.75 * PARAMS.personal_space
+
+
+@pytest.mark.parametrize("geometry", ["head-on", "crossing"])
+def test_three_second_old_data(geometry: str) -> None:
+    if geometry == "head-on":
+        aircraft, wishes = head_on()
+    else:
+        aircraft = [Aircraft(1, 0, -300, 100, 20, NORTH), Aircraft(2, -300, 0, 100, 20, EAST)]
+        wishes = {1: straight(NORTH), 2: straight(EAST)}
+    run = fly(aircraft, wishes, delay=3.0)
+    assert run.min_distance > PARAMS.personal_space
+    for ca in run.avoiders.values():
+        assert ca.counters["side_switches"] <= 1
+
+
+def slot_wish(peer: Aircraft, cross: float, along: float) -> Callable[[Aircraft, float], Proposal]:
+    """A formation controller whose slot (in ``peer``'s frame) lies in its emergency space."""
+
+    def wish(me: Aircraft, t: float) -> Proposal:
+        c = peer.c
+        sx = peer.x + cross * math.cos(c) + along * math.sin(c)
+        sy = peer.y - cross * math.sin(c) + along * math.cos(c)
+        aim_x, aim_y = sx + 40 * math.sin(c), sy + 40 * math.cos(c)
+        behind = (sx - me.x) * math.sin(c) + (sy - me.y) * math.cos(c)
+        speed = min(max(peer.v + 0.3 * behind, LIMITS.min_speed), LIMITS.max_speed)
+        heading = wrap_2pi(math.atan2(aim_x - me.x, aim_y - me.y))
+        return Proposal(Module.FORMATION, heading=heading, altitude=peer.z, speed=speed)
+
+    return wish
+
+
+@pytest.mark.parametrize(
+    ("cross", "along", "cooperative", "delay"),
+    [
+        (5.0, 0.0, False, 0.0),
+        (0.0, 0.0, False, 0.0),
+        (5.0, 0.0, True, 0.0),
+        (3.0, -2.0, False, 3.0),
+    ],
+)
+def test_slot_inside_a_peers_emergency_space(
+    cross: float, along: float, cooperative: bool, delay: float
+) -> None:
+    peer = Aircraft(2, 0, 0, 100, 20, NORTH)
+    me = Aircraft(1, 30, -100, 100, 20, NORTH)
+    run = fly(
+        [me, peer],
+        {1: slot_wish(peer, cross, along), 2: straight(NORTH)},
+        seconds=90.0,
+        delay=delay,
+        avoiding={1, 2} if cooperative else {1},
+    )
+    assert run.min_distance > PARAMS.emergency_space
+    # It still flies formation as close as allowed: ends up near the edge of personal space.
+    assert run.final_distance < 2.0 * (PARAMS.personal_space + 5.0 * delay)
+    assert side_changes(run.labels[1]) <= 1
+
+
+def test_several_aircraft_converging_on_one_point() -> None:
+    """Six aircraft on a circle, all aimed at its centre (each its own id)."""
+    aircraft = []
+    wishes: dict[int, Wish] = {}
+    for i in range(6):
+        bearing = 2 * math.pi * i / 6
+        course = wrap_2pi(bearing + math.pi)
+        aircraft.append(
+            Aircraft(i + 1, 300 * math.sin(bearing), 300 * math.cos(bearing), 100, 20, course)
+        )
+        wishes[i + 1] = straight(course)
+    run = fly(aircraft, wishes, seconds=40.0)
+    assert run.min_distance > PARAMS.emergency_space
+
+
+def test_outputs_are_deterministic() -> None:
+    first = fly(*head_on(offset=1.0), seconds=20.0)
+    second = fly(*head_on(offset=1.0), seconds=20.0)
+    assert first.path == second.path
+    assert np.isfinite(first.min_distance)
