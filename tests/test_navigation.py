@@ -238,6 +238,12 @@ def test_qgc_rejects_unsupported_items_naming_them(tmp_path: Path) -> None:
     assert "mission.items[6] (QGC item 7): follows RETURN_TO_LAUNCH" in probs
 
 
+def test_qgc_relative_altitude_out_of_range(tmp_path: Path) -> None:
+    p = write(tmp_path, _plan([_wp(44.433, 26.10, 12_000.0)]), "high.plan")
+    with pytest.raises(MissionFileError, match=r"waypoints\[0\]: altitude 12090 m AMSL"):
+        load_mission(p)
+
+
 def test_qgc_circle_fence_and_land(tmp_path: Path) -> None:
     fence = {"version": 2, "polygons": [], "circles": [
         {"circle": {"center": [44.43, 26.10], "radius": 1000.0}, "inclusion": True,
@@ -256,6 +262,51 @@ def test_qgc_json_syntax_error_and_wrong_file_type(tmp_path: Path) -> None:
     doc = _plan([_wp(44.433, 26.10, 100)]).replace('"Plan"', '"GeoFence"')
     with pytest.raises(MissionFileError, match='fileType: expected "Plan"'):
         load_mission(write(tmp_path, doc, "fence.plan"))
+
+
+_JSON = st.recursive(
+    st.none() | st.booleans() | st.integers(-200, 200) | st.floats(allow_nan=True)
+    | st.sampled_from(["Plan", "SimpleItem", "ComplexItem", "cw", "x"]),
+    lambda kids: st.lists(kids, max_size=8) | st.dictionaries(
+        st.sampled_from(["fileType", "version", "mission", "items", "plannedHomePosition",
+                         "command", "frame", "params", "type", "geoFence", "polygons",
+                         "circles", "polygon", "circle", "center", "radius", "inclusion",
+                         "rallyPoints", "points", "cruiseSpeed", "home", "lat", "lon", "alt",
+                         "waypoints", "geofence", "loiter", "direction", "floor", "ceiling",
+                         "speed", "loop", "end"]), kids, max_size=8),
+    max_leaves=40)
+
+
+@settings(max_examples=300, deadline=None)
+@given(_JSON)
+def test_garbage_never_crashes_the_loaders(doc: object) -> None:
+    from supervisor.navigation import parse_mission, parse_qgc_plan
+
+    table = doc if isinstance(doc, dict) else {"waypoints": doc}
+    for call in (lambda: parse_qgc_plan(doc), lambda: parse_mission(table)):
+        try:
+            call()
+        except MissionFileError as exc:
+            assert exc.problems and "\n" not in str(exc)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 5), st.floats(44.42, 44.44), st.floats(26.09, 26.11),
+                          st.floats(-50, 300), st.sampled_from([0, 3, 10, 2])), max_size=6))
+def test_random_plans_load_or_fail_cleanly(raw: list[tuple[int, float, float, float, int]]
+                                          ) -> None:
+    cmds = [16, 22, 21, 20, 178, 206]
+    items = [{"type": "SimpleItem", "command": cmds[c], "frame": fr,
+              "params": [0, 20, 0, None, lat, lon, alt]} for c, lat, lon, alt, fr in raw]
+    import json
+
+    from supervisor.navigation import parse_qgc_plan
+    try:
+        m = parse_qgc_plan(json.loads(_plan(items)), "p.plan")
+    except MissionFileError as exc:
+        assert all(line.startswith("p.plan: ") for line in exc.problems)
+    else:
+        assert m.waypoints and all(-500 <= w.alt_m <= 12_000 for w in m.waypoints)
 
 
 # -- geofence ----------------------------------------------------------------------------

@@ -342,6 +342,10 @@ def validate_mission(mission: Mission) -> None:
     frame = mission.frame()
     pts = mission.local_points(frame)
     for i, (x, y, _) in enumerate(pts):
+        alt = mission.waypoints[i].alt_m
+        if not (math.isfinite(alt) and ALT_RANGE_M[0] <= alt <= ALT_RANGE_M[1]):
+            p.add(f"waypoints[{i}]", f"altitude {alt:g} m AMSL is out of range "
+                                     f"[{ALT_RANGE_M[0]:g}, {ALT_RANGE_M[1]:g}]")
         rng = math.hypot(x, y)
         if rng > MAX_RANGE_M:
             p.add(f"waypoints[{i}]", f"is {rng / 1000:.0f} km from home (more than "

@@ -181,8 +181,12 @@ def parse_qgc_plan(doc: Any, source: str = "<plan>") -> Mission:
     fence = _fence(doc.get("geoFence"), p, notes)
     rally: list[tuple[float, float, float]] = []
     rp = doc.get("rallyPoints")
-    if isinstance(rp, Mapping) and home is not None:
-        for k, pt in enumerate(rp.get("points", []) or []):
+    points = rp.get("points", []) if isinstance(rp, Mapping) else []
+    if not isinstance(points, list):
+        p.add("rallyPoints.points", "must be a list")
+        points = []
+    if home is not None:
+        for k, pt in enumerate(points):
             vals = [_num(v) for v in pt] if isinstance(pt, list) and len(pt) == 3 else []
             if len(vals) != 3 or any(v is None for v in vals):
                 p.add(f"rallyPoints.points[{k}]", f"must be [lat, lon, alt], not {pt!r}")
@@ -234,7 +238,14 @@ def _fence(gf: Any, p: _Problems, notes: list[str]) -> GeofenceSpec | None:
         p.add("geoFence", "must be an object")
         return None
     found: list[tuple[str, tuple[tuple[float, float], ...]]] = []
-    for k, poly in enumerate(gf.get("polygons", []) or []):
+    polygons, circles = gf.get("polygons", []), gf.get("circles", [])
+    if not isinstance(polygons, list):
+        p.add("geoFence.polygons", "must be a list")
+        polygons = []
+    if not isinstance(circles, list):
+        p.add("geoFence.circles", "must be a list")
+        circles = []
+    for k, poly in enumerate(polygons):
         where = f"geoFence.polygons[{k}]"
         if not isinstance(poly, Mapping) or not isinstance(poly.get("polygon"), list):
             p.add(where, "must be an object with a polygon list")
@@ -251,7 +262,7 @@ def _fence(gf: Any, p: _Problems, notes: list[str]) -> GeofenceSpec | None:
                 continue
             pts.append((lat, lon))
         found.append((where, tuple(pts)))
-    for k, circ in enumerate(gf.get("circles", []) or []):
+    for k, circ in enumerate(circles):
         where = f"geoFence.circles[{k}]"
         c = circ.get("circle") if isinstance(circ, Mapping) else None
         center = c.get("center") if isinstance(c, Mapping) else None
