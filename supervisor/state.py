@@ -53,10 +53,20 @@ class PeerTrack:
     received_at: float
 
 
+def _local(frame: LocalFrame, geo: GeoState, turn_rate: float = 0.0) -> LocalState:
+    """East/north from the local frame, ``z`` the altitude itself (m AMSL): every module's
+    altitude is then directly an autopilot target, and the curvature drop of the tangent
+    plane (8 cm at 1 km) never leaks into altitude commands."""
+    s = frame.to_local(geo, turn_rate)
+    return LocalState(s.x, s.y, geo.alt_m, s.ground_speed, s.course, s.vertical_speed, s.t,
+                      turn_rate)
+
+
 class StateManager:
     """Keeps own and peer states from an ``IOManager``'s latest frames.
 
     The local frame is ``frame`` if given (the configured home), else the first own fix.
+    Local states have x east and y north of the frame's origin, and z the altitude (m AMSL).
     """
 
     def __init__(self, io: IOManager, own_id: int, limits: AircraftLimits,
@@ -124,7 +134,7 @@ class StateManager:
         turn_rate = 0.0
         if prev is not None:
             dt = (tow - prev.gps_tow_ms) % GPS_WEEK_MS / 1000.0
-            local_new = self.frame.to_local(geo)
+            local_new = _local(self.frame, geo)
             if dt <= 0.0:
                 self.counters["telemetry_repeated_time"] += 1
                 return
@@ -137,7 +147,7 @@ class StateManager:
         self._tow_ref = (status.t, tow)
         self.own = OwnTelemetry(
             geo=geo,
-            local=self.frame.to_local(geo, turn_rate),
+            local=_local(self.frame, geo, turn_rate),
             airspeed=att["Airspeed"], roll=math.radians(att["Roll"]),
             pitch=math.radians(att["Pitch"]), heading=math.radians(att["TrueHeading"]),
             battery_percent=s["BatteryPercent"], battery_voltage=s["BatteryVoltage"],
@@ -182,7 +192,7 @@ class StateManager:
                 vertical = 0.5 * vertical + 0.5 * prev.local.vertical_speed
         geo = GeoState(geo.lat_deg, geo.lon_deg, geo.alt_m, geo.ground_speed, geo.course,
                        vertical, t_valid)
-        self.peers[peer_id] = PeerTrack(peer_id, geo, self.frame.to_local(geo, turn_rate),
+        self.peers[peer_id] = PeerTrack(peer_id, geo, _local(self.frame, geo, turn_rate),
                                         motion.t)
 
     def peer_age(self, peer_id: int, now: float) -> float:

@@ -1,0 +1,345 @@
+"""The in-process, lock-step bench: N aircraft, their autopilots and supervisors, one radio.
+
+Each aircraft has its own CAN bus (a python-can virtual channel). On it sit the aircraft's
+autopilot node (telemetry out, commands in), its supervisor (the very ``Supervisor`` that
+``supervisor run`` drives) and the radio node. Everything steps on one simulated clock at
+the supervisors' rate, so a run is deterministic for a seed and runs much faster than real
+time. What is recorded: true states (metrics, trajectories), every frame on every bus
+(candump logs), and each supervisor's decisions.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import random
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from itertools import count
+from pathlib import Path
+from typing import Any
+
+import can
+
+from hil.nodes import AutopilotNode, OwnPlan, RadioLink
+from hil.scenario import Scenario
+from supervisor.app import Supervisor
+from supervisor.config import Config, parse_config
+from supervisor.formation.spec import FormationSpec, load_formation
+from supervisor.formation.templates import make_formation
+from supervisor.geodesy import LocalFrame
+from supervisor.io.bus import BusConfig
+from supervisor.io.contract import Contract
+from supervisor.io.manager import IOManager
+from supervisor.model import AircraftLimits, LocalState, Mode, wrap_2pi
+
+CONTROL_DT = 0.1
+GPS_EPOCH_MS = 345_600_000  # Thursday 00:00 of a GPS week: far from the week rollover
+_run_ids = count()
+
+
+@dataclass
+class Sample:
+    """One aircraft at one instant, as recorded."""
+
+    t: float
+    aircraft: int
+    x: float
+    y: float
+    z: float
+    course: float
+    speed: float
+    mode: str
+    module: str
+    err_along: float = math.nan
+    err_cross: float = math.nan
+    err_up: float = math.nan
+
+
+@dataclass
+class BenchResult:
+    """The recorded run."""
+
+    scenario: Scenario
+    algorithm: str
+    samples: list[Sample]
+    names: dict[int, str]
+    leader_id: int
+    wall_s: float
+    radio: dict[str, int]
+    can_logs: list[Path] = field(default_factory=list)
+    supervisor_counters: dict[int, dict[str, int]] = field(default_factory=dict)
+
+
+class PointMassAdapter:
+    """``hil.pointmass.PointMassAircraft`` behind the JSBSim wrapper's API (fast tests)."""
+
+    def __init__(self, frame: LocalFrame, state: LocalState, limits: AircraftLimits) -> None:
+        from hil.pointmass import PointMassAircraft
+
+        self.frame = frame
+        self.pm = PointMassAircraft(state, limits)
+        self.t = state.t
+
+    def set_targets(self, heading_rad: float | None, altitude_m: float | None,
+                    speed_mps: float | None) -> None:
+        self.pm.set_targets(heading_rad, None if altitude_m is None
+                            else altitude_m - self.frame.alt0_m, speed_mps)
+
+    def run_for(self, seconds: float) -> None:
+        n = max(1, round(seconds / 0.02))
+        for _ in range(n):
+            self.pm.step(seconds / n)
+        self.t += seconds
+
+    def state(self):  # type: ignore[no-untyped-def]
+        from hil.fdm import AircraftTruth
+
+        s = self.pm.state(self.t)
+        g = self.frame.to_geo(s)
+        return AircraftTruth(self.t, g.lat_deg, g.lon_deg, g.alt_m, s.ground_speed, s.course,
+                             s.vertical_speed, self.pm.airspeed, self.pm.bank, 0.0,
+                             self.pm.heading, 0.5, 100.0, False)
+
+    def shutdown(self) -> None:
+        pass
+
+
+def build_formation(sc: Scenario) -> FormationSpec:
+    """The scenario's formation (a template, or a formation file)."""
+    if sc.formation_file is not None:
+        return load_formation(sc.formation_file)
+    assert sc.formation_kind is not None
+    return make_formation(sc.formation_kind, sc.count, sc.spacing,
+                          altitude_step=sc.altitude_step, personal_space=sc.personal_space,
+                          emergency_space=sc.emergency_space)
+
+
+def supervisor_config(sc: Scenario, name: str, aircraft_id: int, channel: str,
+                      algorithm: str) -> Config:
+    """The config a bench aircraft's supervisor runs with."""
+    return parse_config({
+        "aircraft": {"name": name, "id": aircraft_id, "home": [sc.lat, sc.lon, sc.alt]},
+        "can": {"interface": "virtual", "channel": channel},
+        "formation": {"algorithm": algorithm},
+        "loop": {"rate_hz": 1.0 / CONTROL_DT, "heartbeat_hz": 2.0, "own_state_hz": sc.radio_hz},
+    }, Path(f"<bench {name}>"))
+
+
+def slot_error(own: tuple[float, float, float], leader: tuple[float, float, float],
+               course: float, along: float, cross: float, up: float
+               ) -> tuple[float, float, float]:
+    """Follower minus slot, in the leader's frame (along, cross-right, up)."""
+    s, c = math.sin(course), math.cos(course)
+    sx = leader[0] + along * s + cross * c
+    sy = leader[1] + along * c - cross * s
+    dx, dy, dz = own[0] - sx, own[1] - sy, own[2] - (leader[2] + up)
+    return dx * s + dy * c, dx * c - dy * s, dz
+
+
+class Bench:
+    """One scenario flown in-process, lock-step.
+
+    ``algorithm`` overrides the scenario's formation algorithm (``compare`` flies both).
+    ``log_dir`` receives one candump-format CAN log per bus.
+    """
+
+    def __init__(self, scenario: Scenario, *, algorithm: str | None = None,
+                 log_dir: Path | None = None) -> None:
+        self.sc = scenario
+        self.algorithm = algorithm or scenario.algorithm
+        self.log_dir = log_dir
+        self.formation = build_formation(scenario)
+        self.frame = LocalFrame(scenario.lat, scenario.lon, scenario.alt)
+        self.t = 0.0
+        self.rng = random.Random(scenario.seed)
+        self._closers: list[Callable[[], None]] = []
+        run = next(_run_ids)
+        lead = self.formation.leader()
+        if lead is None:
+            raise ValueError("the bench needs a formation with a leader")
+        self.leader_id = lead.aircraft_id
+        self.names = {d.aircraft_id: d.name for d in self.formation.drones}
+        self.aircraft: dict[int, Any] = {}
+        self.autopilots: dict[int, AutopilotNode] = {}
+        self.supervisors: dict[int, Supervisor] = {}
+        self.sup_io: dict[int, IOManager] = {}
+        radio_io: dict[int, IOManager] = {}
+        self.recorders: dict[int, tuple[can.BusABC, Any]] = {}
+        clock = self.clock
+        h0 = math.radians(scenario.heading_deg)
+        legs, t0 = [], 0.0
+        for leg in scenario.legs:
+            legs.append((t0, math.radians(leg.heading_deg), leg.climb_rate,
+                         leg.speed or scenario.speed))
+            t0 += leg.duration_s
+        limits = AircraftLimits()
+        try:
+            for d in self.formation.drones:
+                i = d.aircraft_id
+                channel = f"bench{run}-{i}"
+                x = y = z = 0.0
+                if not d.is_leader:
+                    g = self.formation.slot_geometry(d.name)
+                    # start in the slot's neighbourhood, displaced back and to the outside
+                    along = g.along - scenario.start_error_m
+                    cross = g.cross + math.copysign(0.5 * scenario.start_error_m, g.cross or 1)
+                    x = along * math.sin(h0) + cross * math.cos(h0)
+                    y = along * math.cos(h0) - cross * math.sin(h0)
+                    z = g.up
+                state = LocalState(x, y, z, scenario.speed, h0, 0.0, 0.0)
+                geo = self.frame.to_geo(state)
+                if scenario.fdm == "jsbsim":
+                    from hil.fdm import JSBSimAircraft
+
+                    ac: Any = JSBSimAircraft(lat_deg=geo.lat_deg, lon_deg=geo.lon_deg,
+                                             alt_m=geo.alt_m, heading_rad=h0,
+                                             speed_mps=scenario.speed,
+                                             wind_ned_mps=scenario.wind_ned,
+                                             turbulence=scenario.turbulence,
+                                             seed=scenario.seed * 100 + i)
+                else:
+                    ac = PointMassAdapter(self.frame, state, limits)
+                self._closers.append(ac.shutdown)
+                ac.set_targets(h0, geo.alt_m, scenario.speed)
+                self.aircraft[i] = ac
+                ap_io = self._io(channel)
+                plan = OwnPlan(legs, geo.alt_m) if d.is_leader else None
+                self.autopilots[i] = AutopilotNode(ac, ap_io, gps_epoch_ms=GPS_EPOCH_MS,
+                                                   plan=plan, lat0=scenario.lat)
+                radio_io[i] = self._io(channel)
+                sio = self._io(channel)
+                self.sup_io[i] = sio
+                cfg = supervisor_config(scenario, d.name, i, channel, self.algorithm)
+                sup = Supervisor(cfg, sio, formation=self.formation)
+                self._closers.append(sup.shutdown)
+                self.supervisors[i] = sup
+                if log_dir is not None:
+                    rec = can.Bus(interface="virtual", channel=channel,
+                                  receive_own_messages=False)
+                    log_dir.mkdir(parents=True, exist_ok=True)
+                    writer = can.CanutilsLogWriter(log_dir / f"can-{d.name}.log",
+                                                   channel=f"vcan{i}")
+                    self.recorders[i] = (rec, writer)
+                    self._closers.append(rec.shutdown)
+                    self._closers.append(writer.stop)
+            del clock
+            self.radio = RadioLink(radio_io, latency_s=scenario.latency_s,
+                                   jitter_s=scenario.jitter_s, loss=scenario.loss,
+                                   range_m=scenario.range_m, seed=scenario.seed)
+            self.killed: dict[int, float] = {}
+            for f in scenario.faults:
+                if f.kind == "blackout":
+                    self.radio.blackouts.append((f.at_s, f.until_s))
+                elif f.kind == "leader_lost":
+                    self.radio.silenced[f.aircraft if f.aircraft is not None
+                                        else self.leader_id] = f.at_s
+        except BaseException:
+            self.shutdown()
+            raise
+
+    def clock(self) -> float:
+        """The bench's simulated time (s)."""
+        return self.t
+
+    def _io(self, channel: str) -> IOManager:
+        io = IOManager(Contract.load(), BusConfig("virtual", channel), clock=self.clock,
+                       threaded=False)
+        io.start()
+        self._closers.append(io.shutdown)
+        return io
+
+    def _faults_at(self, t: float) -> None:
+        for f in self.sc.faults:
+            if f.kind == "gps_noise" and t >= f.at_s:
+                for i, ap in self.autopilots.items():
+                    if f.aircraft is None or f.aircraft == i:
+                        ap.gps_noise_m = f.value
+
+    def _alive(self, i: int, t: float) -> bool:
+        return not any(f.kind == "kill_supervisor" and f.aircraft == i and f.at_s <= t < f.until_s
+                       for f in self.sc.faults)
+
+    def run(self, progress: Callable[[float], None] | None = None) -> BenchResult:
+        """Fly the scenario to its end; returns the recorded samples."""
+        samples: list[Sample] = []
+        steps = round(self.sc.duration_s / CONTROL_DT)
+        wall0 = time.perf_counter()
+        for k in range(steps + 1):
+            self.t = k * CONTROL_DT
+            t = self.t
+            self._faults_at(t)
+            if k > 0:
+                for ac in self.aircraft.values():
+                    ac.run_for(CONTROL_DT)
+            truth = {i: ac.state() for i, ac in self.aircraft.items()}
+            pos = {i: tuple(float(v) for v in self.frame.to_enu(s.lat_deg, s.lon_deg, s.alt_m))
+                   for i, s in truth.items()}
+            for ap in self.autopilots.values():
+                ap.send_telemetry(t)
+            self.radio.step(t, pos)  # type: ignore[arg-type]
+            for i, sup in self.supervisors.items():
+                sio = self.sup_io[i]
+                sio.poll()
+                if self._alive(i, t):
+                    sup.tick(t)
+            for ap in self.autopilots.values():
+                ap.io.poll()
+                ap.apply_commands(t)
+            self._record(t, truth, pos, samples)
+            self._drain_recorders(t)
+            if progress is not None and k % 50 == 0:
+                progress(k / steps)
+        if progress is not None:
+            progress(1.0)
+        return BenchResult(self.sc, self.algorithm, samples, self.names, self.leader_id,
+                           time.perf_counter() - wall0, dict(self.radio.stats),
+                           [self.log_dir / f"can-{n}.log" for n in self.names.values()]
+                           if self.log_dir else [],
+                           {i: dict(s.io.counters) for i, s in self.supervisors.items()})
+
+    def _record(self, t: float, truth: dict[int, Any], pos: dict[int, tuple[float, ...]],
+                out: list[Sample]) -> None:
+        for i, s in truth.items():
+            sup = self.supervisors[i]
+            r = sup.last if self._alive(i, t) else None
+            mode = r.mode.value if r is not None else Mode.UNATTENDED.value
+            module = r.module.value if r is not None else "none"
+            smp = Sample(t, i, *pos[i][:3], s.course, s.ground_speed, mode, module)
+            lead = sup.leader_id
+            if lead is not None and lead != i and lead in truth and sup.formation is not None:
+                me = sup.formation.drone_by_id(i)
+                if me is not None:
+                    try:
+                        g = sup.formation.slot_geometry(me.name)
+                    except Exception:
+                        g = None
+                    if g is not None:
+                        smp.err_along, smp.err_cross, smp.err_up = slot_error(
+                            pos[i], pos[lead], truth[lead].course, g.along, g.cross, g.up)
+            out.append(smp)
+
+    def _drain_recorders(self, t: float) -> None:
+        for rec, writer in self.recorders.values():
+            while (msg := rec.recv(0.0)) is not None:
+                msg.timestamp = t
+                writer.on_message_received(msg)
+
+    def shutdown(self) -> None:
+        """Close every bus, supervisor, simulator and log (idempotent)."""
+        while self._closers:
+            fn = self._closers.pop()
+            with contextlib.suppress(Exception):  # closing the rest matters more
+                fn()
+
+    def __enter__(self) -> Bench:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.shutdown()
+
+
+def heading_of(course: float) -> float:
+    """Course in degrees [0, 360) for tables."""
+    return math.degrees(wrap_2pi(course))

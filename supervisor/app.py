@@ -1,0 +1,435 @@
+"""The mission supervisor of one aircraft: state in, arbitrated targets out, every tick.
+
+``Supervisor.tick(now)`` is one control step, with time passed in, so the same object runs
+under the real-time loop of ``supervisor run`` and lock-step on the bench:
+
+1. the IO manager is serviced (bus reopened if it failed) and the state manager pulls the
+   latest frames into own and peer states;
+2. each module proposes: formation (followers), collision avoidance (everyone), navigation
+   (the leader's route, and the failsafe manoeuvres);
+3. the CLIPS rule engine arbitrates (which module, or which blend, or which failsafe);
+4. the decision is encoded as ``SUP_Command``; own state goes to the radio and the heartbeat
+   to the bus at their rates.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from supervisor import command as cmdlib
+from supervisor.avoidance import AvoidanceParams, CollisionAvoidance
+from supervisor.config import Config
+from supervisor.formation import make_controller
+from supervisor.formation.base import FormationOutput
+from supervisor.formation.spec import FormationSpec, load_formation
+from supervisor.geodesy import LocalFrame
+from supervisor.io.contract import Contract
+from supervisor.io.manager import IOManager
+from supervisor.model import Command, LocalState, Mode, Module, Proposal, SupState, Zone
+from supervisor.navigation import RouteFollower, loiter, return_home
+from supervisor.navigation.geofence import Geofence
+from supervisor.navigation.mission import Mission, load_mission
+from supervisor.rules.engine import Decision, RuleEngine
+from supervisor.rules.facts import (
+    LeaderFacts,
+    LinkFacts,
+    OperatorCommand,
+    OwnFacts,
+    PeerFacts,
+    RuleConfig,
+    TickInput,
+)
+from supervisor.state import StateManager
+
+log = logging.getLogger("supervisor")
+
+SHIPPED_RULES = Path(__file__).resolve().parents[1] / "rules"
+NO_LEADER = 31
+
+FAULT_BITS = {
+    "telemetry_stale": 0, "leader_stale": 1, "tx_failing": 2, "bus_down": 3,
+    "rules_fallback": 4, "rules_reload_failed": 5, "geofence": 6, "low_battery": 7,
+    "collision_avoidance": 8, "link_degraded": 9, "agent_off": 10, "no_gps_time": 11,
+}
+MODULE_CODES = {Module.NONE: 0, Module.FORMATION: 1, Module.COLLISION_AVOIDANCE: 2,
+                Module.NAVIGATION: 3, Module.BLEND: 4, Module.FAILSAFE: 5}
+MODE_CODES = {Mode.UNATTENDED: 0, Mode.SYNCHRONIZATION: 1, Mode.MAINTAIN: 2,
+              Mode.COLLISION_AVOIDANCE: 3, Mode.NAVIGATION: 4, Mode.FAILSAFE: 5}
+OPERATOR_NAMES = {1: "agent-on", 2: "agent-off", 3: "return-home", 4: "change-formation",
+                  5: "change-leader", 6: "resume"}
+
+
+@dataclass
+class TickReport:
+    """What one tick decided, for the loop, the bench's metrics and the service status."""
+
+    now: float
+    state: SupState
+    decision: Decision | None
+    command: Command
+    formation: FormationOutput | None
+    threats: int
+    worst_zone: Zone
+    faults: set[str] = field(default_factory=set)
+
+    @property
+    def mode(self) -> Mode:
+        """The flight mode of this tick (thesis Figure 8.3)."""
+        return self.decision.mode if self.decision is not None else Mode.UNATTENDED
+
+    @property
+    def module(self) -> Module:
+        """The module whose output reached the autopilot."""
+        return self.decision.module if self.decision is not None else Module.NONE
+
+
+class Supervisor:
+    """One aircraft's supervisor, assembled from a validated ``Config``.
+
+    ``formation`` and ``mission`` may be given directly (bench, tests) instead of through the
+    config's files. The rule engine is loaded from ``config.rules_dir`` (default: the shipped
+    ``rules/``) and must check, or construction raises ``RuleError``.
+    """
+
+    def __init__(self, config: Config, io: IOManager, *, formation: FormationSpec | None = None,
+                 mission: Mission | None = None, engine: RuleEngine | None = None) -> None:
+        self.config = config
+        self.io = io
+        self.formation = formation or (
+            load_formation(config.formation_file) if config.formation_file else None)
+        self.mission = mission or (load_mission(config.mission_file) if config.mission_file
+                                   else None)
+        frame = None
+        if config.home is not None:
+            frame = LocalFrame(*config.home)
+        elif self.mission is not None:
+            frame = self.mission.frame()
+        self.state = StateManager(io, config.aircraft_id, config.limits, frame)
+        self.engine = engine or RuleEngine(config.rules_dir or SHIPPED_RULES)
+        self.controller = make_controller(config.algorithm, config.limits,
+                                          **config.params.get("formation", {}))
+        me = self._me()
+        ps = me.personal_space if me else 20.0
+        es = me.emergency_space if me else 10.0
+        self.avoidance = CollisionAvoidance(
+            config.aircraft_id, config.limits,
+            AvoidanceParams(personal_space=ps, emergency_space=es,
+                            **config.params.get("avoidance", {})))
+        self.route: RouteFollower | None = None
+        self.geofence: Geofence | None = None
+        self.leader_id: int | None = self._initial_leader()
+        self.agent_enabled = True
+        self.counters: Counter[str] = Counter()
+        self._next_heartbeat = 0.0
+        self._next_counters = 0.0
+        self._next_own_state = 0.0
+        self._last_tick: float | None = None
+        self._loiter_center: tuple[float, float] | None = None
+        self._hold: Proposal | None = None
+        self.last: TickReport | None = None
+        self._closed = False
+        t = config.timeouts
+        self._rule_config = RuleConfig(
+            leader_stale_s=t.leader_stale_s, leader_lost_s=t.leader_lost_s,
+            hold_s=t.leader_hold_s, loiter_s=t.loiter_s, telemetry_stale_s=t.telemetry_stale_s,
+            low_battery_percent=config.low_battery_percent)
+
+    # -- formation bookkeeping ---------------------------------------------------------
+    def _me(self):  # type: ignore[no-untyped-def]
+        if self.formation is None:
+            return None
+        try:
+            return self.formation.drone_by_id(self.config.aircraft_id)
+        except Exception:
+            return None
+
+    def _initial_leader(self) -> int | None:
+        if self.formation is None:
+            return None
+        lead = self.formation.leader()
+        return lead.aircraft_id if lead is not None else None
+
+    @property
+    def role(self) -> str:
+        """``leader``, ``follower`` or ``none`` (no formation)."""
+        if self.formation is None or self.leader_id is None:
+            return "none"
+        return "leader" if self.leader_id == self.config.aircraft_id else "follower"
+
+    def _frame_ready(self) -> LocalFrame | None:
+        frame = self.state.frame
+        if frame is not None and self.mission is not None and self.route is None:
+            self.route = RouteFollower(self.mission, frame, self.config.limits)
+            self.geofence = Geofence.from_mission(self.mission, frame)
+        return frame
+
+    # -- the tick ----------------------------------------------------------------------
+    def tick(self, now: float) -> TickReport:
+        """One control step at supervisor time ``now`` (seconds)."""
+        self.io.service(now)
+        self.state.update(now)
+        self._frame_ready()
+        own = self.state.own
+        faults: set[str] = set()
+        own_age = self.state.own_age(now)
+        if own_age > self.config.timeouts.telemetry_stale_s:
+            faults.add("telemetry_stale")
+        own_now = own.local.predict(now) if own is not None else None
+
+        # the peers, projected to now
+        peers = {pid: p.local for pid, p in self.state.peers.items()}
+        leader = peers.get(self.leader_id) if self.leader_id is not None else None
+        leader_age = (now - leader.t) if leader is not None else math.inf
+
+        # 1. the modules
+        formation_out = None
+        proposals: dict[Module, Proposal] = {}
+        if own_now is not None and self.role == "follower" and self.formation is not None:
+            me = self._me()
+            if me is not None:
+                slot = self._slot_geometry(me.name)
+                if slot is not None:
+                    formation_out = self.controller.update(own_now, leader, slot, now)
+                    proposals[Module.FORMATION] = formation_out.proposal
+        threats = []
+        worst = Zone.FAR
+        if own_now is not None:
+            margin = formation_out.margin if formation_out is not None and math.isfinite(
+                formation_out.margin) else 0.0
+            av = self.avoidance.update(own_now, peers, now,
+                                       preferred=proposals.get(Module.FORMATION),
+                                       extra_margin=margin)
+            threats = av.threats
+            worst = av.worst_zone
+            if av.proposal is not None:
+                proposals[Module.COLLISION_AVOIDANCE] = av.proposal
+            if self.route is not None and self.role in ("leader", "none"):
+                proposals[Module.NAVIGATION] = self.route.update(own_now, now).proposal
+        breach = None
+        if own_now is not None and self.geofence is not None:
+            breach = self.geofence.breach(own_now)
+            if breach:
+                faults.add("geofence")
+        if own is not None and own.battery_percent < self.config.low_battery_percent:
+            faults.add("low_battery")
+
+        # 2. the rules
+        inp = self._tick_input(now, own_now, own_age, leader, leader_age, threats, proposals,
+                               breach is not None)
+        decision = self.engine.tick(inp)
+        if decision.fallback:
+            faults.add("rules_fallback")
+        self._apply_bookkeeping(decision)
+
+        # 3. the command
+        cmd = self._command(decision, proposals, own_now, leader)
+        if "telemetry_stale" in faults or not self.agent_enabled:
+            cmd = Command.release()
+        self.io.send("SUP_Command", cmdlib.command_values(cmd))
+        if own is not None and now >= self._next_own_state:
+            self._next_own_state = now + 1.0 / self.config.own_state_hz
+            self._send_own_state(own)
+        state = self._sup_state(decision, faults, own)
+        if not self.io.health.up:
+            faults.add("bus_down")
+        if self.io.counters["tx_failures"] > self.counters["tx_failures_seen"]:
+            faults.add("tx_failing")
+            self.counters["tx_failures_seen"] = self.io.counters["tx_failures"]
+        if leader is not None and leader_age > self.config.timeouts.leader_stale_s:
+            faults.add("leader_stale")
+        if worst in (Zone.EMERGENCY, Zone.PERSONAL):
+            faults.add("collision_avoidance")
+        if not self.agent_enabled:
+            faults.add("agent_off")
+        if self.state.gps_time_ms(now) is None:
+            faults.add("no_gps_time")
+        report = TickReport(now, state, decision, cmd, formation_out, len(threats), worst,
+                            faults)
+        if now >= self._next_heartbeat:
+            self._next_heartbeat = now + 1.0 / self.config.heartbeat_hz
+            self._send_status(report)
+        if now >= self._next_counters:
+            self._next_counters = now + 1.0
+            self._send_counters()
+        self.last = report
+        self._last_tick = now
+        return report
+
+    def _slot_geometry(self, name: str):  # type: ignore[no-untyped-def]
+        try:
+            return self.formation.slot_geometry(name) if self.formation else None
+        except Exception as exc:
+            self.counters["slot_errors"] += 1
+            log.debug("no slot for %s: %s", name, exc)
+            return None
+
+    def _tick_input(self, now: float, own: LocalState | None, own_age: float,
+                    leader: LocalState | None, leader_age: float, threats: list,  # type: ignore[type-arg]
+                    proposals: dict[Module, Proposal], breach: bool) -> TickInput:
+        telem = self.state.own
+        own_facts = OwnFacts(
+            aircraft_id=self.config.aircraft_id, role=self.role,
+            in_formation=self.formation is not None,
+            telemetry_age=own_age,
+            x=own.x if own else math.nan, y=own.y if own else math.nan,
+            z=own.z if own else math.nan,
+            speed=own.ground_speed if own else math.nan,
+            course=own.course if own else math.nan,
+            altitude=telem.geo.alt_m if telem else math.nan,
+            battery_percent=telem.battery_percent if telem else -1.0,
+            geofence_breach=breach,
+        )
+        leader_facts = None
+        # A leader never heard of is not "lost": the follower waits, unattended (thesis §7.2:
+        # "as long as the initial data is not present, the UAV flight is not influenced").
+        if self.leader_id is not None and self.role == "follower" and leader is not None:
+            leader_facts = LeaderFacts(
+                id=self.leader_id, age=leader_age,
+                heading=leader.course if leader else math.nan,
+                altitude=leader.z if leader else math.nan,
+                speed=leader.ground_speed if leader else math.nan)
+        peer_facts = [PeerFacts(id=t.peer_id, distance=t.distance, zone=t.zone, tcpa=t.tcpa,
+                                dcpa=t.dcpa, age=t.age) for t in threats]
+        ages = [now - p.local.t for p in self.state.peers.values()]
+        link = LinkFacts(peers_heard=len(self.state.peers),
+                         worst_age=max(ages) if ages else math.inf,
+                         bus_ok=self.io.health.up)
+        ops = []
+        for ev in self.io.events("GND_OperatorCommand"):
+            target = int(ev.values["TargetAircraft"])
+            if target not in (255, self.config.aircraft_id):
+                continue
+            name = OPERATOR_NAMES.get(int(ev.values["Command"]))
+            if name is None:
+                self.counters["operator_unknown"] += 1
+                continue
+            ops.append(OperatorCommand(seq=int(ev.values["Sequence"]), command=name,
+                                       argument=int(ev.values["Argument"])))
+        succession = []
+        if self.formation is not None:
+            for n in self.formation.succession:
+                succession.append(self.formation.drone(n).aircraft_id)
+        return TickInput(
+            now=now, own=own_facts, leader=leader_facts, peers=peer_facts, link=link,
+            proposals=list(proposals.values()), operator=ops, succession=succession,
+            config=self._rule_config)
+
+    def _apply_bookkeeping(self, d: Decision) -> None:
+        self.agent_enabled = d.agent_enabled
+        if d.new_leader_id is not None and d.new_leader_id != self.leader_id:
+            log.warning("leader %s lost: aircraft %s takes the lead", self.leader_id,
+                        d.new_leader_id)
+            self.leader_id = d.new_leader_id
+            if self.formation is not None:
+                try:
+                    new = self.formation.drone_by_id(d.new_leader_id)
+                    self.formation = self.formation.with_leader(new.name)
+                except Exception as exc:
+                    log.warning("cannot re-form around aircraft %s: %s", d.new_leader_id, exc)
+            self.controller.reset()
+
+    def _command(self, d: Decision, proposals: dict[Module, Proposal], own: LocalState | None,
+                 leader: LocalState | None) -> Command:
+        if not d.in_control or d.action == "release":
+            self._loiter_center = None
+            self._hold = None
+            return Command.release()
+        lim = self.config.limits
+        if d.action == "hold_heading":
+            if self._hold is None:
+                # hold what the leader was last doing (ArduPilot's plane follower does too)
+                ref = leader or own
+                self._hold = Proposal(
+                    Module.FAILSAFE, heading=ref.course if ref else None,
+                    altitude=ref.z if ref else None,
+                    speed=leader.ground_speed if leader else lim.cruise_speed)
+            return cmdlib.from_proposal(self._hold)
+        self._hold = None
+        if d.action in ("loiter", "return_home") and own is not None:
+            alt = own.z
+            if d.action == "loiter":
+                if self._loiter_center is None:
+                    self._loiter_center = (own.x, own.y)
+                p = loiter(own, self._loiter_center, 80.0, 1, alt, lim.cruise_speed, lim)
+            else:
+                home = self.route.home_xy if self.route is not None else (0.0, 0.0)
+                p = return_home(own, home, alt, lim.cruise_speed, 80.0, 1, lim)
+            return cmdlib.from_proposal(p)
+        self._loiter_center = None
+        if d.module == Module.BLEND:
+            return cmdlib.blend(proposals, d.weights)
+        return cmdlib.from_proposal(proposals.get(d.module))
+
+    def _sup_state(self, d: Decision, faults: set[str], own: object) -> SupState:
+        if not self.agent_enabled:
+            return SupState.AGENT_OFF
+        if own is None:
+            return SupState.STANDBY
+        if "telemetry_stale" in faults or d.module == Module.FAILSAFE or d.action != "none":
+            return SupState.FAILSAFE
+        return SupState.ACTIVE
+
+    # -- frames out --------------------------------------------------------------------
+    def _send_own_state(self, own) -> None:  # type: ignore[no-untyped-def]
+        g = own.geo
+        self.io.send("SUP_OwnPosition", {"Latitude": g.lat_deg, "Longitude": g.lon_deg})
+        self.io.send("SUP_OwnMotion", {
+            "Altitude": min(max(g.alt_m, -500.0), 12607.0),
+            "Course": min(round(math.degrees(g.course), 2), 359.99),
+            "GroundSpeed": min(max(g.ground_speed, 0.0), 100.0),
+            "TimeOfValidity": own.gps_tow_ms % 65536,
+        })
+
+    def _send_status(self, r: TickReport) -> None:
+        bits = 0
+        for f in r.faults:
+            bits |= 1 << FAULT_BITS[f]
+        self.io.send("SUP_Status", {
+            "SupState": int(r.state), "ActiveModule": MODULE_CODES[r.module],
+            "FormationMode": MODE_CODES[r.mode], "FaultBits": bits,
+            "LeaderId": self.leader_id if self.leader_id is not None else NO_LEADER,
+            "AircraftId": self.config.aircraft_id,
+            "Role": {"none": 0, "leader": 1, "follower": 2}[self.role],
+        })
+
+    def _send_counters(self) -> None:
+        c = self.io.counters
+        self.io.send("SUP_Counters", {
+            "RxBadFrames": min(c["rx_bad_total"] + sum(self.state.counters.values()), 65535),
+            "TxFailures": min(c["tx_failures"], 65535),
+            "BusRestarts": min(c["bus_restarts"], 255),
+            "RuleFaults": min(self.engine.faults.fallbacks, 255),
+        })
+
+    def release(self) -> None:
+        """Send a last command and heartbeat that hand control back to the autopilot."""
+        self.io.send("SUP_Command", cmdlib.command_values(Command.release()))
+        if self.last is not None:
+            self.last.faults.add("agent_off")
+            self._send_status(TickReport(self.last.now, SupState.AGENT_OFF, None,
+                                         Command.release(), None, 0, Zone.FAR,
+                                         self.last.faults))
+
+    def status_text(self) -> str:
+        """One line for systemd's STATUS= and the log."""
+        r = self.last
+        if r is None:
+            return "starting"
+        return (f"{r.state.name.lower()}: mode {r.mode.value}, module {r.module.value}, "
+                f"role {self.role}, peers {len(self.state.peers)}"
+                + (f", faults {','.join(sorted(r.faults))}" if r.faults else ""))
+
+    def shutdown(self) -> None:
+        """Close the rule engine (the IO manager belongs to the caller)."""
+        if not self._closed:
+            self._closed = True
+            self.engine.shutdown()
+
+
+def make_contract(config: Config) -> Contract:
+    """The contract the config names (default: the shipped DBC)."""
+    return Contract.load(config.dbc)

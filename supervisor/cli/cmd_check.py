@@ -1,0 +1,80 @@
+"""``supervisor check``: validate a config and everything it names, without flying."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from supervisor.errors import SupervisorError
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "check", help="validate the config, DBC, formation, mission and rules",
+        description="Validate a supervisor config and every file it names (DBC, formation, "
+                    "mission, rules). Prints one line per problem and exits 2 if any; prints "
+                    "a summary and exits 0 if all is well. Nothing is sent on the bus.")
+    p.add_argument("--config", "-c", required=True, help="path to supervisor.toml")
+    p.set_defaults(func=run)
+
+
+def check_all(config_path: str) -> list[str]:
+    """Every problem found, one line each (empty when all is well)."""
+    from supervisor.config import ConfigProblems, load_config
+
+    try:
+        cfg = load_config(config_path)
+    except ConfigProblems as exc:
+        return exc.problems
+    except SupervisorError as exc:
+        return [str(exc)]
+    problems: list[str] = []
+    from supervisor.io.contract import Contract
+
+    try:
+        Contract.load(cfg.dbc)
+    except SupervisorError as exc:
+        problems.append(str(exc))
+    formation = None
+    if cfg.formation_file is not None:
+        from supervisor.formation.spec import load_formation
+
+        try:
+            formation = load_formation(cfg.formation_file)
+        except SupervisorError as exc:
+            problems.extend(getattr(exc, "problems", None) or [str(exc)])
+    if formation is not None:
+        try:
+            formation.drone_by_id(cfg.aircraft_id)
+        except Exception:
+            problems.append(f"{cfg.source}: aircraft.id {cfg.aircraft_id} is not a drone of "
+                            f"formation {cfg.formation_file}")
+    if cfg.mission_file is not None:
+        from supervisor.navigation.mission import load_mission
+
+        try:
+            load_mission(cfg.mission_file)
+        except SupervisorError as exc:
+            problems.extend(getattr(exc, "problems", None) or [str(exc)])
+    from supervisor.app import SHIPPED_RULES
+    from supervisor.rules.authoring import check_rules
+
+    for prob in check_rules(cfg.rules_dir or SHIPPED_RULES):
+        problems.append(str(prob))
+    from supervisor.formation import make_controller
+
+    try:
+        make_controller(cfg.algorithm, cfg.limits, **cfg.params.get("formation", {}))
+    except SupervisorError as exc:
+        problems.append(f"{cfg.source}: formation.params: {exc}")
+    return problems
+
+
+def run(args: argparse.Namespace) -> int:
+    problems = check_all(args.config)
+    for line in problems:
+        print(line, file=sys.stderr)
+    if problems:
+        return 2
+    print(f"{args.config}: ok")
+    return 0

@@ -1,0 +1,84 @@
+"""``supervisor run``: the on-board service."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from types import FrameType
+
+from supervisor.errors import SupervisorError
+
+log = logging.getLogger("supervisor")
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "run", help="run the supervisor (the on-board service)",
+        description="Run the mission supervisor: open the CAN bus, read the autopilot's "
+                    "telemetry and the radio's peer states, and send arbitrated targets at the "
+                    "configured rate until SIGTERM or SIGINT. SIGHUP reloads the rules (after "
+                    "checking them). Refuses to start on a config, formation, mission or rules "
+                    "that do not check. Under systemd (Type=notify) it reports READY, WATCHDOG, "
+                    "STATUS and STOPPING.")
+    p.add_argument("--config", "-c", required=True, help="path to supervisor.toml")
+    p.add_argument("--log-level", default="info", help="debug, info, warning, error")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from supervisor.logs import setup_logging
+
+    setup_logging(args.log_level)
+    from supervisor.cli.cmd_check import check_all
+
+    problems = check_all(args.config)
+    if problems:
+        for line in problems:
+            print(line, file=sys.stderr)
+        return 2
+    from supervisor.app import Supervisor, make_contract
+    from supervisor.config import load_config
+    from supervisor.io.manager import IOManager
+    from supervisor.loop import ControlLoop
+    from supervisor.notify import ServiceNotifier
+
+    cfg = load_config(args.config)
+    notifier = ServiceNotifier.from_env()
+    io = IOManager(make_contract(cfg), cfg.can)
+    if not io.start():
+        log.warning("CAN bus not open yet (%s); retrying with back-off", io.health.last_error)
+    sup = None
+    try:
+        try:
+            sup = Supervisor(cfg, io)
+        except SupervisorError as exc:
+            print(f"supervisor: error: {exc}", file=sys.stderr)
+            return 2
+        stop = threading.Event()
+        loop = ControlLoop(sup, notifier, rate_hz=cfg.loop_hz,
+                           ready_grace_s=cfg.timeouts.ready_grace_s, stop=stop)
+
+        def on_stop(signum: int, frame: FrameType | None) -> None:
+            log.info("signal %d: stopping", signum)
+            stop.set()
+
+        def on_hup(signum: int, frame: FrameType | None) -> None:
+            loop.reload_requested.set()
+
+        signal.signal(signal.SIGTERM, on_stop)
+        signal.signal(signal.SIGINT, on_stop)
+        signal.signal(signal.SIGHUP, on_hup)
+        log.info("supervisor %s (aircraft %d) on %s:%s at %g Hz", cfg.name, cfg.aircraft_id,
+                 cfg.can.interface, cfg.can.channel, cfg.loop_hz)
+        stats = loop.run()
+        log.info("stopped after %d ticks (%d overruns, max tick %.1f ms)", stats.ticks,
+                 stats.overruns, stats.max_tick_s * 1e3)
+        return 0
+    finally:
+        if sup is not None:
+            sup.shutdown()
+        io.shutdown()
+        notifier.close()
