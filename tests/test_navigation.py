@@ -506,6 +506,17 @@ def test_stale_own_state_is_dead_reckoned_to_now() -> None:
     assert f2.update(own, 1.0).done  # 23 m to go at now = 1 s: inside the 30 m radius
 
 
+def test_non_finite_own_state_gives_no_heading() -> None:
+    m = load_mission(DATA / "square.toml")
+    f = RouteFollower(m, FRAME, LIMITS)
+    bad = LocalState(math.nan, 0.0, 110.0, 20.0, 0.0, 0.0, 0.0)
+    out = f.update(bad, 0.0)
+    assert out.proposal.heading is None and out.proposal.altitude == 250.0
+    assert out.active_index == 0 and f.passed == []
+    assert f.update(replace(bad, x=0.0), 0.1).proposal.heading is not None
+    assert loiter(bad, (0.0, 0.0), 100.0, 1, 200.0, 20.0).heading is None
+
+
 @pytest.mark.parametrize("direction", [1, -1, "ccw"])
 @pytest.mark.parametrize("k_psi", [0.5, 1.0, 0.3])
 def test_loiter_converges_to_the_circle(direction: int | str, k_psi: float) -> None:

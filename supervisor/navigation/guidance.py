@@ -115,7 +115,9 @@ def loiter(own: LocalState, center_xy: tuple[float, float], radius: float,
     """
     v = clamp_speed(speed, limits)
     r = loiter_radius(radius, v, limits, params)
-    heading = loiter_heading(own, center_xy, r, direction, v, params)
+    heading: float | None = loiter_heading(own, center_xy, r, direction, v, params)
+    if heading is not None and not math.isfinite(heading):
+        heading = None  # non-finite own state: no heading opinion rather than garbage
     dist = math.hypot(own.x - center_xy[0], own.y - center_xy[1])
     return Proposal(source=Module.NAVIGATION, heading=heading, altitude=altitude, speed=v,
                     urgency=params.urgency, mode=Mode.NAVIGATION,
@@ -211,6 +213,14 @@ class RouteFollower:
 
     def update(self, own: LocalState, now: float) -> NavOutput:
         """Guidance for the aircraft state ``own`` at decision time ``now`` (s)."""
+        if not all(math.isfinite(v) for v in (own.x, own.y, own.course, own.ground_speed)):
+            # Never turn garbage into a heading: hold the waypoint's altitude and speed only.
+            i = len(self.points) - 1 if self._done else self._index
+            prop = Proposal(source=Module.NAVIGATION, heading=None,
+                            altitude=self.mission.waypoints[i].alt_m,
+                            speed=self.mission.speed_of(i, self.limits), urgency=0.0,
+                            mode=Mode.NAVIGATION, reason="own state not finite")
+            return NavOutput(prop, i, 0.0, self._done, math.nan)
         s = own
         if 0.0 < now - own.t <= self.params.predict_max_s:
             s = own.predict(now)
