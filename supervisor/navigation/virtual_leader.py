@@ -17,10 +17,12 @@ rate is one a follower can fly:
 * Speed on the leg towards waypoint ``i`` (and on the arc at ``i``) is that waypoint's speed,
   or the mission default, clamped to the limits; ``speed=`` overrides all of them.
 * Altitude varies linearly with path length between waypoints (stations at the arc middles).
-* Before the start time the leader is on the extension of the first leg, approaching the
-  first waypoint at the first speed. After the last waypoint of an open route it enters a
-  loiter circle tangent to the last leg at the last waypoint (radius: the mission's loiter
-  radius, at least ``turn_radius``). A looped route repeats with its period.
+* Open route: at the start time the leader is at the first waypoint; before it, on the
+  extension of the first leg, approaching at the first speed. After the last waypoint it
+  enters a loiter circle tangent to the last leg at the last waypoint (radius: the mission's
+  loiter radius, at least ``turn_radius``).
+* Looped route: at the start time the leader is where the turn at the first waypoint ends;
+  the route repeats with period ``period_s``, before the start time as well.
 """
 
 from __future__ import annotations
