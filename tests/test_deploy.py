@@ -1,0 +1,251 @@
+"""deploy/: the units verify, install.sh stages a correct tree idempotently, uninstall undoes it."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from supervisor.config import load_config
+
+REPO = Path(__file__).resolve().parents[1]
+DEPLOY = REPO / "deploy"
+INSTALL = DEPLOY / "install.sh"
+UNINSTALL = DEPLOY / "uninstall.sh"
+IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+def sh(*argv: str | Path, check: bool = True) -> subprocess.CompletedProcess[str]:
+    env = {k: v for k, v in os.environ.items() if k != "DESTDIR"}
+    proc = subprocess.run([str(a) for a in argv], capture_output=True, text=True, env=env,
+                          timeout=180)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"{argv} exited {proc.returncode}:\n{proc.stdout}\n{proc.stderr}")
+    return proc
+
+
+def unit_items(path: Path) -> dict[str, list[tuple[str, str]]]:
+    """Sections of a unit file as (key, value) lists (keys may repeat)."""
+    sections: dict[str, list[tuple[str, str]]] = {}
+    current = ""
+    for raw in path.read_text().splitlines():
+        line = raw.strip()
+        if not line or line.startswith(("#", ";")):
+            continue
+        if line.startswith("["):
+            current = line.strip("[]")
+            sections.setdefault(current, [])
+            continue
+        key, _, value = line.partition("=")
+        sections[current].append((key.strip(), value.strip()))
+    return sections
+
+
+def values(sections: dict[str, list[tuple[str, str]]], section: str, key: str) -> list[str]:
+    return [v for k, v in sections.get(section, []) if k == key]
+
+
+def install(root: Path, *extra: str) -> str:
+    return sh("bash", INSTALL, "--destdir", root, *extra).stdout
+
+
+def systemd_analyze() -> str:
+    exe = shutil.which("systemd-analyze")
+    if exe is None:
+        if IN_CI:
+            pytest.fail("systemd-analyze is missing in CI: install the 'systemd' package")
+        pytest.skip("systemd-analyze not installed (apt-get install systemd)")
+    return exe
+
+
+def verify_root(root: Path, *units: str) -> None:
+    """systemd-analyze verify inside ``root`` (it checks ExecStart= binaries there too)."""
+    exe = systemd_analyze()
+    host_units = next((p for p in (Path("/usr/lib/systemd/system"), Path("/lib/systemd/system"))
+                       if (p / "multi-user.target").exists()), None)
+    assert host_units is not None, "systemd is installed but has no unit directory"
+    target = root / "usr/lib/systemd/system"
+    if not target.exists():
+        shutil.copytree(host_units, target, symlinks=True)
+    proc = sh(exe, "verify", f"--root={root}", "--man=no", *units, check=False)
+    # verify exits 0 on unknown keys, printing a warning: treat any output as failure
+    assert proc.returncode == 0 and not proc.stdout.strip() and not proc.stderr.strip(), (
+        f"systemd-analyze verify failed ({proc.returncode}):\n{proc.stdout}{proc.stderr}")
+
+
+def test_scripts_parse() -> None:
+    for script in (INSTALL, UNINSTALL, DEPLOY / "libexec/uav-supervisor-on-failure"):
+        sh("bash", "-n", script)
+    assert "--destdir" in sh("bash", INSTALL, "--help").stdout
+    bad = sh("bash", INSTALL, "--destdir", "/tmp/x", "--name", "Bad Name", check=False)
+    assert bad.returncode == 2 and "--name 'Bad Name'" in bad.stderr
+
+
+def test_unit_contents() -> None:
+    u = unit_items(DEPLOY / "systemd/uav-supervisor.service")
+    one = {k: vs[0] for k in {k for k, _ in u["Service"]}
+           if len(vs := values(u, "Service", k)) == 1}
+    assert one["Type"] == "notify" and one["NotifyAccess"] == "main"
+    assert one["Restart"] == "on-failure" and float(one["WatchdogSec"]) <= 5
+    assert one["ExecStartPre"].endswith(
+        "supervisor check --config /etc/uav-supervisor/supervisor.toml")
+    assert one["ExecStart"].endswith("supervisor run --config /etc/uav-supervisor/supervisor.toml")
+    assert one["RestartPreventExitStatus"] == "2"
+    assert one["User"] == "uav-supervisor"
+    assert values(u, "Unit", "StartLimitBurst") and values(u, "Unit", "StartLimitIntervalSec")
+    assert values(u, "Unit", "OnFailure") == ["uav-supervisor-failure@%n.service"]
+    for key, want in {"NoNewPrivileges": "yes", "ProtectSystem": "strict", "ProtectHome": "yes",
+                      "PrivateTmp": "yes", "RestrictAddressFamilies": "AF_UNIX AF_CAN",
+                      "CapabilityBoundingSet": "", "AmbientCapabilities": ""}.items():
+        assert one[key] == want, key
+    assert (DEPLOY / "systemd/uav-supervisor-failure@.service").exists()
+    net = unit_items(DEPLOY / "network/80-can0.network")
+    assert values(net, "Match", "Name") == ["can0"]
+    assert values(net, "CAN", "BitRate") == ["500K"] and values(net, "CAN", "RestartSec")
+    sysctl = (DEPLOY / "sysctl.d/60-uav-supervisor-can.conf").read_text()
+    assert "net.core.rmem_default = 1048576" in sysctl and "net.core.rmem_max" in sysctl
+
+
+def test_example_config_loads() -> None:
+    cfg = load_config(DEPLOY / "supervisor.toml.example")
+    assert cfg.can.interface == "socketcan" and cfg.can.channel == "can0"
+    assert cfg.can.bitrate == 500_000
+    assert cfg.timeouts.ready_grace_s < 30  # below the unit's TimeoutStartSec
+
+
+EXPECTED = [
+    "etc/systemd/system/uav-supervisor.service",
+    "etc/systemd/system/uav-supervisor-failure@.service",
+    "etc/systemd/network/80-can0.network",
+    "etc/sysctl.d/60-uav-supervisor-can.conf",
+    "etc/sysusers.d/uav-supervisor.conf",
+    "etc/uav-supervisor/supervisor.toml",
+    "etc/uav-supervisor/supervisor.toml.example",
+    "opt/uav-supervisor/libexec/uav-supervisor-on-failure",
+    "opt/uav-supervisor/share/doc/README.md",
+]
+
+
+def test_install_twice_is_idempotent_and_keeps_edited_config(tmp_path: Path) -> None:
+    root = tmp_path / "root"
+    first = install(root, "--no-venv")
+    for rel in EXPECTED:
+        assert (root / rel).is_file(), rel
+    assert os.access(root / "opt/uav-supervisor/libexec/uav-supervisor-on-failure", os.X_OK)
+    assert "skip (destdir): systemd-sysusers" in first  # nothing ran on the host
+    assert "skip (destdir): systemctl enable uav-supervisor.service" in first
+    conf = root / "etc/uav-supervisor/supervisor.toml"
+    assert conf.read_text() == (DEPLOY / "supervisor.toml.example").read_text()
+    assert oct(conf.stat().st_mode & 0o777) == "0o640"
+    snapshot = {p: p.read_bytes() for p in root.rglob("*") if p.is_file()}
+    # the user edits the config and the can0 bitrate
+    conf.write_text(conf.read_text().replace('name = "uav1"', 'name = "uav2"'))
+    net = root / "etc/systemd/network/80-can0.network"
+    net.write_text(net.read_text().replace("BitRate=500K", "BitRate=250K"))
+    second = install(root, "--no-venv")
+    assert "kept (edited): /etc/uav-supervisor/supervisor.toml" in second
+    assert "kept (edited): /etc/systemd/network/80-can0.network" in second
+    assert "installed:" not in second  # nothing new the second time
+    assert 'name = "uav2"' in conf.read_text() and "BitRate=250K" in net.read_text()
+    after = {p: p.read_bytes() for p in root.rglob("*") if p.is_file()}
+    assert set(after) == set(snapshot)
+    changed = {p.relative_to(root).as_posix() for p in after if after[p] != snapshot[p]}
+    assert changed == {"etc/uav-supervisor/supervisor.toml", "etc/systemd/network/80-can0.network"}
+
+
+def test_install_with_name_and_prefix(tmp_path: Path) -> None:
+    root = tmp_path / "root"
+    install(root, "--no-venv", "--name", "sup-a", "--prefix", "/srv/sup-a/")
+    unit = root / "etc/systemd/system/sup-a.service"
+    u = unit_items(unit)
+    assert values(u, "Service", "ExecStart") == [
+        "/srv/sup-a/venv/bin/supervisor run --config /etc/sup-a/supervisor.toml"]
+    assert values(u, "Service", "User") == ["sup-a"]
+    assert values(u, "Service", "StateDirectory") == ["sup-a"]
+    assert values(u, "Unit", "OnFailure") == ["sup-a-failure@%n.service"]
+    hook = unit_items(root / "etc/systemd/system/sup-a-failure@.service")
+    assert values(hook, "Service", "ExecStart") == ["/srv/sup-a/libexec/sup-a-on-failure %i"]
+    assert "uav-supervisor" not in unit.read_text()
+    assert (root / "srv/sup-a/libexec/sup-a-on-failure").exists()
+    assert (root / "etc/sup-a/supervisor.toml").exists()
+    assert "u sup-a " in (root / "etc/sysusers.d/sup-a.conf").read_text()
+
+
+def test_units_verify_in_installed_root(tmp_path: Path) -> None:
+    root = tmp_path / "root"
+    install(root, "--no-venv")
+    # --no-venv: stand in for the venv's entry point so verify can check ExecStart=
+    exe = root / "opt/uav-supervisor/venv/bin/supervisor"
+    exe.parent.mkdir(parents=True)
+    exe.write_text("#!/bin/sh\nexit 0\n")
+    exe.chmod(0o755)
+    verify_root(root, "uav-supervisor.service", "uav-supervisor-failure@uav-supervisor.service")
+    # and verify really checks: a unit whose ExecStart= does not exist fails
+    exe.unlink()
+    with pytest.raises(AssertionError, match="not executable"):
+        verify_root(root, "uav-supervisor.service")
+
+
+def test_sysusers_creates_the_service_user(tmp_path: Path) -> None:
+    exe = shutil.which("systemd-sysusers")
+    if exe is None:
+        pytest.skip("systemd-sysusers not installed")
+    root = tmp_path / "root"
+    install(root, "--no-venv")
+    sh(exe, f"--root={root}")  # reads <root>/etc/sysusers.d/*.conf
+    passwd = (root / "etc/passwd").read_text().splitlines()
+    entry = next(line for line in passwd if line.startswith("uav-supervisor:"))
+    assert entry.endswith(":/var/lib/uav-supervisor:/usr/sbin/nologin")
+    assert int(entry.split(":")[2]) < 1000  # a system user
+    assert any(g.startswith("uav-supervisor:") for g in (root / "etc/group").read_text().split())
+
+
+def test_uninstall_keeps_config_unless_purged(tmp_path: Path) -> None:
+    root = tmp_path / "root"
+    install(root, "--no-venv")
+    out = sh("bash", UNINSTALL, "--destdir", root).stdout
+    assert "skip (destdir): systemctl disable --now uav-supervisor.service" in out
+    assert not (root / "etc/systemd/system/uav-supervisor.service").exists()
+    assert not (root / "opt/uav-supervisor").exists()
+    assert (root / "etc/uav-supervisor/supervisor.toml").exists()
+    sh("bash", UNINSTALL, "--destdir", root, "--purge")
+    assert not (root / "etc/uav-supervisor").exists()
+    assert not (root / "etc/systemd/network/80-can0.network").exists()
+
+
+def test_on_failure_reporter(tmp_path: Path) -> None:
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / "systemctl").write_text(
+        "#!/bin/sh\ncase \"$2\" in\n"
+        "  --property=Result) echo watchdog ;;\n"
+        "  --property=ExecMainCode) echo 2 ;;\n"
+        "  --property=ExecMainStatus) echo 6 ;;\n"
+        "  --property=NRestarts) echo 5 ;;\nesac\n")
+    (bin_dir / "journalctl").write_text(
+        "#!/bin/sh\necho '<4>supervisor.io: telemetry stale for 1.2 s'\n")
+    for f in bin_dir.iterdir():
+        f.chmod(0o755)
+    env = dict(os.environ, PATH=f"{bin_dir}:{os.environ['PATH']}")
+    proc = subprocess.run([str(DEPLOY / "libexec/uav-supervisor-on-failure"),
+                           "uav-supervisor.service"], capture_output=True, text=True, env=env,
+                          timeout=30, check=True)
+    lines = proc.stdout.splitlines()
+    assert lines[0] == ("<3>uav-supervisor.service failed: the control loop stopped pinging the "
+                        "watchdog (hung) and was killed (result=watchdog code=2 status=6 "
+                        "restarts=5)")
+    assert lines[1] == "<4>  last warning: supervisor.io: telemetry stale for 1.2 s"
+
+
+def test_install_with_venv_runs_the_supervisor(tmp_path: Path) -> None:
+    """A real venv with the project pip-installed from this repository (about 15 s)."""
+    root = tmp_path / "root"
+    out = install(root)
+    assert "installed: /opt/uav-supervisor/venv (supervisor " in out
+    exe = root / "opt/uav-supervisor/venv/bin/supervisor"
+    assert "check" in sh(exe, "--help").stdout
+    assert "doctor" in sh(exe, "--help").stdout
+    verify_root(root, "uav-supervisor.service")
