@@ -34,9 +34,10 @@ from __future__ import annotations
 
 import logging
 import queue
+import re
 import threading
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -71,6 +72,7 @@ RulesPath = Path | Sequence[Path]
 UpdateStrategy = Literal["modify", "replace"]
 
 _NIL = clips.Symbol("nil")
+_FIRE_RE = re.compile(r"FIRE\s+\d+\s+([^:\s]+):")
 _SEEN_SEQS = 64
 
 
@@ -174,6 +176,8 @@ class RuleEngine:
         self._prev_now: float | None = None
         self._tick_count = 0
         self._closed = False
+        self._watching = False
+        self._fired: set[str] = set()
         session, problems = _load(rules_dir, allow_override)
         if session is None:
             raise RuleError(f"rules do not check: {format_problems(problems)}")
@@ -307,6 +311,8 @@ class RuleEngine:
         warnings = "".join(s.router.warnings)
         s.router.warnings.clear()
         output = s.router.take_output()
+        if self._watching and output:
+            output = self._take_firings(output)
         if output.strip():
             log.debug("rules printed: %s", output.strip())
         if warnings.strip():
@@ -455,6 +461,34 @@ class RuleEngine:
             self._logged.clear()
         self._logged.add(key)
         log.log(level, "%s", message)
+
+    # ------------------------------------------------------------------ authoring support
+    def watch_firings(self) -> Callable[[], set[str]]:
+        """Start recording which rules fire; the returned function drains the names.
+
+        Used by ``supervisor rules test`` to show rules that no case exercises.
+        """
+        s = self._live()
+        for rule in s.env.rules():
+            rule.watch_firings = True
+        self._watching = True
+
+        def drain() -> set[str]:
+            names = set(self._fired)
+            self._fired.clear()
+            return names
+
+        return drain
+
+    def _take_firings(self, output: str) -> str:
+        rest = []
+        for line in output.splitlines(keepends=True):
+            m = _FIRE_RE.match(line)
+            if m:
+                self._fired.add(m.group(1))
+            else:
+                rest.append(line)
+        return "".join(rest)
 
     # ------------------------------------------------------------------ reporting
     def status(self) -> EngineStatus:

@@ -24,6 +24,7 @@ Checks beyond CLIPS's own:
 
 from __future__ import annotations
 
+import contextlib
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -311,6 +312,7 @@ def load_rules(env: clips.Environment, router: CaptureRouter,
             problems.append(RuleProblem(str(path), 0, f"cannot read: {exc}"))
             continue
         source = split_constructs(text, str(path))
+        file_start = len(problems)
         problems.extend(source.problems)
         used_overrides: set[str] = set()
         for c in source.constructs:
@@ -342,11 +344,10 @@ def load_rules(env: clips.Environment, router: CaptureRouter,
                 problems.append(RuleProblem(
                     str(path), line, f"override: '{name}' names no construct defined in an "
                     "earlier file"))
+        problems[file_start:] = sorted(problems[file_start:], key=lambda p: p.line)
     if not problems:
-        try:
+        with contextlib.suppress(clips.CLIPSError):
             env.reset()
-        except clips.CLIPSError:
-            pass
         errors = router.take_errors()
         if errors.strip():
             message, _ = clips_message(errors)
