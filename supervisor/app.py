@@ -35,6 +35,7 @@ from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.mission import Mission, load_mission
 from supervisor.rules.engine import Decision, RuleEngine
 from supervisor.rules.facts import (
+    BIG,
     LeaderFacts,
     LinkFacts,
     OperatorCommand,
@@ -296,7 +297,7 @@ class Supervisor:
                                 dcpa=t.dcpa, age=t.age) for t in threats]
         ages = [now - p.local.t for p in self.state.peers.values()]
         link = LinkFacts(peers_heard=len(self.state.peers),
-                         worst_age=max(ages) if ages else math.inf,
+                         worst_age=max(ages) if ages else BIG,
                          bus_ok=self.io.health.up)
         ops = []
         for ev in self.io.events("GND_OperatorCommand"):

@@ -1,0 +1,67 @@
+"""``hil-bench compare``: the same scenario with the thesis and predictive algorithms."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from hil.cli.cmd_fly import fly
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "compare", help="fly a scenario with both formation algorithms and compare",
+        description="Fly SCENARIO twice, with the thesis baseline and the predictive default, "
+                    "and print both metric sets per follower with their ratios "
+                    "(thesis / predictive: above 1 means predictive is better).")
+    p.add_argument("scenario")
+    p.add_argument("--out", "-o", default="out", help="output directory (default: out/NAME-compare)")
+    p.add_argument("--fdm", choices=("jsbsim", "pointmass"))
+    p.add_argument("--duration", type=float)
+    p.add_argument("--no-plots", action="store_true")
+    p.set_defaults(func=run)
+
+
+def compare_table(th: dict, pr: dict) -> str:
+    """Both metric sets side by side, per follower, with thesis/predictive ratios."""
+    rows = [f"scenario {pr['scenario']} · link {pr['link']['latency_s']:g} s",
+            f"{'follower':<9}{'metric':<22}{'thesis':>10}{'predictive':>12}{'ratio':>8}"]
+    for name, a in pr["aircraft"].items():
+        if a["role"] != "follower":
+            continue
+        b = th["aircraft"][name]
+        for label, get in (
+            ("RMS along (m)", lambda x: x["slot_error_rms"]["along"]),
+            ("RMS cross (m)", lambda x: x["slot_error_rms"]["cross"]),
+            ("RMS up (m)", lambda x: x["slot_error_rms"]["up"]),
+            ("RMS total (m)", lambda x: x["slot_error_rms"]["total"]),
+            ("max total (m)", lambda x: x["slot_error_max"]["total"]),
+            ("formation losses", lambda x: x["formation_losses"]),
+            ("out of formation %", lambda x: x["time_out_of_formation_percent"]),
+            ("maintain %", lambda x: x["mode_percent"]["maintain"]),
+        ):
+            t, p = float(get(b)), float(get(a))
+            ratio = t / p if p and math.isfinite(p) and math.isfinite(t) else math.nan
+            rows.append(f"{name:<9}{label:<22}{t:>10.1f}{p:>12.1f}{ratio:>8.1f}")
+    rows.append(f"min separation (m): thesis {th['min_separation_m']:.1f}, "
+                f"predictive {pr['min_separation_m']:.1f}")
+    return "\n".join(rows)
+
+
+def run(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if args.out == "out":
+        from hil.scenario import resolve_scenario
+
+        out = out / f"{resolve_scenario(args.scenario).stem}-compare"
+    th = fly(args.scenario, out / "thesis", algorithm="thesis", fdm=args.fdm,
+             duration=args.duration, plots=not args.no_plots)
+    pr = fly(args.scenario, out / "predictive", algorithm="predictive", fdm=args.fdm,
+             duration=args.duration, plots=not args.no_plots)
+    table = compare_table(th, pr)
+    (out / "compare.json").write_text(json.dumps({"thesis": th, "predictive": pr}, indent=2,
+                                                 default=float) + "\n")
+    print(table)
+    return 0
