@@ -58,7 +58,7 @@ from supervisor.model import (
 
 #: Above this many peers :meth:`CollisionAvoidance.assess` uses numpy (measured break-even,
 #: ``benchmarks/bench_modules.py``).
-VECTOR_THRESHOLD = 8
+VECTOR_THRESHOLD = 16
 
 #: Urgency of the proposal per worst zone (the rule engine blends on it).
 URGENCY = {Zone.EMERGENCY: 1.0, Zone.PERSONAL: 0.5}
