@@ -178,3 +178,14 @@ def test_point_mass_speed_and_climb_limits_and_wind() -> None:
         ac.set_targets(heading=math.nan)
     with pytest.raises(ValueError, match="dt"):
         ac.step(0.0)
+
+
+def test_predictive_under_10_m_with_3_s_late_data_in_a_15_deg_bank_turn() -> None:
+    """With a gentler leader turn (15° bank, 7.5°/s) both followers keep under 10 m RMS
+    through the turn with 3 s old data, and the thesis is still far off."""
+    pr = simulate_formation("predictive", delay=3.0, climb_rate=CLIMB,
+                            leader_bank=math.radians(15.0))
+    th = simulate_formation("thesis", delay=3.0, climb_rate=CLIMB,
+                            leader_bank=math.radians(15.0))
+    assert worst(pr, "turn") < 10.0
+    assert worst(pr, "turn") < worst(th, "turn") / 3.0
