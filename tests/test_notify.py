@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import itertools
 import logging
 import os
 import socket
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -140,3 +141,145 @@ def test_closed_notifier_records_only(listener: tuple[str, socket.socket]) -> No
     n.close()
     assert n.stopping("late") is False
     assert list(n.sent) == ["STOPPING=1\nSTATUS=late"]
+
+
+# --- end to end: `supervisor run` under a fake service manager ---------------------------
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _config(tmp_path: Path, channel: str) -> Path:
+    cfg = tmp_path / "supervisor.toml"
+    cfg.write_text(
+        '[aircraft]\nname = "uav1"\nid = 1\n'
+        f'[can]\ninterface = "virtual"\nchannel = "{channel}"\n'
+        "[timeouts]\nready_grace_s = 0.5\n"
+    )
+    return cfg
+
+
+def test_supervisor_run_notifies_ready_watchdog_stopping(
+    listener: tuple[str, socket.socket], tmp_path: Path
+) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path, sock = listener
+    sock.settimeout(0.2)
+    env = {k: v for k, v in os.environ.items() if k not in ("WATCHDOG_PID", "JOURNAL_STREAM")}
+    env.update(NOTIFY_SOCKET=path, WATCHDOG_USEC="2000000", INVOCATION_ID="test-invocation")
+    exe = Path(sys.executable).with_name("supervisor")
+    proc = subprocess.Popen(
+        [str(exe), "run", "--config", str(_config(tmp_path, f"notify-{uuid.uuid4().hex[:8]}"))],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    messages: list[tuple[float, str]] = []
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and proc.poll() is None:
+            try:
+                messages.append((time.monotonic(), sock.recv(4096).decode()))
+            except TimeoutError:
+                continue
+            ready = any(m.startswith("READY=1") for _, m in messages)
+            if ready and sum(m == "WATCHDOG=1" for _, m in messages) >= 4:
+                break
+        assert proc.poll() is None, f"supervisor run exited early:\n{proc.communicate()[1]}"
+        proc.send_signal(signal.SIGTERM)
+        end = time.monotonic() + 10
+        while time.monotonic() < end:
+            try:
+                messages.append((time.monotonic(), sock.recv(4096).decode()))
+            except TimeoutError:
+                if proc.poll() is not None:
+                    break
+        code = proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    _, err = proc.communicate()
+    texts = [m for _, m in messages]
+    assert code == 0, err
+    ready_msg = next(m for m in texts if m.startswith("READY=1"))
+    assert "STATUS=" in ready_msg  # with the reason: here no telemetry within the grace period
+    pings = [t for t, m in messages if m == "WATCHDOG=1"]
+    assert len(pings) >= 4
+    # systemd would kill the service if two pings were WATCHDOG_USEC (2 s) apart
+    assert max(b - a for a, b in itertools.pairwise(pings)) < 2.0
+    assert texts[-1].startswith("STOPPING=1\nSTATUS=")
+    # under systemd (INVOCATION_ID set) the log lines carry syslog priorities
+    assert any(line.startswith("<6>supervisor") for line in err.splitlines()), err
+
+
+def test_stalled_control_loop_stops_the_pings() -> None:
+    """The loop pings from its own thread: when a tick hangs, the pings stop."""
+    import threading
+    import time
+    from types import SimpleNamespace
+
+    from supervisor.loop import ControlLoop
+
+    class FakeSupervisor:
+        """Just enough of ``supervisor.app.Supervisor`` for the loop."""
+
+        def __init__(self) -> None:
+            self.io = SimpleNamespace(health=SimpleNamespace(up=True, last_error=None))
+            self.state = SimpleNamespace(own=object())
+            self.config = SimpleNamespace(rules_dir=None)
+            self.ticks = 0
+            self.released = 0
+
+        def tick(self, now: float) -> None:
+            self.ticks += 1
+
+        def release(self) -> None:
+            self.released += 1
+
+        def status_text(self) -> str:
+            return "active: mode maintain, module formation"
+
+    wire: list[str] = []
+    notifier = ServiceNotifier("/fake", watchdog_usec=60_000, sender=lambda b: wire.append(
+        b.decode()))
+    stall = threading.Event()
+    stalled = threading.Event()
+    resume = threading.Event()
+
+    def before_tick(now: float) -> None:
+        if stall.is_set():
+            stalled.set()
+            resume.wait(10)
+            stall.clear()
+
+    sup = FakeSupervisor()
+    stop = threading.Event()
+    loop = ControlLoop(sup, notifier, rate_hz=100.0,  # type: ignore[arg-type]
+                       ready_grace_s=1.0, stop=stop, before_tick=before_tick)
+    thread = threading.Thread(target=loop.run, daemon=True)
+    thread.start()
+    try:
+        def wait_for(cond: Callable[[], bool], what: str) -> None:
+            end = time.monotonic() + 10
+            while not cond():
+                assert time.monotonic() < end, what
+                time.sleep(0.01)
+
+        wait_for(lambda: notifier.pings >= 3 and notifier.is_ready, "loop never pinged")
+        assert wire[0] == "WATCHDOG=1" and any(m.startswith("READY=1") for m in wire)
+        stall.set()
+        assert stalled.wait(10)
+        before = notifier.pings
+        time.sleep(0.3)  # fifteen ping intervals (20 ms) with the loop hung
+        assert notifier.pings == before, "pings continued while the loop was stalled"
+        resume.set()
+        wait_for(lambda: notifier.pings > before, "pings did not resume after the stall")
+    finally:
+        resume.set()
+        stop.set()
+        thread.join(10)
+    assert not thread.is_alive()
+    assert sup.released >= 1
+    assert wire[-1] == "STOPPING=1\nSTATUS=stopping: control released to the autopilot"
