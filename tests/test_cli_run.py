@@ -1,0 +1,134 @@
+"""``supervisor run`` as the real service process: starts, survives SIGHUP, stops on SIGTERM."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+SUPERVISOR = Path(sys.executable).with_name("supervisor")
+DATA = Path(__file__).resolve().parents[1] / "supervisor" / "data"
+
+CONFIG = """
+[aircraft]
+name = "2"
+id = 1
+home = [45.27, 27.96, 300.0]
+
+[can]
+interface = "virtual"
+channel = "cli-run-{tag}"
+
+[formation]
+file = "v_3.json"
+
+[timeouts]
+ready_grace_s = 0.5
+"""
+
+
+@pytest.fixture
+def config(tmp_path: Path) -> Path:
+    shutil.copy(DATA / "formations" / "v_3.json", tmp_path / "v_3.json")
+    p = tmp_path / "supervisor.toml"
+    p.write_text(CONFIG.format(tag=os.getpid()))
+    return p
+
+
+@pytest.fixture
+def notify_socket(tmp_path: Path) -> Iterator[tuple[socket.socket, str]]:
+    path = str(tmp_path / "notify.sock")
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    s.bind(path)
+    s.settimeout(0.2)
+    yield s, path
+    s.close()
+
+
+def _start(config: Path, notify_path: str) -> subprocess.Popen[str]:
+    env = dict(os.environ, NOTIFY_SOCKET=notify_path)
+    env.pop("WATCHDOG_USEC", None)
+    env.pop("WATCHDOG_PID", None)
+    return subprocess.Popen([str(SUPERVISOR), "run", "--config", str(config)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_ready(sock: socket.socket, proc: subprocess.Popen[str], timeout: float) -> list[str]:
+    """Datagrams up to and including READY=1 (fails if the process dies first)."""
+    got: list[str] = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        try:
+            got.append(sock.recv(4096).decode())
+        except TimeoutError:
+            continue
+        if "READY=1" in got[-1]:
+            return got
+    pytest.fail(f"no READY=1 within {timeout} s; got {got}")
+
+
+def _stop(proc: subprocess.Popen[str]) -> tuple[int, str, str]:
+    if proc.poll() is not None:
+        out, err = proc.communicate()
+        return proc.returncode, out, err
+    proc.send_signal(signal.SIGTERM)
+    try:
+        out, err = proc.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f"did not stop on SIGTERM: {err}")
+    return proc.returncode, out, err
+
+
+def test_run_starts_degraded_and_stops_cleanly_on_sigterm(
+        config: Path, notify_socket: tuple[socket.socket, str]) -> None:
+    sock, path = notify_socket
+    proc = _start(config, path)
+    try:
+        msgs = _wait_ready(sock, proc, timeout=20.0)
+        # no autopilot on the bus: READY after the grace period, saying why it is degraded
+        assert any("degraded" in m for m in msgs), msgs
+        time.sleep(1.0)
+        assert proc.poll() is None
+    finally:
+        rc, out, err = _stop(proc)
+    assert rc == 0, err
+    assert "Traceback" not in err and "Traceback" not in out
+
+
+def test_sighup_reloads_rules_and_does_not_kill_it(
+        config: Path, notify_socket: tuple[socket.socket, str]) -> None:
+    sock, path = notify_socket
+    proc = _start(config, path)
+    try:
+        _wait_ready(sock, proc, timeout=20.0)
+        proc.send_signal(signal.SIGHUP)
+        time.sleep(1.0)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGHUP)
+        time.sleep(0.5)
+        assert proc.poll() is None, proc.communicate()
+    finally:
+        rc, _out, err = _stop(proc)
+    assert rc == 0, err
+    assert "rules reloaded" in err, err
+    assert "Traceback" not in err
+
+
+def test_run_refuses_a_broken_config(tmp_path: Path) -> None:
+    p = tmp_path / "broken.toml"
+    p.write_text('[aircraft]\nname = "x"\nid = 40\n[can]\ninterface = "virtual"\n')
+    r = subprocess.run([str(SUPERVISOR), "run", "--config", str(p)], capture_output=True,
+                       text=True, timeout=30)
+    assert r.returncode == 2
+    assert "aircraft.id" in r.stderr and "Traceback" not in r.stderr
