@@ -249,3 +249,21 @@ def test_install_with_venv_runs_the_supervisor(tmp_path: Path) -> None:
     assert "check" in sh(exe, "--help").stdout
     assert "doctor" in sh(exe, "--help").stdout
     verify_root(root, "uav-supervisor.service")
+
+
+def test_installed_config_with_shipped_formation_checks(tmp_path: Path) -> None:
+    """What ExecStartPre= runs, on the installed config with a shipped formation enabled."""
+    import sys
+
+    root = tmp_path / "root"
+    install(root, "--no-venv")
+    conf = root / "etc/uav-supervisor/supervisor.toml"
+    text = conf.read_text()
+    assert '# file = "formations/v_3.json"' in text
+    conf.write_text(text.replace('# file = "formations/v_3.json"', 'file = "formations/v_3.json"'))
+    exe = Path(sys.executable).with_name("supervisor")
+    proc = sh(exe, "check", "--config", conf, check=False)
+    assert proc.returncode == 0, proc.stderr
+    conf.write_text(conf.read_text().replace("bitrate = 500000", "bitrate = 123"))
+    proc = sh(exe, "check", "--config", conf, check=False)
+    assert proc.returncode == 2 and "can.bitrate: 123" in proc.stderr
