@@ -1,0 +1,119 @@
+"""The lock-step bench: flies the shipped v3 scenario, deterministic, with readable outputs."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import can
+import cantools
+import pytest
+
+from hil.bench import Bench, BenchResult
+from hil.cli.main import main
+from hil.metrics import compute_metrics
+from hil.scenario import load_scenario
+
+DBC = Path(__file__).resolve().parents[1] / "can_dbc" / "uav_formation.dbc"
+
+
+def _fly(**changes: object) -> BenchResult:
+    with Bench(load_scenario("v3").with_(**changes)) as bench:
+        return bench.run()
+
+
+@pytest.fixture(scope="module")
+def pointmass_run() -> BenchResult:
+    return _fly(fdm="pointmass", duration_s=60.0)
+
+
+def _check_metrics(res: BenchResult, m: dict) -> None:
+    sc = res.scenario
+    followers = {n: a for n, a in m["aircraft"].items() if a["role"] == "follower"}
+    leaders = [n for n, a in m["aircraft"].items() if a["role"] == "leader"]
+    assert len(followers) == 2 and len(leaders) == 1
+    for name, a in followers.items():
+        for k in ("along", "cross", "up", "total"):
+            assert math.isfinite(a["slot_error_rms"][k]), (name, a)
+        assert a["slot_error_rms"]["total"] < m["loss_threshold_m"], (name, a)
+        assert sum(a["mode_percent"].values()) == pytest.approx(100.0, abs=0.1)
+    assert m["min_separation_m"] > sc.emergency_space
+    assert m["emergency_space_m"] == sc.emergency_space
+    steps = round(sc.duration_s / 0.1) + 1
+    for i in res.names:
+        assert sum(1 for s in res.samples if s.aircraft == i) == steps
+
+
+def test_pointmass_v3_flies_in_formation(pointmass_run: BenchResult) -> None:
+    res = pointmass_run
+    assert set(res.names) == {0, 1, 2} and res.leader_id in res.names
+    _check_metrics(res, compute_metrics(res))
+    # judge the second half too, not only the single sample at the end of the join phase
+    later = dataclasses.replace(res, scenario=res.scenario.with_(join_s=30.0))
+    m = compute_metrics(later)
+    _check_metrics(later, m)
+    for a in m["aircraft"].values():
+        if a["role"] == "follower":
+            assert a["formation_losses"] == 0
+            assert a["mode_percent"]["maintain"] > 50.0
+
+
+def test_bench_is_deterministic(pointmass_run: BenchResult) -> None:
+    again = _fly(fdm="pointmass", duration_s=60.0)
+    assert len(again.samples) == len(pointmass_run.samples)
+    # repr: NaN slot errors (the leader) must compare equal too
+    assert [repr(dataclasses.astuple(s)) for s in again.samples] == \
+        [repr(dataclasses.astuple(s)) for s in pointmass_run.samples]
+    assert again.radio == pointmass_run.radio
+
+
+def test_jsbsim_run_of_30_s() -> None:
+    res = _fly(fdm="jsbsim", duration_s=30.0, join_s=20.0)
+    _check_metrics(res, compute_metrics(res))
+    leader = [s for s in res.samples if s.aircraft == res.leader_id]
+    assert leader[-1].speed > 10.0  # still flying
+    moved = math.hypot(leader[-1].x - leader[0].x, leader[-1].y - leader[0].y)
+    assert moved > 300.0
+
+
+def test_hil_bench_fly_writes_readable_outputs(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    assert main(["fly", "v3", "--fdm", "pointmass", "--duration", "40", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "minimum separation" in printed
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["scenario"] == "v3" and metrics["duration_s"] == 40.0
+    assert metrics["min_separation_m"] > metrics["emergency_space_m"]
+    with (out / "trajectories.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 3 * 401
+    assert {r["name"] for r in rows} == set(metrics["aircraft"])
+    db = cantools.database.load_file(str(DBC))
+    logs = sorted(out.glob("can-*.log"))
+    assert len(logs) == 3
+    for log in logs:
+        names: set[str] = set()
+        n = 0
+        for msg in can.LogReader(log):
+            decoded = db.decode_message(msg.arbitration_id, bytes(msg.data))
+            assert decoded
+            names.add(db.get_message_by_frame_id(msg.arbitration_id).name)
+            n += 1
+        assert n > 100, log
+        assert {"AP_Position", "AP_Kinematics", "AP_Attitude", "AP_Status",
+                "SUP_Command"} <= names, (log, names)
+        assert any(x.startswith("RADIO_PeerMotion") for x in names), names
+    for png in ("ground_tracks.png", "slot_error.png", "modes.png"):
+        p = out / png
+        assert p.is_file() and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_hil_bench_fly_unknown_scenario_is_one_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["fly", "no-such-scenario", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "no-such-scenario" in err and "Traceback" not in err
