@@ -240,8 +240,9 @@ def test_on_failure_reporter(tmp_path: Path) -> None:
     assert lines[1] == "<4>  last warning: supervisor.io: telemetry stale for 1.2 s"
 
 
+@pytest.mark.slow
 def test_install_with_venv_runs_the_supervisor(tmp_path: Path) -> None:
-    """A real venv with the project pip-installed from this repository (about 15 s)."""
+    """A real venv with the project pip-installed from this repository (15-25 s here)."""
     root = tmp_path / "root"
     out = install(root)
     assert "installed: /opt/uav-supervisor/venv (supervisor " in out
