@@ -111,15 +111,23 @@ class Supervisor:
             frame = self.mission.frame()
         self.state = StateManager(io, config.aircraft_id, config.limits, frame)
         self.engine = engine or RuleEngine(config.rules_dir or SHIPPED_RULES)
-        self.controller = make_controller(config.algorithm, config.limits,
-                                          **config.params.get("formation", {}))
+        fparams = dict(config.params.get("formation", {}))
+        if config.algorithm == "predictive":
+            # one notion of "stale" and "lost" for the controller and the rules' failsafes
+            fparams.setdefault("stale_after_s", config.timeouts.leader_stale_s)
+            fparams.setdefault("lost_after_s", config.timeouts.leader_lost_s)
+        self.controller = make_controller(config.algorithm, config.limits, **fparams)
         me = self._me()
         ps = me.personal_space if me else 20.0
         es = me.emergency_space if me else 10.0
+        aparams = dict(config.params.get("avoidance", {}))
+        # Peers are dead-reckoned from their time of validity with a turn-rate model; on the
+        # bench its error stays within a few metres at 3 s of age, so the age margin can be
+        # far below the module's stand-alone default without eating the slots' spacing.
+        aparams.setdefault("margin_per_second_of_age", 1.5)
         self.avoidance = CollisionAvoidance(
             config.aircraft_id, config.limits,
-            AvoidanceParams(personal_space=ps, emergency_space=es,
-                            **config.params.get("avoidance", {})))
+            AvoidanceParams(personal_space=ps, emergency_space=es, **aparams))
         self.route: RouteFollower | None = None
         self.geofence: Geofence | None = None
         self.leader_id: int | None = self._initial_leader()
@@ -362,6 +370,12 @@ class Supervisor:
             return cmdlib.from_proposal(p)
         self._loiter_center = None
         if d.module == Module.BLEND:
+            # Collision avoidance already chose the flyable command closest to the
+            # formation's wish (its ``preferred``); blending that again with the formation's
+            # own proposal would only weaken the escape. Blend only without its opinion.
+            ca = proposals.get(Module.COLLISION_AVOIDANCE)
+            if ca is not None and ca.heading is not None:
+                return cmdlib.from_proposal(ca)
             return cmdlib.blend(proposals, d.weights)
         return cmdlib.from_proposal(proposals.get(d.module))
 

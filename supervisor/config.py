@@ -35,7 +35,7 @@ class Timeouts:
     """Data ages (s) that trigger the failsafe stages; see rules/README.md."""
 
     telemetry_stale_s: float = 1.0
-    leader_stale_s: float = 2.0
+    leader_stale_s: float = 5.0
     leader_hold_s: float = 10.0
     loiter_s: float = 60.0
     leader_lost_s: float = 15.0

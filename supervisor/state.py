@@ -188,8 +188,9 @@ class StateManager:
                 turn_rate = wrap_pi(geo.course - prev.geo.course) / dt
                 vertical = (geo.alt_m - prev.geo.alt_m) / dt
                 # smooth the estimates: the radio delivers at a few hertz with jitter
+                # (altitude is quantised to 0.2 m: the climb rate needs a longer filter)
                 turn_rate = 0.5 * turn_rate + 0.5 * prev.local.turn_rate
-                vertical = 0.5 * vertical + 0.5 * prev.local.vertical_speed
+                vertical = 0.15 * vertical + 0.85 * prev.local.vertical_speed
         geo = GeoState(geo.lat_deg, geo.lon_deg, geo.alt_m, geo.ground_speed, geo.course,
                        vertical, t_valid)
         self.peers[peer_id] = PeerTrack(peer_id, geo, _local(self.frame, geo, turn_rate),

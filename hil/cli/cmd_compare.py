@@ -17,7 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                     "and print both metric sets per follower with their ratios "
                     "(thesis / predictive: above 1 means predictive is better).")
     p.add_argument("scenario")
-    p.add_argument("--out", "-o", default="out", help="output directory (default: out/NAME-compare)")
+    p.add_argument("--out", "-o", default="out",
+                   help="output directory (default: out/NAME-compare)")
     p.add_argument("--fdm", choices=("jsbsim", "pointmass"))
     p.add_argument("--duration", type=float)
     p.add_argument("--no-plots", action="store_true")

@@ -43,11 +43,8 @@ def check_all(config_path: str) -> list[str]:
             formation = load_formation(cfg.formation_file)
         except SupervisorError as exc:
             problems.extend(getattr(exc, "problems", None) or [str(exc)])
-    if formation is not None:
-        try:
-            formation.drone_by_id(cfg.aircraft_id)
-        except Exception:
-            problems.append(f"{cfg.source}: aircraft.id {cfg.aircraft_id} is not a drone of "
+    if formation is not None and formation.drone_by_id(cfg.aircraft_id) is None:
+        problems.append(f"{cfg.source}: aircraft.id {cfg.aircraft_id} is not a drone of "
                             f"formation {cfg.formation_file}")
     if cfg.mission_file is not None:
         from supervisor.navigation.mission import load_mission

@@ -32,7 +32,8 @@ def _subcommand_modules(package: str) -> list[ModuleType]:
     return [importlib.import_module(f"{package}.{name}") for name in names]
 
 
-def build_parser(prog: str, description: str, package: str, version: str) -> argparse.ArgumentParser:
+def build_parser(prog: str, description: str, package: str, version: str
+                 ) -> argparse.ArgumentParser:
     """A parser whose subcommands are the ``cmd_*`` modules of ``package``."""
     parser = argparse.ArgumentParser(prog=prog, description=description)
     parser.add_argument("--version", action="version", version=f"%(prog)s {version}")
