@@ -93,6 +93,7 @@ def test_hil_bench_fly_writes_readable_outputs(
     assert len(rows) == 3 * 401
     assert {r["name"] for r in rows} == set(metrics["aircraft"])
     db = cantools.database.load_file(str(DBC))
+    assert isinstance(db, cantools.database.can.Database)
     logs = sorted(out.glob("can-*.log"))
     assert len(logs) == 3
     for log in logs:
@@ -117,3 +118,19 @@ def test_hil_bench_fly_unknown_scenario_is_one_line(
     assert main(["fly", "no-such-scenario", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "no-such-scenario" in err and "Traceback" not in err
+
+
+def test_hil_bench_compare_flies_both_algorithms(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "cmp"
+    assert main(["compare", "v3", "--fdm", "pointmass", "--duration", "20", "--no-plots",
+                 "--out", str(out)]) == 0
+    table = capsys.readouterr().out
+    assert "thesis" in table and "predictive" in table and "RMS total" in table
+    both = json.loads((out / "compare.json").read_text())
+    assert both["thesis"]["algorithm"] == "thesis"
+    assert both["predictive"]["algorithm"] == "predictive"
+    for algo in ("thesis", "predictive"):
+        assert (out / algo / "metrics.json").is_file()
+        assert len(list((out / algo).glob("can-*.log"))) == 3
+        assert not list((out / algo).glob("*.png"))

@@ -195,9 +195,6 @@ def test_check_good_config_exits_0(good: Path, capsys: pytest.CaptureFixture[str
     assert cap.err.strip() == ""
 
 
-@pytest.mark.xfail(strict=True, reason="cmd_check.check_all wraps formation.drone_by_id() in "
-                   "try/except, but drone_by_id returns None for an unknown id instead of "
-                   "raising, so an aircraft.id outside the formation passes `check`")
 def test_check_reports_aircraft_not_in_formation(
         good: Path, capsys: pytest.CaptureFixture[str]) -> None:
     good.write_text(GOOD.replace("id = 1", "id = 9"))

@@ -129,7 +129,7 @@ def test_incomplete_and_no_fix_samples_are_counted_not_used(rig: Rig) -> None:
                            "GpsFix": 3, "AutopilotMode": 2, "GpsTimeOfWeek": TOW0 + 5200})
     rig.step()
     assert rig.sm.counters["telemetry_incomplete"] == 2
-    assert rig.sm.own.gps_tow_ms == TOW0 + 200  # type: ignore[union-attr]
+    assert rig.sm.own is not None and rig.sm.own.gps_tow_ms == TOW0 + 200
 
 
 def test_position_jump_and_repeated_time_are_counted(rig: Rig) -> None:
