@@ -13,7 +13,8 @@
 #   --keep              keep the run directory (init script, boot log) for debugging
 #   --check             only check that UML can be used here; prints the reason if not
 #
-# The command's output (stdout and stderr merged) is streamed to this script's stdout; the
+# The command's output (stdout and stderr merged; the guest console, with TERM=dumb) is streamed
+# to this script's stdout, and processes it leaves behind are killed when it ends; the
 # kernel's boot log is kept aside and printed only when the guest fails to report a status.
 # Exit status: the command's own, or 125 for any failure of the runner or guest (one line
 # on stderr starting with "run-in-uml:" says why), 124 on timeout.
@@ -152,8 +153,10 @@ for ((i = 0; i < buses; i++)); do
 done
 cd "$workdir" || setup_fail "cd $workdir"
 echo "$begin"
-"${cmd[@]}" </dev/null 2>&1 | cat
-rc=${PIPESTATUS[0]}
+"${cmd[@]}" </dev/null 2>&1
+rc=$?
+# Processes the command left behind would keep the console busy: end them (PID 1 survives).
+kill -KILL -1 2>/dev/null
 echo "$end"
 finish "$rc"
 EOF
