@@ -163,13 +163,19 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
     link = p.keys(data.get("link", {}), _LINK, "link")
     wind = p.keys(data.get("wind", {}), _WIND, "wind")
     faults = []
-    for i, fl in enumerate(data.get("faults", []) or []):
+    raw_faults = data.get("faults", [])
+    if not isinstance(raw_faults, list):
+        p.problems.append("faults: must be an array of tables ([[faults]])")
+        raw_faults = []
+    for i, fl in enumerate(raw_faults):
         w = f"faults[{i}]"
         t = p.keys(fl, _FAULT, w)
         k = t.get("kind")
         if k not in FAULT_KINDS:
             p.problems.append(f"{w}.kind: {k!r} is not one of {', '.join(FAULT_KINDS)}")
         ac = t.get("aircraft")
+        if ac is not None and (not isinstance(ac, int) or isinstance(ac, bool)):
+            p.problems.append(f"{w}.aircraft: must be an integer aircraft id, got {ac!r}")
         faults.append(Fault(str(k), p.num(t, "at_s", w, None, 0),
                             p.num(t, "until_s", w, math.inf, 0) if "until_s" in t else math.inf,
                             int(ac) if isinstance(ac, int) else None,

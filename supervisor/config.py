@@ -123,7 +123,8 @@ class _Reader:
                                          f"got {value!r}")
         for section, keys in _SCHEMA.items():
             for key, (_, required) in keys.items():
-                if required and key not in self.data.get(section, {}):
+                body = self.data.get(section, {})
+                if required and isinstance(body, dict) and key not in body:
                     self.problems.append(f"{section}.{key}: required")
 
     def get(self, section: str, key: str, default: Any) -> Any:

@@ -145,9 +145,7 @@ def test_broken_config_names_every_problem_once(tmp_path: Path) -> None:
     ('[aircraft]\nname = "a"\nid = 1\n[rules]\ndir = "nowhere"\n', "rules.dir"),
     ('[aircraft]\nname = "a"\nid = 1\n[limits]\nmin_speed = 30\ncruise_speed = 20\n',
      "limits:"),
-    pytest.param('aircraft = 3\n', "aircraft: must be a table", marks=pytest.mark.xfail(
-        strict=True, reason="config.py _Reader.check_shape: the required-key loop does "
-        "`key not in self.data.get(section, {})` on a non-table section and raises TypeError")),
+    ('aircraft = 3\n', "aircraft: must be a table"),
     pytest.param('[aircraft]\nname = "a"\nid = 1\n[can]\noptions = 3\n', "can.options"),
 ])
 def test_each_bad_field_is_named(tmp_path: Path, text: str, field: str) -> None:

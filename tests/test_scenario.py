@@ -131,17 +131,11 @@ def test_shipped_scenarios_load(path: Path) -> None:
 _LEGS = '[formation]\ntemplate = "v"\n[leader]\nlegs = [{heading_deg = 1, duration_s = 5}]\n'
 
 
-@pytest.mark.xfail(strict=True, reason="hil/scenario.py parse_scenario iterates "
-                   "`data.get('faults', []) or []` without checking it is a list: "
-                   "`faults = 3` raises TypeError instead of ScenarioError")
 def test_faults_not_a_list_is_named(tmp_path: Path) -> None:
     probs = _problems(tmp_path, "faults = 3\n" + _LEGS)
     assert any(x.startswith("faults") for x in probs), probs
 
 
-@pytest.mark.xfail(strict=True, reason="hil/scenario.py parse_scenario turns a non-integer "
-                   "faults[i].aircraft into None silently (`int(ac) if isinstance(ac, int) "
-                   "else None`); for gps_noise None means every aircraft")
 def test_fault_aircraft_must_be_an_integer(tmp_path: Path) -> None:
     probs = _problems(tmp_path, _LEGS + '[[faults]]\nkind = "gps_noise"\nat_s = 1\n'
                       'value = 5\naircraft = "2"\n')
