@@ -24,6 +24,12 @@ On a runtime error, an unsettled run or no decision, the tick's decision is
 in :attr:`RuleEngine.faults`, logged once per distinct message, and kept in
 :meth:`RuleEngine.status` for the heartbeat. The control loop never stalls on the rules.
 
+The host never keeps clipspy ``Fact`` objects: clipspy 1.0.6's ``Fact.__del__`` calls
+``ReleaseFact`` with the wrong arity and swallows the ``TypeError``, so every fact it wraps
+stays held and is never freed once retracted (memory grows every tick). The host holds raw
+fact pointers with its own ``RetainFact``/``ReleaseFact`` and reads facts without holding them,
+and uses its own FactBuilder/FactModifier per template.
+
 State that persists across ticks (failsafe stage and timer, agent on/off, elected leader,
 mode times) lives in CLIPS facts owned by the rules. The host keeps only: the operator
 command ``seq`` numbers already seen (so a retransmitted command acts once) and the previous
@@ -44,6 +50,7 @@ from typing import Any, Literal
 
 import clips
 from clips._clips import ffi, lib
+from clips.facts import fact_pp_string, slot_value
 from clips.values import clips_value
 
 from supervisor import lifecycle
@@ -124,9 +131,14 @@ class _Session:
         self.peers: dict[int, tuple[Any, dict[str, object]]] = {}
         self.proposals: dict[str, tuple[Any, dict[str, object]]] = {}
         self.modifiers: dict[str, Any] = {}
+        self.builders: dict[str, Any] = {}
+        self.slot_names: dict[str, list[str]] = {}
 
     def close(self) -> None:
         # Fact handles reference the environment's memory: drop them before it goes.
+        for table in (self.single, self.peers, self.proposals):
+            for fact, _ in table.values():
+                lib.ReleaseFact(fact)
         self.single.clear()
         self.peers.clear()
         self.proposals.clear()
@@ -134,6 +146,9 @@ class _Session:
         for modifier in self.modifiers.values():
             lib.FMDispose(modifier)
         self.modifiers.clear()
+        for builder in self.builders.values():
+            lib.FBDispose(builder)
+        self.builders.clear()
 
 
 def _load(rules: RulesPath, allow_override: bool) -> tuple[_Session | None, list[RuleProblem]]:
@@ -270,13 +285,13 @@ class RuleEngine:
             old_t, new_t = old.tpl.get(name), new.tpl.get(name)
             if old_t is None or new_t is None:
                 continue
-            saved = [dict(f) for f in old_t.facts()]
+            saved = [slots for _, slots in _rows(old, name)]
             if not saved:
                 continue
-            for f in list(new_t.facts()):
-                f.retract()
+            for ptr, _ in _rows(new, name):
+                lib.Retract(ptr)
             for slots in saved:
-                new_t.assert_fact(**slots)
+                lib.ReleaseFact(_assert(new, name, slots))
 
     # ------------------------------------------------------------------ the tick
     def tick(self, inp: TickInput) -> Decision:
@@ -299,7 +314,7 @@ class RuleEngine:
             except queue.Empty:
                 break
         self._update_inputs(s, inp, sanitiser)
-        asserted = self._assert_commands(s, commands, sanitiser)
+        self._assert_commands(s, commands, sanitiser)
         if sanitiser.count:
             self.faults.sanitised_values += sanitiser.count
             self._log_once(logging.WARNING, "sanitised:" + ",".join(sorted(sanitiser.fields)),
@@ -327,7 +342,7 @@ class RuleEngine:
             fault = (f"rules did not settle: run limit of {self.run_limit} firings reached "
                      f"(a rule loop?)")
         decision = self._read(s, inp, fault)
-        self._cleanup(s, asserted)
+        self._cleanup(s)
         self._tick_count += 1
         return decision
 
@@ -345,13 +360,13 @@ class RuleEngine:
                     _modify(s, template, fact, changed)
                     table[key] = (fact, slots)
                 return
-            fact.retract()
-        table[key] = (s.tpl[template].assert_fact(**slots), slots)
+            _release_and_retract(s, fact)
+        table[key] = (_assert(s, template, slots), slots)
 
-    def _drop(self, table: dict[Any, tuple[Any, dict[str, object]]], key: Any) -> None:
+    def _drop(self, s: _Session, table: dict[Any, tuple[Any, dict[str, object]]], key: Any) -> None:
         entry = table.pop(key, None)
-        if entry is not None and entry[0].exists:
-            entry[0].retract()
+        if entry is not None:
+            _release_and_retract(s, entry[0])
 
     def _update_inputs(self, s: _Session, inp: TickInput, san: Sanitiser) -> None:
         now = san.age(inp.now, "now")
@@ -364,7 +379,7 @@ class RuleEngine:
         self._set(s, s.single, "succession", "succession",
                   {"order": [int(i) for i in inp.succession]})
         if inp.leader is None:
-            self._drop(s.single, "leader")
+            self._drop(s, s.single, "leader")
         else:
             self._set(s, s.single, "leader", "leader", san.leader(inp.leader))
         seen: set[int] = set()
@@ -376,7 +391,7 @@ class RuleEngine:
             seen.add(pid)
             self._set(s, s.peers, pid, "peer", slots)
         for pid in [k for k in s.peers if k not in seen]:
-            self._drop(s.peers, pid)
+            self._drop(s, s.peers, pid)
         by_module: dict[str, Any] = {}
         for prop in inp.proposals:
             name = str(prop.source)
@@ -389,48 +404,45 @@ class RuleEngine:
                       san.proposal(name, by_module.get(name)))
 
     def _assert_commands(self, s: _Session, commands: list[OperatorCommand],
-                         san: Sanitiser) -> list[Any]:
-        asserted = []
+                         san: Sanitiser) -> None:
         for cmd in commands:
             if cmd.seq in self._seen_seqs:
                 self.faults.duplicate_commands += 1
                 continue
             self._seen_seqs.append(cmd.seq)
-            asserted.append(s.tpl["operator-command"].assert_fact(**san.command(cmd)))
-        return asserted
+            lib.ReleaseFact(_assert(s, "operator-command", san.command(cmd)))
 
-    def _cleanup(self, s: _Session, commands: list[Any]) -> None:
-        for fact in commands:
-            if fact.exists:
-                self.faults.unhandled_commands += 1
-                cmd = dict(fact)
-                self._log_once(logging.WARNING, f"unhandled:{cmd['command']}",
-                               f"operator command {cmd['command']} (seq {cmd['seq']}) was not "
-                               "handled by any rule")
-                fact.retract()
-        for fact in list(s.tpl["request"].facts()):
-            fact.retract()
+    def _cleanup(self, s: _Session) -> None:
+        """Retract what the host asserted for this tick only: left-over commands, requests."""
+        for ptr, cmd in _rows(s, "operator-command"):
+            self.faults.unhandled_commands += 1
+            self._log_once(logging.WARNING, f"unhandled:{cmd['command']}",
+                           f"operator command {cmd['command']} (seq {cmd['seq']}) was not "
+                           "handled by any rule")
+            lib.Retract(ptr)
+        for ptr, _ in _rows(s, "request"):
+            lib.Retract(ptr)
 
     # ------------------------------------------------------------------ reading back
     def _read(self, s: _Session, inp: TickInput, fault: str | None) -> Decision:
         agent_enabled = True
-        for f in s.tpl["agent"].facts():
+        for _, f in _rows(s, "agent"):
             agent_enabled = str(f["enabled"]) == "TRUE"
         mode_times: dict[Mode, float] = {}
-        for f in s.tpl["mode-time"].facts():
+        for _, f in _rows(s, "mode-time"):
             try:
                 mode_times[Mode(str(f["mode"]))] = float(f["seconds"])
             except ValueError:
                 continue
         new_leader: int | None = None
         formation: int | None = None
-        for f in s.tpl["request"].facts():
+        for _, f in _rows(s, "request"):
             if str(f["kind"]) == "change-leader":
                 new_leader = int(f["value"])
             else:
                 formation = int(f["value"])
         if fault is None:
-            decisions = [dict(f) for f in s.tpl["decision"].facts()]
+            decisions = [f for _, f in _rows(s, "decision")]
             if not decisions:
                 self.faults.no_decision += 1
                 fault = "rules made no decision (no claim; is the default rule missing?)"
@@ -491,6 +503,10 @@ class RuleEngine:
         return "".join(rest)
 
     # ------------------------------------------------------------------ reporting
+    def memory_used(self) -> int:
+        """Bytes CLIPS has in use (``mem-used``): flat over a long flight, or a leak."""
+        return int(self._live().env.eval("(mem-used)"))
+
     def status(self) -> EngineStatus:
         """Health for the heartbeat: healthy unless the last tick fell back."""
         return EngineStatus(
@@ -503,7 +519,63 @@ class RuleEngine:
 
     def facts(self) -> list[str]:
         """Every fact in the environment, as CLIPS prints it (for debugging and tests)."""
-        return [str(f) for f in self._live().env.facts()]
+        s = self._live()
+        out = []
+        ptr = lib.GetNextFact(s.env._env, ffi.NULL)
+        while ptr != ffi.NULL:
+            out.append(" ".join(fact_pp_string(s.env._env, ptr).split()))
+            ptr = lib.GetNextFact(s.env._env, ptr)
+        return out
+
+
+def _assert(s: _Session, template: str, slots: dict[str, object]) -> Any:
+    """Assert a fact through a FactBuilder kept for its template (see :func:`_modify`)."""
+    env = s.env._env
+    builder = s.builders.get(template)
+    if builder is None:
+        builder = lib.CreateFactBuilder(env, template.encode())
+        s.builders[template] = builder
+    for name, value in slots.items():
+        ret = lib.FBPutSlot(builder, name.encode(), clips_value(env, value=value))
+        if ret != 0:
+            lib.FBAbort(builder)
+            raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
+    fact = lib.FBAssert(builder)
+    if fact == ffi.NULL:
+        raise RuleError(f"cannot assert {template} fact (error {lib.FBError(env)})")
+    lib.RetainFact(fact)  # the host holds it; released by _release_and_retract / close
+    return fact
+
+
+def _release_and_retract(s: _Session, fact: Any) -> None:
+    """Drop the host's hold on a fact, then retract it.
+
+    Order matters: CLIPS frees a retracted fact only if nobody holds it at that moment; a
+    fact retracted while held and released later is never freed (memory grows per tick).
+    """
+    lib.ReleaseFact(fact)
+    if lib.FactExistp(fact):
+        lib.Retract(fact)
+
+
+def _rows(s: _Session, template: str) -> list[tuple[Any, dict[str, Any]]]:
+    """The facts of a template and their slots, read without holding the facts.
+
+    clipspy's ``Template.facts()`` retains each fact it yields; a fact retained and released
+    at the top level and retracted later is never freed by CLIPS, so the host reads raw.
+    """
+    env = s.env._env
+    names = s.slot_names.get(template)
+    if names is None:
+        names = [slot.name for slot in s.tpl[template].slots]
+        s.slot_names[template] = names
+    tp = s.tpl[template]._ptr()
+    out = []
+    fact = lib.GetNextFactInTemplate(tp, ffi.NULL)
+    while fact != ffi.NULL:
+        out.append((fact, {n: slot_value(env, fact, n) for n in names}))
+        fact = lib.GetNextFactInTemplate(tp, fact)
+    return out
 
 
 def _modify(s: _Session, template: str, fact: Any, slots: dict[str, object]) -> None:
@@ -519,14 +591,16 @@ def _modify(s: _Session, template: str, fact: Any, slots: dict[str, object]) -> 
     if modifier is None:
         modifier = lib.CreateFactModifier(env, ffi.NULL)
         s.modifiers[template] = modifier
-    if lib.FMSetFact(modifier, fact._fact) != lib.FME_NO_ERROR:
+    if lib.FMSetFact(modifier, fact) != lib.FME_NO_ERROR:
         raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
     for name, value in slots.items():
         ret = lib.FMPutSlot(modifier, name.encode(), clips_value(env, value=value))
         if ret != 0:
             lib.FMAbort(modifier)
             raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
-    if lib.FMModify(modifier) == ffi.NULL:
+    done = lib.FMModify(modifier)
+    lib.FMAbort(modifier)  # the modifier holds the fact until reset: do not let it
+    if done == ffi.NULL:
         raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
 
 

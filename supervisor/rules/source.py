@@ -230,14 +230,24 @@ def clips_message(raw: str) -> tuple[str, str]:
     return message or "CLIPS rejected the construct", echo
 
 
-def error_line(construct: Construct, echo: str) -> int:
-    """The line of the token where CLIPS stopped, from the text it echoed back."""
+def error_line(construct: Construct, echo: str, message: str = "") -> int:
+    """The line of the token where CLIPS stopped, from the text it echoed back.
+
+    Some errors (type and value constraints) are found only after the whole construct was
+    read, so CLIPS echoes all of it; then the first token the message quotes (a slot or
+    function name) points at the line instead.
+    """
     if not echo.strip():
         return construct.line
     echoed, _, _ = tokenize(echo)
     count = len(echoed)
     if count == 0:
         return construct.line
+    if count >= len(construct.tokens) - 1:
+        for quoted in re.findall(r"'([^']+)'", message):
+            for tok in construct.tokens[3:]:
+                if tok.text == quoted:
+                    return tok.line
     index = min(count, len(construct.tokens)) - 1
     return construct.tokens[index].line
 
@@ -324,7 +334,7 @@ def load_rules(env: clips.Environment, router: CaptureRouter,
                 env.build(c.text)
             except clips.CLIPSError:
                 message, echo = clips_message(router.take_errors())
-                problems.append(RuleProblem(c.file, error_line(c, echo), message))
+                problems.append(RuleProblem(c.file, error_line(c, echo, message), message))
                 continue
             router.take_errors()
             defined[(_namespace(c.kind), c.name.lower())] = c
