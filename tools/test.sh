@@ -1,18 +1,43 @@
 #!/usr/bin/env bash
-# Set up (system packages, venv, project) and run every test: pytest (the vcan tests run
-# under User-Mode Linux where the kernel has no CAN), the rule checks and test cases, ruff.
+# Set up (system packages, venv, project; quick when already done) and run every check:
+# pytest (tests marked vcan run on real SocketCAN, under User-Mode Linux where the kernel has
+# no CAN: see tests/vcan_plugin.py), the CLIPS rule checks and rule test cases when rules/ has
+# .clp files, and ruff. Extra arguments go to pytest. Exit status is non-zero if any failed,
+# and pytest collecting no test (its exit 5) counts as a failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
 bash tools/setup.sh
+# The UML runner compiles a small LD_PRELOAD shim (tools/uml/xstate_shim.c) at each boot.
+if ! command -v cc >/dev/null 2>&1 || [[ ! -f /usr/include/dlfcn.h ]]; then
+  if [[ $(id -u) -eq 0 ]] && command -v apt-get >/dev/null; then
+    echo "test.sh: installing gcc libc6-dev (for the UML shim)" >&2
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+      gcc libc6-dev >/dev/null
+  else
+    echo "test.sh: no C compiler: the vcan tests under UML will not run (apt-get install gcc libc6-dev)" >&2
+  fi
+fi
+
+failed=()
 status=0
 .venv/bin/python -m pytest -q -p no:cacheprovider "$@" || status=$?
-if [[ $status -eq 5 ]]; then
-  echo "test.sh: pytest collected no tests" >&2
+case $status in
+  0) ;;
+  5) echo "test.sh: pytest collected no tests" >&2; failed+=("pytest (no tests)") ;;
+  *) failed+=("pytest (exit $status)") ;;
+esac
+
+if [[ -d rules ]] && [[ -n $(find rules -name '*.clp' -print -quit) ]]; then
+  .venv/bin/supervisor rules check rules/ || failed+=("supervisor rules check")
+  .venv/bin/supervisor rules test rules/ || failed+=("supervisor rules test")
+fi
+
+.venv/bin/ruff check supervisor hil tests benchmarks can_dbc || failed+=("ruff")
+
+if ((${#failed[@]})); then
+  echo "test.sh: FAILED: ${failed[*]}" >&2
   exit 1
 fi
-if compgen -G "rules/*.clp" >/dev/null; then
-  .venv/bin/supervisor rules check rules/ || status=1
-  .venv/bin/supervisor rules test rules/ || status=1
-fi
-.venv/bin/ruff check supervisor hil benchmarks can_dbc || status=1
-exit $status
+echo "test.sh: all checks passed"
