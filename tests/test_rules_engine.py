@@ -252,6 +252,29 @@ def test_broken_reload_keeps_the_last_good_rules(rules_copy: Path,
         assert engine.status().last_reload_error == engine.last_reload_error
 
 
+def test_sighup_reloads_after_checking(rules_copy: Path) -> None:
+    import os
+    import signal
+
+    from supervisor.rules import install_sighup
+
+    with RuleEngine(rules_copy) as engine:
+        previous = install_sighup(engine)
+        try:
+            engine.tick(tick_input(0.0))
+            (rules_copy / "zz-bad.clp").write_text("(defrule r (own (colour red)) =>)\n")
+            os.kill(os.getpid(), signal.SIGHUP)
+            d = engine.tick(tick_input(0.1))
+            assert not d.fallback and engine.faults.reload_failures == 1
+            assert "zz-bad.clp:1:" in (engine.status().last_reload_error or "")
+            (rules_copy / "zz-bad.clp").unlink()
+            os.kill(os.getpid(), signal.SIGHUP)
+            engine.tick(tick_input(0.2))
+            assert engine.faults.reloads == 1 and engine.last_reload_error is None
+        finally:
+            signal.signal(signal.SIGHUP, previous)
+
+
 def test_override_marker_and_allow_override(rules_copy: Path, tmp_path: Path) -> None:
     site = tmp_path / "site"
     site.mkdir()

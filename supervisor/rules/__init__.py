@@ -6,7 +6,7 @@ parts), :class:`Decision`, and the authoring tools :func:`check_rules` and
 """
 
 from supervisor.rules.decision import Decision, safe_default
-from supervisor.rules.engine import EngineStatus, RuleEngine, RuleFaults
+from supervisor.rules.engine import EngineStatus, RuleEngine, RuleFaults, install_sighup
 from supervisor.rules.facts import (
     HOST_TEMPLATES,
     LeaderFacts,
@@ -33,5 +33,6 @@ __all__ = [
     "RuleFaults",
     "RuleProblem",
     "TickInput",
+    "install_sighup",
     "safe_default",
 ]

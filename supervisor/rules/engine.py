@@ -111,6 +111,17 @@ class EngineStatus:
     faults: dict[str, int] = field(default_factory=dict)
 
 
+def install_sighup(engine: RuleEngine) -> Any:
+    """Make SIGHUP reload ``engine``'s rules at its next tick; returns the previous handler.
+
+    The handler only sets a flag (:meth:`RuleEngine.request_reload`): the reload itself runs
+    in the control loop's thread, which owns the CLIPS environment. Call from the main thread.
+    """
+    import signal
+
+    return signal.signal(signal.SIGHUP, lambda _sig, _frame: engine.request_reload())
+
+
 def format_problems(problems: Sequence[RuleProblem], limit: int = 3) -> str:
     """Problems as one line: the first few, and how many more."""
     shown = "; ".join(str(p) for p in problems[:limit])
