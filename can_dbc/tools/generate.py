@@ -43,7 +43,8 @@ def e2e(receivers):
 
 def lat_lon(receivers):
     return [
-        sig("Latitude", 0, 32, True, 1e-7, 0, -90, 90, "deg", "WGS84 latitude", receivers=receivers),
+        sig("Latitude", 0, 32, True, 1e-7, 0, -90, 90, "deg", "WGS84 latitude",
+            receivers=receivers),
         sig("Longitude", 32, 32, True, 1e-7, 0, -180, 180, "deg", "WGS84 longitude",
             receivers=receivers),
     ]
