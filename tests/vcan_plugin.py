@@ -117,6 +117,14 @@ def _junit_counts(path: Path) -> dict[str, int] | None:
     return total
 
 
+def _host_dir_visible_in_guest() -> Path:
+    """A temporary directory the guest sees too (it mounts its own /dev, /run, /proc, /sys)."""
+    base = Path(os.environ.get("TMPDIR") or "/tmp")
+    if base.parts[1:2] and base.parts[1] in ("dev", "run", "proc", "sys"):
+        base = Path("/tmp")
+    return base
+
+
 class UmlRunFailed(Exception):
     """The inner pytest run under UML failed; carries its output."""
 
@@ -144,7 +152,7 @@ class UmlVcanItem(pytest.Item):
                             pytrace=False)
             pytest.skip(f"{len(self.nodeids)} vcan tests need SocketCAN: {reason}")
         rootdir = Path(str(self.config.rootpath))
-        report_dir = Path(os.environ.get("TMPDIR", "/tmp"))
+        report_dir = _host_dir_visible_in_guest()
         junit = report_dir / f"vcan-under-uml-{os.getpid()}-{time.monotonic_ns()}.xml"
         inner = [sys.executable, "-m", "pytest", "-m", MARK, "-q", "-rfEs",
                  "-p", "no:cacheprovider", f"--junitxml={junit}", *self.nodeids]

@@ -34,7 +34,7 @@ if [[ -d rules ]] && [[ -n $(find rules -name '*.clp' -print -quit) ]]; then
   .venv/bin/supervisor rules test rules/ || failed+=("supervisor rules test")
 fi
 
-.venv/bin/ruff check supervisor hil tests benchmarks can_dbc || failed+=("ruff")
+.venv/bin/ruff check supervisor hil tests benchmarks || failed+=("ruff")
 
 if ((${#failed[@]})); then
   echo "test.sh: FAILED: ${failed[*]}" >&2

@@ -12,9 +12,8 @@ import subprocess
 import sys
 
 import can
-import cantools
 import pytest
-from vcan_tools import DBC, parse_candump_line
+from vcan_tools import DBC, load_db, parse_candump_line
 
 pytestmark = pytest.mark.vcan
 
@@ -74,7 +73,7 @@ def test_candump_filters_by_id(vcan0, candump, cansend):
 
 
 def test_candump_log_decodes_with_cantools_cli(vcan0, candump):
-    db = cantools.database.load_file(str(DBC))
+    db = load_db()
     pos = db.get_message_by_name("AP_Position")
     kin = db.get_message_by_name("AP_Kinematics")
     dump = candump(vcan0)
@@ -110,7 +109,7 @@ def _parse_cantools_lines(text: str) -> list[tuple[str, dict[str, float]]]:
 
 def test_cantools_decodes_candump_lines_like_python_can_sent(vcan0, candump):
     """Round trip encode -> kernel -> candump text -> decode keeps every signal."""
-    db = cantools.database.load_file(str(DBC))
+    db = load_db()
     att = db.get_message_by_name("AP_Attitude")
     values = {"Roll": -12.34, "Pitch": 5.67, "TrueHeading": 359.99, "Airspeed": 21.0}
     dump = candump(vcan0)

@@ -13,10 +13,11 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
+from functools import partial
 
-import cantools
 import pytest
-from vcan_tools import DBC, tool
+from cantools.database.can import Database
+from vcan_tools import DBC, load_db, tool
 
 from supervisor.io import e2e
 from supervisor.io.bus import BusConfig
@@ -52,8 +53,9 @@ def manager(vcan0: str) -> Iterator[IOManager]:
 
 
 @pytest.fixture
-def db() -> cantools.database.can.Database:
-    return cantools.database.load_file(str(DBC))
+def db() -> Database:
+    """The project DBC, for encoding what can-utils sends."""
+    return load_db()
 
 
 def test_cansend_position_is_decoded_into_typed_values(manager, vcan0, cansend, db):
@@ -103,7 +105,7 @@ def test_kernel_filters_keep_foreign_ids_out(vcan0, cansend):
         with IOManager(Contract.load(), cfg) as m:
             for frame in ("7FF#01", "123#02", "18FF0000#03", "101#0000000000000000"):
                 cansend(vcan0, frame)
-            wait_for(lambda m=m: m.latest("AP_Kinematics") is not None, "AP_Kinematics")
+            wait_for(partial(m.latest, "AP_Kinematics"), "AP_Kinematics")
             counts[kernel_filters] = m.counters["rx_bad_unknown_id"]
     assert counts == {True: 0, False: 3}
 

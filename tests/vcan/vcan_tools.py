@@ -18,7 +18,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import can
+import cantools
 import pytest
+from cantools.database.can import Database
 
 REPO = Path(__file__).resolve().parents[2]
 DBC = REPO / "can_dbc" / "uav_formation.dbc"
@@ -34,6 +36,13 @@ class Frame:
     arbitration_id: int
     data: bytes
     line: str
+
+
+def load_db() -> Database:
+    """The project DBC, loaded with cantools."""
+    db = cantools.database.load_file(str(DBC))
+    assert isinstance(db, Database)
+    return db
 
 
 def parse_candump_line(line: str) -> Frame | None:

@@ -165,19 +165,33 @@ chmod +x "$rundir/init"
 
 # --- boot -------------------------------------------------------------------------------------
 # Only the lines between the markers are the command's output; the rest is the boot log.
+# Both run in the background so that a signal to this script is handled at once: it kills
+# the guest (timeout(1) leads its own process group, UML's host processes included).
+mkfifo "$rundir/console"
+awk -v b="$begin" -v e="$end" -v logf="$rundir/boot.log" '
+    { sub(/\r$/, "") }
+    $0 == b { on = 1; next }
+    $0 == e { on = 0; next }
+    on { print; fflush(); next }
+    { print >> logf; fflush(logf) }' <"$rundir/console" &
+filter_pid=$!
 t0=$(date +%s.%N)
-set +e
 TMPDIR=$memdir LD_PRELOAD=$rundir/xstate_shim.so timeout -k 10 "$timeout_s" \
     "$kernel" mem="$mem" root=/dev/root rootfstype=hostfs rw loglevel=3 \
     umid="uml$nonce" uml_dir="$rundir/uml" init="$rundir/init" con=null con0=fd:0,fd:1 \
-    </dev/null 2>"$rundir/uml-stderr.log" \
-    | awk -v b="$begin" -v e="$end" -v logf="$rundir/boot.log" '
-        { sub(/\r$/, "") }
-        $0 == b { on = 1; next }
-        $0 == e { on = 0; next }
-        on { print; fflush(); next }
-        { print >> logf; fflush(logf) }'
-rcs=("${PIPESTATUS[@]}")
+    </dev/null >"$rundir/console" 2>"$rundir/uml-stderr.log" &
+uml_pid=$!
+on_signal() {
+    echo "run-in-uml: interrupted, killing the guest" >&2
+    kill -KILL -- "-$uml_pid" 2>/dev/null || kill -KILL "$uml_pid" 2>/dev/null
+    wait "$filter_pid" 2>/dev/null
+    exit 130
+}
+trap on_signal INT TERM HUP
+set +e
+wait "$uml_pid"
+uml_rc=$?
+wait "$filter_pid"
 set -e
 t1=$(date +%s.%N)
 elapsed=$(awk -v a="$t0" -v b="$t1" 'BEGIN { printf "%.1f", b - a }')
@@ -188,11 +202,11 @@ if [[ -s $rundir/setup-error ]]; then
 elif [[ -s $rundir/status ]]; then
     rc=$(tr -d '[:space:]' <"$rundir/status")
     [[ $rc =~ ^[0-9]+$ ]] || { echo "run-in-uml: bad status '$rc' from guest" >&2; rc=125; }
-elif [[ ${rcs[0]} == 124 ]]; then
+elif [[ $uml_rc == 124 ]]; then
     echo "run-in-uml: guest timed out after ${timeout_s}s and was killed" >&2
     rc=124
 else
-    echo "run-in-uml: guest ended (UML exit ${rcs[0]}) without reporting a status; boot log tail:" >&2
+    echo "run-in-uml: guest ended (UML exit $uml_rc) without reporting a status; boot log tail:" >&2
     tail -n 25 "$rundir/boot.log" "$rundir/uml-stderr.log" >&2 2>/dev/null || true
     rc=125
 fi
