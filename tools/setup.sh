@@ -3,7 +3,7 @@
 # system packages (as root, only those missing), a venv in .venv, the project in it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-APT_PACKAGES=(python3-venv user-mode-linux kmod can-utils iproute2 systemd)
+APT_PACKAGES=(python3-venv user-mode-linux kmod can-utils iproute2 systemd gcc libc6-dev)
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
