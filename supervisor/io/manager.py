@@ -20,7 +20,6 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import can
 
@@ -28,6 +27,7 @@ from supervisor import lifecycle
 from supervisor.errors import BusError, ContractError, FrameError
 from supervisor.io.bus import BusConfig, open_bus
 from supervisor.io.contract import BAD_FRAME_KINDS, Contract
+from supervisor.logs import RateLimitedLogger
 
 log = logging.getLogger("supervisor.io")
 
@@ -112,7 +112,8 @@ class IOManager:
         self._backoff_min, self._backoff_max = backoff_s
         self._backoff = self._backoff_min
         self._next_open = 0.0
-        self._warned_at: dict[str, float] = {}
+        # bad frames come in floods: one line per kind per 10 s, with the count suppressed
+        self._limited = RateLimitedLogger(log, interval_s=10.0)
         self._lock = threading.Lock()
         self._closed = False
 
@@ -300,33 +301,10 @@ class IOManager:
         self._stats["tx_frames"] += 1
         return True
 
-    def send_raw(self, msg: can.Message) -> bool:
-        """Send a frame as is (bench and tests); False if it could not be sent."""
-        bus = self._bus
-        if bus is None:
-            return False
-        try:
-            bus.send(msg, timeout=self.config.tx_timeout_s)
-        except (can.CanError, OSError):
-            self._stats["tx_failures"] += 1
-            return False
-        return True
-
-    # -- logging ----------------------------------------------------------------------
-    def _warn(self, key: str, text: str, every_s: float = 10.0) -> None:
-        """Log a warning at most once per ``every_s`` per key (bad frames come in floods)."""
-        now = time.monotonic()
-        last = self._warned_at.get(key)
-        if last is None or now - last >= every_s:
-            self._warned_at[key] = now
-            log.warning("%s", text)
+    def _warn(self, key: str, text: str) -> None:
+        self._limited.warning(key, "%s", text)
 
     @property
     def bus(self) -> can.BusABC | None:
         """The open bus, if any (bench and tests)."""
         return self._bus
-
-    def channel_info(self) -> dict[str, Any]:
-        """What the heartbeat and ``doctor`` say about the interface."""
-        return {"interface": self.config.interface, "channel": self.config.channel,
-                "up": self._up, "reason": self._down_reason}
