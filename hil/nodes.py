@@ -13,6 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from supervisor.command import heading_deg
 from supervisor.io.manager import IOManager
 from supervisor.state import GPS_WEEK_MS
 
@@ -26,7 +27,7 @@ class Aircraft(Protocol):
     def set_targets(self, heading_rad: float | None, altitude_m: float | None,
                     speed_mps: float | None) -> None: ...
 
-    def state(self):  # type: ignore[no-untyped-def]  # -> AircraftTruth
+    def state(self):  # -> AircraftTruth
         ...
 
 
@@ -99,28 +100,23 @@ class AutopilotNode:
             lat += self.rng.gauss(0.0, self.gps_noise_m) / 111_320.0
             lon += self.rng.gauss(0.0, self.gps_noise_m) / (111_320.0 * math.cos(
                 math.radians(self.lat0)))
-        send = self.io.send
+        c = self.io.contract
+
+        def send(name: str, values: dict[str, float]) -> None:
+            self.io.send(name, c.clamp(name, values))
+
         send("AP_Position", {"Latitude": lat, "Longitude": lon})
         send("AP_Kinematics", {
-            "Altitude": _clamp(s.alt_m, -500.0, 12607.0),
-            "GroundSpeed": _clamp(s.ground_speed, 0.0, 100.0),
-            "Course": min(round(math.degrees(s.course), 2), 359.99),
-            "VerticalSpeed": _clamp(s.vertical_speed, -50.0, 50.0)})
+            "Altitude": s.alt_m, "GroundSpeed": s.ground_speed,
+            "Course": heading_deg(s.course), "VerticalSpeed": s.vertical_speed})
         send("AP_Attitude", {
-            "Roll": _clamp(math.degrees(s.roll), -180.0, 180.0),
-            "Pitch": _clamp(math.degrees(s.pitch), -90.0, 90.0),
-            "TrueHeading": min(round(math.degrees(s.heading), 2), 359.99),
-            "Airspeed": _clamp(s.airspeed, 0.0, 100.0)})
+            "Roll": math.degrees(s.roll), "Pitch": math.degrees(s.pitch),
+            "TrueHeading": heading_deg(s.heading), "Airspeed": s.airspeed})
         send("AP_Status", {
             "GpsTimeOfWeek": int(self.gps_epoch_ms + now * 1000.0) % GPS_WEEK_MS,
             "AutopilotMode": MODE_GUIDED if self.in_control else MODE_MISSION,
             "GpsFix": 3, "Armed": 1,
-            "BatteryPercent": _clamp(round(s.battery_percent), 0, 100),
-            "BatteryVoltage": 16.0})
-
-
-def _clamp(v: float, lo: float, hi: float) -> float:
-    return min(max(v, lo), hi)
+            "BatteryPercent": round(s.battery_percent), "BatteryVoltage": 16.0})
 
 
 @dataclass(order=True)

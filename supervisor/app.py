@@ -392,12 +392,10 @@ class Supervisor:
     def _send_own_state(self, own) -> None:  # type: ignore[no-untyped-def]
         g = own.geo
         self.io.send("SUP_OwnPosition", {"Latitude": g.lat_deg, "Longitude": g.lon_deg})
-        self.io.send("SUP_OwnMotion", {
-            "Altitude": min(max(g.alt_m, -500.0), 12607.0),
-            "Course": min(round(math.degrees(g.course), 2), 359.99),
-            "GroundSpeed": min(max(g.ground_speed, 0.0), 100.0),
-            "TimeOfValidity": own.gps_tow_ms % 65536,
-        })
+        self.io.send("SUP_OwnMotion", self.io.contract.clamp("SUP_OwnMotion", {
+            "Altitude": g.alt_m, "Course": cmdlib.heading_deg(g.course),
+            "GroundSpeed": g.ground_speed, "TimeOfValidity": own.gps_tow_ms % 65536,
+        }))
 
     def _send_status(self, r: TickReport) -> None:
         bits = 0

@@ -47,6 +47,11 @@ def from_proposal(p: Proposal | None) -> Command:
     return Command(p.heading, p.altitude, p.speed, in_control=True)
 
 
+def heading_deg(angle: float) -> float:
+    """A heading (rad) as the contract carries it: degrees in ``[0, 359.99]``, 0.01 steps."""
+    return min(round(math.degrees(wrap_2pi(angle)), 2), 359.99)
+
+
 def command_values(cmd: Command) -> dict[str, float]:
     """``SUP_Command`` signal values (degrees and metres at the CAN edge), clamped."""
     return {
@@ -54,7 +59,7 @@ def command_values(cmd: Command) -> dict[str, float]:
         "HoldHeading": 1 if cmd.in_control and cmd.heading is not None else 0,
         "HoldAltitude": 1 if cmd.in_control and cmd.altitude is not None else 0,
         "HoldSpeed": 1 if cmd.in_control and cmd.speed is not None else 0,
-        "TargetHeading": min(round(math.degrees(wrap_2pi(cmd.heading or 0.0)), 2), 359.99),
+        "TargetHeading": heading_deg(cmd.heading or 0.0),
         "TargetAltitude": min(max(cmd.altitude or 0.0, -500.0), 12607.0),
         "TargetSpeed": min(max(cmd.speed or 0.0, 0.0), 100.0),
     }

@@ -201,9 +201,12 @@ class Contract:
             if spec.receiver is not None:
                 spec.receiver.reset()
 
-    def signal_range(self, frame: str, signal: str) -> tuple[float, float]:
-        """The ``[min, max]`` of a signal, for clamping before encoding."""
-        s = self.by_name[frame].get_signal_by_name(signal)
-        if s.minimum is None or s.maximum is None:
-            raise ContractError(f"{self.path}: {frame}.{signal} has no range")
-        return float(s.minimum), float(s.maximum)
+    def clamp(self, name: str, values: dict[str, float]) -> dict[str, float]:
+        """``values`` clamped into the DBC ranges of frame ``name``, for a sender whose
+        physical values may stray past what the frame can carry (a state, not a command)."""
+        spec = self.specs[self.frame_id(name)]
+        out = dict(values)
+        for sig, lo, hi in spec.ranges:
+            if sig in out:
+                out[sig] = min(max(out[sig], lo), hi)
+        return out
