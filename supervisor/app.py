@@ -17,15 +17,18 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from supervisor import command as cmdlib
-from supervisor.avoidance import AvoidanceParams, CollisionAvoidance
+from supervisor.avoidance import AvoidanceParams, CollisionAvoidance, Threat
 from supervisor.config import Config
+from supervisor.errors import FormationError
 from supervisor.formation import make_controller
 from supervisor.formation.base import FormationOutput
-from supervisor.formation.spec import FormationSpec, load_formation
+from supervisor.formation.geometry import SlotGeometry
+from supervisor.formation.spec import DroneSpec, FormationSpec, load_formation
 from supervisor.geodesy import LocalFrame
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
@@ -33,22 +36,29 @@ from supervisor.model import Command, LocalState, Mode, Module, Proposal, SupSta
 from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.mission import Mission, load_mission
-from supervisor.rules.engine import Decision, RuleEngine
-from supervisor.rules.facts import (
-    BIG,
+from supervisor.rules import (
+    Decision,
     LeaderFacts,
     LinkFacts,
     OperatorCommand,
     OwnFacts,
     PeerFacts,
     RuleConfig,
+    RuleEngine,
     TickInput,
 )
-from supervisor.state import StateManager
+from supervisor.rules.facts import BIG
+from supervisor.state import OwnTelemetry, StateManager
 
 log = logging.getLogger("supervisor")
 
 SHIPPED_RULES = Path(__file__).resolve().parents[1] / "rules"
+
+
+def rules_dir(config: Config) -> Path:
+    """The rules a config runs with: its ``rules.dir``, else the shipped ``rules/``."""
+    return config.rules_dir or SHIPPED_RULES
+
 NO_LEADER = 31
 
 FAULT_BITS = {
@@ -110,7 +120,7 @@ class Supervisor:
         elif self.mission is not None:
             frame = self.mission.frame()
         self.state = StateManager(io, config.aircraft_id, config.limits, frame)
-        self.engine = engine or RuleEngine(config.rules_dir or SHIPPED_RULES)
+        self.engine = engine or RuleEngine(rules_dir(config))
         fparams = dict(config.params.get("formation", {}))
         if config.algorithm == "predictive":
             # one notion of "stale" and "lost" for the controller and the rules' failsafes
@@ -148,13 +158,10 @@ class Supervisor:
             low_battery_percent=config.low_battery_percent)
 
     # -- formation bookkeeping ---------------------------------------------------------
-    def _me(self):  # type: ignore[no-untyped-def]
+    def _me(self) -> DroneSpec | None:
         if self.formation is None:
             return None
-        try:
-            return self.formation.drone_by_id(self.config.aircraft_id)
-        except Exception:
-            return None
+        return self.formation.drone_by_id(self.config.aircraft_id)
 
     def _initial_leader(self) -> int | None:
         if self.formation is None:
@@ -204,7 +211,7 @@ class Supervisor:
                 if slot is not None:
                     formation_out = self.controller.update(own_now, leader, slot, now)
                     proposals[Module.FORMATION] = formation_out.proposal
-        threats = []
+        threats: Sequence[Threat] = ()
         worst = Zone.FAR
         if own_now is not None:
             margin = formation_out.margin if formation_out is not None and math.isfinite(
@@ -245,9 +252,10 @@ class Supervisor:
         state = self._sup_state(decision, faults, own)
         if not self.io.health.up:
             faults.add("bus_down")
-        if self.io.counters["tx_failures"] > self.counters["tx_failures_seen"]:
+        tx_failures = self.io.counters["tx_failures"]
+        if tx_failures > self.counters["tx_failures_seen"]:
             faults.add("tx_failing")
-            self.counters["tx_failures_seen"] = self.io.counters["tx_failures"]
+            self.counters["tx_failures_seen"] = tx_failures
         if leader is not None and leader_age > self.config.timeouts.leader_stale_s:
             faults.add("leader_stale")
         if worst in (Zone.EMERGENCY, Zone.PERSONAL):
@@ -268,7 +276,7 @@ class Supervisor:
         self._last_tick = now
         return report
 
-    def _slot_geometry(self, name: str):  # type: ignore[no-untyped-def]
+    def _slot_geometry(self, name: str) -> SlotGeometry | None:
         try:
             return self.formation.slot_geometry(name) if self.formation else None
         except Exception as exc:
@@ -277,7 +285,8 @@ class Supervisor:
             return None
 
     def _tick_input(self, now: float, own: LocalState | None, own_age: float,
-                    leader: LocalState | None, leader_age: float, threats: list,  # type: ignore[type-arg]
+                    leader: LocalState | None, leader_age: float,
+                    threats: Sequence[Threat],
                     proposals: dict[Module, Proposal], breach: bool) -> TickInput:
         telem = self.state.own
         own_facts = OwnFacts(
@@ -334,11 +343,16 @@ class Supervisor:
                         d.new_leader_id)
             self.leader_id = d.new_leader_id
             if self.formation is not None:
-                try:
-                    new = self.formation.drone_by_id(d.new_leader_id)
-                    self.formation = self.formation.with_leader(new.name)
-                except Exception as exc:
-                    log.warning("cannot re-form around aircraft %s: %s", d.new_leader_id, exc)
+                new = self.formation.drone_by_id(d.new_leader_id)
+                if new is None:
+                    log.warning("cannot re-form around aircraft %s: not in formation %s",
+                                d.new_leader_id, self.formation.name)
+                else:
+                    try:
+                        self.formation = self.formation.with_leader(new.name)
+                    except FormationError as exc:
+                        log.warning("cannot re-form around aircraft %s: %s", d.new_leader_id,
+                                    exc)
             self.controller.reset()
 
     def _command(self, d: Decision, proposals: dict[Module, Proposal], own: LocalState | None,
@@ -389,7 +403,7 @@ class Supervisor:
         return SupState.ACTIVE
 
     # -- frames out --------------------------------------------------------------------
-    def _send_own_state(self, own) -> None:  # type: ignore[no-untyped-def]
+    def _send_own_state(self, own: OwnTelemetry) -> None:
         g = own.geo
         self.io.send("SUP_OwnPosition", {"Latitude": g.lat_deg, "Longitude": g.lon_deg})
         self.io.send("SUP_OwnMotion", self.io.contract.clamp("SUP_OwnMotion", {

@@ -73,13 +73,9 @@ class ControlLoop:
 
     def _reload(self) -> None:
         self.reload_requested.clear()
-        rules_dir = self.sup.config.rules_dir
-        if rules_dir is None:
-            from supervisor.app import SHIPPED_RULES
-            rules_dir = SHIPPED_RULES
-        if self.sup.engine.reload(rules_dir):
+        if self.sup.engine.reload():  # the engine's own rules directory, checked first
             self.stats.reloads += 1
-            log.warning("rules reloaded from %s", rules_dir)
+            log.warning("rules reloaded from %s", self.sup.engine.rules_dir)
         else:
             self.stats.failed_reloads += 1
             log.error("rules reload failed, keeping the last good rules: %s",

@@ -81,6 +81,8 @@ class StateManager:
         self._status_seq = 0
         self._peer_seq: dict[int, int] = {}
         self._tow_ref: tuple[float, int] | None = None  # (supervisor time, GPS tow ms)
+        self._peer_names = {pid: io.contract.peer_frame_names(pid)
+                            for pid in range(MAX_PEERS) if pid != own_id}
 
     # -- time -------------------------------------------------------------------------
     def gps_time_ms(self, now: float) -> float | None:
@@ -101,10 +103,7 @@ class StateManager:
         if status is not None and status.seq != self._status_seq:
             self._status_seq = status.seq
             self._take_sample(status)
-        for peer_id in range(MAX_PEERS):
-            if peer_id == self.own_id:
-                continue
-            pos_name, mot_name = self.io.contract.peer_frame_names(peer_id)
+        for peer_id, (pos_name, mot_name) in self._peer_names.items():
             motion = self.io.latest(mot_name)
             if motion is None or motion.seq == self._peer_seq.get(peer_id):
                 continue

@@ -8,7 +8,7 @@ import sys
 from supervisor.errors import SupervisorError
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "check", help="validate the config, DBC, formation, mission and rules",
         description="Validate a supervisor config and every file it names (DBC, formation, "
@@ -53,10 +53,10 @@ def check_all(config_path: str) -> list[str]:
             load_mission(cfg.mission_file)
         except SupervisorError as exc:
             problems.extend(getattr(exc, "problems", None) or [str(exc)])
-    from supervisor.app import SHIPPED_RULES
+    from supervisor.app import rules_dir
     from supervisor.rules.authoring import check_rules
 
-    for prob in check_rules(cfg.rules_dir or SHIPPED_RULES):
+    for prob in check_rules(rules_dir(cfg)):
         problems.append(str(prob))
     from supervisor.formation import make_controller
 
