@@ -22,6 +22,7 @@ from typing import Any
 
 import can
 
+from hil.fdm import AircraftTruth
 from hil.nodes import AutopilotNode, OwnPlan, RadioLink
 from hil.scenario import Scenario
 from supervisor.app import Supervisor
@@ -32,7 +33,7 @@ from supervisor.geodesy import LocalFrame
 from supervisor.io.bus import BusConfig
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
-from supervisor.model import AircraftLimits, LocalState, Mode, wrap_2pi
+from supervisor.model import AircraftLimits, LocalState, Mode
 
 CONTROL_DT = 0.1
 GPS_EPOCH_MS = 345_600_000  # Thursday 00:00 of a GPS week: far from the week rollover
@@ -93,8 +94,7 @@ class PointMassAdapter:
             self.pm.step(seconds / n)
         self.t += seconds
 
-    def state(self):  # type: ignore[no-untyped-def]
-        from hil.fdm import AircraftTruth
+    def state(self) -> AircraftTruth:
 
         s = self.pm.state(self.t)
         g = self.frame.to_geo(s)
@@ -274,11 +274,10 @@ class Bench:
                 for ac in self.aircraft.values():
                     ac.run_for(CONTROL_DT)
             truth = {i: ac.state() for i, ac in self.aircraft.items()}
-            pos = {i: tuple(float(v) for v in self.frame.to_enu(s.lat_deg, s.lon_deg, s.alt_m))
-                   for i, s in truth.items()}
+            pos = {i: self._enu(s) for i, s in truth.items()}
             for ap in self.autopilots.values():
                 ap.send_telemetry(t)
-            self.radio.step(t, pos)  # type: ignore[arg-type]
+            self.radio.step(t, pos)
             for i, sup in self.supervisors.items():
                 sio = self.sup_io[i]
                 sio.poll()
@@ -299,14 +298,18 @@ class Bench:
                            if self.log_dir else [],
                            {i: dict(s.io.counters) for i, s in self.supervisors.items()})
 
-    def _record(self, t: float, truth: dict[int, Any], pos: dict[int, tuple[float, ...]],
+    def _enu(self, s: Any) -> tuple[float, float, float]:
+        e, n, u = self.frame.to_enu(s.lat_deg, s.lon_deg, s.alt_m)
+        return float(e), float(n), float(u)
+
+    def _record(self, t: float, truth: dict[int, Any], pos: dict[int, tuple[float, float, float]],
                 out: list[Sample]) -> None:
         for i, s in truth.items():
             sup = self.supervisors[i]
             r = sup.last if self._alive(i, t) else None
             mode = r.mode.value if r is not None else Mode.UNATTENDED.value
             module = r.module.value if r is not None else "none"
-            smp = Sample(t, i, *pos[i][:3], s.course, s.ground_speed, mode, module)
+            smp = Sample(t, i, *pos[i], s.course, s.ground_speed, mode, module)
             lead = sup.leader_id
             if lead is not None and lead != i and lead in truth and sup.formation is not None:
                 me = sup.formation.drone_by_id(i)
@@ -339,7 +342,3 @@ class Bench:
     def __exit__(self, *exc: object) -> None:
         self.shutdown()
 
-
-def heading_of(course: float) -> float:
-    """Course in degrees [0, 360) for tables."""
-    return math.degrees(wrap_2pi(course))

@@ -41,7 +41,7 @@ def compute_metrics(res: BenchResult) -> dict[str, Any]:
     threshold = loss_threshold(sc.spacing)
     for i, ss in sorted(by_ac.items()):
         name = res.names[i]
-        modes = defaultdict(int)
+        modes: defaultdict[str, int] = defaultdict(int)
         for s in ss:
             modes[s.mode] += 1
         ca = sum(1 for a, b in itertools.pairwise(ss)

@@ -10,7 +10,7 @@ from pathlib import Path
 from hil.cli.cmd_fly import fly
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "compare", help="fly a scenario with both formation algorithms and compare",
         description="Fly SCENARIO twice, with the thesis baseline and the predictive default, "

@@ -9,7 +9,7 @@ from pathlib import Path
 from hil.metrics import compute_metrics, summary_table, write_outputs
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "fly", help="fly a scenario on the bench and write metrics, logs and plots",
         description="Fly SCENARIO (a TOML file, or the name of a shipped one such as v3) with "

@@ -14,7 +14,7 @@ from supervisor.errors import SupervisorError
 log = logging.getLogger("supervisor")
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run", help="run the supervisor (the on-board service)",
         description="Run the mission supervisor: open the CAN bus, read the autopilot's "
