@@ -5,6 +5,14 @@ decode, and raises ``KeyError`` for unknown ids. This module wraps it so that ev
 frame either becomes a ``(name, values)`` pair that is safe to use, or a ``FrameError`` whose
 ``kind`` names the counter it is booked under. Frames that carry ``CRC`` and ``AliveCounter``
 signals are end-to-end protected (see :mod:`supervisor.io.e2e`).
+
+The receive path is the supervisor's hottest loop (every frame on the bus passes it), and
+cantools' general decoder costs several microseconds a frame. So at load each frame also gets
+a small decoder compiled from its cantools signal definitions (:func:`compile_decoder`) that
+unpacks, scales and range-checks in one step. It only ever *accepts*: a frame it cannot vouch
+for (any value out of range) goes through cantools and the full checks, which decide and
+word the rejection. cantools stays the source of truth: the compiled decoder is derived from
+its database objects and tested equal to ``Message.decode`` for every frame of the DBC.
 """
 
 from __future__ import annotations
@@ -12,13 +20,16 @@ from __future__ import annotations
 import math
 import os
 import re
+import struct
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import cantools
-from cantools.database.can import Database, Message
+from cantools.database.can import Database, Message, Signal
+from cantools.database.conversion import BaseConversion, IdentityConversion
 
 from supervisor.errors import ContractError, FrameError
 from supervisor.io import e2e
@@ -46,9 +57,141 @@ def default_dbc_path() -> Path:
     return Path(str(resources.files("supervisor") / "data" / "uav_formation.dbc"))
 
 
+#: A compiled decoder: the frame's values, or None where cantools and the checks must decide.
+FastDecoder = Callable[[bytes | bytearray], "dict[str, float] | None"]
+
+_STRUCT_CODES = {8: "b", 16: "h", 32: "i", 64: "q"}
+
+
+def _literal(value: float, consts: dict[str, Any]) -> str:
+    """Source text for a constant: a literal where it round-trips exactly, else a name."""
+    if type(value) is int or (type(value) is float and math.isfinite(value)):
+        return repr(value)
+    name = f"_c{len(consts)}"
+    consts[name] = value
+    return name
+
+
+def _raw_bounds(sig: Signal) -> tuple[int, int]:
+    if sig.is_signed:
+        return -(1 << (sig.length - 1)), (1 << (sig.length - 1)) - 1
+    return 0, (1 << sig.length) - 1
+
+
+def compile_decoder(message: Message,
+                    ranges: Sequence[tuple[str, float, float]] = ()) -> FastDecoder | None:
+    """A decoder for ``message`` equal to ``message.decode(data, decode_choices=False,
+    scaling=True)`` on its length's data, that also applies the ``ranges`` check.
+
+    The decoder is generated Python source built from cantools' signal definitions (start
+    bit, length, byte order, signedness and cantools' own conversion of scale and offset),
+    the way ``dataclasses`` builds ``__init__``: byte-aligned 8/16/32/64-bit fields come out
+    of one ``struct`` unpack, the others are shifted and masked out of the payload read as
+    one integer. It returns None when a value lies outside ``ranges``, leaving the rejection
+    (and its message) to the full path. Returns None (no fast decoder: use cantools) for
+    frames it does not handle: multiplexed, container, float signals, signals that do not
+    fit the frame.
+    """
+    signals = list(message.signals)
+    nbytes = int(message.length)
+    nbits = 8 * nbytes
+    if (message.is_multiplexed() or message.is_container or not signals
+            or any(s.is_float or s.length < 1 for s in signals)):
+        return None
+    consts: dict[str, Any] = {"_from_bytes": int.from_bytes}
+    lines: list[str] = []
+    raw: dict[str, str] = {}
+    # Byte-aligned whole-width fields, one struct per byte order, non-overlapping.
+    for order, prefix in (("little_endian", "<"), ("big_endian", ">")):
+        fields: list[tuple[int, Signal]] = []
+        end = 0
+        for sig in sorted(signals, key=lambda s: s.start):
+            if sig.byte_order != order or sig.length not in _STRUCT_CODES:
+                continue
+            if order == "little_endian":
+                if sig.start % 8:
+                    continue
+                offset = sig.start // 8
+            else:
+                if sig.start % 8 != 7:
+                    continue
+                offset = sig.start // 8
+            if offset < end or offset + sig.length // 8 > nbytes:
+                continue
+            fields.append((offset, sig))
+            end = offset + sig.length // 8
+        if not fields:
+            continue
+        fmt, pos, names = prefix, 0, []
+        for offset, sig in fields:
+            fmt += "x" * (offset - pos)
+            code = _STRUCT_CODES[sig.length]
+            fmt += code if sig.is_signed else code.upper()
+            pos = offset + sig.length // 8
+            names.append(f"r{len(raw)}")
+            raw[sig.name] = names[-1]
+        fmt += "x" * (nbytes - pos)
+        unpacker = f"_unpack_{order[0]}"
+        consts[unpacker] = struct.Struct(fmt).unpack
+        lines.append(f"    {', '.join(names)}, = {unpacker}(data)")
+    # Everything else: shift and mask out of the payload as one integer.
+    words: set[str] = set()
+    for sig in signals:
+        if sig.name in raw:
+            continue
+        if sig.byte_order == "little_endian":
+            word, shift = "xl", sig.start
+        else:
+            msb = 8 * (sig.start // 8) + (7 - sig.start % 8)  # network bit number
+            word, shift = "xb", nbits - msb - sig.length
+        if shift < 0 or shift + sig.length > nbits:
+            return None
+        if word not in words:
+            words.add(word)
+            order = "little" if word == "xl" else "big"
+            lines.append(f"    {word} = _from_bytes(data, {order!r})")
+        name = f"r{len(raw)}"
+        raw[sig.name] = name
+        lines.append(f"    {name} = ({word} >> {shift}) & {(1 << sig.length) - 1:#x}")
+        if sig.is_signed:
+            lines.append(f"    {name} -= ({name} & {1 << (sig.length - 1):#x}) << 1")
+    # Scale as cantools does (its conversion without choices), then check the ranges.
+    bounds = {n: (lo, hi) for n, lo, hi in ranges}
+    out: list[str] = []
+    for k, sig in enumerate(signals):
+        conv = BaseConversion.factory(scale=sig.conversion.scale, offset=sig.conversion.offset,
+                                      choices=None, is_float=False)
+        r = raw[sig.name]
+        if isinstance(conv, IdentityConversion):
+            v = r
+        else:
+            v = f"v{k}"
+            lines.append(f"    {v} = {r} * {_literal(conv.scale, consts)} + "
+                         f"{_literal(conv.offset, consts)}")
+        out.append(f"{sig.name!r}: {v}")
+        if sig.name in bounds:
+            lo, hi = bounds[sig.name]
+            ends = [cast(float, conv.raw_to_scaled(x, False)) for x in _raw_bounds(sig)]
+            if not (lo <= min(ends) and max(ends) <= hi):  # else no raw value can stray
+                lines.append(f"    if not {_literal(lo, consts)} <= {v} <= "
+                             f"{_literal(hi, consts)}:\n        return None")
+    if set(bounds) - set(raw):
+        return None
+    src = "def decode(data):\n" + "\n".join(lines) + f"\n    return {{{', '.join(out)}}}\n"
+    namespace: dict[str, Any] = dict(consts)
+    exec(compile(src, f"<decoder {message.name}>", "exec"), namespace)
+    fn: FastDecoder = namespace["decode"]
+    fn.__doc__ = src  # the generated source, for whoever inspects a decoder
+    return fn
+
+
 @dataclass(slots=True)
 class FrameSpec:
-    """What the receive path needs to know about one frame, precomputed once."""
+    """What the receive path needs to know about one frame, precomputed once.
+
+    ``fast`` is the frame's compiled decoder (None: cantools decodes it), ``length`` its
+    DLC, ``name`` its name: copies of what ``message`` says, kept flat for the hot path.
+    """
 
     message: Message
     protected: bool
@@ -56,6 +199,9 @@ class FrameSpec:
     has_float: bool
     peer_id: int | None = None
     receiver: e2e.E2EReceiver | None = None
+    fast: FastDecoder | None = None
+    name: str = ""
+    length: int = 0
 
 
 @dataclass(slots=True)
@@ -69,11 +215,13 @@ class Contract:
 
     ``max_counter_delta`` is the largest alive-counter jump accepted on protected frames.
     A ``Contract`` holds per-id receive and transmit counter state, so use one per bus.
+    ``fast_decode=False`` decodes every frame with cantools (for tests and comparison).
     """
 
     db: Database
     path: Path
     max_counter_delta: int = 3
+    fast_decode: bool = True
     specs: dict[int, FrameSpec] = field(init=False)
     by_name: dict[str, Message] = field(init=False)
     _tx: dict[int, _TxState] = field(init=False, default_factory=dict)
@@ -98,6 +246,9 @@ class Contract:
                 has_float=any(s.is_float for s in m.signals),
                 peer_id=int(match.group(2)) if match else None,
                 receiver=e2e.E2EReceiver(m.frame_id, self.max_counter_delta) if protected else None,
+                fast=compile_decoder(m, ranges) if self.fast_decode else None,
+                name=m.name,
+                length=int(m.length),
             )
             self.by_name[m.name] = m
         missing = [n for n in REQUIRED_FRAMES if n not in self.by_name]
@@ -105,7 +256,8 @@ class Contract:
             raise ContractError(f"{self.path}: DBC lacks required frames: {', '.join(missing)}")
 
     @classmethod
-    def load(cls, path: str | Path | None = None, *, max_counter_delta: int = 3) -> Contract:
+    def load(cls, path: str | Path | None = None, *, max_counter_delta: int = 3,
+             fast_decode: bool = True) -> Contract:
         """Load the DBC at ``path`` (default: the shipped one)."""
         p = Path(path) if path is not None else default_dbc_path()
         try:
@@ -116,7 +268,7 @@ class Contract:
             raise ContractError(f"{p}: cannot load DBC: {exc}") from exc
         if not isinstance(db, Database):
             raise ContractError(f"{p}: not a CAN database")
-        return cls(db, p, max_counter_delta)
+        return cls(db, p, max_counter_delta, fast_decode)
 
     @property
     def frame_ids(self) -> list[int]:
@@ -138,24 +290,44 @@ class Contract:
                is_remote_frame: bool = False, is_extended_id: bool = False,
                ) -> tuple[FrameSpec, dict[str, float]]:
         """Decode and check one received frame, or raise ``FrameError``."""
-        if is_error_frame:
-            raise FrameError("error_frame", arbitration_id, "CAN error frame")
-        if is_remote_frame:
-            raise FrameError("remote_frame", arbitration_id, "remote frames are not used")
-        spec = None if is_extended_id else self.specs.get(arbitration_id)
+        if is_error_frame or is_remote_frame or is_extended_id:
+            if is_error_frame:
+                raise FrameError("error_frame", arbitration_id, "CAN error frame")
+            if is_remote_frame:
+                raise FrameError("remote_frame", arbitration_id, "remote frames are not used")
+            raise FrameError("unknown_id", arbitration_id, "id not in the contract")
+        spec = self.specs.get(arbitration_id)
         if spec is None:
             raise FrameError("unknown_id", arbitration_id, "id not in the contract")
-        m = spec.message
-        if len(data) != m.length:
+        if len(data) != spec.length:
             raise FrameError("bad_length", arbitration_id,
-                             f"{m.name} has {len(data)} bytes, expected {m.length}")
-        if spec.receiver is not None:
-            result = spec.receiver.check(data)
-            if result is e2e.Check.CRC:
-                raise FrameError("crc", arbitration_id, f"{m.name}: CRC mismatch")
-            if result in (e2e.Check.REPEATED, e2e.Check.WRONG_SEQUENCE, e2e.Check.BAD_COUNTER):
-                raise FrameError("counter", arbitration_id, f"{m.name}: alive counter "
-                                 f"{result.value.replace('_', ' ')}")
+                             f"{spec.name} has {len(data)} bytes, expected {spec.length}")
+        receiver = spec.receiver
+        if receiver is not None:
+            result = receiver.check(data)
+            if result is not e2e.Check.OK:
+                self._e2e_verdict(spec, arbitration_id, result)
+        fast = spec.fast
+        if fast is not None:
+            values = fast(data)
+            if values is not None:
+                return spec, values
+        return spec, self._decode_checked(spec, arbitration_id, data)
+
+    @staticmethod
+    def _e2e_verdict(spec: FrameSpec, arbitration_id: int, result: e2e.Check) -> None:
+        """Raise for an E2E check result that rejects the frame (the others accept it)."""
+        if result is e2e.Check.CRC:
+            raise FrameError("crc", arbitration_id, f"{spec.name}: CRC mismatch")
+        if result in (e2e.Check.REPEATED, e2e.Check.WRONG_SEQUENCE, e2e.Check.BAD_COUNTER):
+            raise FrameError("counter", arbitration_id, f"{spec.name}: alive counter "
+                             f"{result.value.replace('_', ' ')}")
+
+    @staticmethod
+    def _decode_checked(spec: FrameSpec, arbitration_id: int,
+                        data: bytes | bytearray) -> dict[str, float]:
+        """cantools decode, then the finite and range checks (the reference path)."""
+        m = spec.message
         try:
             values: dict[str, Any] = m.decode(  # type: ignore[assignment]
                 bytes(data), decode_choices=False, scaling=True
@@ -171,7 +343,7 @@ class Contract:
             if v < lo or v > hi:
                 raise FrameError("out_of_range", arbitration_id,
                                  f"{m.name}.{name}={v:g} outside [{lo:g}, {hi:g}]")
-        return spec, values
+        return values
 
     def encode(self, name: str, values: dict[str, float]) -> tuple[int, bytes]:
         """Encode ``values`` for frame ``name``; protected frames get counter and CRC.
