@@ -156,3 +156,17 @@ def test_packaged_dbc_is_the_contract() -> None:
     assert spec is not None and spec.origin is not None
     packaged = Path(spec.origin).parent / "data" / "uav_formation.dbc"
     assert packaged.read_text() == DBC.read_text()
+
+
+@given(st.integers(0, 0x7FF), st.binary(min_size=1, max_size=12))
+def test_frame_crc_is_crc8_over_data_id_and_payload_after_byte_0(data_id: int,
+                                                                 payload: bytes) -> None:
+    """The unrolled 8-byte path and the general loop both equal the plain CRC-8."""
+    expected = e2e.crc8_j1850(bytes([data_id & 0xFF, data_id >> 8]) + payload[1:])
+    assert e2e.frame_crc(data_id, payload) == expected
+    if len(payload) >= 2:
+        r = e2e.E2EReceiver(data_id)
+        forged = bytes([expected]) + payload[1:]
+        assert r.check(forged) is not e2e.Check.CRC
+        assert e2e.E2EReceiver(data_id).check(bytes([expected ^ 1]) + payload[1:]) \
+            is e2e.Check.CRC

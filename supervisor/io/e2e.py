@@ -11,7 +11,7 @@ never sent (profile 1 reserves it), so a stuck-at-ones sender is caught too.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import Enum
 
 COUNTER_MODULO = 15
@@ -38,13 +38,22 @@ def crc8_j1850(data: bytes | bytearray, start: int = 0xFF) -> int:
     return crc ^ 0xFF
 
 
+def _id_crc(data_id: int) -> int:
+    """The CRC register after the data id (low byte first): where every frame's CRC starts."""
+    return _TABLE[_TABLE[0xFF ^ (data_id & 0xFF)] ^ ((data_id >> 8) & 0xFF)]
+
+
 def frame_crc(data_id: int, payload: bytes | bytearray) -> int:
     """The CRC of an 8-byte protected frame: over the data id and bytes 1..7."""
-    crc = 0xFF
-    crc = _TABLE[crc ^ (data_id & 0xFF)]
-    crc = _TABLE[crc ^ ((data_id >> 8) & 0xFF)]
+    return _payload_crc(_id_crc(data_id), payload)
+
+
+def _payload_crc(crc: int, payload: bytes | bytearray, t: tuple[int, ...] = _TABLE) -> int:
+    if len(payload) == 8:  # every protected frame: unrolled, this runs for each one received
+        return t[t[t[t[t[t[t[crc ^ payload[1]] ^ payload[2]] ^ payload[3]] ^ payload[4]]
+                         ^ payload[5]] ^ payload[6]] ^ payload[7]] ^ 0xFF
     for byte in payload[1:]:
-        crc = _TABLE[crc ^ byte]
+        crc = t[crc ^ byte]
     return crc ^ 0xFF
 
 
@@ -78,10 +87,14 @@ class E2EReceiver:
     data_id: int
     max_delta: int = 3
     last_counter: int | None = None
+    _start: int = field(init=False, repr=False, default=0)
+
+    def __post_init__(self) -> None:
+        self._start = _id_crc(self.data_id)
 
     def check(self, payload: bytes | bytearray) -> Check:
         """Check one frame and update the receiver state."""
-        if len(payload) < 2 or payload[0] != frame_crc(self.data_id, payload):
+        if len(payload) < 2 or payload[0] != _payload_crc(self._start, payload):
             return Check.CRC
         counter = payload[1] & 0x0F
         if counter >= COUNTER_MODULO:

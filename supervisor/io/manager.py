@@ -20,6 +20,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import can
 
@@ -36,15 +37,21 @@ _BUS_DOWN_ERRNOS = {errno.ENETDOWN, errno.ENODEV, errno.ENXIO, errno.EBADF, errn
 EVENT_QUEUE_LEN = 64
 
 
-@dataclass(frozen=True, slots=True)
-class Received:
-    """One decoded frame: its values (SI per the DBC's units), receive time and count."""
+class Received(NamedTuple):
+    """One decoded frame: its values (SI per the DBC's units), receive time and count.
+
+    A named tuple rather than a frozen dataclass: it is made for every frame received, and a
+    frozen dataclass costs several times as much to build; it is just as immutable.
+    """
 
     name: str
     values: dict[str, float]
     t: float
     seq: int
     peer_id: int | None = None
+
+
+_new_tuple = tuple.__new__  # builds a Received without the generated __new__'s arguments work
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,6 +97,7 @@ class IOManager:
         backoff_s: tuple[float, float] = (0.2, 5.0),
     ) -> None:
         self.contract = contract
+        self._decode = contract.decode  # bound once: it runs for every frame
         self.config = config or BusConfig()
         self._clock = clock
         self._threaded = threaded
@@ -97,13 +105,15 @@ class IOManager:
         self._bus: can.BusABC | None = None
         self._notifier: can.Notifier | None = None
         self._latest: dict[str, Received] = {}
-        self._seq: Counter[str] = Counter()
+        # accepted frames per name (their sum is rx_frames); every name from the start, so
+        # the receive thread never grows the dict while counters reads it
+        self._seq: dict[str, int] = dict.fromkeys(contract.by_name, 0)
         self._events: dict[str, deque[Received]] = {
             n: deque(maxlen=EVENT_QUEUE_LEN) for n in event_frames
         }
         self._bad: Counter[str] = Counter({k: 0 for k in BAD_FRAME_KINDS})
         self._stats: Counter[str] = Counter(
-            rx_frames=0, tx_frames=0, tx_failures=0, bus_restarts=0, bus_off=0,
+            tx_frames=0, tx_failures=0, bus_restarts=0, bus_off=0,
             events_dropped=0, open_failures=0,
         )
         self._up = False
@@ -212,7 +222,7 @@ class IOManager:
     @property
     def counters(self) -> dict[str, int]:
         """Receive/transmit statistics; rejected frames as ``rx_bad_<kind>``."""
-        out = dict(self._stats)
+        out = {"rx_frames": sum(self._seq.values()), **self._stats}
         out.update({f"rx_bad_{k}": v for k, v in self._bad.items()})
         out["rx_bad_total"] = sum(self._bad.values())
         return out
@@ -223,39 +233,46 @@ class IOManager:
         bus = self._bus
         if bus is None:
             return 0
+        recv, ingest = bus.recv, self._ingest
         n = 0
         try:
-            while n < max_frames and (msg := bus.recv(0.0)) is not None:
-                self._ingest(msg)
+            while n < max_frames and (msg := recv(0.0)) is not None:
+                ingest(msg)
                 n += 1
         except (can.CanError, OSError) as exc:
             self._fail(f"receive failed: {exc}")
         return n
 
     def _ingest(self, msg: can.Message) -> None:
+        """Check and store one received frame (the receive thread's, or poll's, per frame
+        work: kept lean, the good path does no logging and no counter bookkeeping beyond
+        the frame's sequence number)."""
         now = self._clock()
         try:
-            spec, values = self.contract.decode(
+            spec, values = self._decode(
                 msg.arbitration_id, msg.data, is_error_frame=msg.is_error_frame,
                 is_remote_frame=msg.is_remote_frame, is_extended_id=msg.is_extended_id,
             )
         except FrameError as exc:
-            self._bad[exc.kind] += 1
-            if exc.kind == "error_frame" and msg.arbitration_id & CAN_ERR_BUSOFF:
-                self._stats["bus_off"] += 1
-                self._last_error = "bus-off"
-            self._warn(exc.kind, str(exc))
+            self._reject(msg, exc)
             return
-        name = spec.message.name
-        self._seq[name] += 1
-        rec = Received(name, values, now, self._seq[name], spec.peer_id)
+        name = spec.name
+        seq = self._seq[name] + 1
+        self._seq[name] = seq
+        rec: Received = _new_tuple(Received, (name, values, now, seq, spec.peer_id))
         self._latest[name] = rec
-        self._stats["rx_frames"] += 1
-        q = self._events.get(name)
-        if q is not None:
+        if name in self._events:
+            q = self._events[name]
             if len(q) == q.maxlen:
                 self._stats["events_dropped"] += 1
             q.append(rec)
+
+    def _reject(self, msg: can.Message, exc: FrameError) -> None:
+        self._bad[exc.kind] += 1
+        if exc.kind == "error_frame" and msg.arbitration_id & CAN_ERR_BUSOFF:
+            self._stats["bus_off"] += 1
+            self._last_error = "bus-off"
+        self._warn(exc.kind, str(exc))
 
     def latest(self, name: str) -> Received | None:
         """The last accepted frame called ``name``, or None if none arrived yet."""
