@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import shutil
@@ -21,6 +22,7 @@ from supervisor.rules import (
     RuleEngine,
     TickInput,
 )
+from supervisor.rules.engine import UpdateStrategy, freeze_startup_objects
 
 RULES = Path(__file__).resolve().parents[1] / "rules"
 
@@ -96,7 +98,7 @@ def test_modify_and_replace_strategies_decide_the_same() -> None:
 
 
 @pytest.mark.parametrize("update", ["modify", "replace"])
-def test_facts_and_memory_do_not_grow_over_many_ticks(update: str) -> None:
+def test_facts_and_memory_do_not_grow_over_many_ticks(update: UpdateStrategy) -> None:
     with RuleEngine(RULES, update=update) as engine:
         counts = []
         memory = []
@@ -313,3 +315,45 @@ def test_invalid_input_is_refused_with_a_clear_message() -> None:
         engine.tick(tick_input(0.0, own=OwnFacts(2, role="wingman")))
     with pytest.raises(RuleError, match="hold_s"):
         RuleConfig(hold_s=math.nan)
+
+
+# ------------------------------------------------------------------ garbage collector
+@pytest.mark.parametrize("pause", [True, False])
+def test_no_garbage_collection_inside_a_tick(monkeypatch: pytest.MonkeyPatch,
+                                             pause: bool) -> None:
+    import supervisor.rules.engine as engine_module
+
+    seen: list[bool] = []
+
+    class Probe(engine_module.Sanitiser):
+        def own(self, own: OwnFacts) -> dict[str, object]:
+            seen.append(gc.isenabled())  # inside the tick, before the rules run
+            return super().own(own)
+
+    monkeypatch.setattr(engine_module, "Sanitiser", Probe)
+    assert gc.isenabled()
+    with RuleEngine(RULES, gc_pause=pause) as engine:
+        engine.tick(tick_input(0.0))
+        assert gc.isenabled()  # back on after the tick
+        with pytest.raises(RuleError):
+            engine.tick(tick_input(0.1, own=OwnFacts(2, role="wingman")))
+        assert gc.isenabled()  # also after a tick that raised
+        gc.disable()
+        try:
+            engine.tick(tick_input(0.2))
+            assert not gc.isenabled()  # a caller's "disabled" is left alone
+        finally:
+            gc.enable()
+    assert seen == [not pause, not pause, False]
+
+
+def test_freeze_startup_objects_takes_them_out_of_collections() -> None:
+    marker: list[object] = [object()]
+    assert gc.is_tracked(marker)
+    try:
+        frozen = freeze_startup_objects()
+        assert frozen > 1000 and gc.get_freeze_count() == frozen
+        assert not any(o is marker for o in gc.get_objects())  # never scanned again
+    finally:
+        gc.unfreeze()
+    assert any(o is marker for o in gc.get_objects())

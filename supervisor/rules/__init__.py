@@ -6,7 +6,13 @@ parts), :class:`Decision`, and the authoring tools :func:`check_rules` and
 """
 
 from supervisor.rules.decision import Decision, safe_default
-from supervisor.rules.engine import EngineStatus, RuleEngine, RuleFaults, install_sighup
+from supervisor.rules.engine import (
+    EngineStatus,
+    RuleEngine,
+    RuleFaults,
+    freeze_startup_objects,
+    install_sighup,
+)
 from supervisor.rules.facts import (
     HOST_TEMPLATES,
     LeaderFacts,
@@ -33,6 +39,7 @@ __all__ = [
     "RuleFaults",
     "RuleProblem",
     "TickInput",
+    "freeze_startup_objects",
     "install_sighup",
     "safe_default",
 ]

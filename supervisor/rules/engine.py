@@ -38,6 +38,7 @@ tick's ``now`` (for ``clock.dt``).
 
 from __future__ import annotations
 
+import gc
 import logging
 import queue
 import re
@@ -50,8 +51,8 @@ from typing import Any, Literal
 
 import clips
 from clips._clips import ffi, lib
-from clips.facts import fact_pp_string, slot_value
-from clips.values import clips_value
+from clips.facts import fact_pp_string
+from clips.values import CLIPS_VALUES, clips_value, python_value
 
 from supervisor import lifecycle
 from supervisor.errors import RuleError
@@ -129,6 +130,22 @@ def format_problems(problems: Sequence[RuleProblem], limit: int = 3) -> str:
     return shown + (f" (and {more} more)" if more > 0 else "")
 
 
+def freeze_startup_objects() -> int:
+    """Collect once, then move every object alive now out of the garbage collector's reach.
+
+    For a long-running process after start-up (DBC, rules, modules loaded): Python's full
+    collections scan every tracked object, and with the supervisor loaded that is tens of
+    thousands of them (7-25 ms on the development machine; ``benchmarks/bench_rules.py``
+    prints the figure for the machine it runs on).
+    Frozen objects are still freed by reference counting; only reference cycles among them
+    are never collected, which for start-up objects that live until exit costs nothing.
+    Process-wide (``gc.freeze``); returns how many objects were frozen.
+    """
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
+
+
 class _Session:
     """One loaded CLIPS environment and the host's handles on its input facts."""
 
@@ -143,7 +160,11 @@ class _Session:
         self.proposals: dict[str, tuple[Any, dict[str, object]]] = {}
         self.modifiers: dict[str, Any] = {}
         self.builders: dict[str, Any] = {}
-        self.slot_names: dict[str, list[str]] = {}
+        self.slot_names: dict[str, list[tuple[str, bytes]]] = {}
+        # One CLIPSValue for every slot written or read: FBPutSlot/FMPutSlot copy the value
+        # and python_value copies it out, so the host need not allocate one per slot.
+        self.value = ffi.new("CLIPSValue *")
+        self.encoded: dict[str, bytes] = {}
 
     def close(self) -> None:
         # Fact handles reference the environment's memory: drop them before it goes.
@@ -182,7 +203,8 @@ class RuleEngine:
     """
 
     def __init__(self, rules_dir: RulesPath, *, run_limit: int = 1000,
-                 allow_override: bool = False, update: UpdateStrategy = "modify") -> None:
+                 allow_override: bool = False, update: UpdateStrategy = "modify",
+                 gc_pause: bool = True) -> None:
         if run_limit < 1:
             raise RuleError(f"run_limit must be >= 1, got {run_limit}")
         if update not in ("modify", "replace"):
@@ -191,6 +213,7 @@ class RuleEngine:
         self.run_limit = run_limit
         self.allow_override = allow_override
         self.update = update
+        self.gc_pause = gc_pause
         self.faults = RuleFaults()
         self.last_reload_error: str | None = None
         self.last_fault: str | None = None
@@ -317,6 +340,17 @@ class RuleEngine:
             self._reload_requested.clear()
             self.reload()
         s = self._live()
+        if not (self.gc_pause and gc.isenabled()):
+            return self._tick(s, inp)
+        # No garbage collection inside the tick: a collection that falls due here runs at
+        # the first allocation after it, outside the decision (see gc_pause).
+        gc.disable()
+        try:
+            return self._tick(s, inp)
+        finally:
+            gc.enable()
+
+    def _tick(self, s: _Session, inp: TickInput) -> Decision:
         sanitiser = Sanitiser()
         commands = list(inp.operator)
         while True:
@@ -365,6 +399,8 @@ class RuleEngine:
         if entry is not None:
             fact, last = entry
             if self.update == "modify":
+                if slots == last and all(type(v) is type(last[n]) for n, v in slots.items()):
+                    return
                 changed = {n: v for n, v in slots.items()
                            if type(last.get(n)) is not type(v) or last.get(n) != v}
                 if changed:
@@ -547,7 +583,7 @@ def _assert(s: _Session, template: str, slots: dict[str, object]) -> Any:
         builder = lib.CreateFactBuilder(env, template.encode())
         s.builders[template] = builder
     for name, value in slots.items():
-        ret = lib.FBPutSlot(builder, name.encode(), clips_value(env, value=value))
+        ret = lib.FBPutSlot(builder, _name(s, name), _value(s, value))
         if ret != 0:
             lib.FBAbort(builder)
             raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
@@ -578,15 +614,39 @@ def _rows(s: _Session, template: str) -> list[tuple[Any, dict[str, Any]]]:
     env = s.env._env
     names = s.slot_names.get(template)
     if names is None:
-        names = [slot.name for slot in s.tpl[template].slots]
+        names = [(slot.name, slot.name.encode()) for slot in s.tpl[template].slots]
         s.slot_names[template] = names
     tp = s.tpl[template]._ptr()
+    buf = s.value
     out = []
     fact = lib.GetNextFactInTemplate(tp, ffi.NULL)
     while fact != ffi.NULL:
-        out.append((fact, {n: slot_value(env, fact, n) for n in names}))
+        row = {}
+        for name, encoded in names:
+            ret = lib.GetFactSlot(fact, encoded, buf)
+            if ret != lib.GSE_NO_ERROR:
+                raise RuleError(f"cannot read {template}.{name} (error {ret})")
+            row[name] = python_value(env, buf)
+        out.append((fact, row))
         fact = lib.GetNextFactInTemplate(tp, fact)
     return out
+
+
+def _name(s: _Session, name: str) -> bytes:
+    """A slot name as CLIPS takes it (encoded once per session)."""
+    encoded = s.encoded.get(name)
+    if encoded is None:
+        encoded = s.encoded[name] = name.encode()
+    return encoded
+
+
+def _value(s: _Session, value: object) -> Any:
+    """``value`` in the session's one CLIPSValue (valid until the next call)."""
+    make = CLIPS_VALUES.get(type(value))
+    if make is None:  # not a type the sanitiser produces: clipspy's general conversion
+        return clips_value(s.env._env, value=value)
+    s.value.value = make(s.env._env, value)
+    return s.value
 
 
 def _modify(s: _Session, template: str, fact: Any, slots: dict[str, object]) -> None:
@@ -605,7 +665,7 @@ def _modify(s: _Session, template: str, fact: Any, slots: dict[str, object]) -> 
     if lib.FMSetFact(modifier, fact) != lib.FME_NO_ERROR:
         raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
     for name, value in slots.items():
-        ret = lib.FMPutSlot(modifier, name.encode(), clips_value(env, value=value))
+        ret = lib.FMPutSlot(modifier, _name(s, name), _value(s, value))
         if ret != 0:
             lib.FMAbort(modifier)
             raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")

@@ -376,7 +376,7 @@ class Sanitiser:
     def peer(self, peer: PeerFacts) -> dict[str, object]:
         """Slots of a ``peer`` fact."""
         zone = str(peer.zone)
-        if zone not in {z.value for z in Zone}:
+        if zone not in _ZONES:
             raise RuleError(f"peer {peer.id}: unknown zone {zone!r}")
         return {
             "id": int(peer.id),
@@ -446,8 +446,19 @@ class Sanitiser:
         return {"seq": int(cmd.seq), "command": _sym(name), "argument": arg}
 
 
+_ZONES = frozenset(z.value for z in Zone)
+_SYMBOLS: dict[str, clips.Symbol] = {}
+
+
 def _sym(text: str) -> object:
-    return clips.Symbol(text)
+    """``text`` as a CLIPS symbol; one object per name (a tick asserts the same few names
+    over and over, and an equal, identical object makes the host's "changed?" check cheap)."""
+    sym = _SYMBOLS.get(text)
+    if sym is None:
+        sym = clips.Symbol(text)
+        if len(_SYMBOLS) < 4096:  # names come from templates, modules and commands: few
+            _SYMBOLS[text] = sym
+    return sym
 
 
 _TRUE = clips.Symbol("TRUE")
