@@ -3,15 +3,20 @@ plain python-can receive on the same kind of bus, in the same run.
 
 A realistic mix of the contract's frames (telemetry, peers, protected status frames) is
 queued on a python-can virtual bus, then drained (a) with bare ``bus.recv`` and (b) through
-``IOManager.poll`` (recv, cantools decode, range and E2E checks, latest-store). Prints both
-rates and their ratio. Targets: >= 60,000 frames/s and >= 40 % of plain receive.
+``IOManager.poll`` (recv, decode with the contract's compiled decoders, length, range,
+finiteness and E2E checks, latest-store), by two receivers on the same channel. The two
+drains alternate in chunks (``--chunk`` frames each) and each is timed on its own, so both
+see the same machine load even when other work shares the CPU; each run's ratio compares
+the two within that run. Prints each run, the best rates, and the spread of the per-run
+ratios. Targets: >= 60,000 frames/s and >= 40 % of plain receive, judged on the median run.
 
-Run: ``.venv/bin/python benchmarks/bench_io.py [--frames 200000] [--repeat 3]``
+Run: ``.venv/bin/python benchmarks/bench_io.py [--frames 200000] [--repeat 3] [--chunk 5000]``
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 
 import can
@@ -22,11 +27,12 @@ from supervisor.io.manager import IOManager
 
 
 def frames(n: int) -> list[can.Message]:
+    """``n`` frames of the mix, encoded by the contract (protected ones with counter and CRC)."""
     tx = Contract.load()
     out = []
     mix = ["AP_Position", "AP_Kinematics", "AP_Attitude", "AP_Status", "RADIO_PeerPosition01",
            "RADIO_PeerMotion01", "RADIO_PeerPosition02", "RADIO_PeerMotion02", "SUP_Status"]
-    vals = {
+    vals: dict[str, dict[str, float]] = {
         "AP_Position": {"Latitude": 45.1, "Longitude": 27.9},
         "AP_Kinematics": {"Altitude": 300, "GroundSpeed": 20, "Course": 45, "VerticalSpeed": 0},
         "AP_Attitude": {"Roll": 1, "Pitch": 2, "TrueHeading": 44, "Airspeed": 20},
@@ -45,7 +51,8 @@ def frames(n: int) -> list[can.Message]:
     return out
 
 
-def run_once(msgs: list[can.Message], channel: str) -> tuple[float, float]:
+def run_once(msgs: list[can.Message], channel: str, chunk: int) -> tuple[float, float]:
+    """Frames/s of plain receive and of the IO manager on the same queued frames."""
     sender = can.Bus(interface="virtual", channel=channel)
     plain = can.Bus(interface="virtual", channel=channel)
     io = IOManager(Contract.load(), BusConfig("virtual", channel), threaded=False)
@@ -53,16 +60,25 @@ def run_once(msgs: list[can.Message], channel: str) -> tuple[float, float]:
     try:
         for m in msgs:
             sender.send(m)
-        t0 = time.perf_counter()
-        n = 0
-        while plain.recv(0.0) is not None:
-            n += 1
-        t_plain = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        got = io.poll(max_frames=len(msgs) + 1)
-        t_io = time.perf_counter() - t0
+        t_plain = t_io = 0.0
+        n = got = 0
+        recv = plain.recv
+        while n < len(msgs) or got < len(msgs):
+            t0 = time.perf_counter()
+            k = 0
+            while k < chunk and recv(0.0) is not None:
+                k += 1
+            t_plain += time.perf_counter() - t0
+            n += k
+            t0 = time.perf_counter()
+            polled = io.poll(max_frames=chunk)
+            t_io += time.perf_counter() - t0
+            got += polled
+            if k == 0 and polled == 0:
+                break  # both drained (or frames went missing: the assert below says so)
         assert n == len(msgs) and got == len(msgs), (n, got)
         assert io.counters["rx_bad_total"] == 0, io.counters
+        assert io.counters["rx_frames"] == len(msgs), io.counters
         return len(msgs) / t_plain, len(msgs) / t_io
     finally:
         io.shutdown()
@@ -74,18 +90,27 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=200_000)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--chunk", type=int, default=5_000,
+                    help="frames per alternating drain (default 5000)")
     args = ap.parse_args()
     msgs = frames(args.frames)
-    best_plain = best_io = 0.0
-    for r in range(args.repeat):
-        p, i = run_once(msgs, f"bench-io-{r}")
-        best_plain, best_io = max(best_plain, p), max(best_io, i)
+    runs = []
     print(f"frames per run             {args.frames}")
-    print(f"plain python-can receive   {best_plain:10,.0f} frames/s")
-    print(f"IO manager (recv+decode+check+store) {best_io:10,.0f} frames/s")
-    print(f"ratio IO manager / plain   {best_io / best_plain:10.2f}")
-    print(f"target >= 60,000 frames/s: {'met' if best_io >= 60_000 else 'NOT met'}; "
-          f">= 40 % of plain: {'met' if best_io >= 0.4 * best_plain else 'NOT met'}")
+    for r in range(args.repeat):
+        p, i = run_once(msgs, f"bench-io-{r}", args.chunk)
+        runs.append((p, i))
+        print(f"run {r + 1}: plain {p:10,.0f}  IO manager {i:10,.0f} frames/s  ratio {i / p:.2f}")
+    ratios = sorted(i / p for p, i in runs)
+    io_rates = sorted(i for _, i in runs)
+    median_ratio = statistics.median(ratios)
+    median_io = statistics.median(io_rates)
+    print(f"plain python-can receive   {max(p for p, _ in runs):10,.0f} frames/s (best)")
+    print(f"IO manager (recv+decode+check+store) {max(io_rates):10,.0f} frames/s (best), "
+          f"{median_io:,.0f} (median)")
+    print(f"ratio IO manager / plain   {median_ratio:10.2f} (median of runs; "
+          f"range {ratios[0]:.2f}-{ratios[-1]:.2f})")
+    print(f"target >= 60,000 frames/s: {'met' if median_io >= 60_000 else 'NOT met'}; "
+          f">= 40 % of plain: {'met' if median_ratio >= 0.4 else 'NOT met'}")
 
 
 if __name__ == "__main__":
