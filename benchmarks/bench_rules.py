@@ -160,8 +160,16 @@ def full_collection_ms(repeat: int = 5) -> float:
 
 
 def load() -> str:
+    """Load average, and Linux's CPU pressure (share of time some task waited for a CPU)."""
     one, five, fifteen = os.getloadavg()
-    return f"{one:.2f} {five:.2f} {fifteen:.2f}"
+    text = f"{one:.2f} {five:.2f} {fifteen:.2f}"
+    try:
+        with open("/proc/pressure/cpu") as f:
+            some = f.readline().split()  # some avg10=.. avg60=.. avg300=.. total=..
+        text += f", CPU pressure {some[1].split('=')[1]}% (10 s) {some[2].split('=')[1]}% (60 s)"
+    except (OSError, IndexError):
+        pass
+    return text
 
 
 def row(label: str, r: Result) -> str:
@@ -209,6 +217,9 @@ def main() -> None:
     print(f"one full collection: {before:.2f} ms; after freeze_startup_objects() "
           f"({frozen} objects): {after:.3f} ms (x{before / max(after, 1e-6):.0f})")
     wall99, cpu99 = pct(paused.wall, 0.99), pct(paused.cpu, 0.99)
+    off = [w - c for w, c in zip(paused.wall, paused.cpu, strict=True)]
+    print(f"10 peers: time off the CPU inside a tick (wall - CPU): p50 {pct(off, 0.5):.3f} ms, "
+          f"p99 {pct(off, 0.99):.3f} ms, max {max(off) * 1e3:.3f} ms")
     verdict = "MET" if wall99 <= TARGET_P99_MS else "NOT MET"
     print(f"target p99 <= {TARGET_P99_MS:g} ms at 10 peers (modify, gc paused): wall "
           f"{wall99:.3f} ms {verdict}; thread CPU {cpu99:.3f} ms "
