@@ -1,29 +1,52 @@
-"""``hil-bench fly``: fly one scenario in-process, lock-step, and write its outputs."""
+"""``hil-bench fly``: fly one scenario and write its outputs.
+
+Two modes: ``inprocess`` (the default: every supervisor in the bench process, lock-step on
+virtual buses, deterministic, faster than real time) and ``realtime`` (each supervisor a
+``supervisor run`` process on its own SocketCAN bus, the bench paced by the wall clock; see
+``hil.realtime``).
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from hil.metrics import compute_metrics, summary_table, write_outputs
+
+MODES = ("inprocess", "realtime")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "fly", help="fly a scenario on the bench and write metrics, logs and plots",
         description="Fly SCENARIO (a TOML file, or the name of a shipped one such as v3) with "
-                    "JSBSim aircraft, each on its own virtual CAN bus with its autopilot node, "
-                    "its supervisor and the radio link, lock-step and deterministic. Writes "
-                    "metrics.json, trajectories.csv, one candump log per bus and PNG plots into "
-                    "--out, and prints a summary table.")
+                    "JSBSim aircraft, each on its own CAN bus with its autopilot node, "
+                    "its supervisor and the radio link. Mode inprocess (default): everything "
+                    "in this process on python-can virtual buses, lock-step and deterministic. "
+                    "Mode realtime: each supervisor is a real 'supervisor run --config FILE' "
+                    "process on its own SocketCAN bus (vcan0, vcan1, ... or --channel-prefix), "
+                    "the bench paced by the wall clock; needs the interfaces (sudo ip link add "
+                    "dev vcan0 type vcan; sudo ip link set up vcan0; one per aircraft) or "
+                    "tools/uml/run-in-uml.sh. Writes metrics.json, trajectories.csv, one "
+                    "candump log per bus and PNG plots into --out (realtime also the "
+                    "supervisors' configs and logs), and prints a summary table.")
     p.add_argument("scenario", help="scenario file or shipped scenario name")
-    p.add_argument("--out", "-o", default="out", help="output directory (default: out/NAME)")
+    p.add_argument("--out", "-o", default="out",
+                   help="output directory (default: out/NAME, realtime out/NAME-realtime)")
     p.add_argument("--algorithm", choices=("predictive", "thesis"),
                    help="override the scenario's formation algorithm")
     p.add_argument("--fdm", choices=("jsbsim", "pointmass"), help="override the flight model")
     p.add_argument("--duration", type=float, help="override the duration (s)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--mode", choices=MODES, default="inprocess",
+                   help="inprocess (lock-step, default) or realtime (supervisor processes on "
+                        "SocketCAN)")
+    p.add_argument("--channel-prefix", default="vcan", metavar="PREFIX",
+                   help="realtime: the buses are PREFIX0, PREFIX1, ... (default: vcan)")
+    p.add_argument("--channel-offset", type=int, default=0, metavar="N",
+                   help="realtime: number of the first aircraft's bus (default: 0)")
     p.set_defaults(func=run)
 
 
@@ -39,11 +62,16 @@ def progress_bar(label: str) -> object:
 
 
 def fly(scenario: str, out: Path, *, algorithm: str | None = None, fdm: str | None = None,
-        duration: float | None = None, plots: bool = True, quiet: bool = False) -> dict:
-    """Fly and write everything; returns the metrics."""
-    from hil.bench import Bench
+        duration: float | None = None, plots: bool = True, quiet: bool = False,
+        mode: str = "inprocess", channel_prefix: str = "vcan", channel_offset: int = 0
+        ) -> dict[str, Any]:
+    """Fly and write everything; returns the metrics (``realtime`` mode adds a ``realtime``
+    section: late and skipped steps, supervisor process health)."""
+    from hil.bench import Bench, BenchResult
     from hil.scenario import load_scenario
 
+    if mode not in MODES:
+        raise ValueError(f"mode {mode!r} is not one of {', '.join(MODES)}")
     sc = load_scenario(scenario)
     changes: dict[str, object] = {}
     if fdm:
@@ -53,9 +81,19 @@ def fly(scenario: str, out: Path, *, algorithm: str | None = None, fdm: str | No
     if changes:
         sc = sc.with_(**changes)
     algo = algorithm or sc.algorithm
-    with Bench(sc, algorithm=algo, log_dir=out) as bench:
-        res = bench.run(None if quiet else progress_bar(f"{sc.name} ({algo})"))  # type: ignore[arg-type]
-    metrics = compute_metrics(res)
+    show = None if quiet else progress_bar(f"{sc.name} ({algo}, {mode})")
+    res: BenchResult
+    if mode == "realtime":
+        from hil.realtime import RealtimeBench, realtime_metrics
+
+        with RealtimeBench(sc, out, algorithm=algo, channel_prefix=channel_prefix,
+                           channel_offset=channel_offset) as rt:
+            res = rt.run(show)  # type: ignore[arg-type]
+        metrics = realtime_metrics(res)
+    else:
+        with Bench(sc, algorithm=algo, log_dir=out) as bench:
+            res = bench.run(show)  # type: ignore[arg-type]
+        metrics = compute_metrics(res)
     write_outputs(res, metrics, out)
     if plots:
         from hil.plots import write_plots
@@ -69,10 +107,27 @@ def run(args: argparse.Namespace) -> int:
     if args.out == "out":
         from hil.scenario import resolve_scenario
 
-        out = out / resolve_scenario(args.scenario).stem
+        out = out / (resolve_scenario(args.scenario).stem
+                     + ("-realtime" if args.mode == "realtime" else ""))
     metrics = fly(args.scenario, out, algorithm=args.algorithm, fdm=args.fdm,
-                  duration=args.duration, plots=not args.no_plots)
+                  duration=args.duration, plots=not args.no_plots, mode=args.mode,
+                  channel_prefix=args.channel_prefix, channel_offset=args.channel_offset)
     print(summary_table(metrics))
+    if "realtime" in metrics:
+        print(realtime_summary(metrics["realtime"]))
     print(f"outputs in {out}/: metrics.json, trajectories.csv, can-*.log"
-          + ("" if args.no_plots else ", ground_tracks.png, slot_error.png, modes.png"))
+          + ("" if args.no_plots else ", ground_tracks.png, slot_error.png, modes.png")
+          + (", supervisor-*.toml, supervisor-*.log" if args.mode == "realtime" else ""))
     return 0
+
+
+def realtime_summary(rt: dict[str, Any]) -> str:
+    """Two lines on how a real-time run kept time and how its supervisor processes fared."""
+    n = len(rt["channels"])
+    beating = sum(1 for v in rt["status_frames"].values() if v > 0)
+    return (f"real time: {rt['steps']} steps, {rt['overruns']} overran "
+            f"({rt['skipped_steps']} skipped), longest step {1e3 * rt['max_step_s']:.0f} ms; "
+            f"start-up {rt['startup_s']:.1f} s\n"
+            f"supervisor processes: {beating}/{n} sent heartbeats, {rt['crashes']} crashed, "
+            f"{rt['kills']} killed, {rt['restarts']} restarted; buses "
+            + ", ".join(f"{k}={v}" for k, v in rt["channels"].items()))
