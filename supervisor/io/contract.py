@@ -21,6 +21,7 @@ import math
 import os
 import re
 import struct
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -70,6 +71,16 @@ def _literal(value: float, consts: dict[str, Any]) -> str:
     name = f"_c{len(consts)}"
     consts[name] = value
     return name
+
+
+def _adding_zero_is_exact(scale: float, offset: float) -> bool:
+    """Whether ``raw * scale + offset`` equals ``raw * scale`` for every integer raw value:
+    offset 0 and a product that is never -0.0 (which + 0 would turn into 0.0)."""
+    if offset != 0:
+        return False
+    if type(scale) is int:
+        return True
+    return scale >= sys.float_info.min  # positive, and no underflow to -0.0 for raw < 0
 
 
 def _raw_bounds(sig: Signal) -> tuple[int, int]:
@@ -166,15 +177,27 @@ def compile_decoder(message: Message,
             v = r
         else:
             v = f"v{k}"
-            lines.append(f"    {v} = {r} * {_literal(conv.scale, consts)} + "
-                         f"{_literal(conv.offset, consts)}")
+            expr = f"{r} * {_literal(conv.scale, consts)}"
+            if not _adding_zero_is_exact(conv.scale, conv.offset):
+                expr += f" + {_literal(conv.offset, consts)}"
+            lines.append(f"    {v} = {expr}")
         out.append(f"{sig.name!r}: {v}")
         if sig.name in bounds:
+            # The scaling is monotonic, so the raw extremes give the values' extremes: a
+            # bound that no raw value can cross needs no check.
             lo, hi = bounds[sig.name]
             ends = [cast(float, conv.raw_to_scaled(x, False)) for x in _raw_bounds(sig)]
-            if not (lo <= min(ends) and max(ends) <= hi):  # else no raw value can stray
-                lines.append(f"    if not {_literal(lo, consts)} <= {v} <= "
-                             f"{_literal(hi, consts)}:\n        return None")
+            low, high = min(ends) < lo, max(ends) > hi
+            if not all(math.isfinite(e) for e in ends):  # a degenerate scale: check both
+                low = high = True
+            if low and high:
+                test = f"{_literal(lo, consts)} <= {v} <= {_literal(hi, consts)}"
+            elif low:
+                test = f"{v} >= {_literal(lo, consts)}"
+            elif high:
+                test = f"{v} <= {_literal(hi, consts)}"
+            if low or high:
+                lines.append(f"    if not {test}:\n        return None")
     if set(bounds) - set(raw):
         return None
     src = "def decode(data):\n" + "\n".join(lines) + f"\n    return {{{', '.join(out)}}}\n"

@@ -51,7 +51,9 @@ class Received(NamedTuple):
     peer_id: int | None = None
 
 
-_new_tuple = tuple.__new__  # builds a Received without the generated __new__'s arguments work
+#: A Received's fields as a plain tuple: what the receive path stores for every frame.
+_Fields = tuple[str, dict[str, float], float, int, int | None]
+_new_tuple = tuple.__new__  # a Received from its _Fields, without __new__'s argument handling
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,7 +106,9 @@ class IOManager:
         self._injected = bus
         self._bus: can.BusABC | None = None
         self._notifier: can.Notifier | None = None
-        self._latest: dict[str, Received] = {}
+        # the latest accepted frame of each name, as fields; latest() makes the Received
+        # (frames arrive far more often than the control loop reads them)
+        self._latest: dict[str, _Fields] = {}
         # accepted frames per name (their sum is rx_frames); every name from the start, so
         # the receive thread never grows the dict while counters reads it
         self._seq: dict[str, int] = dict.fromkeys(contract.by_name, 0)
@@ -259,13 +263,13 @@ class IOManager:
         name = spec.name
         seq = self._seq[name] + 1
         self._seq[name] = seq
-        rec: Received = _new_tuple(Received, (name, values, now, seq, spec.peer_id))
-        self._latest[name] = rec
+        fields = (name, values, now, seq, spec.peer_id)
+        self._latest[name] = fields
         if name in self._events:
             q = self._events[name]
             if len(q) == q.maxlen:
                 self._stats["events_dropped"] += 1
-            q.append(rec)
+            q.append(_new_tuple(Received, fields))
 
     def _reject(self, msg: can.Message, exc: FrameError) -> None:
         self._bad[exc.kind] += 1
@@ -276,12 +280,13 @@ class IOManager:
 
     def latest(self, name: str) -> Received | None:
         """The last accepted frame called ``name``, or None if none arrived yet."""
-        return self._latest.get(name)
+        fields = self._latest.get(name)
+        return None if fields is None else _new_tuple(Received, fields)
 
     def age(self, name: str, now: float) -> float:
         """Seconds since frame ``name`` was last accepted (infinity if never)."""
-        rec = self._latest.get(name)
-        return float("inf") if rec is None else now - rec.t
+        fields = self._latest.get(name)
+        return float("inf") if fields is None else now - fields[2]
 
     def events(self, name: str) -> list[Received]:
         """Take every queued event frame called ``name`` (oldest first)."""
