@@ -29,6 +29,7 @@ from supervisor.app import Supervisor
 from supervisor.config import Config, parse_config
 from supervisor.formation.spec import FormationSpec, load_formation
 from supervisor.formation.templates import make_formation
+from supervisor.formation.turns import formation_turn_rate
 from supervisor.geodesy import LocalFrame
 from supervisor.io.bus import BusConfig
 from supervisor.io.contract import Contract
@@ -116,6 +117,23 @@ def build_formation(sc: Scenario) -> FormationSpec:
                           emergency_space=sc.emergency_space)
 
 
+def leader_turn_rate(sc: Scenario, formation: FormationSpec,
+                     limits: AircraftLimits) -> float | None:
+    """The rate (rad/s) at which the leader's own plan turns between legs.
+
+    ``formation`` (the default): the fastest turn every slot of the formation can fly at the
+    slowest leg speed (:func:`formation_turn_rate`); ``autopilot``: no pacing, the autopilot
+    turns at its bank limit; a number: that many degrees per second.
+    """
+    if sc.leader_turn == "autopilot":
+        return None
+    if isinstance(sc.leader_turn, float | int):
+        return math.radians(sc.leader_turn)
+    speed = min([leg.speed or sc.speed for leg in sc.legs] or [sc.speed])
+    slots = [formation.slot_geometry(d.name) for d in formation.followers()]
+    return formation_turn_rate(slots, limits, speed)
+
+
 def supervisor_config(sc: Scenario, name: str, aircraft_id: int, channel: str,
                       algorithm: str) -> Config:
     """The config a bench aircraft's supervisor runs with."""
@@ -175,6 +193,7 @@ class Bench:
                          leg.speed or scenario.speed))
             t0 += leg.duration_s
         limits = AircraftLimits()
+        self.leader_turn_rate = leader_turn_rate(scenario, self.formation, limits)
         try:
             for d in self.formation.drones:
                 i = d.aircraft_id
@@ -205,7 +224,8 @@ class Bench:
                 ac.set_targets(h0, geo.alt_m, scenario.speed)
                 self.aircraft[i] = ac
                 ap_io = self._io(channel)
-                plan = OwnPlan(legs, geo.alt_m) if d.is_leader else None
+                plan = (OwnPlan(legs, geo.alt_m, self.leader_turn_rate) if d.is_leader
+                        else None)
                 self.autopilots[i] = AutopilotNode(ac, ap_io, gps_epoch_ms=GPS_EPOCH_MS,
                                                    plan=plan, lat0=scenario.lat)
                 radio_io[i] = self._io(channel)

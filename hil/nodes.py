@@ -34,10 +34,37 @@ class Aircraft(Protocol):
 @dataclass
 class OwnPlan:
     """The autopilot's own route, flown when the supervisor is not in control: a list of
-    (start time, heading, climb rate, speed) legs, from the scenario."""
+    (start time, heading, climb rate, speed) legs, from the scenario.
+
+    ``turn_rate`` (rad/s) paces the change of heading between legs, as a leader's route is
+    flown with turns its formation can follow (see
+    ``supervisor.formation.turns.formation_turn_rate``); ``None`` steps the heading target
+    at once and leaves the turn to the autopilot's bank limit.
+    """
 
     legs: list[tuple[float, float, float, float]]
     start_alt: float
+    turn_rate: float | None = None
+    _starts: list[float] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.turn_rate is not None and not (math.isfinite(self.turn_rate)
+                                               and self.turn_rate > 0.0):
+            raise ValueError(f"turn_rate {self.turn_rate!r} rad/s must be finite and > 0")
+        # the heading each leg's turn starts from: where the previous turn got to
+        self._starts = []
+        h = self.legs[0][1] if self.legs else 0.0
+        for i, (t0, target, _climb, _v) in enumerate(self.legs):
+            self._starts.append(h)
+            t1 = self.legs[i + 1][0] if i + 1 < len(self.legs) else math.inf
+            h = self._heading_on(h, target, t1 - t0)
+
+    def _heading_on(self, start: float, target: float, dt: float) -> float:
+        if self.turn_rate is None:
+            return target
+        delta = math.remainder(target - start, 2.0 * math.pi)
+        step = min(self.turn_rate * max(dt, 0.0), abs(delta))
+        return (start + math.copysign(step, delta)) % (2.0 * math.pi)
 
     def targets(self, t: float) -> tuple[float, float, float]:
         alt = self.start_alt
@@ -47,7 +74,7 @@ class OwnPlan:
                 break
             t1 = self.legs[i + 1][0] if i + 1 < len(self.legs) else math.inf
             alt += climb * (min(t, t1) - t0)
-            heading, speed = h, v
+            heading, speed = self._heading_on(self._starts[i], h, t - t0), v
         return heading, alt, speed
 
 

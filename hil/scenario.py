@@ -76,6 +76,7 @@ class Scenario:
     faults: tuple[Fault, ...] = field(default_factory=tuple)
     fdm: str = "jsbsim"
     join_s: float = 60.0
+    leader_turn: float | str = "formation"
 
     def with_(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (``compare`` swaps the algorithm)."""
@@ -89,7 +90,7 @@ _TOP = {"name", "duration_s", "seed", "algorithm", "fdm", "join_s", "formation",
 _FORMATION = {"template", "file", "count", "spacing", "altitude_step", "personal_space",
               "emergency_space"}
 _START = {"lat", "lon", "alt", "heading_deg", "speed", "start_error_m"}
-_LEADER = {"legs"}
+_LEADER = {"legs", "turn_rate_deg_s"}
 _LEG = {"heading_deg", "duration_s", "climb_rate", "speed"}
 _LINK = {"latency_s", "jitter_s", "loss", "range_m", "rate_hz"}
 _WIND = {"north", "east", "down", "turbulence"}
@@ -147,7 +148,15 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         if not ffile_path.is_file():
             p.problems.append(f"formation.file: {ffile_path} does not exist")
     s = p.keys(data.get("start", {}), _START, "start")
-    legs_raw = p.keys(data.get("leader", {}), _LEADER, "leader").get("legs", [])
+    leader = p.keys(data.get("leader", {}), _LEADER, "leader")
+    legs_raw = leader.get("legs", [])
+    turn: float | str = leader.get("turn_rate_deg_s", "formation")
+    if isinstance(turn, str):
+        if turn not in ("formation", "autopilot"):
+            p.problems.append(f"leader.turn_rate_deg_s: {turn!r} is not a number, "
+                              "'formation' or 'autopilot'")
+    else:
+        turn = p.num(leader, "turn_rate_deg_s", "leader", None, 0.1, 60.0)
     legs = []
     if not isinstance(legs_raw, list) or not legs_raw:
         p.problems.append("leader.legs: need at least one leg")
@@ -221,6 +230,7 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         turbulence=p.num(wind, "turbulence", "wind", 0.0, 0.0, 7.0),
         faults=tuple(faults), fdm=str(fdm),
         join_s=p.num(data, "join_s", "", 60.0, 0.0, 3600.0),
+        leader_turn=turn,
     )
     if p.problems:
         raise ScenarioError("\n".join(f"{source}: {x}" for x in p.problems))

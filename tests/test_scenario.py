@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
@@ -82,6 +83,10 @@ def test_broken_scenario_names_each_field(tmp_path: Path) -> None:
      '[link]\nloss = 1.5\n', "link.loss"),
     ('[formation]\ntemplate = "v"\n[leader]\nlegs = [{heading_deg = 1, duration_s = 5}]\n'
      '[[faults]]\nkind = "blackout"\n', "faults[0].at_s: required"),
+    ('[formation]\ntemplate = "v"\n[leader]\nturn_rate_deg_s = "fast"\n'
+     'legs = [{heading_deg = 1, duration_s = 5}]\n', "leader.turn_rate_deg_s"),
+    ('[formation]\ntemplate = "v"\n[leader]\nturn_rate_deg_s = 0\n'
+     'legs = [{heading_deg = 1, duration_s = 5}]\n', "leader.turn_rate_deg_s"),
 ])
 def test_each_bad_field_is_named(tmp_path: Path, text: str, field: str) -> None:
     probs = _problems(tmp_path, text)
@@ -140,3 +145,24 @@ def test_fault_aircraft_must_be_an_integer(tmp_path: Path) -> None:
     probs = _problems(tmp_path, _LEGS + '[[faults]]\nkind = "gps_noise"\nat_s = 1\n'
                       'value = 5\naircraft = "2"\n')
     assert any(x.startswith("faults[0].aircraft") for x in probs), probs
+
+
+@pytest.mark.parametrize(("value", "expect"), [
+    (None, "formation"), ('"autopilot"', "autopilot"), ("7.5", 7.5)])
+def test_leader_turn_pacing(tmp_path: Path, value: str | None, expect: object) -> None:
+    line = f"turn_rate_deg_s = {value}\n" if value else ""
+    p = tmp_path / "s.toml"
+    p.write_text('[formation]\ntemplate = "v"\n[leader]\n' + line
+                 + 'legs = [{heading_deg = 1, duration_s = 5}]\n')
+    sc = load_scenario(p)
+    assert sc.leader_turn == expect
+    from hil.bench import build_formation, leader_turn_rate
+    from supervisor.model import AircraftLimits
+
+    w = leader_turn_rate(sc, build_formation(sc), AircraftLimits())
+    if expect == "autopilot":
+        assert w is None
+    elif expect == "formation":
+        assert w is not None and 0.0 < w < AircraftLimits().max_turn_rate(sc.speed)
+    else:
+        assert w == pytest.approx(math.radians(7.5))
