@@ -26,12 +26,37 @@ def loss_threshold(spacing: float) -> float:
     return max(50.0, 1.5 * spacing)
 
 
+TURN_RATE_THRESHOLD = math.radians(1.0)
+TURN_SETTLE_S = 15.0
+
+
+def turn_times(samples: list[Sample], leader_id: int) -> set[float]:
+    """Sample times in the leader's turns: while its true course changes faster than 1 deg/s,
+    and for ``TURN_SETTLE_S`` after (the followers' recovery belongs to the turn)."""
+    lead = sorted((s for s in samples if s.aircraft == leader_id), key=lambda s: s.t)
+    turning_until = -math.inf
+    out: set[float] = set()
+    for a, b in itertools.pairwise(lead):
+        dt = b.t - a.t
+        if dt > 0 and abs(math.remainder(b.course - a.course, 2 * math.pi)) / dt \
+                > TURN_RATE_THRESHOLD:
+            turning_until = b.t + TURN_SETTLE_S
+        if b.t <= turning_until:
+            out.add(b.t)
+    return out
+
+
+def _phase(errors: list[float]) -> dict[str, float]:
+    return {"rms": _rms(errors), "max": max(errors, default=math.nan), "samples": len(errors)}
+
+
 def _rms(v: list[float]) -> float:
     return math.sqrt(sum(x * x for x in v) / len(v)) if v else math.nan
 
 
 def compute_metrics(res: BenchResult) -> dict[str, Any]:
-    """Per-follower slot error RMS/max (along, cross, vertical, total), time in each mode,
+    """Per-follower slot error RMS/max (along, cross, vertical, total), the total's RMS/max in
+    straight flight and in the leader's turns (:func:`turn_times`), time in each mode,
     formation losses; minimum separation; collision-avoidance activations; real-time factor."""
     sc = res.scenario
     by_ac: dict[int, list[Sample]] = defaultdict(list)
@@ -39,6 +64,7 @@ def compute_metrics(res: BenchResult) -> dict[str, Any]:
         by_ac[s.aircraft].append(s)
     followers: dict[str, Any] = {}
     threshold = loss_threshold(sc.spacing)
+    turning = turn_times(res.samples, res.leader_id)
     for i, ss in sorted(by_ac.items()):
         name = res.names[i]
         modes: defaultdict[str, int] = defaultdict(int)
@@ -75,6 +101,11 @@ def compute_metrics(res: BenchResult) -> dict[str, Any]:
                                "cross": max(map(abs, cross), default=math.nan),
                                "up": max(map(abs, up), default=math.nan),
                                "total": max(total, default=math.nan)},
+            "phases": {
+                "straight": _phase([e for s, e in zip(flown, total, strict=True)
+                                    if s.t not in turning]),
+                "turn": _phase([e for s, e in zip(flown, total, strict=True) if s.t in turning]),
+            },
             "formation_losses": losses,
             "time_out_of_formation_percent": round(
                 100.0 * sum(1 for e in total if e > threshold) / max(len(total), 1), 2),

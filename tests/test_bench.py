@@ -134,3 +134,31 @@ def test_hil_bench_compare_flies_both_algorithms(
         assert (out / algo / "metrics.json").is_file()
         assert len(list((out / algo).glob("can-*.log"))) == 3
         assert not list((out / algo).glob("*.png"))
+
+
+def test_turn_phase_follows_the_leaders_course() -> None:
+    from hil.bench import Sample
+    from hil.metrics import TURN_SETTLE_S, turn_times
+
+    course = [0.0] * 100 + [math.radians(5.0 * k * 0.1) for k in range(1, 181)] + \
+        [math.radians(90.0)] * 400
+    samples = [Sample(0.1 * k, 0, 0.0, 0.0, 0.0, c, 20.0, "navigation", "navigation")
+               for k, c in enumerate(course)]
+    samples.append(Sample(15.0, 1, 0.0, 0.0, 0.0, 0.0, 20.0, "maintain", "formation"))
+    turning = turn_times(samples, 0)
+    assert min(turning) == pytest.approx(10.0)
+    assert max(turning) == pytest.approx(27.9 + TURN_SETTLE_S, abs=0.05)
+    assert 9.0 not in turning and 50.0 not in turning
+
+
+def test_metrics_split_straight_and_turn(pointmass_run: BenchResult) -> None:
+    m = compute_metrics(pointmass_run)
+    for a in m["aircraft"].values():
+        if a["role"] == "follower":
+            ph = a["phases"]
+            n = ph["straight"]["samples"] + ph["turn"]["samples"]
+            flown = [s for s in pointmass_run.samples if s.aircraft == a["aircraft_id"]
+                     and s.t >= pointmass_run.scenario.join_s]
+            assert n == len(flown)
+            assert ph["straight"]["rms"] <= a["slot_error_rms"]["total"] + 1e-9 or \
+                ph["turn"]["rms"] <= a["slot_error_rms"]["total"] + 1e-9
