@@ -11,7 +11,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pytest
@@ -234,11 +234,22 @@ def test_data_age_projects_and_grows_margin() -> None:
     # old data (margin 3 s x 5 m/s).
     assert zone_of(own, st_(30, 0, c=NORTH, t=10.0), now=10.0).zone is Zone.SYNCHRONIZATION
     assert zone_of(own, st_(30, -60, c=NORTH, t=7.0), now=10.0).zone is Zone.PERSONAL
-    # A turning peer is dead-reckoned on its turn: a quarter circle of radius 60 m around
-    # (0, -100) ends at (0, -40), where a straight line would have put it 60 m away.
+    # A turning peer is dead-reckoned on its turn for peer_turn_extrapolation_s of its age:
+    # with that long enough, a quarter circle of radius 60 m around (0, -100) ends at
+    # (0, -40); with the default (0 s) it is assumed straight, at (-60, -100 + 94.2).
     w = 20.0 / 60.0
-    th = zone_of(own, st_(-60, -100, c=NORTH, w=w, t=10.0 - (math.pi / 2) / w), now=10.0)
+    t_turn = (math.pi / 2) / w
+    peer = st_(-60, -100, c=NORTH, w=w, t=10.0 - t_turn)
+    ca = CollisionAvoidance(1, LIMITS, replace(PARAMS, peer_turn_extrapolation_s=10.0))
+    (th,) = ca.assess(own, {2: peer}, 10.0)
     assert th.horizontal_distance == pytest.approx(40.0, rel=1e-6)
+    th = zone_of(own, peer, now=10.0)
+    assert th.horizontal_distance == pytest.approx(math.hypot(60.0, 100.0 - 20.0 * t_turn))
+    # ... and a turn shorter than the cap is extrapolated in full
+    ca = CollisionAvoidance(1, LIMITS, replace(PARAMS, peer_turn_extrapolation_s=1.0))
+    (th,) = ca.assess(own, {2: st_(-60, -100, c=NORTH, w=w, t=9.5)}, 10.0)
+    expect = st_(-60, -100, c=NORTH, w=w, t=9.5).predict(10.0)
+    assert th.horizontal_distance == pytest.approx(math.hypot(expect.x, expect.y))
     # Extra margin from the caller also grows the spheres.
     assert zone_of(own, st_(30, 0, c=NORTH, t=10.0), now=10.0, extra=15.0).zone is Zone.PERSONAL
 
@@ -714,3 +725,45 @@ def test_outputs_are_deterministic() -> None:
     second = fly(*head_on(offset=1.0), seconds=20.0)
     assert first.path == second.path
     assert np.isfinite(first.min_distance)
+
+
+def test_give_way_peers_are_only_watched_until_an_emergency() -> None:
+    """A formation leader leaves personal-space conflicts to its followers (they give way),
+    and still reacts in emergency space."""
+    own = st_(0, 0, c=NORTH)
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    ca.give_way = frozenset({2})
+    assert zone_of(own, st_(0, 15, c=NORTH)).zone is Zone.PERSONAL
+    (th,) = ca.assess(own, {2: st_(0, 15, c=NORTH)}, 0.0)
+    assert th.zone is Zone.SYNCHRONIZATION
+    assert ca.update(own, {2: st_(0, 15, c=NORTH)}, 0.0).proposal is None
+    (th,) = ca.assess(own, {2: st_(0, 8, c=NORTH)}, 0.0)
+    assert th.zone is Zone.EMERGENCY
+    assert ca.update(own, {2: st_(0, 8, c=NORTH)}, 0.0).proposal is not None
+    # any other peer still counts in full
+    (th,) = ca.assess(own, {3: st_(0, 15, c=NORTH)}, 0.0)
+    assert th.zone is Zone.PERSONAL
+
+
+def test_near_miss_far_ahead_is_watched_but_a_collision_course_is_a_threat() -> None:
+    own = st_(0, 0, c=NORTH)
+    # converging from ahead-right, passing 15 m off (inside personal space) in 7.5 s
+    near_miss = st_(15, 300, c=SOUTH)
+    th = zone_of(own, near_miss)
+    assert th.tcpa == pytest.approx(7.5) and th.dcpa == pytest.approx(15.0)
+    assert th.zone is Zone.SYNCHRONIZATION or th.zone is Zone.FAR
+    # the same near miss within personal_horizon_s is a threat
+    assert zone_of(own, st_(15, 160, c=SOUTH)).zone is Zone.PERSONAL
+    # and with a longer personal horizon it is one already at 7.5 s
+    ca = CollisionAvoidance(1, LIMITS, replace(PARAMS, personal_horizon_s=10.0))
+    (th,) = ca.assess(own, {2: near_miss}, 0.0)
+    assert th.zone is Zone.PERSONAL
+    # head-on collision course at 7.5 s: a threat within the full horizon
+    assert zone_of(own, st_(0, 300, c=SOUTH)).zone is Zone.PERSONAL
+
+
+def test_personal_horizon_is_checked() -> None:
+    with pytest.raises(ConfigError, match="personal_horizon_s"):
+        AvoidanceParams(personal_space=20.0, emergency_space=10.0, personal_horizon_s=12.0)
+    with pytest.raises(ConfigError, match="personal_horizon_s"):
+        AvoidanceParams(personal_space=20.0, emergency_space=10.0, personal_horizon_s=1.0)

@@ -23,7 +23,10 @@ class AvoidanceParams:
     ``horizon_s``: look-ahead for conflict prediction and for scoring manoeuvres; a peer whose
     closest point of approach falls inside emergency space within the horizon is a threat
     (personal-space level) even when it is still far; within ``emergency_horizon_s`` it is
-    an emergency.
+    an emergency. A predicted miss inside personal space (but outside emergency space) makes
+    a threat only within ``personal_horizon_s``: straight-line extrapolation of two
+    manoeuvring aircraft, e.g. through a formation turn or a join, predicts near misses
+    further ahead that never happen.
     ``commit_s``: once a passing side is chosen for a peer it is held this long after the last
     tick that confirmed it, unless holding it would enter emergency space.
     ``vertical_separation``: vertical gap aimed for by the climb/descend detach manoeuvre in
@@ -35,8 +38,12 @@ class AvoidanceParams:
     candidate speeds in ``[min_speed, max_speed]`` (plus current and preferred speeds).
     ``step_s``: time step of the predicted trajectories. ``speed_change_rate`` (m/s^2) and
     ``turn_rate_fraction`` (of the bank-limited turn rate) are what the prediction assumes the
-    autopilot achieves. ``min_altitude``: lowest altitude (local ``z``, m) a descend may
-    target; ``None``: no floor.
+    autopilot achieves. ``peer_turn_extrapolation_s``: a peer's estimated turn rate is
+    dead-reckoned for at most this long of its data age, then it is assumed straight: a turn
+    rate estimated from a few course reports of a manoeuvring aircraft, extrapolated for
+    seconds, swings its predicted position (and closest approach) about by tens of metres,
+    and the age margin already covers what it may have done since. ``min_altitude``: lowest
+    altitude (local ``z``, m) a descend may target; ``None``: no floor.
     """
 
     personal_space: float
@@ -44,6 +51,7 @@ class AvoidanceParams:
     synchronization_space: float | None = None
     horizon_s: float = 10.0
     emergency_horizon_s: float = 3.0
+    personal_horizon_s: float = 5.0
     commit_s: float = 3.0
     vertical_separation: float | None = None
     margin_per_second_of_age: float = 5.0
@@ -53,6 +61,7 @@ class AvoidanceParams:
     step_s: float = 0.25
     speed_change_rate: float = 1.0
     turn_rate_fraction: float = 0.8
+    peer_turn_extrapolation_s: float = 0.0
     min_altitude: float | None = None
 
     def __post_init__(self) -> None:
@@ -101,6 +110,8 @@ class AvoidanceParams:
             raise bad("vertical_separation", "must be larger than emergency_space")
         if self.emergency_horizon_s > self.horizon_s:
             raise bad("emergency_horizon_s", "must not exceed horizon_s")
+        if not self.emergency_horizon_s <= self.personal_horizon_s <= self.horizon_s:
+            raise bad("personal_horizon_s", "must be between emergency_horizon_s and horizon_s")
         if self.step_s > self.horizon_s:
             raise bad("step_s", "must not exceed horizon_s")
         if self.turn_rate_fraction > 1.0:

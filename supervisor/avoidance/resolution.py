@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import IntEnum
 
 import numpy as np
@@ -186,6 +186,10 @@ class CollisionAvoidance:
         self._times = params.step_s * np.arange(1, n + 1, dtype=float)
         self._mid_times = self._times - 0.5 * params.step_s
         self._speed_grid = np.linspace(limits.min_speed, limits.max_speed, params.speed_samples)
+        #: Peers that give way to this aircraft (a formation leader's followers): they keep
+        #: out of its personal space, so it reacts to them only in emergency space and flies
+        #: the predictable path their formation keeping relies on.
+        self.give_way: frozenset[int] = frozenset()
 
     def reset(self) -> None:
         """Forget commitments and the last output (e.g. after the supervisor re-engages)."""
@@ -228,12 +232,15 @@ class CollisionAvoidance:
         own_margin = extra_margin + self.params.margin_per_second_of_age * max(0.0, now - own.t)
         ids: list[int] = []
         states: list[LocalState] = []
+        turn_cap = self.params.peer_turn_extrapolation_s
         for pid, s in peers.items():
             if pid == self.own_id:
                 continue
             if not _finite(s):
                 self.counters["rejected_peer"] += 1
                 continue
+            if s.turn_rate != 0.0 and now - s.t > turn_cap:
+                s = replace(s.predict(s.t + turn_cap), turn_rate=0.0)
             ids.append(pid)
             states.append(s)
         if len(states) > VECTOR_THRESHOLD:
@@ -244,11 +251,19 @@ class CollisionAvoidance:
         """Zone of a peer from its current distance and its CPA within the horizon.
 
         A predicted miss inside emergency space within ``emergency_horizon_s`` is an
-        emergency; a predicted miss inside personal space within ``horizon_s`` makes the
+        emergency; a predicted miss inside emergency space within ``horizon_s`` (a collision
+        course), or inside personal space within ``personal_horizon_s``, makes the
         peer a personal-space threat. A peer with a live side commitment keeps being a
         threat until its predicted miss clears personal space by ``_CLEAR_FACTOR`` (hysteresis,
-        so the escape is not dropped the tick it first looks sufficient).
+        so the escape is not dropped the tick it first looks sufficient). A peer in
+        :attr:`give_way` is never worse than watched until it is an emergency.
         """
+        zone = self._zone(pid, d, tcpa, dcpa, margin)
+        if zone is Zone.PERSONAL and pid in self.give_way:
+            return Zone.SYNCHRONIZATION
+        return zone
+
+    def _zone(self, pid: int, d: float, tcpa: float, dcpa: float, margin: float) -> Zone:
         p = self.params
         emergency = p.emergency_space + margin
         personal = p.personal_space + margin
@@ -261,7 +276,7 @@ class CollisionAvoidance:
                 return Zone.EMERGENCY
             if pid in self._sides:
                 personal *= _CLEAR_FACTOR
-            if dcpa < personal:
+            if dcpa < emergency or (dcpa < personal and tcpa <= p.personal_horizon_s):
                 return Zone.PERSONAL
         if d < p.watch_space + margin:
             return Zone.SYNCHRONIZATION
