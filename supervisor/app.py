@@ -25,7 +25,7 @@ from supervisor import command as cmdlib
 from supervisor.avoidance import AvoidanceParams, CollisionAvoidance, Threat
 from supervisor.config import Config
 from supervisor.errors import FormationError
-from supervisor.formation import make_controller
+from supervisor.formation import make_controller, templates
 from supervisor.formation.base import FormationOutput
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.spec import DroneSpec, FormationSpec, load_formation
@@ -149,6 +149,8 @@ class Supervisor:
         self._last_tick: float | None = None
         self._loiter_center: tuple[float, float] | None = None
         self._hold: Proposal | None = None
+        self._give_way_key: tuple[int, int | None] | None = None
+        self._give_way_ids: frozenset[int] = frozenset()
         self.last: TickReport | None = None
         self._closed = False
         t = config.timeouts
@@ -214,11 +216,12 @@ class Supervisor:
         threats: Sequence[Threat] = ()
         worst = Zone.FAR
         if own_now is not None:
-            margin = formation_out.margin if formation_out is not None and math.isfinite(
-                formation_out.margin) else 0.0
+            # The peers' data age is already margined by the avoidance module itself
+            # (``margin_per_second_of_age``); adding the formation's own margin on top
+            # would count the same age twice and put the slots inside personal space.
+            self.avoidance.give_way = self._give_way()
             av = self.avoidance.update(own_now, peers, now,
-                                       preferred=proposals.get(Module.FORMATION),
-                                       extra_margin=margin)
+                                       preferred=proposals.get(Module.FORMATION))
             threats = av.threats
             worst = av.worst_zone
             if av.proposal is not None:
@@ -275,6 +278,22 @@ class Supervisor:
         self.last = report
         self._last_tick = now
         return report
+
+    def _give_way(self) -> frozenset[int]:
+        """The peers that keep out of this aircraft's way: a leader's followers.
+
+        Followers hold their slots relative to the leader, so the leader flies its route
+        and leaves personal-space conflicts with them to them (it still reacts in emergency
+        space); a leader that dodged its followers would move the very reference they
+        dead-reckon, which with old data throws the whole formation about.
+        """
+        key = (id(self.formation), self.leader_id)
+        if self._give_way_key != key:
+            self._give_way_key = key
+            self._give_way_ids = frozenset(
+                d.aircraft_id for d in self.formation.followers()
+            ) if self.formation is not None and self.role == "leader" else frozenset()
+        return self._give_way_ids
 
     def _slot_geometry(self, name: str) -> SlotGeometry | None:
         try:
@@ -338,6 +357,8 @@ class Supervisor:
 
     def _apply_bookkeeping(self, d: Decision) -> None:
         self.agent_enabled = d.agent_enabled
+        if d.formation_index is not None:
+            self._change_formation(d.formation_index)
         if d.new_leader_id is not None and d.new_leader_id != self.leader_id:
             log.warning("leader %s lost: aircraft %s takes the lead", self.leader_id,
                         d.new_leader_id)
@@ -354,6 +375,41 @@ class Supervisor:
                         log.warning("cannot re-form around aircraft %s: %s", d.new_leader_id,
                                     exc)
             self.controller.reset()
+
+    def _change_formation(self, index: int) -> None:
+        """The operator's "change formation": ``index`` into the thesis's templates
+        (``supervisor.formation.templates.KINDS``), re-arranging the same aircraft around the
+        same leader at the same spacing. A bad index or a template that cannot take this
+        formation is counted and logged; the current formation stays."""
+        if self.formation is None:
+            self.counters["formation_change_rejected"] += 1
+            log.warning("change formation %d ignored: this aircraft flies no formation", index)
+            return
+        if not 0 <= index < len(templates.KINDS):
+            self.counters["formation_change_rejected"] += 1
+            log.warning("change formation %d ignored: index not in 0..%d (%s)", index,
+                        len(templates.KINDS) - 1, ", ".join(templates.KINDS))
+            return
+        kind = templates.KINDS[index]
+        current = self.formation
+        if self.leader_id is not None and current.drone_by_id(self.leader_id) is not None:
+            lead = current.drone_by_id(self.leader_id)
+            assert lead is not None
+            if not lead.is_leader:
+                current = current.with_leader(lead.name)
+        try:
+            new = templates.reshaped(current, kind)
+        except FormationError as exc:
+            self.counters["formation_change_rejected"] += 1
+            log.warning("change formation to %s ignored: %s", kind, exc)
+            return
+        if new.slots == self.formation.slots:
+            return
+        log.warning("formation changed from %s to %s by the operator", self.formation.name,
+                    new.name)
+        self.formation = new
+        self.counters["formation_changes"] += 1
+        self.controller.reset()
 
     def _command(self, d: Decision, proposals: dict[Module, Proposal], own: LocalState | None,
                  leader: LocalState | None) -> Command:

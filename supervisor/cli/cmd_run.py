@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from supervisor.io.manager import IOManager
     from supervisor.loop import ControlLoop
     from supervisor.notify import ServiceNotifier
+    from supervisor.rules.engine import freeze_startup_objects
 
     cfg = load_config(args.config)
     notifier = ServiceNotifier.from_env()
@@ -71,6 +72,10 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGTERM, on_stop)
         signal.signal(signal.SIGINT, on_stop)
         signal.signal(signal.SIGHUP, on_hup)
+        # start-up objects (DBC, rules, modules) live until exit: keep them out of the
+        # full collections that would otherwise cost the loop 10-20 ms now and then
+        frozen = freeze_startup_objects()
+        log.debug("%d start-up objects frozen out of garbage collection", frozen)
         log.info("supervisor %s (aircraft %d) on %s:%s at %g Hz", cfg.name, cfg.aircraft_id,
                  cfg.can.interface, cfg.can.channel, cfg.loop_hz)
         stats = loop.run()

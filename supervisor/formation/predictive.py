@@ -14,9 +14,10 @@ Per update:
    ``(R - cross)/R``, outside faster, and a slot behind swings out (fed forward, not waited
    for).
 3. *Heading.* Course of the slot's track, minus a continuous cross-track correction
-   ``atan(k*e_ct)`` capped at ``max_intercept_angle``, plus the leader's turn rate times
-   ``heading_lead_s`` (the autopilot's heading-loop lag) so the follower rolls with the
-   leader instead of after it.
+   ``atan(k*(e_ct + T*de_ct/dt))`` capped at ``max_intercept_angle`` (the rate term, the
+   error ``xtrack_lead_s`` ahead, damps the autopilot heading loop's lag), plus the leader's
+   turn rate times ``heading_lead_s`` (the autopilot's heading-loop lag) so the follower
+   rolls with the leader instead of after it.
 4. *Speed.* Slot ground speed minus ``speed_gain`` times the along-track error projected
    ``lookahead_s`` ahead with the current closing rate; limited so the turn stays within the
    bank limit (``V <= g tan(bank_max)/w``) and to ``[min_speed, max_speed]``.
@@ -74,6 +75,7 @@ class PredictiveParams:
 
     lookahead_s: float = 3.0
     xtrack_gain: float = 0.03
+    xtrack_lead_s: float = 1.5
     max_intercept_angle: float = math.radians(45.0)
     speed_gain: float = 0.3
     heading_lead_s: float = 1.0
@@ -95,7 +97,7 @@ class PredictiveParams:
                      "lost_after_s", "join_distance", "maintain_tolerance", "margin_ref"):
             v = getattr(self, name)
             require(math.isfinite(v) and v > 0.0, f"{name} {v!r} must be > 0")
-        for name in ("heading_lead_s", "altitude_lead_s", "turn_rate_tau_s",
+        for name in ("heading_lead_s", "altitude_lead_s", "turn_rate_tau_s", "xtrack_lead_s",
                      "turn_extrapolation_s", "maintain_fraction", "margin_gain"):
             v = getattr(self, name)
             require(math.isfinite(v) and v >= 0.0, f"{name} {v!r} must be >= 0")
@@ -213,7 +215,10 @@ class PredictiveController(FormationController):
         own_turn_cap = lim.max_turn_rate(max(own.ground_speed, lim.min_speed))
         w_ff = clamp(w, -own_turn_cap, own_turn_cap)
         intercept = p.max_intercept_angle * aggr
-        corr = clamp(math.atan(p.xtrack_gain * e_ct), -intercept, intercept)
+        # cross-track error projected xtrack_lead_s ahead: damps the heading loop's lag
+        e_ct_rate = own.ground_speed * math.sin(own.course - chi)
+        corr = clamp(math.atan(p.xtrack_gain * (e_ct + p.xtrack_lead_s * e_ct_rate)),
+                     -intercept, intercept)
         heading = chi - corr + w_ff * p.heading_lead_s
 
         v_own_along = own.ground_speed * math.cos(own.course - chi)

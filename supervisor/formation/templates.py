@@ -179,3 +179,40 @@ def shipped_formations() -> dict[str, Path]:
         for p in sorted(root.iterdir(), key=lambda p: p.name)
         if p.name.endswith(".json")
     }
+
+
+def reshaped(current: FormationSpec, kind: str) -> FormationSpec:
+    """``current``'s aircraft re-arranged as template ``kind`` (the operator's "change
+    formation"): the same drones (names, ids, spheres), the same leader, the same spacing
+    (the first slot's distance from the aircraft it keys on) and altitude step; the other
+    aircraft take the template's slots in ``current``'s succession order.
+
+    Raises :class:`~supervisor.errors.FormationError` if ``current`` has no leader or the
+    template cannot take its aircraft.
+    """
+    lead = current.leader()
+    if lead is None:
+        raise FormationError(f"formation {current.name!r} has no leader to re-form around")
+    slots = list(current.slots.values())
+    if not slots:
+        raise FormationError(f"formation {current.name!r} has no slots to take a spacing from")
+    first = slots[0]
+    spacing = first.distance
+    order = [lead.name] + [n for n in current.succession if n != lead.name]
+    order += [d.name for d in current.drones if d.name not in order]
+    by_name = {d.name: d for d in current.drones}
+    doc = formation_document(
+        kind, len(order), spacing, altitude_step=first.up,
+        personal_space=max(d.personal_space for d in current.drones),
+        emergency_space=max(d.emergency_space for d in current.drones),
+        name=f"{kind.strip().lower().replace('-', '_')}_{len(order)}")
+    rename = {d["name"]: order[k] for k, d in enumerate(doc["drones"])}
+    for d in doc["drones"]:
+        own = by_name[rename[d["name"]]]
+        d.update(name=own.name, id=own.aircraft_id, role=own.role,
+                 personal_space=own.personal_space, emergency_space=own.emergency_space)
+    for g in doc["geometry"]:
+        g["drone_name"] = rename[g["drone_name"]]
+        g["relative_to"] = rename[g["relative_to"]]
+    doc["succession"] = [rename[n] for n in doc.get("succession", [])]
+    return parse_formation(json.dumps(doc), f"{current.name} reshaped as {kind}")
