@@ -212,8 +212,8 @@ def compile_decoder(message: Message,
 class FrameSpec:
     """What the receive path needs to know about one frame, precomputed once.
 
-    ``fast`` is the frame's compiled decoder (None: cantools decodes it), ``length`` its
-    DLC, ``name`` its name: copies of what ``message`` says, kept flat for the hot path.
+    ``fast`` is the frame's compiled decoder (None: cantools decodes it). ``name`` and
+    ``length`` repeat what ``message`` says, kept flat for the hot path.
     """
 
     message: Message
@@ -223,8 +223,12 @@ class FrameSpec:
     peer_id: int | None = None
     receiver: e2e.E2EReceiver | None = None
     fast: FastDecoder | None = None
-    name: str = ""
-    length: int = 0
+    name: str = field(init=False)
+    length: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.name = self.message.name
+        self.length = int(self.message.length)
 
 
 @dataclass(slots=True)
@@ -270,8 +274,6 @@ class Contract:
                 peer_id=int(match.group(2)) if match else None,
                 receiver=e2e.E2EReceiver(m.frame_id, self.max_counter_delta) if protected else None,
                 fast=compile_decoder(m, ranges) if self.fast_decode else None,
-                name=m.name,
-                length=int(m.length),
             )
             self.by_name[m.name] = m
         missing = [n for n in REQUIRED_FRAMES if n not in self.by_name]
