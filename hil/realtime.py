@@ -432,6 +432,13 @@ class RealtimeBench:
     builds a supervisor's argument list from its config path. The processes start in
     ``__init__``; construction returns once every supervisor has sent its first heartbeat
     (or raises ``RealtimeSetupError`` naming the one that did not, with its last log line).
+
+    Faults are the scenario's, as the in-process bench injects them, except
+    ``kill_supervisor``: here the process really is SIGKILLed at ``at_s`` (no release frame,
+    as a computer that dies) and, if ``until_s`` is finite and ``restart_killed``, started
+    again at ``until_s`` (its start-up time is part of the outage). A process that exits
+    unasked is a crash: counted, its exit status and last log line kept, and the flight goes
+    on without it (its autopilot falls back after the command timeout).
     """
 
     def __init__(self, scenario: Scenario, run_dir: Path, *, algorithm: str | None = None,
@@ -690,7 +697,8 @@ class RealtimeBench:
         for i, s in truth.items():
             st = self.io[i].latest("SUP_Status")
             mode, module = Mode.UNATTENDED.value, Module.NONE.value
-            if st is not None and now - st.t <= STATUS_STALE_S and \
+            # a stamp "in the future" is from before run() restarted the clock
+            if st is not None and 0.0 <= now - st.t <= STATUS_STALE_S and \
                     int(st.values["AircraftId"]) == i:
                 alive.append(i)
                 mode = _MODE_NAMES.get(int(st.values["FormationMode"]), mode)
