@@ -1,6 +1,7 @@
 """The in-process, lock-step bench: N aircraft, their autopilots and supervisors, one radio.
 
-Each aircraft has its own CAN bus (a python-can virtual channel). On it sit the aircraft's
+Each aircraft has its own CAN bus (a :class:`hil.benchbus.BenchBus` channel: python-can's
+bus interface, delivered by reference in lock step). On it sit the aircraft's
 autopilot node (telemetry out, commands in), its supervisor (the very ``Supervisor`` that
 ``supervisor run`` drives) and the radio node. Everything steps on one simulated clock at
 the supervisors' rate, so a run is deterministic for a seed and runs much faster than real
@@ -21,7 +22,9 @@ from pathlib import Path
 from typing import Any
 
 import can
+from can.typechecking import CanFilter
 
+from hil.benchbus import BenchBus
 from hil.fdm import AircraftTruth
 from hil.nodes import AutopilotNode, OwnPlan, RadioLink
 from hil.scenario import Scenario
@@ -223,12 +226,12 @@ class Bench:
                 self._closers.append(ac.shutdown)
                 ac.set_targets(h0, geo.alt_m, scenario.speed)
                 self.aircraft[i] = ac
-                ap_io = self._io(channel)
+                ap_io = self._io(channel, ("SUP_Command",))
                 plan = (OwnPlan(legs, geo.alt_m, self.leader_turn_rate) if d.is_leader
                         else None)
                 self.autopilots[i] = AutopilotNode(ac, ap_io, gps_epoch_ms=GPS_EPOCH_MS,
                                                    plan=plan, lat0=scenario.lat)
-                radio_io[i] = self._io(channel)
+                radio_io[i] = self._io(channel, ("SUP_OwnPosition", "SUP_OwnMotion"))
                 sio = self._io(channel)
                 self.sup_io[i] = sio
                 cfg = supervisor_config(scenario, d.name, i, channel, self.algorithm)
@@ -236,8 +239,7 @@ class Bench:
                 self._closers.append(sup.shutdown)
                 self.supervisors[i] = sup
                 if log_dir is not None:
-                    rec = can.Bus(interface="virtual", channel=channel,
-                                  receive_own_messages=False)
+                    rec = BenchBus(channel)
                     log_dir.mkdir(parents=True, exist_ok=True)
                     writer = can.CanutilsLogWriter(log_dir / f"can-{d.name}.log",
                                                    channel=f"vcan{i}")
@@ -263,9 +265,18 @@ class Bench:
         """The bench's simulated time (s)."""
         return self.t
 
-    def _io(self, channel: str) -> IOManager:
-        io = IOManager(Contract.load(), BusConfig("virtual", channel), clock=self.clock,
-                       threaded=False)
+    def _io(self, channel: str, accept: tuple[str, ...] | None = None) -> IOManager:
+        """An IO manager on ``channel``; ``accept`` names the only frames the node takes
+        (its controller's acceptance filter, as a real autopilot or radio modem has):
+        the rest never reach its decoder."""
+        contract = Contract.load()
+        filters: list[CanFilter] | None = None if accept is None else [
+            {"can_id": contract.frame_id(n), "can_mask": 0x7FF, "extended": False}
+            for n in accept]
+        bus = BenchBus(channel, can_filters=filters)
+        self._closers.append(bus.shutdown)  # injected: the manager leaves it open
+        io = IOManager(contract, BusConfig("bench", channel), clock=self.clock,
+                       threaded=False, bus=bus)
         io.start()
         self._closers.append(io.shutdown)
         return io
@@ -284,36 +295,51 @@ class Bench:
     def run(self, progress: Callable[[float], None] | None = None) -> BenchResult:
         """Fly the scenario to its end; returns the recorded samples."""
         samples: list[Sample] = []
-        steps = round(self.sc.duration_s / CONTROL_DT)
+        steps = self.steps
         wall0 = time.perf_counter()
         for k in range(steps + 1):
-            self.t = k * CONTROL_DT
-            t = self.t
-            self._faults_at(t)
-            if k > 0:
-                for ac in self.aircraft.values():
-                    ac.run_for(CONTROL_DT)
-            truth = {i: ac.state() for i, ac in self.aircraft.items()}
-            pos = {i: self._enu(s) for i, s in truth.items()}
-            for ap in self.autopilots.values():
-                ap.send_telemetry(t)
-            self.radio.step(t, pos)
-            for i, sup in self.supervisors.items():
-                sio = self.sup_io[i]
-                sio.poll()
-                if self._alive(i, t):
-                    sup.tick(t)
-            for ap in self.autopilots.values():
-                ap.io.poll()
-                ap.apply_commands(t)
-            self._record(t, truth, pos, samples)
-            self._drain_recorders(t)
+            self.step(k, samples)
             if progress is not None and k % 50 == 0:
                 progress(k / steps)
         if progress is not None:
             progress(1.0)
+        return self.result(samples, time.perf_counter() - wall0)
+
+    @property
+    def steps(self) -> int:
+        """Control steps in the scenario (``step`` runs ``0..steps``)."""
+        return round(self.sc.duration_s / CONTROL_DT)
+
+    def step(self, k: int, samples: list[Sample]) -> None:
+        """Control step ``k``: advance the aircraft to ``k * CONTROL_DT`` (step 0 only
+        samples the start), send telemetry, move the radio, tick every supervisor, apply
+        its command, and append the true states to ``samples``."""
+        self.t = k * CONTROL_DT
+        t = self.t
+        self._faults_at(t)
+        if k > 0:
+            for ac in self.aircraft.values():
+                ac.run_for(CONTROL_DT)
+        truth = {i: ac.state() for i, ac in self.aircraft.items()}
+        pos = {i: self._enu(s) for i, s in truth.items()}
+        for ap in self.autopilots.values():
+            ap.send_telemetry(t)
+        self.radio.step(t, pos)
+        for i, sup in self.supervisors.items():
+            sio = self.sup_io[i]
+            sio.poll()
+            if self._alive(i, t):
+                sup.tick(t)
+        for ap in self.autopilots.values():
+            ap.io.poll()
+            ap.apply_commands(t)
+        self._record(t, truth, pos, samples)
+        self._drain_recorders(t)
+
+    def result(self, samples: list[Sample], wall_s: float) -> BenchResult:
+        """The run's record, from the samples ``step`` appended."""
         return BenchResult(self.sc, self.algorithm, samples, self.names, self.leader_id,
-                           time.perf_counter() - wall0, dict(self.radio.stats),
+                           wall_s, dict(self.radio.stats),
                            [self.log_dir / f"can-{n}.log" for n in self.names.values()]
                            if self.log_dir else [],
                            {i: dict(s.io.counters) for i, s in self.supervisors.items()})
@@ -346,8 +372,11 @@ class Bench:
     def _drain_recorders(self, t: float) -> None:
         for rec, writer in self.recorders.values():
             while (msg := rec.recv(0.0)) is not None:
-                msg.timestamp = t
-                writer.on_message_received(msg)
+                # frames are shared by reference on the bench bus: stamp a copy
+                writer.on_message_received(can.Message(
+                    timestamp=t, arbitration_id=msg.arbitration_id, data=msg.data,
+                    is_extended_id=msg.is_extended_id, dlc=msg.dlc,
+                    is_error_frame=msg.is_error_frame))
 
     def shutdown(self) -> None:
         """Close every bus, supervisor, simulator and log (idempotent)."""
