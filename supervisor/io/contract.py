@@ -22,7 +22,7 @@ import os
 import re
 import struct
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -208,6 +208,62 @@ def compile_decoder(message: Message,
     return fn
 
 
+FastEncoder = Callable[[Mapping[str, Any]], "bytes | None"]
+
+
+def compile_encoder(message: Message) -> FastEncoder | None:
+    """An encoder for ``message`` equal to ``message.encode(values, scaling=True,
+    padding=False, strict=True)`` for the values it accepts, and None for the rest.
+
+    It accepts exactly the signal names of the frame, each an ``int`` or ``float`` inside
+    the signal's DBC minimum/maximum (cantools' own tolerance) whose raw value (cantools'
+    own ``numeric_scaled_to_raw``) fits the signal's bits; anything else returns None, and
+    the caller takes cantools' path, which encodes what cantools accepts (a raw value in a
+    value table, say) and raises its own error for the rest. Little-endian integer signals
+    only: a frame with big-endian, float or multiplexed signals gets no fast encoder.
+    """
+    signals = list(message.signals)
+    if (message.is_multiplexed() or message.is_container or not signals
+            or any(s.is_float or s.byte_order != "little_endian" or s.length < 1
+                   for s in signals)):
+        return None
+    nbytes = int(message.length)
+    if any(s.start + s.length > 8 * nbytes for s in signals):
+        return None
+    names = frozenset(s.name for s in signals)
+    plan = []
+    for sig in signals:
+        conv = sig.conversion
+        tol = abs(conv.scale) * 1e-6
+        lo = -math.inf if sig.minimum is None else sig.minimum - tol
+        hi = math.inf if sig.maximum is None else sig.maximum + tol
+        if sig.is_signed:
+            rlo, rhi = -(1 << (sig.length - 1)), (1 << (sig.length - 1)) - 1
+        else:
+            rlo, rhi = 0, (1 << sig.length) - 1
+        plan.append((sig.name, lo, hi, conv.numeric_scaled_to_raw, rlo, rhi,
+                     (1 << sig.length) - 1, sig.start))
+    to_bytes = int.to_bytes
+
+    def encode(values: Mapping[str, Any]) -> bytes | None:
+        if len(values) != len(names) or values.keys() != names:
+            return None
+        word = 0
+        for name, lo, hi, to_raw, rlo, rhi, mask, shift in plan:
+            v = values[name]
+            if type(v) is not float and type(v) is not int:
+                return None
+            if not lo <= v <= hi:
+                return None
+            raw = to_raw(v)
+            if type(raw) is not int or not rlo <= raw <= rhi:
+                return None
+            word |= (raw & mask) << shift
+        return to_bytes(word, nbytes, "little")
+
+    return encode
+
+
 @dataclass(slots=True)
 class FrameSpec:
     """What the receive path needs to know about one frame, precomputed once.
@@ -223,6 +279,7 @@ class FrameSpec:
     peer_id: int | None = None
     receiver: e2e.E2EReceiver | None = None
     fast: FastDecoder | None = None
+    fast_encode: FastEncoder | None = None
     name: str = field(init=False)
     length: int = field(init=False)
 
@@ -274,6 +331,7 @@ class Contract:
                 peer_id=int(match.group(2)) if match else None,
                 receiver=e2e.E2EReceiver(m.frame_id, self.max_counter_delta) if protected else None,
                 fast=compile_decoder(m, ranges) if self.fast_decode else None,
+                fast_encode=compile_encoder(m) if self.fast_decode else None,
             )
             self.by_name[m.name] = m
         missing = [n for n in REQUIRED_FRAMES if n not in self.by_name]
@@ -382,10 +440,14 @@ class Contract:
         spec = self.specs[m.frame_id]
         if spec.protected:
             values = {**values, "CRC": 0, "AliveCounter": 0}
-        try:
-            data = bytearray(m.encode(values, scaling=True, padding=False, strict=True))
-        except Exception as exc:
-            raise ContractError(f"cannot encode {name}: {exc}") from exc
+        fast = spec.fast_encode(values) if spec.fast_encode is not None else None
+        if fast is not None:
+            data = bytearray(fast)
+        else:
+            try:
+                data = bytearray(m.encode(values, scaling=True, padding=False, strict=True))
+            except Exception as exc:
+                raise ContractError(f"cannot encode {name}: {exc}") from exc
         if spec.protected:
             tx = self._tx.setdefault(m.frame_id, _TxState())
             e2e.protect(m.frame_id, data, tx.counter)
