@@ -51,6 +51,7 @@ from typing import Any, Literal
 
 import clips
 from clips._clips import ffi, lib
+from clips.common import CLIPSType
 from clips.facts import fact_pp_string
 from clips.values import CLIPS_VALUES, clips_value, python_value
 
@@ -74,6 +75,7 @@ from supervisor.rules.source import (
     new_environment,
 )
 
+_FLOAT, _SYMBOL = int(CLIPSType.FLOAT), int(CLIPSType.SYMBOL)
 log = logging.getLogger(__name__)
 
 RulesPath = Path | Sequence[Path]
@@ -165,6 +167,11 @@ class _Session:
         # and python_value copies it out, so the host need not allocate one per slot.
         self.value = ffi.new("CLIPSValue *")
         self.encoded: dict[str, bytes] = {}
+        # template pointers, looked up once (a reload builds a new session)
+        self.tpl_ptr: dict[str, Any] = {}
+        # symbols read back, by their bytes: decoding and interning each one every tick
+        # costs more than the lookup
+        self.symbols: dict[bytes, clips.Symbol] = {}
 
     def close(self) -> None:
         # Fact handles reference the environment's memory: drop them before it goes.
@@ -175,6 +182,7 @@ class _Session:
         self.peers.clear()
         self.proposals.clear()
         self.tpl.clear()
+        self.tpl_ptr.clear()
         for modifier in self.modifiers.values():
             lib.FMDispose(modifier)
         self.modifiers.clear()
@@ -616,8 +624,11 @@ def _rows(s: _Session, template: str) -> list[tuple[Any, dict[str, Any]]]:
     if names is None:
         names = [(slot.name, slot.name.encode()) for slot in s.tpl[template].slots]
         s.slot_names[template] = names
-    tp = s.tpl[template]._ptr()
+    tp = s.tpl_ptr.get(template)
+    if tp is None:
+        tp = s.tpl_ptr[template] = s.tpl[template]._ptr()
     buf = s.value
+    symbols = s.symbols
     out = []
     fact = lib.GetNextFactInTemplate(tp, ffi.NULL)
     while fact != ffi.NULL:
@@ -626,7 +637,19 @@ def _rows(s: _Session, template: str) -> list[tuple[Any, dict[str, Any]]]:
             ret = lib.GetFactSlot(fact, encoded, buf)
             if ret != lib.GSE_NO_ERROR:
                 raise RuleError(f"cannot read {template}.{name} (error {ret})")
-            row[name] = python_value(env, buf)
+            kind = buf.header.type
+            if kind == _FLOAT:
+                row[name] = float(buf.floatValue.contents)
+            elif kind == _SYMBOL:
+                raw = ffi.string(buf.lexemeValue.contents)
+                sym = symbols.get(raw)
+                if sym is None:
+                    if len(symbols) > 4096:  # bounded: rules may make up symbols
+                        symbols.clear()
+                    sym = symbols[raw] = clips.Symbol(raw.decode())
+                row[name] = sym
+            else:
+                row[name] = python_value(env, buf)
         out.append((fact, row))
         fact = lib.GetNextFactInTemplate(tp, fact)
     return out
