@@ -149,6 +149,7 @@ class Supervisor:
         self._last_tick: float | None = None
         self._loiter_center: tuple[float, float] | None = None
         self._hold: Proposal | None = None
+        self._lead_hold: Proposal | None = None
         self._give_way_key: tuple[int, int | None] | None = None
         self._give_way_ids: frozenset[int] = frozenset()
         self.last: TickReport | None = None
@@ -228,6 +229,8 @@ class Supervisor:
                 proposals[Module.COLLISION_AVOIDANCE] = av.proposal
             if self.route is not None and self.role in ("leader", "none"):
                 proposals[Module.NAVIGATION] = self.route.update(own_now, now).proposal
+            elif self._lead_hold is not None and self.role == "leader":
+                proposals[Module.NAVIGATION] = self._lead_hold
         breach = None
         if own_now is not None and self.geofence is not None:
             breach = self.geofence.breach(own_now)
@@ -363,6 +366,8 @@ class Supervisor:
             log.warning("leader %s lost: aircraft %s takes the lead", self.leader_id,
                         d.new_leader_id)
             self.leader_id = d.new_leader_id
+            if d.new_leader_id == self.config.aircraft_id:
+                self._take_the_lead()
             if self.formation is not None:
                 new = self.formation.drone_by_id(d.new_leader_id)
                 if new is None:
@@ -375,6 +380,31 @@ class Supervisor:
                         log.warning("cannot re-form around aircraft %s: %s", d.new_leader_id,
                                     exc)
             self.controller.reset()
+
+    def _take_the_lead(self) -> None:
+        """This aircraft became the leader (succession or operator). Without a mission of
+        its own it flies on what the formation was flying (the failsafe's hold of the lost
+        leader's last heading, altitude and speed, or its own state), so the followers
+        re-form around a predictable leader instead of one whose autopilot keeps whatever
+        target it had last."""
+        if self.route is not None:
+            return
+        ref = self._hold
+        own = self.state.own
+        if ref is None and own is not None:
+            ref = Proposal(Module.NAVIGATION, heading=own.local.course, altitude=own.local.z,
+                           speed=own.local.ground_speed)
+        if ref is None:
+            return
+        speed = ref.speed if ref.speed is not None else self.config.limits.cruise_speed
+        self._lead_hold = Proposal(
+            Module.NAVIGATION, heading=ref.heading, altitude=ref.altitude,
+            speed=min(max(speed, self.config.limits.min_speed), self.config.limits.max_speed),
+            urgency=0.5, mode=Mode.NAVIGATION, reason="new leader: flying on the formation's "
+            "last heading, altitude and speed")
+        log.warning("taking the lead with no mission: holding heading %.0f deg, altitude "
+                    "%.0f m, %.1f m/s", math.degrees(ref.heading or 0.0), ref.altitude or 0.0,
+                    speed)
 
     def _change_formation(self, index: int) -> None:
         """The operator's "change formation": ``index`` into the thesis's templates

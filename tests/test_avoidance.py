@@ -767,3 +767,17 @@ def test_personal_horizon_is_checked() -> None:
         AvoidanceParams(personal_space=20.0, emergency_space=10.0, personal_horizon_s=12.0)
     with pytest.raises(ConfigError, match="personal_horizon_s"):
         AvoidanceParams(personal_space=20.0, emergency_space=10.0, personal_horizon_s=1.0)
+
+
+def test_a_peer_silent_too_long_coasts_out() -> None:
+    """A track older than peer_coast_s is dropped, not dead-reckoned into a ghost whose age
+    margin would push everyone about."""
+    own = st_(0, 0, c=NORTH)
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    old = st_(0, 15, c=NORTH, t=0.0)  # moving with us: still 15 m ahead when projected
+    (th,) = ca.assess(own, {2: old}, 9.0)
+    assert th.zone is Zone.EMERGENCY or th.zone is Zone.PERSONAL
+    assert ca.assess(own, {2: old}, 10.5) == []
+    assert ca.counters["coasted_out"] == 1
+    with pytest.raises(ConfigError, match="peer_coast_s"):
+        AvoidanceParams(personal_space=20.0, emergency_space=10.0, peer_coast_s=0.0)

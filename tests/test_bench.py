@@ -162,3 +162,19 @@ def test_metrics_split_straight_and_turn(pointmass_run: BenchResult) -> None:
             assert n == len(flown)
             assert ph["straight"]["rms"] <= a["slot_error_rms"]["total"] + 1e-9 or \
                 ph["turn"]["rms"] <= a["slot_error_rms"]["total"] + 1e-9
+
+
+def test_leader_loss_reforms_around_the_successor() -> None:
+    """The leader's radio goes silent at 120 s: the followers hold, then loiter... and the
+    succession makes aircraft 1 the leader; without a mission it flies on the formation's
+    heading, and aircraft 2 re-forms on it."""
+    sc = load_scenario("leader_loss").with_(fdm="pointmass", duration_s=200.0)
+    with Bench(sc) as bench:
+        res = bench.run()
+        assert bench.supervisors[1].leader_id == 1 and bench.supervisors[2].leader_id == 1
+        assert bench.supervisors[1].role == "leader"
+    late = [s for s in res.samples if s.aircraft == 2 and s.t >= 180.0]
+    assert late and all(math.hypot(s.err_along, s.err_cross) < 10.0 for s in late)
+    lead = [s for s in res.samples if s.aircraft == 1 and s.t >= 180.0]
+    assert {s.module for s in lead} == {"navigation"}
+    assert max(s.course for s in lead) - min(s.course for s in lead) < math.radians(5)

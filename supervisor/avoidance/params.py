@@ -42,7 +42,10 @@ class AvoidanceParams:
     dead-reckoned for at most this long of its data age, then it is assumed straight: a turn
     rate estimated from a few course reports of a manoeuvring aircraft, extrapolated for
     seconds, swings its predicted position (and closest approach) about by tens of metres,
-    and the age margin already covers what it may have done since. ``min_altitude``: lowest
+    and the age margin already covers what it may have done since. ``peer_coast_s``: a
+    peer whose data is older than this is dropped (a track coasts only so long: dead-reckoned
+    for a minute, with its age margin grown to a hundred metres, it would be a ghost that
+    pushes everyone about). ``min_altitude``: lowest
     altitude (local ``z``, m) a descend may target; ``None``: no floor.
     """
 
@@ -62,6 +65,7 @@ class AvoidanceParams:
     speed_change_rate: float = 1.0
     turn_rate_fraction: float = 0.8
     peer_turn_extrapolation_s: float = 0.0
+    peer_coast_s: float = 10.0
     min_altitude: float | None = None
 
     def __post_init__(self) -> None:
@@ -95,6 +99,7 @@ class AvoidanceParams:
             "step_s",
             "speed_change_rate",
             "turn_rate_fraction",
+            "peer_coast_s",
         ):
             if getattr(self, name) <= 0.0:
                 raise bad(name, "must be positive")

@@ -174,6 +174,7 @@ class CollisionAvoidance:
             "ticks": 0,
             "rejected_own": 0,
             "rejected_peer": 0,
+            "coasted_out": 0,
             "emergency_ticks": 0,
             "personal_ticks": 0,
             "side_switches": 0,
@@ -233,11 +234,15 @@ class CollisionAvoidance:
         ids: list[int] = []
         states: list[LocalState] = []
         turn_cap = self.params.peer_turn_extrapolation_s
+        coast = self.params.peer_coast_s
         for pid, s in peers.items():
             if pid == self.own_id:
                 continue
             if not _finite(s):
                 self.counters["rejected_peer"] += 1
+                continue
+            if now - s.t > coast:
+                self.counters["coasted_out"] += 1
                 continue
             if s.turn_rate != 0.0 and now - s.t > turn_cap:
                 s = replace(s.predict(s.t + turn_cap), turn_rate=0.0)
