@@ -52,7 +52,9 @@ from supervisor.state import OwnTelemetry, StateManager
 
 log = logging.getLogger("supervisor")
 
-SHIPPED_RULES = Path(__file__).resolve().parents[1] / "rules"
+#: The shipped rules: ``rules/`` of the repository, packaged as ``supervisor/data/rules``
+#: (a link in the source tree, real files in an installed wheel).
+SHIPPED_RULES = Path(__file__).resolve().parent / "data" / "rules"
 
 
 def rules_dir(config: Config) -> Path:

@@ -1,0 +1,27 @@
+"""What an installed supervisor finds without the source tree: the DBC and the rules."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+from supervisor.app import SHIPPED_RULES
+from supervisor.io.contract import default_dbc_path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_shipped_rules_are_the_repository_rules_inside_the_package() -> None:
+    pkg = ROOT / "supervisor"
+    assert SHIPPED_RULES.resolve() == (ROOT / "rules").resolve()
+    assert pkg in SHIPPED_RULES.parents  # packaged path, not the repository's
+    clp = sorted(p.name for p in SHIPPED_RULES.glob("*.clp"))
+    assert clp and clp == sorted(p.name for p in (ROOT / "rules").glob("*.clp"))
+
+
+def test_package_data_globs_cover_the_data_files() -> None:
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    globs = cfg["tool"]["setuptools"]["package-data"]["supervisor"]
+    found = {g: list((ROOT / "supervisor").glob(g)) for g in globs}
+    assert found["data/rules/*.clp"] and found["data/*.dbc"], found
+    assert default_dbc_path().read_bytes() == (ROOT / "can_dbc" / "uav_formation.dbc").read_bytes()
