@@ -451,7 +451,11 @@ class Supervisor:
             return Command.release()
         lim = self.config.limits
         if d.action == "hold_heading":
-            if self._hold is None:
+            if any(v is not None for v in (d.heading, d.altitude, d.speed)):
+                # the rule says what to hold (shipped: the leader's last report)
+                self._hold = Proposal(Module.FAILSAFE, heading=d.heading, altitude=d.altitude,
+                                      speed=d.speed, reason=d.reason)
+            elif self._hold is None:
                 # hold what the leader was last doing (ArduPilot's plane follower does too)
                 ref = leader or own
                 self._hold = Proposal(

@@ -39,6 +39,7 @@ from supervisor.model import Mode, Module, SupState
 from supervisor.navigation.mission import Mission, parse_mission
 
 DATA = Path(__file__).resolve().parents[1] / "supervisor" / "data"
+RULES_DIR = Path(__file__).resolve().parents[1] / "rules"
 HOME = (45.0, 25.0, 300.0)  # lat, lon, alt (m AMSL): the local frame's origin
 GPS_EPOCH_MS = 345_600_000  # far from the GPS week rollover
 DT = 0.1  # the control period the test ticks at (s)
@@ -106,8 +107,8 @@ class Rig:
     """
 
     def __init__(self, *, aircraft_id: int = 1, formation: FormationSpec | None = None,
-                 mission: Mission | None = None, timeouts: dict[str, float] | None = None
-                 ) -> None:
+                 mission: Mission | None = None, timeouts: dict[str, float] | None = None,
+                 rules_dir: Path | None = None) -> None:
         self.t = 0.0
         channel = f"fullpath-{next(_channels)}"
         raw: dict[str, Any] = {
@@ -117,6 +118,8 @@ class Rig:
         }
         if timeouts:
             raw["timeouts"] = timeouts
+        if rules_dir is not None:
+            raw["rules"] = {"dir": str(rules_dir)}
         self.config = parse_config(raw, Path("<fullpath test>"))
         self.io = IOManager(Contract.load(), BusConfig("virtual", channel), clock=self.clock,
                             threaded=False)
@@ -616,3 +619,33 @@ def test_status_reports_each_failsafe_stage(rig_factory: Any, v3: FormationSpec)
     codes = [s for s in seen if s[0] == MODULE_CODES[Module.FAILSAFE]]
     assert codes and all(state == int(SupState.FAILSAFE) and stale for _, state, stale in codes)
     assert seen[0][0] == MODULE_CODES[Module.FORMATION]
+
+
+def test_a_rule_says_what_the_hold_holds(rig_factory: Any, v3: FormationSpec,
+                                          tmp_path: Path) -> None:
+    """The hold's targets come from the rule's decision (heading/altitude/speed), so a rule
+    author can change what is held: here a site rule holds 90 deg at 350 m and 18 m/s."""
+    import shutil
+
+    rules = tmp_path / "rules"
+    shutil.copytree(RULES_DIR, rules, ignore=shutil.ignore_patterns("tests"))
+    (rules / "site.clp").write_text(
+        "; override: hold-leader-heading\n"
+        "(defrule hold-leader-heading\n"
+        "  (logical (leader-failsafe (stage hold)))\n"
+        "  =>\n"
+        "  (assert (claim (priority 600) (source hold-leader-heading)\n"
+        "    (module failsafe) (mode failsafe) (in-control TRUE) (action hold_heading)\n"
+        "    (heading 1.5707963) (altitude 350.0) (speed 18.0)\n"
+        "    (reason \"site rule: hold east\"))))\n")
+    rig = rig_factory(formation=v3, timeouts=LEADER_TIMEOUTS, rules_dir=rules)
+    flight = in_formation_flight(rig, course=10.0, north=1500.0, follow_commands=False)
+    flight.run(1.0)
+    flight.heard.discard(0)
+    rows = flight.run(LEADER_TIMEOUTS["leader_stale_s"] + 0.5 * LEADER_TIMEOUTS["leader_hold_s"])
+    held = [f for _, f in rows[-5:]]
+    for f in held:
+        assert f.in_control
+        assert f.heading == pytest.approx(90.0, abs=0.02), f.command
+        assert f.command["TargetAltitude"] == pytest.approx(350.0, abs=0.2)
+        assert f.command["TargetSpeed"] == pytest.approx(18.0, abs=0.02)
