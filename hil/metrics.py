@@ -167,18 +167,24 @@ def summary_table(metrics: dict[str, Any]) -> str:
              f"{metrics['duration_s']:.0f} s · link {metrics['link']['latency_s']:g} s "
              f"· real-time factor {metrics['real_time_factor']:.1f}x",
              f"{'aircraft':<10}{'role':<10}{'RMS along':>10}{'cross':>8}{'up':>8}{'total':>8}"
-             f"{'max':>8}{'losses':>8}{'maintain%':>10}{'sync%':>7}{'CA':>4}"]
+             f"{'straight':>9}{'turn':>6}{'max':>8}{'losses':>8}{'maintain%':>10}{'sync%':>7}"
+             f"{'CA':>4}"]
     for name, a in metrics["aircraft"].items():
         if a["role"] == "leader":
-            lines.append(f"{name:<10}{'leader':<10}{'':>10}{'':>8}{'':>8}{'':>8}{'':>8}{'':>8}"
-                         f"{'':>10}{'':>7}{a['collision_avoidance_activations']:>4}")
+            lines.append(f"{name:<10}{'leader':<10}{'':>10}{'':>8}{'':>8}{'':>8}{'':>9}{'':>6}"
+                         f"{'':>8}{'':>8}{'':>10}{'':>7}"
+                         f"{a['collision_avoidance_activations']:>4}")
             continue
         r, m = a["slot_error_rms"], a["slot_error_max"]
+        ph = a["phases"]
         lines.append(f"{name:<10}{'follower':<10}{r['along']:>10.1f}{r['cross']:>8.1f}"
-                     f"{r['up']:>8.1f}{r['total']:>8.1f}{m['total']:>8.1f}"
+                     f"{r['up']:>8.1f}{r['total']:>8.1f}{ph['straight']['rms']:>9.1f}"
+                     f"{ph['turn']['rms']:>6.1f}{m['total']:>8.1f}"
                      f"{a['formation_losses']:>8}{a['mode_percent']['maintain']:>10.1f}"
                      f"{a['mode_percent']['synchronization']:>7.1f}"
                      f"{a['collision_avoidance_activations']:>4}")
+    lines.append("RMS in m after the join; straight / turn: RMS in straight flight and in the "
+                 "leader's turns")
     lines.append(f"minimum separation {metrics['min_separation_m']:.1f} m "
                  f"({' / '.join(metrics['min_separation_pair'])} at "
                  f"{metrics['min_separation_at_s']:.0f} s; emergency space "

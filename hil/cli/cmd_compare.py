@@ -38,6 +38,8 @@ def compare_table(th: dict, pr: dict) -> str:
             ("RMS cross (m)", lambda x: x["slot_error_rms"]["cross"]),
             ("RMS up (m)", lambda x: x["slot_error_rms"]["up"]),
             ("RMS total (m)", lambda x: x["slot_error_rms"]["total"]),
+            ("RMS straight (m)", lambda x: x["phases"]["straight"]["rms"]),
+            ("RMS in turns (m)", lambda x: x["phases"]["turn"]["rms"]),
             ("max total (m)", lambda x: x["slot_error_max"]["total"]),
             ("formation losses", lambda x: x["formation_losses"]),
             ("out of formation %", lambda x: x["time_out_of_formation_percent"]),
