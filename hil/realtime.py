@@ -42,6 +42,7 @@ from hil.bench import (
     PointMassAdapter,
     Sample,
     build_formation,
+    leader_turn_rate,
     slot_error,
 )
 from hil.nodes import AutopilotNode, OwnPlan, RadioLink
@@ -410,19 +411,6 @@ def _start_state(sc: Scenario, formation: FormationSpec, aircraft_id: int) -> Lo
     return LocalState(x, y, z, sc.speed, h0, 0.0, 0.0)
 
 
-def _leader_turn_rate(sc: Scenario, formation: FormationSpec,
-                      limits: AircraftLimits) -> float | None:
-    """The leader plan's turn pacing, as the in-process bench has it (``None``: none).
-
-    ``hil.bench.leader_turn_rate`` is being added alongside this module; until every tree has
-    it, a bench without it flies unpaced turns, as its in-process bench then does too.
-    """
-    import hil.bench
-
-    fn = getattr(hil.bench, "leader_turn_rate", None)
-    return None if fn is None else fn(sc, formation, limits)
-
-
 class RealtimeBench:
     """One scenario flown in real time, each supervisor a ``supervisor run`` process.
 
@@ -503,7 +491,7 @@ class RealtimeBench:
                          leg.speed or sc.speed))
             t0 += leg.duration_s
         limits = AircraftLimits()
-        turn_rate = _leader_turn_rate(sc, self.formation, limits)
+        turn_rate = leader_turn_rate(sc, self.formation, limits)
         for d in self.formation.drones:
             i = d.aircraft_id
             state = _start_state(sc, self.formation, i)
@@ -528,10 +516,7 @@ class RealtimeBench:
             if not io.start():
                 raise BusError(f"cannot open {channel}: {io.health.last_error}")
             self.io[i] = io
-            plan = None
-            if d.is_leader:
-                plan = (OwnPlan(legs, geo.alt_m) if turn_rate is None
-                        else OwnPlan(legs, geo.alt_m, turn_rate))
+            plan = OwnPlan(legs, geo.alt_m, turn_rate) if d.is_leader else None
             self.autopilots[i] = AutopilotNode(ac, io, gps_epoch_ms=GPS_EPOCH_MS, plan=plan,
                                                lat0=sc.lat)
         if self.log_can:
