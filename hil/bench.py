@@ -159,6 +159,66 @@ def slot_error(own: tuple[float, float, float], leader: tuple[float, float, floa
     return dx * s + dy * c, dx * c - dy * s, dz
 
 
+def leader_legs(sc: Scenario) -> list[tuple[float, float, float, float]]:
+    """The scenario's leader legs as the autopilot's own plan takes them:
+    ``(start time, heading rad, climb rate, speed)``."""
+    legs, t0 = [], 0.0
+    for leg in sc.legs:
+        legs.append((t0, math.radians(leg.heading_deg), leg.climb_rate, leg.speed or sc.speed))
+        t0 += leg.duration_s
+    return legs
+
+
+def start_state(sc: Scenario, formation: FormationSpec, aircraft_id: int) -> LocalState:
+    """Where an aircraft starts (local frame): the leader at the origin, followers in their
+    slot's neighbourhood, displaced back and to the outside by ``start_error_m``."""
+    h0 = math.radians(sc.heading_deg)
+    d = formation.drone_by_id(aircraft_id)
+    if d is None:
+        raise ValueError(f"aircraft {aircraft_id} is not in formation {formation.name!r}")
+    x = y = z = 0.0
+    if not d.is_leader:
+        g = formation.slot_geometry(d.name)
+        along = g.along - sc.start_error_m
+        cross = g.cross + math.copysign(0.5 * sc.start_error_m, g.cross or 1)
+        x = along * math.sin(h0) + cross * math.cos(h0)
+        y = along * math.cos(h0) - cross * math.sin(h0)
+        z = g.up
+    return LocalState(x, y, z, sc.speed, h0, 0.0, 0.0)
+
+
+def make_aircraft(sc: Scenario, frame: LocalFrame, state: LocalState, aircraft_id: int,
+                  limits: AircraftLimits) -> Any:
+    """The scenario's flight model for one aircraft (JSBSim or point mass) at ``state``,
+    its autopilot targets set to fly on at the start heading, altitude and speed.
+    The caller owns it: ``shutdown()`` when done."""
+    geo = frame.to_geo(state)
+    if sc.fdm == "jsbsim":
+        from hil.fdm import JSBSimAircraft
+
+        ac: Any = JSBSimAircraft(lat_deg=geo.lat_deg, lon_deg=geo.lon_deg, alt_m=geo.alt_m,
+                                 heading_rad=state.course, speed_mps=sc.speed,
+                                 wind_ned_mps=sc.wind_ned, turbulence=sc.turbulence,
+                                 seed=sc.seed * 100 + aircraft_id)
+    else:
+        ac = PointMassAdapter(frame, state, limits)
+    try:
+        ac.set_targets(state.course, geo.alt_m, sc.speed)
+    except BaseException:
+        ac.shutdown()
+        raise
+    return ac
+
+
+def apply_radio_faults(radio: RadioLink, sc: Scenario, leader_id: int) -> None:
+    """The scenario's radio faults (blackouts, a silenced aircraft) on ``radio``."""
+    for f in sc.faults:
+        if f.kind == "blackout":
+            radio.blackouts.append((f.at_s, f.until_s))
+        elif f.kind == "leader_lost":
+            radio.silenced[f.aircraft if f.aircraft is not None else leader_id] = f.at_s
+
+
 class Bench:
     """One scenario flown in-process, lock-step.
 
@@ -188,43 +248,17 @@ class Bench:
         self.sup_io: dict[int, IOManager] = {}
         radio_io: dict[int, IOManager] = {}
         self.recorders: dict[int, tuple[can.BusABC, Any]] = {}
-        clock = self.clock
-        h0 = math.radians(scenario.heading_deg)
-        legs, t0 = [], 0.0
-        for leg in scenario.legs:
-            legs.append((t0, math.radians(leg.heading_deg), leg.climb_rate,
-                         leg.speed or scenario.speed))
-            t0 += leg.duration_s
+        legs = leader_legs(scenario)
         limits = AircraftLimits()
         self.leader_turn_rate = leader_turn_rate(scenario, self.formation, limits)
         try:
             for d in self.formation.drones:
                 i = d.aircraft_id
                 channel = f"bench{run}-{i}"
-                x = y = z = 0.0
-                if not d.is_leader:
-                    g = self.formation.slot_geometry(d.name)
-                    # start in the slot's neighbourhood, displaced back and to the outside
-                    along = g.along - scenario.start_error_m
-                    cross = g.cross + math.copysign(0.5 * scenario.start_error_m, g.cross or 1)
-                    x = along * math.sin(h0) + cross * math.cos(h0)
-                    y = along * math.cos(h0) - cross * math.sin(h0)
-                    z = g.up
-                state = LocalState(x, y, z, scenario.speed, h0, 0.0, 0.0)
+                state = start_state(scenario, self.formation, i)
                 geo = self.frame.to_geo(state)
-                if scenario.fdm == "jsbsim":
-                    from hil.fdm import JSBSimAircraft
-
-                    ac: Any = JSBSimAircraft(lat_deg=geo.lat_deg, lon_deg=geo.lon_deg,
-                                             alt_m=geo.alt_m, heading_rad=h0,
-                                             speed_mps=scenario.speed,
-                                             wind_ned_mps=scenario.wind_ned,
-                                             turbulence=scenario.turbulence,
-                                             seed=scenario.seed * 100 + i)
-                else:
-                    ac = PointMassAdapter(self.frame, state, limits)
+                ac = make_aircraft(scenario, self.frame, state, i, limits)
                 self._closers.append(ac.shutdown)
-                ac.set_targets(h0, geo.alt_m, scenario.speed)
                 self.aircraft[i] = ac
                 ap_io = self._io(channel, ("SUP_Command",))
                 plan = (OwnPlan(legs, geo.alt_m, self.leader_turn_rate) if d.is_leader
@@ -246,17 +280,10 @@ class Bench:
                     self.recorders[i] = (rec, writer)
                     self._closers.append(rec.shutdown)
                     self._closers.append(writer.stop)
-            del clock
             self.radio = RadioLink(radio_io, latency_s=scenario.latency_s,
                                    jitter_s=scenario.jitter_s, loss=scenario.loss,
                                    range_m=scenario.range_m, seed=scenario.seed)
-            self.killed: dict[int, float] = {}
-            for f in scenario.faults:
-                if f.kind == "blackout":
-                    self.radio.blackouts.append((f.at_s, f.until_s))
-                elif f.kind == "leader_lost":
-                    self.radio.silenced[f.aircraft if f.aircraft is not None
-                                        else self.leader_id] = f.at_s
+            apply_radio_faults(self.radio, scenario, self.leader_id)
         except BaseException:
             self.shutdown()
             raise

@@ -39,11 +39,14 @@ from hil.bench import (
     CONTROL_DT,
     GPS_EPOCH_MS,
     BenchResult,
-    PointMassAdapter,
     Sample,
+    apply_radio_faults,
     build_formation,
+    leader_legs,
     leader_turn_rate,
+    make_aircraft,
     slot_error,
+    start_state,
 )
 from hil.nodes import AutopilotNode, OwnPlan, RadioLink
 from hil.scenario import Scenario
@@ -56,7 +59,7 @@ from supervisor.geodesy import LocalFrame
 from supervisor.io.bus import BusConfig
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
-from supervisor.model import AircraftLimits, LocalState, Mode, Module
+from supervisor.model import AircraftLimits, Mode, Module
 
 #: A supervisor whose heartbeat (2 Hz) is older than this is taken as not running.
 STATUS_STALE_S = 1.5
@@ -211,7 +214,8 @@ class SupervisorProcess:
         with log.open("wb") as out:
             self.proc = subprocess.Popen(self.command(self.config), stdin=subprocess.DEVNULL,
                                          stdout=out, stderr=subprocess.STDOUT,
-                                         env=_child_env(), close_fds=True)
+                                         env=_child_env(), close_fds=True,
+                                         preexec_fn=_die_with_parent)
         self.logs.append(log)
         self.starts += 1
         self.expected_exit = False
@@ -394,21 +398,15 @@ def realtime_metrics(res: BenchResult) -> dict[str, Any]:
     return m
 
 
-def _start_state(sc: Scenario, formation: FormationSpec, aircraft_id: int) -> LocalState:
-    """Where an aircraft starts: as the in-process bench places it (followers in their slot's
-    neighbourhood, displaced back and to the outside by ``start_error_m``)."""
-    h0 = math.radians(sc.heading_deg)
-    d = formation.drone_by_id(aircraft_id)
-    assert d is not None
-    x = y = z = 0.0
-    if not d.is_leader:
-        g = formation.slot_geometry(d.name)
-        along = g.along - sc.start_error_m
-        cross = g.cross + math.copysign(0.5 * sc.start_error_m, g.cross or 1)
-        x = along * math.sin(h0) + cross * math.cos(h0)
-        y = along * math.cos(h0) - cross * math.sin(h0)
-        z = g.up
-    return LocalState(x, y, z, sc.speed, h0, 0.0, 0.0)
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM it when the bench process dies (Linux
+    ``PR_SET_PDEATHSIG``), so a bench killed with SIGKILL leaves no supervisor running on
+    the buses. Best effort: without prctl the bench's own shutdown still stops them."""
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
 
 
 class RealtimeBench:
@@ -484,29 +482,15 @@ class RealtimeBench:
 
     def _build_aircraft(self) -> None:
         sc = self.sc
-        h0 = math.radians(sc.heading_deg)
-        legs, t0 = [], 0.0
-        for leg in sc.legs:
-            legs.append((t0, math.radians(leg.heading_deg), leg.climb_rate,
-                         leg.speed or sc.speed))
-            t0 += leg.duration_s
+        legs = leader_legs(sc)
         limits = AircraftLimits()
         turn_rate = leader_turn_rate(sc, self.formation, limits)
         for d in self.formation.drones:
             i = d.aircraft_id
-            state = _start_state(sc, self.formation, i)
+            state = start_state(sc, self.formation, i)
             geo = self.frame.to_geo(state)
-            if sc.fdm == "jsbsim":
-                from hil.fdm import JSBSimAircraft
-
-                ac: Any = JSBSimAircraft(lat_deg=geo.lat_deg, lon_deg=geo.lon_deg,
-                                         alt_m=geo.alt_m, heading_rad=h0, speed_mps=sc.speed,
-                                         wind_ned_mps=sc.wind_ned, turbulence=sc.turbulence,
-                                         seed=sc.seed * 100 + i)
-            else:
-                ac = PointMassAdapter(self.frame, state, limits)
+            ac = make_aircraft(sc, self.frame, state, i, limits)
             self._closers.append(ac.shutdown)
-            ac.set_targets(h0, geo.alt_m, sc.speed)
             self.aircraft[i] = ac
             channel = self.channels[i]
             # one socket per bus for the autopilot, the radio and the heartbeat monitor
@@ -529,12 +513,7 @@ class RealtimeBench:
                 self.recorders[i] = (rec, writer)
         self.radio = RadioLink(self.io, latency_s=sc.latency_s, jitter_s=sc.jitter_s,
                                loss=sc.loss, range_m=sc.range_m, seed=sc.seed)
-        for f in sc.faults:
-            if f.kind == "blackout":
-                self.radio.blackouts.append((f.at_s, f.until_s))
-            elif f.kind == "leader_lost":
-                self.radio.silenced[f.aircraft if f.aircraft is not None
-                                    else self.leader_id] = f.at_s
+        apply_radio_faults(self.radio, sc, self.leader_id)
 
     def _wait_for_heartbeats(self, timeout: float) -> None:
         t0 = time.monotonic()

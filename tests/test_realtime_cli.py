@@ -331,3 +331,41 @@ def test_realtime_stats_are_json_ready() -> None:
     st = RealtimeStats(channels={"1": "vcan0"}, exit_codes={"1": 0},
                        supervisor_loop={"1": None})
     assert json.loads(json.dumps(st.to_dict()))["channels"] == {"1": "vcan0"}
+
+
+def test_supervisors_die_with_a_killed_bench() -> None:
+    """A bench killed with SIGKILL leaves no child running (PR_SET_PDEATHSIG)."""
+    import os
+    import signal as sig
+    import subprocess
+    import sys
+    import time
+
+    code = ("import subprocess, time; from hil.realtime import _die_with_parent; "
+            "p = subprocess.Popen(['sleep', '60'], preexec_fn=_die_with_parent); "
+            "print(p.pid, flush=True); time.sleep(60)")
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert parent.stdout is not None
+        child = int(parent.stdout.readline())
+        parent.send_signal(sig.SIGKILL)
+        parent.wait(10)
+
+        def alive() -> bool:
+            try:
+                stat = Path(f"/proc/{child}/stat").read_text()
+                state = stat.rsplit(")", 1)[1].split()[0]
+            except FileNotFoundError:
+                return False
+            return state not in ("Z", "X")
+
+        deadline = time.monotonic() + 5.0
+        while alive() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if alive():
+            os.kill(child, sig.SIGKILL)
+            raise AssertionError("the child outlived its killed parent")
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait()
