@@ -159,6 +159,15 @@ def slot_error(own: tuple[float, float, float], leader: tuple[float, float, floa
     return dx * s + dy * c, dx * c - dy * s, dz
 
 
+def close_all(closers: list[Callable[[], None]]) -> None:
+    """Call and drop every closer, last opened first; one that fails does not stop the
+    rest (closing everything matters more than its error)."""
+    while closers:
+        fn = closers.pop()
+        with contextlib.suppress(Exception):
+            fn()
+
+
 def leader_legs(sc: Scenario) -> list[tuple[float, float, float, float]]:
     """The scenario's leader legs as the autopilot's own plan takes them:
     ``(start time, heading rad, climb rate, speed)``."""
@@ -407,10 +416,7 @@ class Bench:
 
     def shutdown(self) -> None:
         """Close every bus, supervisor, simulator and log (idempotent)."""
-        while self._closers:
-            fn = self._closers.pop()
-            with contextlib.suppress(Exception):  # closing the rest matters more
-                fn()
+        close_all(self._closers)
 
     def __enter__(self) -> Bench:
         return self

@@ -42,6 +42,7 @@ from hil.bench import (
     Sample,
     apply_radio_faults,
     build_formation,
+    close_all,
     leader_legs,
     leader_turn_rate,
     make_aircraft,
@@ -706,10 +707,7 @@ class RealtimeBench:
         if self._closed:
             return
         self._closed = True
-        while self._closers:
-            fn = self._closers.pop()
-            with contextlib.suppress(Exception):  # closing the rest matters more
-                fn()
+        close_all(self._closers)
 
     def __enter__(self) -> RealtimeBench:
         return self
