@@ -243,6 +243,10 @@ def test_data_age_projects_and_grows_margin() -> None:
     ca = CollisionAvoidance(1, LIMITS, replace(PARAMS, peer_turn_extrapolation_s=10.0))
     (th,) = ca.assess(own, {2: peer}, 10.0)
     assert th.horizontal_distance == pytest.approx(40.0, rel=1e-6)
+    # a capped extrapolation still reports (and margins) the data's full age
+    ca = CollisionAvoidance(1, LIMITS, replace(PARAMS, peer_turn_extrapolation_s=1.0))
+    (th,) = ca.assess(own, {2: peer}, 10.0)
+    assert th.age == pytest.approx(t_turn)
     th = zone_of(own, peer, now=10.0)
     assert th.horizontal_distance == pytest.approx(math.hypot(60.0, 100.0 - 20.0 * t_turn))
     # ... and a turn shorter than the cap is extrapolated in full

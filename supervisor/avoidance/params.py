@@ -42,7 +42,8 @@ class AvoidanceParams:
     dead-reckoned for at most this long of its data age, then it is assumed straight: a turn
     rate estimated from a few course reports of a manoeuvring aircraft, extrapolated for
     seconds, swings its predicted position (and closest approach) about by tens of metres,
-    and the age margin already covers what it may have done since. ``peer_coast_s``: a
+    and the age margin (always of the data's full age) covers what it may have done since.
+    ``peer_coast_s``: a
     peer whose data is older than this is dropped (a track coasts only so long: dead-reckoned
     for a minute, with its age margin grown to a hundred metres, it would be a ghost that
     pushes everyone about). ``min_altitude``: lowest

@@ -235,6 +235,7 @@ class CollisionAvoidance:
         states: list[LocalState] = []
         turn_cap = self.params.peer_turn_extrapolation_s
         coast = self.params.peer_coast_s
+        ages: list[float] = []
         for pid, s in peers.items():
             if pid == self.own_id:
                 continue
@@ -244,13 +245,15 @@ class CollisionAvoidance:
             if now - s.t > coast:
                 self.counters["coasted_out"] += 1
                 continue
-            if s.turn_rate != 0.0 and now - s.t > turn_cap:
+            age = now - s.t  # of the data as received: the margin grows with it
+            if s.turn_rate != 0.0 and age > turn_cap:
                 s = replace(s.predict(s.t + turn_cap), turn_rate=0.0)
             ids.append(pid)
             states.append(s)
+            ages.append(age)
         if len(states) > VECTOR_THRESHOLD:
-            return self._assess_vector(own_now, ids, states, now, own_margin)
-        return self._assess_scalar(own_now, ids, states, now, own_margin)
+            return self._assess_vector(own_now, ids, states, now, own_margin, ages)
+        return self._assess_scalar(own_now, ids, states, now, own_margin, ages)
 
     def _classify(self, pid: int, d: float, tcpa: float, dcpa: float, margin: float) -> Zone:
         """Zone of a peer from its current distance and its CPA within the horizon.
@@ -294,6 +297,7 @@ class CollisionAvoidance:
         states: list[LocalState],
         now: float,
         own_margin: float,
+        ages: list[float],
     ) -> _Assessment:
         n = len(states)
         pos = np.empty((n, 3))
@@ -302,7 +306,7 @@ class CollisionAvoidance:
         threats: list[Threat] = []
         rate = self.params.margin_per_second_of_age
         for i, (pid, s) in enumerate(zip(ids, states, strict=True)):
-            age = now - s.t
+            age = ages[i]
             q = s.predict(now)
             m = own_margin + rate * max(0.0, age)
             dx, dy, dz = q.x - own.x, q.y - own.y, q.z - own.z
@@ -324,6 +328,7 @@ class CollisionAvoidance:
         states: list[LocalState],
         now: float,
         own_margin: float,
+        ages: list[float],
     ) -> _Assessment:
         raw = np.array(
             [
@@ -350,7 +355,8 @@ class CollisionAvoidance:
         tcpa, dcpa = cpa_arrays(rel, vel - own_vel)
         dh = np.hypot(rel[:, 0], rel[:, 1])
         d = np.sqrt(dh * dh + rel[:, 2] * rel[:, 2])
-        margin = own_margin + self.params.margin_per_second_of_age * np.maximum(0.0, dt)
+        age = np.array(ages)
+        margin = own_margin + self.params.margin_per_second_of_age * np.maximum(0.0, age)
         threats = [
             Threat(
                 pid,
@@ -360,7 +366,7 @@ class CollisionAvoidance:
                 self._classify(pid, float(d[i]), float(tcpa[i]), float(dcpa[i]), float(margin[i])),
                 float(tcpa[i]),
                 float(dcpa[i]),
-                float(dt[i]),
+                float(age[i]),
             )
             for i, pid in enumerate(ids)
         ]
