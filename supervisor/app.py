@@ -49,6 +49,7 @@ from supervisor.rules import (
 )
 from supervisor.rules.facts import BIG
 from supervisor.state import OwnTelemetry, StateManager
+from supervisor.wind import WindEstimator, air_targets
 
 log = logging.getLogger("supervisor")
 
@@ -152,6 +153,8 @@ class Supervisor:
         self._loiter_center: tuple[float, float] | None = None
         self._hold: Proposal | None = None
         self._lead_hold: Proposal | None = None
+        self.wind = WindEstimator()
+        self._wind_sample_t: float | None = None
         self._give_way_key: tuple[int, int | None] | None = None
         self._give_way_ids: frozenset[int] = frozenset()
         self.last: TickReport | None = None
@@ -200,6 +203,10 @@ class Supervisor:
         if own_age > self.config.timeouts.telemetry_stale_s:
             faults.add("telemetry_stale")
         own_now = own.local.predict(now) if own is not None else None
+        if own is not None and own.geo.t_valid != self._wind_sample_t:
+            self._wind_sample_t = own.geo.t_valid
+            self.wind.update(own.geo.t_valid, own.geo.ground_speed, own.geo.course, own.airspeed,
+                             own.heading)
 
         # the peers, projected to now
         peers = {pid: p.local for pid, p in self.state.peers.items()}
@@ -250,7 +257,7 @@ class Supervisor:
         self._apply_bookkeeping(decision)
 
         # 3. the command
-        cmd = self._command(decision, proposals, own_now, leader)
+        cmd = self._air_command(self._command(decision, proposals, own_now, leader), now)
         if "telemetry_stale" in faults or not self.agent_enabled:
             cmd = Command.release()
         self.io.send("SUP_Command", cmdlib.command_values(cmd))
@@ -382,6 +389,20 @@ class Supervisor:
                         log.warning("cannot re-form around aircraft %s: %s", d.new_leader_id,
                                     exc)
             self.controller.reset()
+
+    def _air_command(self, cmd: Command, now: float) -> Command:
+        """The modules' ground course and ground speed as the autopilot's true heading and
+        airspeed, through the wind estimate (``supervisor.wind``); as they are in still air
+        or before the estimate has settled."""
+        if not cmd.in_control or cmd.heading is None:
+            return cmd
+        wind = self.wind.wind(now)
+        if wind is None:
+            return cmd
+        own = self.state.own
+        heading, speed = air_targets(cmd.heading, cmd.speed, wind, self.config.limits,
+                                     own.airspeed if own is not None else None)
+        return Command(heading, cmd.altitude, speed, cmd.in_control)
 
     def _take_the_lead(self) -> None:
         """This aircraft became the leader (succession or operator). Without a mission of

@@ -178,3 +178,26 @@ def test_leader_loss_reforms_around_the_successor() -> None:
     lead = [s for s in res.samples if s.aircraft == 1 and s.t >= 180.0]
     assert {s.module for s in lead} == {"navigation"}
     assert max(s.course for s in lead) - min(s.course for s in lead) < math.radians(5)
+
+
+def _straight_rms(res: BenchResult, after: float) -> float:
+    errs = [s.err_along ** 2 + s.err_cross ** 2 for s in res.samples
+            if s.t >= after and not math.isnan(s.err_along)]
+    return math.sqrt(sum(errs) / len(errs))
+
+
+@pytest.mark.slow
+def test_crosswind_is_flown_through_the_wind_triangle(monkeypatch: pytest.MonkeyPatch) -> None:
+    """In a 6 m/s crosswind (JSBSim), commanding the modules' course and ground speed as
+    heading and airspeed leaves a standing slot error; through the wind estimate it does
+    not."""
+    from supervisor.app import Supervisor
+
+    sc = load_scenario("v3").with_(duration_s=80.0, wind_ned=(0.0, -6.0, 0.0))
+    with Bench(sc) as bench:
+        compensated = _straight_rms(bench.run(), 50.0)
+    monkeypatch.setattr(Supervisor, "_air_command", lambda self, cmd, now: cmd)
+    with Bench(sc) as bench:
+        raw = _straight_rms(bench.run(), 50.0)
+    assert compensated < 2.0, compensated
+    assert raw > 3.0 * compensated, (raw, compensated)

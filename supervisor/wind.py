@@ -1,0 +1,123 @@
+"""The wind triangle: from the modules' ground track to the autopilot's heading and airspeed.
+
+Every module reasons over the ground: formation slots, collision geometry and routes move
+with the earth, so their proposals are a ground *course* and a ground *speed*. The
+autopilot, like any fixed-wing autopilot, holds a true *heading* and an *airspeed* (the
+contract's ``TargetHeading`` and ``TargetSpeed``). In still air they are the same; in a
+5 m/s crosswind at 20 m/s a course flown as a heading drifts 14 degrees off, and a ground
+speed flown as an airspeed is 5 m/s off in a head- or tailwind, which a formation keeper
+then carries as a standing slot error.
+
+:class:`WindEstimator` estimates the wind from the own telemetry (ground velocity minus air
+velocity, filtered); :func:`air_targets` turns a course and ground speed into the heading
+and airspeed that fly them in that wind. Pure computation; time is passed in.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from supervisor.model import AircraftLimits, wrap_2pi
+
+
+@dataclass(frozen=True, slots=True)
+class Wind:
+    """Wind velocity (m/s, the direction the air moves to: east and north components)."""
+
+    east: float
+    north: float
+
+    @property
+    def speed(self) -> float:
+        return math.hypot(self.east, self.north)
+
+
+class WindEstimator:
+    """Wind from successive own samples: ``ground velocity - airspeed * heading vector``.
+
+    First-order filtered with time constant ``tau_s`` (the estimate follows the real wind,
+    not the gusts and the sideslip of each manoeuvre). No estimate until ``settle_s`` of
+    valid samples have been taken; samples with a non-finite value or an airspeed below
+    ``min_airspeed`` (on the ground, sensor fault) are skipped and counted, and a gap longer
+    than ``max_gap_s`` starts the estimate again. Implausible winds (above ``max_wind``) are
+    rejected: a wrong heading or airspeed must not steer the aircraft.
+    """
+
+    def __init__(self, *, tau_s: float = 10.0, settle_s: float = 3.0, min_airspeed: float = 5.0,
+                 max_wind: float = 25.0, max_gap_s: float = 5.0) -> None:
+        if not (tau_s > 0.0 and settle_s >= 0.0 and min_airspeed > 0.0 and max_wind > 0.0
+                and max_gap_s > 0.0):
+            raise ValueError("wind estimator parameters must be positive")
+        self.tau_s = tau_s
+        self.settle_s = settle_s
+        self.min_airspeed = min_airspeed
+        self.max_wind = max_wind
+        self.max_gap_s = max_gap_s
+        self._e = self._n = 0.0
+        self._t: float | None = None
+        self._valid_for = 0.0
+        self.rejected = 0
+
+    def reset(self) -> None:
+        self._e = self._n = 0.0
+        self._t = None
+        self._valid_for = 0.0
+
+    def update(self, t: float, ground_speed: float, course: float, airspeed: float,
+               heading: float) -> None:
+        """Take one own sample valid at ``t`` (s); angles in radians."""
+        values = (t, ground_speed, course, airspeed, heading)
+        if not all(math.isfinite(v) for v in values) or airspeed < self.min_airspeed:
+            self.rejected += 1
+            return
+        we = ground_speed * math.sin(course) - airspeed * math.sin(heading)
+        wn = ground_speed * math.cos(course) - airspeed * math.cos(heading)
+        if math.hypot(we, wn) > self.max_wind:
+            self.rejected += 1
+            return
+        if self._t is None or t - self._t > self.max_gap_s or t < self._t:
+            self._e, self._n, self._valid_for = we, wn, 0.0
+        else:
+            dt = t - self._t
+            a = dt / (self.tau_s + dt)
+            self._e += a * (we - self._e)
+            self._n += a * (wn - self._n)
+            self._valid_for += dt
+        self._t = t
+
+    def wind(self, now: float) -> Wind | None:
+        """The estimate at ``now``, or None before it settled or after a gap."""
+        if self._t is None or self._valid_for < self.settle_s or now - self._t > self.max_gap_s:
+            return None
+        return Wind(self._e, self._n)
+
+
+def air_targets(course: float, ground_speed: float | None, wind: Wind | None,
+                limits: AircraftLimits, airspeed_now: float | None = None
+                ) -> tuple[float, float | None]:
+    """The (true heading rad, airspeed m/s) that fly ``course`` at ``ground_speed`` in
+    ``wind``.
+
+    The airspeed is what the ground speed needs (``|V_g - W|``), clamped to the airframe's
+    speed range; the heading then holds the track at that airspeed (crab
+    ``asin(-W_cross / V_a)``), so a clamped speed costs ground speed, never the track. With
+    no ground speed to fly, the crab is taken at ``airspeed_now`` (else the cruise speed)
+    and no airspeed is returned. Without a wind estimate: the course and ground speed as
+    they are. A crosswind stronger than the airspeed cannot be crabbed: the heading turns
+    square into it (the best the aircraft can do).
+    """
+    if wind is None:
+        return course, ground_speed
+    fx, fy = math.sin(course), math.cos(course)
+    w_along = wind.east * fx + wind.north * fy
+    w_right = wind.east * fy - wind.north * fx
+    if ground_speed is None:
+        va = airspeed_now if airspeed_now and math.isfinite(airspeed_now) else limits.cruise_speed
+        speed_out = None
+    else:
+        va = math.hypot(ground_speed - w_along, w_right)
+        va = min(max(va, limits.min_speed), limits.max_speed)
+        speed_out = va
+    crab = math.asin(max(-1.0, min(1.0, -w_right / va)))
+    return wrap_2pi(course + crab), speed_out
