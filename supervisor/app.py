@@ -18,7 +18,7 @@ import logging
 import math
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from supervisor import command as cmdlib
@@ -29,10 +29,21 @@ from supervisor.formation import make_controller, templates
 from supervisor.formation.base import FormationOutput
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.spec import DroneSpec, FormationSpec, load_formation
+from supervisor.formation.turns import formation_turn_rate
 from supervisor.geodesy import LocalFrame
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
-from supervisor.model import Command, LocalState, Mode, Module, Proposal, SupState, Zone
+from supervisor.model import (
+    Command,
+    LocalState,
+    Mode,
+    Module,
+    Proposal,
+    SupState,
+    Zone,
+    wrap_2pi,
+    wrap_pi,
+)
 from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.mission import Mission, load_mission
@@ -154,6 +165,9 @@ class Supervisor:
         self._hold: Proposal | None = None
         self._lead_hold: Proposal | None = None
         self.wind = WindEstimator()
+        self._turn_key: tuple[int, int | None] | None = None
+        self._turn_limit: float | None = None
+        self._paced_heading: float | None = None
         self._wind_sample_t: float | None = None
         self._give_way_key: tuple[int, int | None] | None = None
         self._give_way_ids: frozenset[int] = frozenset()
@@ -236,10 +250,13 @@ class Supervisor:
             worst = av.worst_zone
             if av.proposal is not None:
                 proposals[Module.COLLISION_AVOIDANCE] = av.proposal
+            nav = None
             if self.route is not None and self.role in ("leader", "none"):
-                proposals[Module.NAVIGATION] = self.route.update(own_now, now).proposal
+                nav = self.route.update(own_now, now).proposal
             elif self._lead_hold is not None and self.role == "leader":
-                proposals[Module.NAVIGATION] = self._lead_hold
+                nav = self._lead_hold
+            if nav is not None:
+                proposals[Module.NAVIGATION] = self._paced(nav, own_now, now)
         breach = None
         if own_now is not None and self.geofence is not None:
             breach = self.geofence.breach(own_now)
@@ -389,6 +406,40 @@ class Supervisor:
                         log.warning("cannot re-form around aircraft %s: %s", d.new_leader_id,
                                     exc)
             self.controller.reset()
+
+    def _formation_turn_rate(self) -> float | None:
+        """The leader's turn-rate limit its formation can follow (None: not leading one)."""
+        key = (id(self.formation), self.leader_id)
+        if self._turn_key != key:
+            self._turn_key = key
+            self._turn_limit = None
+            if self.formation is not None and self.role == "leader":
+                slots = []
+                for d in self.formation.followers():
+                    g = self._slot_geometry(d.name)
+                    if g is not None:
+                        slots.append(g)
+                if slots:
+                    self._turn_limit = formation_turn_rate(
+                        slots, self.config.limits, self.config.limits.cruise_speed)
+        return self._turn_limit
+
+    def _paced(self, nav: Proposal, own: LocalState, now: float) -> Proposal:
+        """A formation leader's navigation heading, slewed at the formation's turn-rate
+        limit (``supervisor.formation.turns``): a leader that turns at its own bank limit
+        throws its outer followers out of the formation, however good their guidance."""
+        limit = self._formation_turn_rate()
+        if limit is None or nav.heading is None:
+            self._paced_heading = None
+            return nav
+        prev = self._paced_heading
+        if prev is None or self._last_tick is None:
+            prev = own.course
+        dt = max(0.0, now - self._last_tick) if self._last_tick is not None else 0.0
+        step = max(-limit * dt, min(limit * dt, wrap_pi(nav.heading - prev)))
+        heading = wrap_2pi(prev + step)
+        self._paced_heading = heading
+        return replace(nav, heading=heading)
 
     def _air_command(self, cmd: Command, now: float) -> Command:
         """The modules' ground course and ground speed as the autopilot's true heading and

@@ -31,11 +31,12 @@ from supervisor.app import FAULT_BITS, MODE_CODES, MODULE_CODES, Supervisor
 from supervisor.config import parse_config
 from supervisor.formation.spec import FormationSpec, load_formation
 from supervisor.formation.templates import KINDS
+from supervisor.formation.turns import formation_turn_rate
 from supervisor.geodesy import LocalFrame
 from supervisor.io.bus import BusConfig
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
-from supervisor.model import Mode, Module, SupState
+from supervisor.model import AircraftLimits, Mode, Module, SupState
 from supervisor.navigation.mission import Mission, parse_mission
 
 DATA = Path(__file__).resolve().parents[1] / "supervisor" / "data"
@@ -379,6 +380,11 @@ def test_follower_in_its_slot_maintains_leader_heading_and_speed(rig_factory: An
 WAYPOINT = (1000.0, 3000.0)  # east, north (m) of home
 
 
+def _turn_limit(formation: FormationSpec) -> float:
+    slots = [formation.slot_geometry(d.name) for d in formation.followers()]
+    return formation_turn_rate(slots, AircraftLimits(), AircraftLimits().cruise_speed)
+
+
 def _mission() -> Mission:
     frame = LocalFrame(*HOME)
     lat, lon, _ = frame.to_lla(WAYPOINT[0], WAYPOINT[1], 0.0)
@@ -401,15 +407,25 @@ def test_leader_or_no_formation_flies_navigation(rig_factory: Any, v3: Formation
     else:
         rig = rig_factory(aircraft_id=1, formation=None, mission=_mission())
         flight = Flight(rig, Aircraft(0.0, 0.0), follow_commands=True)
-    flight.run(0.6)
+    rows = flight.run(6.0)
     f = flight.last
     assert f is not None and f.in_control
     assert_status(flight.status(), module=Module.NAVIGATION, mode=Mode.NAVIGATION,
                   state=SupState.ACTIVE)
     assert flight.status()["Role"] == (ROLE_LEADER if who == "leader" else 0)
+    steps = [abs(angle_diff(b.heading, a.heading)) for (_, a), (_, b) in
+             itertools.pairwise(rows) if a.in_control and b.in_control]
+    if who == "leader":
+        # a formation leader turns no faster than its followers can follow
+        limit = math.degrees(_turn_limit(v3)) * DT
+        assert max(steps) <= limit + 0.02, (max(steps), limit)
+        assert max(steps) > 0.5 * limit  # and does turn, at that pace
+    else:  # alone: onto the course to the waypoint at once
+        first = next(f for _, f in rows if f.in_control)
+        assert abs(angle_diff(first.heading, bearing_deg(*WAYPOINT))) < 3.0
     # straight for the waypoint, at its altitude and the mission's speed
     to_wp = bearing_deg(WAYPOINT[0] - flight.own.x, WAYPOINT[1] - flight.own.y)
-    assert abs(angle_diff(f.heading, to_wp)) < 3.0, (f.heading, to_wp)
+    assert abs(angle_diff(f.heading, to_wp)) < 6.0, (f.heading, to_wp)  # + cross-track
     assert abs(angle_diff(f.heading, 0.0)) > 10.0  # not merely the course it flew
     assert f.command["TargetAltitude"] == pytest.approx(350.0, abs=0.5)
     assert f.command["TargetSpeed"] == pytest.approx(22.0, abs=0.1)
@@ -512,7 +528,7 @@ def test_operator_change_leader_to_self_takes_the_lead(rig_factory: Any,
     flight = in_formation_flight(rig)
     flight.run(1.0)
     rig.operator(CHANGE_LEADER, argument=1)
-    flight.run(0.6)
+    flight.run(6.0)  # turning onto the route at the formation's pace
     st = flight.status()
     assert st["LeaderId"] == 1 and st["Role"] == ROLE_LEADER
     assert_status(st, module=Module.NAVIGATION, mode=Mode.NAVIGATION, state=SupState.ACTIVE)
