@@ -244,8 +244,14 @@ class Supervisor:
             # (``margin_per_second_of_age``); adding the formation's own margin on top
             # would count the same age twice and put the slots inside personal space.
             self.avoidance.give_way = self._give_way()
+            estimates = None
+            if formation_out is not None and self.leader_id is not None:
+                lead_now = self.controller.leader_estimate(now)
+                if lead_now is not None:
+                    estimates = {self.leader_id: lead_now}
             av = self.avoidance.update(own_now, peers, now,
-                                       preferred=proposals.get(Module.FORMATION))
+                                       preferred=proposals.get(Module.FORMATION),
+                                       estimates=estimates)
             threats = av.threats
             worst = av.worst_zone
             if av.proposal is not None:

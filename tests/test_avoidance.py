@@ -785,3 +785,19 @@ def test_a_peer_silent_too_long_coasts_out() -> None:
     assert ca.counters["coasted_out"] == 1
     with pytest.raises(ConfigError, match="peer_coast_s"):
         AvoidanceParams(personal_space=20.0, emergency_space=10.0, peer_coast_s=0.0)
+
+
+def test_a_better_estimate_replaces_the_projection_but_not_the_age() -> None:
+    own = st_(0, 0, c=NORTH, t=10.0)
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    report = st_(0, -100, c=NORTH, t=7.0)  # straight-line: 40 m behind at now = 10
+    (th,) = ca.assess(own, {2: report}, 10.0)
+    assert th.distance == pytest.approx(40.0)
+    better = st_(0, 15, c=NORTH, t=10.0)  # the formation controller knows better
+    (th,) = ca.assess(own, {2: report}, 10.0, estimates={2: better})
+    assert th.distance == pytest.approx(15.0) and th.age == pytest.approx(3.0)
+    # 15 m is personal space on fresh data; 3 s old data grows the spheres by 15 m
+    assert th.zone is Zone.EMERGENCY
+    bad = st_(0, math.nan, c=NORTH, t=10.0)
+    (th,) = ca.assess(own, {2: report}, 10.0, estimates={2: bad})
+    assert th.distance == pytest.approx(40.0)  # a broken estimate is not used

@@ -207,13 +207,17 @@ class CollisionAvoidance:
         peers: Mapping[int, LocalState],
         now: float,
         extra_margin: float = 0.0,
+        estimates: Mapping[int, LocalState] | None = None,
     ) -> list[Threat]:
         """One :class:`Threat` per valid peer (own id and non-finite states skipped), worst first.
 
         ``extra_margin`` (m) grows both spheres, e.g. when the rule engine knows the link is
-        degraded.
+        degraded. ``estimates`` maps peer ids to states a better model has already projected
+        to ``now`` (the formation controller's estimate of the leader, which knows its turn):
+        used instead of this module's straight-line projection, with the margin still grown
+        by the age of the data in ``peers``.
         """
-        a = self._assess(own, peers, now, extra_margin)
+        a = self._assess(own, peers, now, extra_margin, estimates)
         return [] if a is None else a.threats
 
     def _assess(
@@ -222,6 +226,7 @@ class CollisionAvoidance:
         peers: Mapping[int, LocalState],
         now: float,
         extra_margin: float,
+        estimates: Mapping[int, LocalState] | None = None,
     ) -> _Assessment | None:
         if not _finite(own) or not math.isfinite(now):
             self.counters["rejected_own"] += 1
@@ -246,7 +251,10 @@ class CollisionAvoidance:
                 self.counters["coasted_out"] += 1
                 continue
             age = now - s.t  # of the data as received: the margin grows with it
-            if s.turn_rate != 0.0 and age > turn_cap:
+            better = estimates.get(pid) if estimates else None
+            if better is not None and _finite(better):
+                s = better  # already projected by a better model: keep the data's age
+            elif s.turn_rate != 0.0 and age > turn_cap:
                 s = replace(s.predict(s.t + turn_cap), turn_rate=0.0)
             ids.append(pid)
             states.append(s)
@@ -394,17 +402,18 @@ class CollisionAvoidance:
         now: float,
         preferred: Proposal | None = None,
         extra_margin: float = 0.0,
+        estimates: Mapping[int, LocalState] | None = None,
     ) -> AvoidanceOutput:
         """Assess the peers and, if any is in personal or emergency space, propose an escape.
 
         ``preferred`` is what the formation module wants (its heading/speed/altitude are the
         reference the escape deviates from as little as safety allows); ``None`` means "keep
-        the current course, speed and altitude". Never raises on bad states: a non-finite own
-        state gives no opinion (``resolution == "invalid-own-state"``), non-finite peers are
-        skipped; both are counted.
+        the current course, speed and altitude"; ``estimates`` as in :meth:`assess`. Never
+        raises on bad states: a non-finite own state gives no opinion (``resolution ==
+        "invalid-own-state"``), non-finite peers are skipped; both are counted.
         """
         self.counters["ticks"] += 1
-        a = self._assess(own, peers, now, extra_margin)
+        a = self._assess(own, peers, now, extra_margin, estimates)
         if a is None:
             return AvoidanceOutput(None, (), Zone.FAR, "invalid-own-state")
         threats = tuple(a.threats)

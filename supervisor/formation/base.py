@@ -82,6 +82,13 @@ class FormationController(ABC):
                now: float) -> FormationOutput:
         """Compute the proposal for ``now`` from own state, leader report and slot."""
 
+    def leader_estimate(self, now: float) -> LocalState | None:
+        """The controller's own estimate of the leader at ``now`` (dead-reckoned with its
+        filtered turn rate), for collision avoidance to use instead of its straight-line
+        projection; None if the controller keeps none (the thesis algorithm) or has no
+        usable leader data."""
+        return None
+
     @abstractmethod
     def reset(self) -> None:
         """Forget everything learnt from earlier updates (leader history, filters, mode)."""

@@ -168,6 +168,12 @@ class PredictiveController(FormationController):
         bend = base.predict(base.t + p.turn_extrapolation_s)
         return replace(bend, turn_rate=0.0).predict(now), 0.0
 
+    def leader_estimate(self, now: float) -> LocalState | None:
+        if self._last is None or not math.isfinite(now) or now - self._last.t > \
+                self.params.lost_after_s:
+            return None
+        return self.leader_now(now)[0]
+
     # ------------------------------------------------------------------ guidance
 
     def update(self, own: LocalState, leader: LocalState | None, slot: SlotGeometry,
