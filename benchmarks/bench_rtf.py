@@ -10,13 +10,17 @@ Baseline in the same run: the same aircraft with the flight dynamics alone (JSBS
 to the same schedule, no CAN, no supervisors), which bounds what the bench can reach; the
 ratio says what the supervisors and the CAN traffic cost on top.
 
-Run: ``.venv/bin/python benchmarks/bench_rtf.py [--sizes 3 10 50] [--duration 60]``
+Each figure is the median of ``--repeat`` runs, after one short warm-up flight (the first
+run in a process pays for first-use costs the bench's steady state does not have).
+
+Run: ``.venv/bin/python benchmarks/bench_rtf.py [--sizes 3 10 50] [--duration 60] [--repeat 3]``
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import time
 
 from hil.bench import CONTROL_DT, Bench, Sample
@@ -79,15 +83,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[3, 10, 50])
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per size (median reported)")
     args = ap.parse_args()
     print(f"load average at start: {os.getloadavg()[0]:.2f} (2 cores; other work skews this)")
+    full_rtf(3, 5.0)  # warm-up
     print(f"{'aircraft':>8} {'networks':>9} {'bench RTF':>10} {'FDM-only RTF':>13} "
-          f"{'ratio':>6} {'ms/aircraft-s':>14}")
+          f"{'ratio':>6} {'ms/aircraft-s':>14}  runs")
     for n in args.sizes:
-        full = full_rtf(n, args.duration)
-        fdm = fdm_rtf(n, args.duration)
+        runs = [full_rtf(n, args.duration) for _ in range(max(1, args.repeat))]
+        full = statistics.median(runs)
+        fdm = statistics.median(fdm_rtf(n, args.duration) for _ in range(max(1, args.repeat)))
         print(f"{n:>8} {len(split(n)):>9} {full:>9.1f}x {fdm:>12.1f}x {full / fdm:>6.2f} "
-              f"{1000.0 / (full * n):>14.2f}")
+              f"{1000.0 / (full * n):>14.2f}  {' '.join(f'{r:.1f}' for r in runs)}")
     print("target: bench RTF >= 50x for 3 aircraft")
 
 
