@@ -38,11 +38,11 @@ def test_every_slot_stays_flyable_at_the_limit() -> None:
     for s in slots:
         for sign in (1, -1):
             v = slot_speed_in_turn(20.0, sign * w, s.along, s.cross)
-            assert LIM.min_speed + 2.0 <= v <= LIM.max_speed - 2.0
+            assert LIM.min_speed + 3.0 <= v <= LIM.max_speed - 3.0
     # a little faster and some slot is out of its speed range
     w2 = w * 1.05
-    assert any(not LIM.min_speed + 2.0 <= slot_speed_in_turn(20.0, sg * w2, s.along, s.cross)
-               <= LIM.max_speed - 2.0 for s in slots for sg in (1, -1))
+    assert any(not LIM.min_speed + 3.0 <= slot_speed_in_turn(20.0, sg * w2, s.along, s.cross)
+               <= LIM.max_speed - 3.0 for s in slots for sg in (1, -1))
 
 
 def test_wider_formations_turn_slower() -> None:

@@ -528,7 +528,7 @@ def test_operator_change_leader_to_self_takes_the_lead(rig_factory: Any,
     flight = in_formation_flight(rig)
     flight.run(1.0)
     rig.operator(CHANGE_LEADER, argument=1)
-    flight.run(6.0)  # turning onto the route at the formation's pace
+    flight.run(15.0)  # turning onto the route at the formation's pace
     st = flight.status()
     assert st["LeaderId"] == 1 and st["Role"] == ROLE_LEADER
     assert_status(st, module=Module.NAVIGATION, mode=Mode.NAVIGATION, state=SupState.ACTIVE)

@@ -27,7 +27,7 @@ def slot_speed_in_turn(speed: float, turn_rate: float, along: float, cross: floa
 
 
 def formation_turn_rate(slots: Iterable[SlotGeometry], limits: AircraftLimits, speed: float,
-                        *, speed_margin: float = 2.0, bank_fraction: float = 0.6,
+                        *, speed_margin: float = 3.0, bank_fraction: float = 0.6,
                         max_swing: float = math.radians(20.0), steps: int = 400) -> float:
     """The largest leader turn rate (rad/s) every slot can fly at leader speed ``speed``.
 
