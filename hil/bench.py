@@ -219,6 +219,15 @@ def make_aircraft(sc: Scenario, frame: LocalFrame, state: LocalState, aircraft_i
     return ac
 
 
+def apply_gps_noise(autopilots: dict[int, AutopilotNode], sc: Scenario, t: float) -> None:
+    """The scenario's ``gps_noise`` faults due by ``t`` on the autopilots' GPS."""
+    for f in sc.faults:
+        if f.kind == "gps_noise" and t >= f.at_s:
+            for i, ap in autopilots.items():
+                if f.aircraft is None or f.aircraft == i:
+                    ap.gps_noise_m = f.value
+
+
 def apply_radio_faults(radio: RadioLink, sc: Scenario, leader_id: int) -> None:
     """The scenario's radio faults (blackouts, a silenced aircraft) on ``radio``."""
     for f in sc.faults:
@@ -318,11 +327,7 @@ class Bench:
         return io
 
     def _faults_at(self, t: float) -> None:
-        for f in self.sc.faults:
-            if f.kind == "gps_noise" and t >= f.at_s:
-                for i, ap in self.autopilots.items():
-                    if f.aircraft is None or f.aircraft == i:
-                        ap.gps_noise_m = f.value
+        apply_gps_noise(self.autopilots, self.sc, t)
 
     def _alive(self, i: int, t: float) -> bool:
         return not any(f.kind == "kill_supervisor" and f.aircraft == i and f.at_s <= t < f.until_s

@@ -40,6 +40,7 @@ from hil.bench import (
     GPS_EPOCH_MS,
     BenchResult,
     Sample,
+    apply_gps_noise,
     apply_radio_faults,
     build_formation,
     close_all,
@@ -546,12 +547,9 @@ class RealtimeBench:
 
     # -- the run --------------------------------------------------------------------------
     def _faults_at(self, t: float) -> None:
+        apply_gps_noise(self.autopilots, self.sc, t)
         for f in self.sc.faults:
-            if f.kind == "gps_noise" and t >= f.at_s:
-                for i, ap in self.autopilots.items():
-                    if f.aircraft is None or f.aircraft == i:
-                        ap.gps_noise_m = f.value
-            elif f.kind == "kill_supervisor" and f.aircraft in self.procs:
+            if f.kind == "kill_supervisor" and f.aircraft in self.procs:
                 p = self.procs[f.aircraft]
                 if f.at_s <= t < f.until_s and p.running and not p.expected_exit:
                     p.kill(t)
