@@ -32,7 +32,7 @@ from supervisor.app import Supervisor
 from supervisor.config import Config, parse_config
 from supervisor.formation.spec import FormationSpec, load_formation
 from supervisor.formation.templates import make_formation
-from supervisor.formation.turns import formation_turn_rate
+from supervisor.formation.turns import leader_turn_limit
 from supervisor.geodesy import LocalFrame
 from supervisor.io.bus import BusConfig
 from supervisor.io.contract import Contract
@@ -125,7 +125,7 @@ def leader_turn_rate(sc: Scenario, formation: FormationSpec,
     """The rate (rad/s) at which the leader's own plan turns between legs.
 
     ``formation`` (the default): the fastest turn every slot of the formation can fly at the
-    slowest leg speed (:func:`formation_turn_rate`); ``autopilot``: no pacing, the autopilot
+    slowest leg speed (:func:`leader_turn_limit`); ``autopilot``: no pacing, the autopilot
     turns at its bank limit; a number: that many degrees per second.
     """
     if sc.leader_turn == "autopilot":
@@ -133,8 +133,7 @@ def leader_turn_rate(sc: Scenario, formation: FormationSpec,
     if isinstance(sc.leader_turn, float | int):
         return math.radians(sc.leader_turn)
     speed = min([leg.speed or sc.speed for leg in sc.legs] or [sc.speed])
-    slots = [formation.slot_geometry(d.name) for d in formation.followers()]
-    return formation_turn_rate(slots, limits, speed)
+    return leader_turn_limit(formation, limits, speed)
 
 
 def supervisor_config(sc: Scenario, name: str, aircraft_id: int, channel: str,

@@ -29,7 +29,7 @@ from supervisor.formation import make_controller, templates
 from supervisor.formation.base import FormationOutput
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.spec import DroneSpec, FormationSpec, load_formation
-from supervisor.formation.turns import formation_turn_rate
+from supervisor.formation.turns import leader_turn_limit
 from supervisor.geodesy import LocalFrame
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
@@ -46,6 +46,7 @@ from supervisor.model import (
 )
 from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
+from supervisor.navigation.guidance import clamp_speed
 from supervisor.navigation.mission import Mission, load_mission
 from supervisor.rules import (
     Decision,
@@ -165,12 +166,10 @@ class Supervisor:
         self._hold: Proposal | None = None
         self._lead_hold: Proposal | None = None
         self.wind = WindEstimator()
-        self._turn_key: tuple[int, int | None] | None = None
-        self._turn_limit: float | None = None
         self._paced_heading: float | None = None
         self._wind_sample_t: float | None = None
-        self._give_way_key: tuple[int, int | None] | None = None
-        self._give_way_ids: frozenset[int] = frozenset()
+        self._turn_limit: float | None = None
+        self._refresh_leading()
         self.last: TickReport | None = None
         self._closed = False
         t = config.timeouts
@@ -243,7 +242,6 @@ class Supervisor:
             # The peers' data age is already margined by the avoidance module itself
             # (``margin_per_second_of_age``); adding the formation's own margin on top
             # would count the same age twice and put the slots inside personal space.
-            self.avoidance.give_way = self._give_way()
             estimates = None
             if formation_out is not None and self.leader_id is not None:
                 lead_now = self.controller.leader_estimate(now)
@@ -314,21 +312,23 @@ class Supervisor:
         self._last_tick = now
         return report
 
-    def _give_way(self) -> frozenset[int]:
-        """The peers that keep out of this aircraft's way: a leader's followers.
-
-        Followers hold their slots relative to the leader, so the leader flies its route
-        and leaves personal-space conflicts with them to them (it still reacts in emergency
-        space); a leader that dodged its followers would move the very reference they
-        dead-reckon, which with old data throws the whole formation about.
-        """
-        key = (id(self.formation), self.leader_id)
-        if self._give_way_key != key:
-            self._give_way_key = key
-            self._give_way_ids = frozenset(
-                d.aircraft_id for d in self.formation.followers()
-            ) if self.formation is not None and self.role == "leader" else frozenset()
-        return self._give_way_ids
+    def _refresh_leading(self) -> None:
+        """What leading the formation implies, recomputed whenever the formation or the
+        leader changes: the followers give way to their leader (it leaves personal-space
+        conflicts with them to them and still reacts in emergency space: a leader that
+        dodged its followers would move the very reference they dead-reckon), and the leader
+        turns no faster than they can follow (``supervisor.formation.turns``)."""
+        led = self.formation if self.role == "leader" else None
+        self.avoidance.give_way = frozenset(
+            d.aircraft_id for d in led.followers()) if led is not None else frozenset()
+        self._turn_limit = None
+        if led is not None:
+            try:
+                self._turn_limit = leader_turn_limit(led, self.config.limits,
+                                                     self.config.limits.cruise_speed)
+            except (KeyError, FormationError) as exc:
+                self.counters["slot_errors"] += 1
+                log.warning("no turn-rate limit for formation %s: %s", led.name, exc)
 
     def _slot_geometry(self, name: str) -> SlotGeometry | None:
         try:
@@ -411,30 +411,14 @@ class Supervisor:
                     except FormationError as exc:
                         log.warning("cannot re-form around aircraft %s: %s", d.new_leader_id,
                                     exc)
+            self._refresh_leading()
             self.controller.reset()
-
-    def _formation_turn_rate(self) -> float | None:
-        """The leader's turn-rate limit its formation can follow (None: not leading one)."""
-        key = (id(self.formation), self.leader_id)
-        if self._turn_key != key:
-            self._turn_key = key
-            self._turn_limit = None
-            if self.formation is not None and self.role == "leader":
-                slots = []
-                for d in self.formation.followers():
-                    g = self._slot_geometry(d.name)
-                    if g is not None:
-                        slots.append(g)
-                if slots:
-                    self._turn_limit = formation_turn_rate(
-                        slots, self.config.limits, self.config.limits.cruise_speed)
-        return self._turn_limit
 
     def _paced(self, nav: Proposal, own: LocalState, now: float) -> Proposal:
         """A formation leader's navigation heading, slewed at the formation's turn-rate
         limit (``supervisor.formation.turns``): a leader that turns at its own bank limit
         throws its outer followers out of the formation, however good their guidance."""
-        limit = self._formation_turn_rate()
+        limit = self._turn_limit
         if limit is None or nav.heading is None:
             self._paced_heading = None
             return nav
@@ -479,7 +463,7 @@ class Supervisor:
         speed = ref.speed if ref.speed is not None else self.config.limits.cruise_speed
         self._lead_hold = Proposal(
             Module.NAVIGATION, heading=ref.heading, altitude=ref.altitude,
-            speed=min(max(speed, self.config.limits.min_speed), self.config.limits.max_speed),
+            speed=clamp_speed(speed, self.config.limits),
             urgency=0.5, mode=Mode.NAVIGATION, reason="new leader: flying on the formation's "
             "last heading, altitude and speed")
         log.warning("taking the lead with no mission: holding heading %.0f deg, altitude "
@@ -502,11 +486,9 @@ class Supervisor:
             return
         kind = templates.KINDS[index]
         current = self.formation
-        if self.leader_id is not None and current.drone_by_id(self.leader_id) is not None:
-            lead = current.drone_by_id(self.leader_id)
-            assert lead is not None
-            if not lead.is_leader:
-                current = current.with_leader(lead.name)
+        lead = current.drone_by_id(self.leader_id) if self.leader_id is not None else None
+        if lead is not None and not lead.is_leader:
+            current = current.with_leader(lead.name)
         try:
             new = templates.reshaped(current, kind)
         except FormationError as exc:
@@ -519,6 +501,7 @@ class Supervisor:
                     new.name)
         self.formation = new
         self.counters["formation_changes"] += 1
+        self._refresh_leading()
         self.controller.reset()
 
     def _command(self, d: Decision, proposals: dict[Module, Proposal], own: LocalState | None,

@@ -17,6 +17,7 @@ import math
 from collections.abc import Iterable
 
 from supervisor.formation.geometry import SlotGeometry
+from supervisor.formation.spec import FormationSpec
 from supervisor.model import AircraftLimits, G
 
 
@@ -61,3 +62,12 @@ def formation_turn_rate(slots: Iterable[SlotGeometry], limits: AircraftLimits, s
                     return best
         best = w
     return best
+
+
+def leader_turn_limit(formation: FormationSpec, limits: AircraftLimits,
+                      speed: float) -> float | None:
+    """:func:`formation_turn_rate` for the leader of ``formation`` at ``speed``: the slots of
+    all its followers; None when it has no follower to keep up (the leader turns as its
+    autopilot does)."""
+    slots = [formation.slot_geometry(d.name) for d in formation.followers()]
+    return formation_turn_rate(slots, limits, speed) if slots else None
