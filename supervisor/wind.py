@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 from supervisor.model import AircraftLimits, wrap_2pi
+from supervisor.navigation.guidance import clamp_speed
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,8 +117,7 @@ def air_targets(course: float, ground_speed: float | None, wind: Wind | None,
         va = airspeed_now if airspeed_now and math.isfinite(airspeed_now) else limits.cruise_speed
         speed_out = None
     else:
-        va = math.hypot(ground_speed - w_along, w_right)
-        va = min(max(va, limits.min_speed), limits.max_speed)
+        va = clamp_speed(math.hypot(ground_speed - w_along, w_right), limits)
         speed_out = va
     crab = math.asin(max(-1.0, min(1.0, -w_right / va)))
     return wrap_2pi(course + crab), speed_out

@@ -247,10 +247,10 @@ class CollisionAvoidance:
             if not _finite(s):
                 self.counters["rejected_peer"] += 1
                 continue
-            if now - s.t > coast:
+            age = now - s.t  # of the data as received: the margin grows with it
+            if age > coast:
                 self.counters["coasted_out"] += 1
                 continue
-            age = now - s.t  # of the data as received: the margin grows with it
             better = estimates.get(pid) if estimates else None
             if better is not None and _finite(better):
                 s = better  # already projected by a better model: keep the data's age

@@ -237,10 +237,7 @@ def compile_encoder(message: Message) -> FastEncoder | None:
         tol = abs(conv.scale) * 1e-6
         lo = -math.inf if sig.minimum is None else sig.minimum - tol
         hi = math.inf if sig.maximum is None else sig.maximum + tol
-        if sig.is_signed:
-            rlo, rhi = -(1 << (sig.length - 1)), (1 << (sig.length - 1)) - 1
-        else:
-            rlo, rhi = 0, (1 << sig.length) - 1
+        rlo, rhi = _raw_bounds(sig)
         plan.append((sig.name, lo, hi, conv.numeric_scaled_to_raw, rlo, rhi,
                      (1 << sig.length) - 1, sig.start))
     to_bytes = int.to_bytes
