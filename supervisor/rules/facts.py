@@ -47,6 +47,26 @@ OPERATOR_COMMANDS = (
     "change-leader",
 )
 
+#: The slots of a claim and of the decision copied from the winning claim (one list, so
+#: that ``select-decision`` can copy every slot and the host read what a rule set).
+_DECISION_SLOTS = r"""  (slot priority (type INTEGER))
+  (slot source (type SYMBOL))             ; the claiming rule's name
+  (slot module (type SYMBOL)
+    (allowed-symbols none formation collision_avoidance navigation blend failsafe))
+  (slot mode (type SYMBOL)
+    (allowed-symbols unattended synchronization maintain collision_avoidance navigation
+                     failsafe))
+  (slot in-control (type SYMBOL) (allowed-symbols TRUE FALSE))
+  (slot action (type SYMBOL) (allowed-symbols none hold_heading loiter return_home release)
+    (default none))
+  (slot w-formation (type FLOAT) (default 0.0))
+  (slot w-collision-avoidance (type FLOAT) (default 0.0))
+  (slot w-navigation (type FLOAT) (default 0.0))
+  (slot heading (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
+  (slot altitude (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
+  (slot speed (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
+  (slot reason (type STRING) (default "")))"""
+
 HOST_TEMPLATES = r"""
 ;;; ---------------------------------------------------------------- inputs (host, every tick)
 (deftemplate clock "The supervisor's time for this tick."
@@ -141,42 +161,10 @@ HOST_TEMPLATES = r"""
 
 ;;; ---------------------------------------------------------------- outputs (rules -> host)
 (deftemplate claim "A rule's bid for the decision; the highest priority wins."
-  (slot priority (type INTEGER))
-  (slot source (type SYMBOL))             ; the claiming rule's name
-  (slot module (type SYMBOL)
-    (allowed-symbols none formation collision_avoidance navigation blend failsafe))
-  (slot mode (type SYMBOL)
-    (allowed-symbols unattended synchronization maintain collision_avoidance navigation
-                     failsafe))
-  (slot in-control (type SYMBOL) (allowed-symbols TRUE FALSE))
-  (slot action (type SYMBOL) (allowed-symbols none hold_heading loiter return_home release)
-    (default none))
-  (slot w-formation (type FLOAT) (default 0.0))
-  (slot w-collision-avoidance (type FLOAT) (default 0.0))
-  (slot w-navigation (type FLOAT) (default 0.0))
-  (slot heading (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
-  (slot altitude (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
-  (slot speed (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
-  (slot reason (type STRING) (default "")))
+""" + _DECISION_SLOTS + r"""
 
 (deftemplate decision "The winning claim, copied by select-decision; read by the host."
-  (slot priority (type INTEGER))
-  (slot source (type SYMBOL))
-  (slot module (type SYMBOL)
-    (allowed-symbols none formation collision_avoidance navigation blend failsafe))
-  (slot mode (type SYMBOL)
-    (allowed-symbols unattended synchronization maintain collision_avoidance navigation
-                     failsafe))
-  (slot in-control (type SYMBOL) (allowed-symbols TRUE FALSE))
-  (slot action (type SYMBOL) (allowed-symbols none hold_heading loiter return_home release)
-    (default none))
-  (slot w-formation (type FLOAT) (default 0.0))
-  (slot w-collision-avoidance (type FLOAT) (default 0.0))
-  (slot w-navigation (type FLOAT) (default 0.0))
-  (slot heading (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
-  (slot altitude (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
-  (slot speed (type FLOAT SYMBOL) (allowed-symbols nil) (default nil))
-  (slot reason (type STRING) (default "")))
+""" + _DECISION_SLOTS + r"""
 
 (deftemplate request "A one-tick request to the host (retracted after it is read)."
   (slot kind (type SYMBOL) (allowed-symbols change-leader change-formation))
