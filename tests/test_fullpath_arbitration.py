@@ -502,6 +502,27 @@ def test_operator_change_formation_flies_the_new_slot(rig_factory: Any,
     assert_status(flight.status(), module=Module.FORMATION, mode=Mode.SYNCHRONIZATION)
 
 
+def test_operator_change_formation_to_an_unknown_index_keeps_the_formation(
+        rig_factory: Any, v3: FormationSpec, caplog: pytest.LogCaptureFixture) -> None:
+    """A bad index from the ground is counted and logged in one line; the formation, the
+    slot and the command stay as they were."""
+    rig = rig_factory(formation=v3)
+    flight = in_formation_flight(rig)
+    flight.run(1.0)
+    assert rig.sup is not None
+    before = rig.sup.formation
+    rig.operator(CHANGE_FORMATION, argument=len(KINDS) + 2)
+    with caplog.at_level("WARNING", logger="supervisor"):
+        flight.run(0.6)
+    assert rig.sup.formation is before
+    assert rig.sup.counters["formation_change_rejected"] >= 1
+    assert any(f"change formation {len(KINDS) + 2} ignored: index not in" in r.getMessage()
+               for r in caplog.records)
+    f = flight.last
+    assert f is not None and f.in_control and abs(angle_diff(f.heading, 0.0)) < 3.0
+    assert_status(flight.status(), module=Module.FORMATION, mode=Mode.MAINTAIN)
+
+
 def test_operator_change_leader_reforms_around_the_new_leader(rig_factory: Any,
                                                                v3: FormationSpec) -> None:
     rig = rig_factory(formation=v3)
