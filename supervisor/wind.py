@@ -121,3 +121,32 @@ def air_targets(course: float, ground_speed: float | None, wind: Wind | None,
         speed_out = va
     crab = math.asin(max(-1.0, min(1.0, -w_right / va)))
     return wrap_2pi(course + crab), speed_out
+
+
+def ground_speed_bounds(course: float, wind: Wind | None, limits: AircraftLimits, *,
+                        reserve: float = 0.0) -> tuple[float, float]:
+    """The ground speeds (m/s) the airframe can fly along ``course`` in ``wind``.
+
+    The airspeed range ``[min_speed + reserve, max_speed - reserve]`` turned into ground
+    speed along the course: the air velocity cancels the crosswind (``W_cross``) and the rest
+    adds to the along-track wind (``V_g = sqrt(V_a^2 - W_cross^2) + W_along``). Every module
+    reasons over the ground, so this, not the airspeed range, is what their speeds must stay
+    within: into an 8 m/s headwind a 15-28 m/s airframe makes 7-20 m/s over the ground, with
+    it 23-36 m/s. Without a wind estimate: the airspeed range itself. Never negative (a
+    course the wind blows the aircraft backwards along is flown at zero ground speed, the
+    best it can do); ``reserve`` is clipped so the range never inverts.
+    """
+    lo_a = limits.min_speed + reserve
+    hi_a = limits.max_speed - reserve
+    if lo_a > hi_a:
+        lo_a = hi_a = 0.5 * (limits.min_speed + limits.max_speed)
+    if wind is None:
+        return lo_a, hi_a
+    fx, fy = math.sin(course), math.cos(course)
+    w_along = wind.east * fx + wind.north * fy
+    w_cross2 = (wind.east * fy - wind.north * fx) ** 2
+
+    def along(va: float) -> float:
+        return math.sqrt(max(va * va - w_cross2, 0.0)) + w_along
+
+    return max(along(lo_a), 0.0), max(along(hi_a), 0.0)

@@ -74,3 +74,26 @@ def test_clamped_airspeed_keeps_the_track_and_still_air_passes_through() -> None
     assert air_targets(1.0, 20.0, None, LIM) == (1.0, 20.0)
     h, v = air_targets(0.0, None, Wind(5.0, 0.0), LIM, airspeed_now=20.0)
     assert v is None and math.remainder(h, 2 * math.pi) == pytest.approx(-math.asin(0.25))
+
+
+def test_ground_speed_bounds_are_the_airspeed_range_over_the_ground() -> None:
+    import math
+
+    from supervisor.model import AircraftLimits
+    from supervisor.wind import Wind, air_targets, ground_speed_bounds
+
+    lim = AircraftLimits()
+    assert ground_speed_bounds(0.0, None, lim) == (lim.min_speed, lim.max_speed)
+    assert ground_speed_bounds(0.0, Wind(0.0, -8.0), lim) == (7.0, 20.0)  # headwind
+    assert ground_speed_bounds(0.0, Wind(0.0, 8.0), lim) == (23.0, 36.0)  # tailwind
+    lo, hi = ground_speed_bounds(0.0, Wind(0.0, 8.0), lim, reserve=3.0)
+    assert (lo, hi) == (26.0, 33.0)
+    # the wind triangle flies exactly the airspeed limits at the bounds, from any side
+    for k in range(12):
+        course = k * math.pi / 6
+        w = Wind(5.0, -6.0)
+        lo, hi = ground_speed_bounds(course, w, lim)
+        assert math.isclose(air_targets(course, lo, w, lim)[1], lim.min_speed, abs_tol=1e-9)
+        assert math.isclose(air_targets(course, hi, w, lim)[1], lim.max_speed, abs_tol=1e-9)
+    # a wind stronger than the airframe: never a negative ground speed
+    assert ground_speed_bounds(0.0, Wind(0.0, -30.0), lim) == (0.0, 0.0)
