@@ -61,7 +61,7 @@ from supervisor.rules import (
 )
 from supervisor.rules.facts import BIG
 from supervisor.state import OwnTelemetry, StateManager
-from supervisor.wind import WindEstimator, air_targets
+from supervisor.wind import WindEstimator, air_targets, ground_speed_bounds
 
 log = logging.getLogger("supervisor")
 
@@ -75,6 +75,11 @@ def rules_dir(config: Config) -> Path:
     return config.rules_dir or SHIPPED_RULES
 
 NO_LEADER = 31
+
+#: Airspeed (m/s) a formation leader keeps from either end of the airframe's range, so that
+#: its followers have speed left to close up and to fly the outside of a turn (the same
+#: reserve as the formation turn-rate limit's, ``supervisor.formation.turns``).
+FORMATION_SPEED_RESERVE = 3.0
 
 FAULT_BITS = {
     "telemetry_stale": 0, "leader_stale": 1, "tx_failing": 2, "bus_down": 3,
@@ -234,8 +239,11 @@ class Supervisor:
             if me is not None:
                 slot = self._slot_geometry(me.name)
                 if slot is not None:
-                    formation_out = self.controller.update(own_now, leader, slot, now)
+                    formation_out = self.controller.update(own_now, leader, slot, now,
+                                                           wind=self.wind.wind(now))
                     proposals[Module.FORMATION] = formation_out.proposal
+                    if formation_out.speed_limited:
+                        self.counters["formation_speed_limited_ticks"] += 1
         threats: Sequence[Threat] = ()
         worst = Zone.FAR
         if own_now is not None:
@@ -415,21 +423,37 @@ class Supervisor:
             self.controller.reset()
 
     def _paced(self, nav: Proposal, own: LocalState, now: float) -> Proposal:
-        """A formation leader's navigation heading, slewed at the formation's turn-rate
-        limit (``supervisor.formation.turns``): a leader that turns at its own bank limit
-        throws its outer followers out of the formation, however good their guidance."""
+        """A formation leader's navigation: heading slewed at the formation's turn-rate
+        limit (``supervisor.formation.turns``), speed within what its followers can match.
+
+        A leader that turns at its own bank limit throws its outer followers out of the
+        formation, however good their guidance; so does one returning to its route after a
+        collision-avoidance manoeuvre or a failsafe, so the slew restarts from the course
+        flown whenever the last tick flew anything but navigation. The ground speed is kept
+        where the airspeed leaves ``FORMATION_SPEED_RESERVE`` either side in the wind
+        estimate: a leader holding 20 m/s over the ground into an 8 m/s headwind flies at
+        28 m/s, the airframe's limit, and no follower can catch up."""
         limit = self._turn_limit
         if limit is None or nav.heading is None:
             self._paced_heading = None
             return nav
         prev = self._paced_heading
-        if prev is None or self._last_tick is None:
+        last = self.last
+        if (prev is None or self._last_tick is None or last is None
+                or last.module is not Module.NAVIGATION):
             prev = own.course
         dt = max(0.0, now - self._last_tick) if self._last_tick is not None else 0.0
         step = max(-limit * dt, min(limit * dt, wrap_pi(nav.heading - prev)))
         heading = wrap_2pi(prev + step)
         self._paced_heading = heading
-        return replace(nav, heading=heading)
+        speed = nav.speed
+        if speed is not None:
+            lo, hi = ground_speed_bounds(heading, self.wind.wind(now), self.config.limits,
+                                         reserve=FORMATION_SPEED_RESERVE)
+            if not lo <= speed <= hi:
+                self.counters["formation_speed_limited_ticks"] += 1
+                speed = min(max(speed, lo), hi)
+        return replace(nav, heading=heading, speed=speed)
 
     def _air_command(self, cmd: Command, now: float) -> Command:
         """The modules' ground course and ground speed as the autopilot's true heading and

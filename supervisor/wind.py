@@ -16,9 +16,9 @@ and airspeed that fly them in that wind. Pure computation; time is passed in.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-from supervisor.model import AircraftLimits, wrap_2pi
+from supervisor.model import AircraftLimits, LocalState, wrap_2pi
 from supervisor.navigation.guidance import clamp_speed
 
 
@@ -150,3 +150,44 @@ def ground_speed_bounds(course: float, wind: Wind | None, limits: AircraftLimits
         return math.sqrt(max(va * va - w_cross2, 0.0)) + w_along
 
     return max(along(lo_a), 0.0), max(along(hi_a), 0.0)
+
+
+def air_heading(s: LocalState, wind: Wind) -> tuple[float, float]:
+    """The (airspeed m/s, air heading rad) of a state's ground velocity in ``wind``: what
+    the aircraft itself flies (a banked turn turns this heading at a steady rate, not the
+    ground course)."""
+    ax, ay = s.ve - wind.east, s.vn - wind.north
+    return math.hypot(ax, ay), math.atan2(ax, ay)
+
+
+def predict_in_wind(s: LocalState, heading_rate: float, wind: Wind, t: float) -> LocalState:
+    """Project ``s`` to time ``t``: constant airspeed, air heading turning at
+    ``heading_rate`` (rad/s, + clockwise), drifting with ``wind``.
+
+    A fixed wing turns at a steady bank, so its *air* heading turns steadily while its
+    ground course does not: into the wind the track bends faster, downwind slower, and the
+    ground speed swings by twice the wind speed through a reversal. A constant ground turn
+    rate and ground speed (:meth:`LocalState.predict`) gets that wrong by metres per second
+    of extrapolation in an 8 m/s wind. The result's ``course``, ``ground_speed`` and
+    ``turn_rate`` are the ground track's at ``t``.
+    """
+    dt = t - s.t
+    va, psi = air_heading(s, wind)
+    w = heading_rate
+    if abs(w) < 1e-6:
+        psi2 = psi
+        ax, ay = va * math.sin(psi) * dt, va * math.cos(psi) * dt
+    else:
+        psi2 = psi + w * dt
+        ax = va / w * (math.cos(psi) - math.cos(psi2))
+        ay = va / w * (math.sin(psi2) - math.sin(psi))
+    gx = va * math.sin(psi2) + wind.east
+    gy = va * math.cos(psi2) + wind.north
+    g2 = gx * gx + gy * gy
+    # d(course)/dt from the air velocity's rotation: (gy * dgx - gx * dgy) / |g|^2
+    dgx, dgy = w * va * math.cos(psi2), -w * va * math.sin(psi2)
+    course_rate = (gy * dgx - gx * dgy) / g2 if g2 > 1e-6 else 0.0
+    return replace(s, x=s.x + ax + wind.east * dt, y=s.y + ay + wind.north * dt,
+                   z=s.z + s.vertical_speed * dt, ground_speed=math.sqrt(g2),
+                   course=wrap_2pi(math.atan2(gx, gy)) if g2 > 1e-12 else s.course,
+                   turn_rate=course_rate, t=t)

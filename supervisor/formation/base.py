@@ -22,6 +22,7 @@ from typing import Any, ClassVar, TypeVar
 from supervisor.errors import ConfigError
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.model import AircraftLimits, LocalState, Mode, Module, Proposal
+from supervisor.wind import Wind
 
 NAN = math.nan
 
@@ -37,7 +38,9 @@ class FormationOutput:
     ``leader_age`` is ``now`` minus the leader's time of validity (``nan`` without one).
     ``leader_stale`` says the data is too old to fly close formation on; ``margin`` (m) is the
     extra safety distance that the data's age calls for (collision avoidance may add it to
-    the personal and emergency space).
+    the personal and emergency space). ``speed_limited`` says the speed the slot needs is
+    outside what the airframe can fly over the ground on that course in the current wind
+    (the proposal flies the nearest feasible one).
     """
 
     proposal: Proposal
@@ -47,6 +50,7 @@ class FormationOutput:
     leader_age: float
     leader_stale: bool
     margin: float
+    speed_limited: bool = False
 
     @property
     def slot_error(self) -> float:
@@ -79,8 +83,12 @@ class FormationController(ABC):
 
     @abstractmethod
     def update(self, own: LocalState, leader: LocalState | None, slot: SlotGeometry,
-               now: float) -> FormationOutput:
-        """Compute the proposal for ``now`` from own state, leader report and slot."""
+               now: float, *, wind: Wind | None = None) -> FormationOutput:
+        """Compute the proposal for ``now`` from own state, leader report and slot.
+
+        Proposals are a ground course and a ground speed; ``wind`` (the supervisor's
+        estimate) sets the ground speeds the airframe can fly on that course
+        (:func:`supervisor.wind.ground_speed_bounds`): without it, the airspeed range."""
 
     def leader_estimate(self, now: float) -> LocalState | None:
         """The controller's own estimate of the leader at ``now`` (dead-reckoned with its

@@ -20,10 +20,13 @@ Per update:
    rolls with the leader instead of after it.
 4. *Speed.* Slot ground speed minus ``speed_gain`` times the along-track error projected
    ``lookahead_s`` ahead with the current closing rate; limited so the turn stays within the
-   bank limit (``V <= g tan(bank_max)/w``) and to ``[min_speed, max_speed]``.
+   bank limit (``V <= g tan(bank_max)/w``) and to the ground speeds the airspeed range gives
+   on that course in the wind estimate (:func:`supervisor.wind.ground_speed_bounds`): a
+   ground speed clamped to the *airspeed* range holds a follower 8 m/s short of its slot
+   in an 8 m/s tailwind and makes it overrun into a headwind.
 5. *From afar* (farther than ``join_distance`` behind): blend toward a pursuit of the
-   slot's intercept point at ``max_speed`` (thesis §4.3: head for the leader faster than
-   it).
+   slot's intercept point at the fastest ground speed on that course (thesis §4.3: head for
+   the leader faster than it).
 6. *Altitude.* Leader altitude extrapolated with its (limited) vertical speed, plus the slot
    offset, plus ``altitude_lead_s`` of the climb to cancel the autopilot's lag.
 7. *Data age.* ``margin = margin_gain * V_leader * age`` grows with age and lowers the
@@ -63,6 +66,7 @@ from supervisor.model import (
     wrap_2pi,
     wrap_pi,
 )
+from supervisor.wind import Wind, air_heading, ground_speed_bounds, predict_in_wind
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,23 +125,38 @@ class PredictiveController(FormationController):
         self.params = params or PredictiveParams()
         self._last: LocalState | None = None
         self._turn_rate = 0.0
+        self._wind: Wind | None = None
         self._mode = Mode.UNATTENDED
 
     def reset(self) -> None:
         self._last = None
         self._turn_rate = 0.0
+        self._wind = None
         self._mode = Mode.UNATTENDED
 
     @property
     def turn_rate_estimate(self) -> float:
-        """The leader's filtered turn rate (rad/s, positive clockwise)."""
+        """The leader's filtered turn rate (rad/s, positive clockwise): of its air heading
+        when a wind estimate is known, of its ground course otherwise."""
         return self._turn_rate
 
     # ------------------------------------------------------------------ leader estimate
 
-    def _ingest(self, leader: LocalState) -> None:
-        """Update the turn-rate estimate with a newer report; older or equal ones are kept out."""
+    def _heading(self, s: LocalState) -> float:
+        """What the leader steers: its air heading in the wind estimate, else its course."""
+        return air_heading(s, self._wind)[1] if self._wind is not None else s.course
+
+    def _ingest(self, leader: LocalState, wind: Wind | None) -> None:
+        """Update the turn-rate estimate with a newer report; older or equal ones are kept out.
+
+        With a wind estimate the rate is that of the leader's air heading (a banked turn
+        turns it steadily; its ground course turns faster into the wind and slower
+        downwind), and the leader is dead-reckoned in the air mass
+        (:func:`supervisor.wind.predict_in_wind`)."""
         last = self._last
+        if (wind is None) != (self._wind is None):
+            last = None  # the rate changes meaning: start the filter again
+        self._wind = wind
         if last is not None and leader.t <= last.t:
             return
         cap = 1.5 * self.limits.max_turn_rate(leader.ground_speed)
@@ -146,7 +165,7 @@ class PredictiveController(FormationController):
         else:
             dt = leader.t - last.t
             raw = (leader.turn_rate if leader.turn_rate != 0.0
-                   else wrap_pi(leader.course - last.course) / dt)
+                   else wrap_pi(self._heading(leader) - self._heading(last)) / dt)
             raw = clamp(raw, -cap, cap)
             if dt > self.params.stale_after_s:  # a gap: the old filter state means nothing
                 self._turn_rate = raw
@@ -156,13 +175,21 @@ class PredictiveController(FormationController):
         self._last = leader
 
     def leader_now(self, now: float) -> tuple[LocalState, float]:
-        """The leader projected to ``now`` and the turn rate it has then."""
+        """The leader projected to ``now`` and the ground turn rate it has then."""
         assert self._last is not None
         p, lim = self.params, self.limits
         base = replace(self._last, turn_rate=self._turn_rate,
                        vertical_speed=clamp(self._last.vertical_speed,
                                             -lim.max_sink_rate, lim.max_climb_rate))
         age = now - base.t
+        wind = self._wind
+        if wind is not None:
+            if age <= p.turn_extrapolation_s:
+                s = predict_in_wind(base, self._turn_rate, wind, now)
+                return s, s.turn_rate
+            bend = predict_in_wind(base, self._turn_rate, wind, base.t + p.turn_extrapolation_s)
+            s = predict_in_wind(bend, 0.0, wind, now)
+            return s, 0.0
         if age <= p.turn_extrapolation_s:
             return base.predict(now), self._turn_rate
         bend = base.predict(base.t + p.turn_extrapolation_s)
@@ -177,7 +204,7 @@ class PredictiveController(FormationController):
     # ------------------------------------------------------------------ guidance
 
     def update(self, own: LocalState, leader: LocalState | None, slot: SlotGeometry,
-               now: float) -> FormationOutput:
+               now: float, *, wind: Wind | None = None) -> FormationOutput:
         p, lim = self.params, self.limits
         if not (state_is_finite(own) and slot_is_finite(slot) and math.isfinite(now)):
             self._mode = Mode.UNATTENDED
@@ -186,7 +213,7 @@ class PredictiveController(FormationController):
             self._mode = Mode.UNATTENDED
             return no_targets(Mode.UNATTENDED, "no leader data")
         if state_is_finite(leader):
-            self._ingest(leader)
+            self._ingest(leader, wind)
         if self._last is None:
             self._mode = Mode.UNATTENDED
             return no_targets(Mode.UNATTENDED, "leader report not finite")
@@ -234,15 +261,20 @@ class PredictiveController(FormationController):
         dist = math.hypot(dx, dy)
         if dist > p.join_distance and e_at < 0.0:
             blend = min((dist - p.join_distance) / p.join_distance, 1.0)
-            v_close = v_slot + (lim.max_speed - v_slot) * aggr
-            t_go = _intercept_time(-dx, -dy, vsx, vsy, max(lim.max_speed, v_slot + 1.0))
+            v_fast = ground_speed_bounds(chi, wind, lim)[1]
+            v_close = v_slot + (v_fast - v_slot) * aggr
+            t_go = _intercept_time(-dx, -dy, vsx, vsy, max(v_fast, v_slot + 1.0))
             aim = math.atan2(px + vsx * t_go - own.x, py + vsy * t_go - own.y)
             heading += blend * wrap_pi(aim - heading)
             speed += blend * (max(v_close, speed) - speed)
 
+        # Ground speeds this course can be flown at in the wind: the airspeed range over the
+        # ground (into a headwind slower, with a tailwind faster), not the airspeed range.
+        lo, hi = ground_speed_bounds(heading, wind, lim)
         if abs(w_ff) > 1e-4:  # stay within the bank limit in the turn
-            speed = min(speed, max(G * math.tan(lim.max_bank) / abs(w_ff), lim.min_speed))
-        speed = clamp(speed, lim.min_speed, lim.max_speed)
+            speed = min(speed, max(G * math.tan(lim.max_bank) / abs(w_ff), lo))
+        limited = not lo - 1e-6 <= speed <= hi + 1e-6
+        speed = clamp(speed, lo, hi)
         vs = clamp(lead.vertical_speed, -lim.max_sink_rate, lim.max_climb_rate)
         altitude = lead.z + slot.up + vs * p.altitude_lead_s
 
@@ -261,10 +293,12 @@ class PredictiveController(FormationController):
         self._mode = mode
         urgency = p.urgency * aggr * (0.5 if stale else 1.0)
         why = (f"predictive: slot error {err:.1f} m, leader data {age:.1f} s old"
-               + (" (stale)" if stale else ""))
+               + (" (stale)" if stale else "")
+               + (f"; speed limited to {lo:.1f}-{hi:.1f} m/s over the ground" if limited
+                  else ""))
         proposal = Proposal(Module.FORMATION, heading=wrap_2pi(heading), altitude=altitude,
                             speed=speed, urgency=urgency, mode=mode, reason=why)
-        return FormationOutput(proposal, *errors, age, stale, margin)
+        return FormationOutput(proposal, *errors, age, stale, margin, limited)
 
 
 def _intercept_time(rx: float, ry: float, vx: float, vy: float, speed: float) -> float:

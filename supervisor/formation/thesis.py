@@ -50,6 +50,7 @@ from supervisor.formation.base import (
 )
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.model import AircraftLimits, LocalState, Mode, Module, Proposal, wrap_2pi
+from supervisor.wind import Wind, ground_speed_bounds
 
 LEFT, RIGHT = "left", "right"
 
@@ -135,7 +136,7 @@ class ThesisController(FormationController):
         return 0.0, f"{side} side, {dist:.0f} m in range", True
 
     def update(self, own: LocalState, leader: LocalState | None, slot: SlotGeometry,
-               now: float) -> FormationOutput:
+               now: float, *, wind: Wind | None = None) -> FormationOutput:
         if leader is None:
             return no_targets(Mode.UNATTENDED, "no leader data")
         if not (state_is_finite(leader) and state_is_finite(own) and slot_is_finite(slot)
@@ -152,12 +153,13 @@ class ThesisController(FormationController):
                               age=age, stale=stale, errors=errors)
         offset, why, in_range = self.approach_offset(own, slot)
         mode = Mode.MAINTAIN if offset == 0.0 and in_range else Mode.SYNCHRONIZATION
-        lim = self.limits
+        heading = wrap_2pi(cur.course + offset)
+        lo, hi = ground_speed_bounds(heading, wind, self.limits)
         proposal = Proposal(
             Module.FORMATION,
-            heading=wrap_2pi(cur.course + offset),
+            heading=heading,
             altitude=cur.z + slot.up,
-            speed=clamp(cur.ground_speed, lim.min_speed, lim.max_speed),
+            speed=clamp(cur.ground_speed, lo, hi),
             urgency=0.5,
             mode=mode,
             reason=f"thesis: {why}",
