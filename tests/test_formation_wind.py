@@ -54,7 +54,7 @@ def test_a_speed_beyond_the_wind_bounds_is_clamped_and_flagged() -> None:
     lead = LocalState(0.0, 0.0, 100.0, 33.0, 0.0, 0.0, 0.0)
     tail = Wind(0.0, 8.0)
     out = PredictiveController(LIM).update(behind_slot(lead, 40.0), lead, SLOT, 0.0, wind=tail)
-    lo, hi = ground_speed_bounds(out.proposal.heading or 0.0, tail, LIM)
+    hi = ground_speed_bounds(out.proposal.heading or 0.0, tail, LIM)[1]
     assert out.proposal.speed == pytest.approx(hi)
     assert out.speed_limited
 
