@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from supervisor.errors import FormationError
+from supervisor.formation.margins import Conditions, check_margins
 from supervisor.formation.spec import UNITS, FormationSpec, FormationSpecError, load_formation
 from supervisor.formation.templates import (
     DEFAULT_EMERGENCY_SPACE,
@@ -49,6 +50,21 @@ def register(subparsers: Any) -> None:
                     "problem. Exit status 0 if all files are valid, 2 otherwise.",
     )
     check.add_argument("files", nargs="+", metavar="FILE", help="formation JSON file(s)")
+    cond = check.add_argument_group(
+        "flight conditions", "The spacing is checked against the expected slot error and the "
+        "collision-avoidance age margin in these conditions (supervisor/formation/margins.py): "
+        "a pair that may come inside emergency space is refused (exit 2), one that may come "
+        "inside personal space is warned of.")
+    cond.add_argument("--latency", type=float, default=0.5, metavar="S",
+                      help="radio link latency, s (default: 0.5)")
+    cond.add_argument("--jitter", type=float, default=0.0, metavar="S",
+                      help="radio link jitter, s (default: 0)")
+    cond.add_argument("--rate", type=float, default=5.0, metavar="HZ",
+                      help="own-state broadcast rate, Hz (default: 5)")
+    cond.add_argument("--wind", type=float, default=0.0, metavar="M/S",
+                      help="wind speed, m/s (default: 0)")
+    cond.add_argument("--gps-sigma", type=float, default=0.0, metavar="M",
+                      help="GPS position noise, sigma in m (default: 0)")
     check.set_defaults(func=run_check)
 
     show = sub.add_parser(
@@ -96,7 +112,15 @@ def _problems(exc: FormationError) -> list[str]:
 
 
 def run_check(args: argparse.Namespace) -> int:
-    """Validate each file; one line per good file or per problem."""
+    """Validate each file and its margins in the given conditions; one line per good file,
+    per problem and per warning."""
+    try:
+        conditions = Conditions(args.latency, args.jitter, args.rate, args.wind,
+                                args.gps_sigma)
+        check_margins(make_formation("v", 2, 40.0), conditions)
+    except ValueError as exc:
+        print(f"formation check: bad flight conditions: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     status = EXIT_OK
     for path in args.files:
         try:
@@ -106,7 +130,16 @@ def run_check(args: argparse.Namespace) -> int:
                 print(line)
             status = EXIT_BAD_INPUT
             continue
-        print(f"{path}: ok ({spec.name}, {len(spec.drones)} drones)")
+        report = check_margins(spec, conditions)
+        for line in report.lines():
+            print(f"{path}: {line}")
+        if report.refused:
+            status = EXIT_BAD_INPUT
+            print(f"{path}: refused ({spec.name}: {len(report.refused)} pair(s) may come inside "
+                  f"emergency space; expected slot error {report.slot_error:.1f} m)")
+            continue
+        print(f"{path}: ok ({spec.name}, {len(spec.drones)} drones"
+              + (f", {len(report.warned)} warning(s)" if report.warned else "") + ")")
     return status
 
 
