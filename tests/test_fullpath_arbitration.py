@@ -686,3 +686,33 @@ def test_a_rule_says_what_the_hold_holds(rig_factory: Any, v3: FormationSpec,
         assert f.heading == pytest.approx(90.0, abs=0.02), f.command
         assert f.command["TargetAltitude"] == pytest.approx(350.0, abs=0.2)
         assert f.command["TargetSpeed"] == pytest.approx(18.0, abs=0.02)
+
+
+def test_leader_returns_to_its_route_at_the_formation_turn_rate_after_avoidance(
+        rig_factory: Any, v3: FormationSpec) -> None:
+    """A formation leader flying its mission dodges a follower inside emergency space; when
+    the threat is gone it turns back onto its route no faster than the formation's
+    turn-rate limit, from the course it is flying (the route's paced heading went on
+    turning meanwhile: resuming it would snap across the followers' slots)."""
+    rig = rig_factory(aircraft_id=0, formation=v3, mission=_mission())
+    intruder = Aircraft(3.0, 2.0)
+    flight = Flight(rig, Aircraft(0.0, 0.0), None,
+                    {1: intruder, 2: Aircraft(-SLOT_CROSS, SLOT_ALONG)}, follow_commands=True)
+    rows = flight.run(3.0)
+    assert any(f.status is not None and f.status["ActiveModule"]
+               == MODULE_CODES[Module.COLLISION_AVOIDANCE] for _, f in rows)
+    intruder.x, intruder.y = 400.0, -400.0  # gone
+    rows += flight.run(25.0)
+    limit = math.degrees(_turn_limit(v3)) * DT
+    nav = MODULE_CODES[Module.NAVIGATION]
+    modules = []
+    for _, f in rows:
+        if f.status is not None:
+            modules.append(f.status["ActiveModule"])
+    assert modules[-1] == nav
+    # every heading step once the avoidance has let go is within the formation's limit
+    last_ca = max(i for i, (_, f) in enumerate(rows) if f.status is not None
+                  and f.status["ActiveModule"] != nav)
+    steps = [abs(angle_diff(b.heading, a.heading)) for (_, a), (_, b)
+             in itertools.pairwise(rows[last_ca + 5:]) if a.in_control and b.in_control]
+    assert max(steps) <= limit + 0.05, (max(steps), limit)

@@ -18,8 +18,8 @@ error: it is the reference), and:
 The slot error envelope :func:`expected_slot_error` is the envelope of the *maximum* slot
 errors flown on the bench (JSBSim, ``predictive``, after the join), not a guarantee:
 ``6.5 m + 2 m per second of link latency and jitter + 0.9 m per m/s of wind + 2 sigma of
-GPS noise`` (v3: 5.8 m max at 0.1 s; v3_delay3: 12.1 m at 3 s; an 8 m/s wind with turbulence: 12.8 m at
-0.1 s, 11.1 m at 1.5 s and 30 % loss). Pure computation.
+GPS noise`` (v3: 5.8 m max at 0.1 s; v3_delay3: 12.1 m at 3 s; an 8 m/s wind with
+turbulence: 12.8 m at 0.1 s, 11.1 m at 1.5 s and 30 % loss). Pure computation.
 """
 
 from __future__ import annotations
