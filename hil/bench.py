@@ -26,8 +26,11 @@ from can.typechecking import CanFilter
 
 from hil.benchbus import BenchBus
 from hil.fdm import AircraftTruth
-from hil.nodes import AutopilotNode, OwnPlan, RadioLink
+from hil.gps import GpsError
+from hil.nodes import AutopilotNode, OwnPlan, PlanLeg, RadioLink
+from hil.preflight import check_flyable
 from hil.scenario import Scenario
+from hil.weather import WindField
 from supervisor.app import Supervisor
 from supervisor.config import Config, parse_config
 from supervisor.formation.spec import FormationSpec, load_formation
@@ -60,6 +63,11 @@ class Sample:
     err_along: float = math.nan
     err_cross: float = math.nan
     err_up: float = math.nan
+    leader_id: int | None = None
+    """The leader this aircraft's supervisor follows (itself if it leads; None: no belief,
+    e.g. a dead supervisor)."""
+    role: str = ""
+    """The supervisor's role: ``leader``, ``follower``, ``none``; empty when it is dead."""
 
 
 @dataclass
@@ -92,6 +100,10 @@ class PointMassAdapter:
         self.pm.set_targets(heading_rad, None if altitude_m is None
                             else altitude_m - self.frame.alt0_m, speed_mps)
 
+    def set_wind(self, north: float, east: float, down: float = 0.0) -> None:
+        """The wind (m/s, where the air goes) from now on: ground velocity = air + wind."""
+        self.pm.wind = (east, north)
+
     def run_for(self, seconds: float) -> None:
         n = max(1, round(seconds / 0.02))
         for _ in range(n):
@@ -120,20 +132,37 @@ def build_formation(sc: Scenario) -> FormationSpec:
                           emergency_space=sc.emergency_space)
 
 
+def leg_turn_limits(sc: Scenario, formation: FormationSpec,
+                    limits: AircraftLimits) -> list[float | None]:
+    """The rate (rad/s) at which the leader's own plan turns onto each leg.
+
+    ``formation`` (the default): the fastest turn every slot of the formation can fly at
+    that leg's own speed (:func:`leader_turn_limit`; 0 where the formation cannot turn at
+    all, which :func:`hil.preflight.check_flyable` refuses); ``autopilot``: no pacing, the
+    autopilot turns at its bank limit (a leg with a set direction or a turn of 180 deg or
+    more is paced at the bank-limited rate, so it goes the way it says); a number: that
+    many degrees per second.
+    """
+    out: list[float | None] = []
+    for leg in sc.legs:
+        v = leg.speed or sc.speed
+        if sc.leader_turn == "autopilot":
+            directed = leg.turn is not None or (leg.turn_deg is not None
+                                                and abs(leg.turn_deg) >= 180.0)
+            out.append(0.9 * limits.max_turn_rate(v) if directed else None)
+        elif isinstance(sc.leader_turn, float | int):
+            out.append(math.radians(sc.leader_turn))
+        else:
+            out.append(leader_turn_limit(formation, limits, v))
+    return out
+
+
 def leader_turn_rate(sc: Scenario, formation: FormationSpec,
                      limits: AircraftLimits) -> float | None:
-    """The rate (rad/s) at which the leader's own plan turns between legs.
-
-    ``formation`` (the default): the fastest turn every slot of the formation can fly at the
-    slowest leg speed (:func:`leader_turn_limit`); ``autopilot``: no pacing, the autopilot
-    turns at its bank limit; a number: that many degrees per second.
-    """
-    if sc.leader_turn == "autopilot":
-        return None
-    if isinstance(sc.leader_turn, float | int):
-        return math.radians(sc.leader_turn)
-    speed = min([leg.speed or sc.speed for leg in sc.legs] or [sc.speed])
-    return leader_turn_limit(formation, limits, speed)
+    """The slowest of the leader plan's turn rates (:func:`leg_turn_limits`), rad/s; None
+    when no leg is paced."""
+    rates = [w for w in leg_turn_limits(sc, formation, limits) if w is not None]
+    return min(rates) if rates else None
 
 
 def supervisor_config(sc: Scenario, name: str, aircraft_id: int, channel: str,
@@ -167,14 +196,45 @@ def close_all(closers: list[Callable[[], None]]) -> None:
             fn()
 
 
-def leader_legs(sc: Scenario) -> list[tuple[float, float, float, float]]:
-    """The scenario's leader legs as the autopilot's own plan takes them:
-    ``(start time, heading rad, climb rate, speed)``."""
+def leader_legs(sc: Scenario, rates: list[float | None] | None = None) -> list[PlanLeg]:
+    """The scenario's leader legs as the autopilot's own plan takes them, each turning at
+    its rate in ``rates`` (:func:`leg_turn_limits`; None: the plan's own pacing)."""
     legs, t0 = [], 0.0
-    for leg in sc.legs:
-        legs.append((t0, math.radians(leg.heading_deg), leg.climb_rate, leg.speed or sc.speed))
+    for i, leg in enumerate(sc.legs):
+        w = rates[i] if rates is not None else None
+        legs.append(PlanLeg(t0, math.radians(leg.heading_deg), leg.climb_rate,
+                            leg.speed or sc.speed, leg.altitude, leg.turn,
+                            None if leg.turn_deg is None else math.radians(leg.turn_deg),
+                            w if w is not None and w > 0.0 else None))
         t0 += leg.duration_s
     return legs
+
+
+def make_plan(sc: Scenario, formation: FormationSpec, limits: AircraftLimits,
+              start_alt: float) -> OwnPlan:
+    """The own plan every aircraft's autopilot carries: the scenario's leader legs as
+    scheduled in time, from ``start_alt`` (m AMSL) and the start heading, each turn paced at
+    its leg's own rate."""
+    return OwnPlan(leader_legs(sc, leg_turn_limits(sc, formation, limits)), start_alt,
+                   start_heading=math.radians(sc.heading_deg))
+
+
+def make_autopilot(sc: Scenario, ac: Any, io: IOManager, aircraft_id: int,
+                   plan: OwnPlan | None) -> AutopilotNode:
+    """The autopilot node of aircraft ``aircraft_id``, with the scenario's ``[autopilot]``
+    command timeout and fall-back."""
+    ap = sc.autopilot
+    return AutopilotNode(ac, io, gps_epoch_ms=GPS_EPOCH_MS, plan=plan, lat0=sc.lat,
+                         command_timeout_s=ap.command_timeout_s,
+                         on_timeout=ap.on_timeout_for(aircraft_id),
+                         loiter_radius_m=ap.loiter_radius_m, cruise_speed=sc.speed)
+
+
+def apply_wind(aircraft: dict[int, Any], wind: WindField, t: float) -> None:
+    """Set the scenario's wind at ``t`` on every aircraft model (before it steps)."""
+    n, e, d = wind.at(t)
+    for ac in aircraft.values():
+        ac.set_wind(n, e, d)
 
 
 def start_state(sc: Scenario, formation: FormationSpec, aircraft_id: int) -> LocalState:
@@ -219,21 +279,46 @@ def make_aircraft(sc: Scenario, frame: LocalFrame, state: LocalState, aircraft_i
 
 
 def apply_gps_noise(autopilots: dict[int, AutopilotNode], sc: Scenario, t: float) -> None:
-    """The scenario's ``gps_noise`` faults due by ``t`` on the autopilots' GPS."""
+    """The scenario's ``gps_noise`` faults due by ``t`` on the autopilots' GPS, and its
+    ``gps_error`` faults (installed once; each is active in its own interval)."""
     for f in sc.faults:
         if f.kind == "gps_noise" and t >= f.at_s:
             for i, ap in autopilots.items():
                 if f.aircraft is None or f.aircraft == i:
                     ap.gps_noise_m = f.value
+    for k, f in enumerate(sc.faults):
+        if f.kind != "gps_error":
+            continue
+        for i, ap in autopilots.items():
+            if (f.aircraft is None or f.aircraft == i) and \
+                    not any(getattr(e, "fault_index", None) == k for e in ap.gps_errors):
+                ap.gps_errors.append(gps_error(sc, k, i))
+
+
+def gps_error(sc: Scenario, index: int, aircraft_id: int) -> GpsError:
+    """The error model of fault ``sc.faults[index]`` (a ``gps_error``) for one aircraft;
+    a ``bias_m`` points in a direction drawn from the seed, fault and aircraft."""
+    f = sc.faults[index]
+    rng = random.Random(f"gps-{sc.seed}-{index}-{aircraft_id}")
+    a = rng.uniform(0.0, 2.0 * math.pi)
+    bn = f.bias_north_m if f.bias_north_m is not None else (
+        f.bias_m * math.cos(a) if f.bias_east_m is None else 0.0)
+    be = f.bias_east_m if f.bias_east_m is not None else (
+        f.bias_m * math.sin(a) if f.bias_north_m is None else 0.0)
+    err = GpsError(bias_north=bn, bias_east=be, random_walk=f.random_walk, noise=f.noise,
+                   at_s=f.at_s, until_s=f.until_s, seed=rng.random())
+    err.fault_index = index  # type: ignore[attr-defined]
+    return err
 
 
 def apply_radio_faults(radio: RadioLink, sc: Scenario, leader_id: int) -> None:
-    """The scenario's radio faults (blackouts, a silenced aircraft) on ``radio``."""
+    """The scenario's radio faults (blackouts, silenced aircraft) on ``radio``."""
     for f in sc.faults:
         if f.kind == "blackout":
             radio.blackouts.append((f.at_s, f.until_s))
         elif f.kind == "leader_lost":
-            radio.silenced[f.aircraft if f.aircraft is not None else leader_id] = f.at_s
+            radio.silence(f.aircraft if f.aircraft is not None else leader_id, f.at_s,
+                          f.until_s)
 
 
 class Bench:
@@ -265,8 +350,9 @@ class Bench:
         self.sup_io: dict[int, IOManager] = {}
         radio_io: dict[int, IOManager] = {}
         self.recorders: dict[int, tuple[can.BusABC, Any]] = {}
-        legs = leader_legs(scenario)
         limits = AircraftLimits()
+        check_flyable(scenario, limits)
+        self.wind = WindField(scenario)
         self.leader_turn_rate = leader_turn_rate(scenario, self.formation, limits)
         try:
             for d in self.formation.drones:
@@ -278,10 +364,8 @@ class Bench:
                 self._closers.append(ac.shutdown)
                 self.aircraft[i] = ac
                 ap_io = self._io(channel, ("SUP_Command",))
-                plan = (OwnPlan(legs, geo.alt_m, self.leader_turn_rate) if d.is_leader
-                        else None)
-                self.autopilots[i] = AutopilotNode(ac, ap_io, gps_epoch_ms=GPS_EPOCH_MS,
-                                                   plan=plan, lat0=scenario.lat)
+                plan = make_plan(scenario, self.formation, limits, geo.alt_m)
+                self.autopilots[i] = make_autopilot(scenario, ac, ap_io, i, plan)
                 radio_io[i] = self._io(channel, ("SUP_OwnPosition", "SUP_OwnMotion"))
                 sio = self._io(channel)
                 self.sup_io[i] = sio
@@ -358,6 +442,7 @@ class Bench:
         t = self.t
         self._faults_at(t)
         if k > 0:
+            apply_wind(self.aircraft, self.wind, t - CONTROL_DT)
             for ac in self.aircraft.values():
                 ac.run_for(CONTROL_DT)
         truth = {i: ac.state() for i, ac in self.aircraft.items()}
@@ -397,6 +482,8 @@ class Bench:
             module = r.module.value if r is not None else "none"
             smp = Sample(t, i, *pos[i], s.course, s.ground_speed, mode, module)
             lead = sup.leader_id
+            if r is not None:
+                smp.leader_id, smp.role = lead, sup.role
             if lead is not None and lead != i and lead in truth and sup.formation is not None:
                 me = sup.formation.drone_by_id(i)
                 if me is not None:

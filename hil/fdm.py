@@ -233,6 +233,7 @@ class JSBSimAircraft:
 
         self._dt = dt
         self._pending = 0.0
+        self._wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._written = frozenset(WRITTEN_PROPERTIES)
         jsbsim.FGJSBBase().debug_lvl = 0  # silence JSBSim's banner and load messages
         fdm = jsbsim.FGFDMExec(str(root_dir))
@@ -290,6 +291,7 @@ class JSBSimAircraft:
         self.set_property("atmosphere/wind-north-fps", wn / FT)
         self.set_property("atmosphere/wind-east-fps", we / FT)
         self.set_property("atmosphere/wind-down-fps", wd / FT)
+        self._wind = (wn, we, wd)
         if turb > 0.0:
             w20_kt = max(math.hypot(wn, we) / KT, _interp(turb, tuple(float(i) for i in
                                                                       range(8)), _TURB_W20_KT))
@@ -344,6 +346,18 @@ class JSBSimAircraft:
             self.set_property("ap/target-altitude-ft", _finite("altitude_m", altitude_m) / FT)
         if speed_mps is not None:
             self.set_property("ap/target-speed-kts", _finite("speed_mps", speed_mps) / KT)
+
+    def set_wind(self, north: float, east: float, down: float = 0.0) -> None:
+        """The steady wind (m/s, NED, the direction the air moves to) from now on; JSBSim's
+        turbulence stays on top of it. Writes only what changed (the bench calls this every
+        step)."""
+        wind = (_finite("north", north), _finite("east", east), _finite("down", down))
+        if wind == self._wind:
+            return
+        self._wind = wind
+        self.set_property("atmosphere/wind-north-fps", wind[0] / FT)
+        self.set_property("atmosphere/wind-east-fps", wind[1] / FT)
+        self.set_property("atmosphere/wind-down-fps", wind[2] / FT)
 
     def targets(self) -> tuple[float, float, float]:
         """The autopilot's current targets: (heading rad, altitude m, airspeed m/s)."""

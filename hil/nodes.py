@@ -11,14 +11,17 @@ import math
 import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
+from hil.gps import GpsError
 from supervisor.command import heading_deg
 from supervisor.io.manager import IOManager
 from supervisor.state import GPS_WEEK_MS
 
 COMMAND_TIMEOUT_S = 1.0
+"""Default age (s) after which the supervisor's last command is stale (``[autopilot]``)."""
 MODE_GUIDED, MODE_MISSION = 4, 3
+ON_TIMEOUT = ("continue", "loiter", "own_plan")
 
 
 class Aircraft(Protocol):
@@ -31,98 +34,235 @@ class Aircraft(Protocol):
         ...
 
 
+@dataclass(frozen=True, slots=True)
+class PlanLeg:
+    """One leg of an own plan, from ``t0`` (s): fly ``heading`` (rad, true), reached by
+    ``turn`` (``"left"``/``"right"``/None: the shortest way) or by ``turn_by`` (signed rad,
+    + right, any size, from the previous leg's heading); climb at ``climb_rate`` (m/s) or go
+    to ``altitude`` (m above the plan's start altitude; the autopilot climbs at its limit);
+    at ``speed`` (m/s). ``turn_rate`` (rad/s) paces the turn onto the leg (None: the plan's
+    rate)."""
+
+    t0: float
+    heading: float
+    climb_rate: float
+    speed: float
+    altitude: float | None = None
+    turn: str | None = None
+    turn_by: float | None = None
+    turn_rate: float | None = None
+
+
+def _move(start: float, target: float, rate: float | None, dt: float) -> float:
+    """From ``start`` toward ``target`` at ``rate`` per s for ``dt`` s (None: at once)."""
+    if rate is None:
+        return target
+    step = min(rate * max(dt, 0.0), abs(target - start))
+    return start + math.copysign(step, target - start)
+
+
 @dataclass
 class OwnPlan:
-    """The autopilot's own route, flown when the supervisor is not in control: a list of
-    (start time, heading, climb rate, speed) legs, from the scenario.
+    """The autopilot's own route, flown when the supervisor is not in control: legs from
+    the scenario (:class:`PlanLeg`, or ``(start time, heading, climb rate, speed)`` tuples).
 
     ``turn_rate`` (rad/s) paces the change of heading between legs, as a leader's route is
     flown with turns its formation can follow (see
-    ``supervisor.formation.turns.formation_turn_rate``); ``None`` steps the heading target
-    at once and leaves the turn to the autopilot's bank limit.
+    ``supervisor.formation.turns.formation_turn_rate``); a leg's own ``turn_rate`` wins
+    (each leg turns at its own speed's limit); ``None`` steps the heading target at once and
+    leaves the turn to the autopilot's bank limit (the short way). Headings are followed
+    unwrapped, so a leg may turn 270 deg right or a full circle left. ``start_heading``
+    (rad; default: the first leg's) is where the first turn starts.
     """
 
-    legs: list[tuple[float, float, float, float]]
+    legs: list[Any]
     start_alt: float
     turn_rate: float | None = None
-    _starts: list[float] = field(init=False, repr=False)
+    start_heading: float | None = None
+    _legs: list[PlanLeg] = field(init=False, repr=False)
+    _starts: list[tuple[float, float, float]] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.turn_rate is not None and not (math.isfinite(self.turn_rate)
                                                and self.turn_rate > 0.0):
             raise ValueError(f"turn_rate {self.turn_rate!r} rad/s must be finite and > 0")
-        # the heading each leg's turn starts from: where the previous turn got to
+        self._legs = [x if isinstance(x, PlanLeg) else PlanLeg(*x) for x in self.legs]
+        for leg in self._legs:
+            if leg.turn_rate is not None and not (math.isfinite(leg.turn_rate)
+                                                  and leg.turn_rate > 0.0):
+                raise ValueError(f"leg turn_rate {leg.turn_rate!r} rad/s must be finite "
+                                 "and > 0")
+        # per leg: (unwrapped heading the turn starts from, unwrapped target, start altitude)
         self._starts = []
-        h = self.legs[0][1] if self.legs else 0.0
-        for i, (t0, target, _climb, _v) in enumerate(self.legs):
-            self._starts.append(h)
-            t1 = self.legs[i + 1][0] if i + 1 < len(self.legs) else math.inf
-            h = self._heading_on(h, target, t1 - t0)
+        h0 = self.start_heading if self.start_heading is not None else (
+            self._legs[0].heading if self._legs else 0.0)
+        reached = target = h0
+        alt = self.start_alt
+        for i, leg in enumerate(self._legs):
+            if leg.turn_by is not None:
+                target = target + leg.turn_by
+            else:
+                d = math.remainder(leg.heading - target, 2.0 * math.pi)
+                if leg.turn == "right" and d < 0.0:
+                    d += 2.0 * math.pi
+                elif leg.turn == "left" and d > 0.0:
+                    d -= 2.0 * math.pi
+                target = target + d
+            self._starts.append((reached, target, alt))
+            t1 = self._legs[i + 1].t0 if i + 1 < len(self._legs) else math.inf
+            reached = _move(reached, target, self._rate(leg), t1 - leg.t0)
+            alt = (self.start_alt + leg.altitude if leg.altitude is not None
+                   else alt + leg.climb_rate * (t1 - leg.t0))
 
-    def _heading_on(self, start: float, target: float, dt: float) -> float:
-        if self.turn_rate is None:
-            return target
-        delta = math.remainder(target - start, 2.0 * math.pi)
-        step = min(self.turn_rate * max(dt, 0.0), abs(delta))
-        return (start + math.copysign(step, delta)) % (2.0 * math.pi)
+    def _rate(self, leg: PlanLeg) -> float | None:
+        return leg.turn_rate if leg.turn_rate is not None else self.turn_rate
+
+    def _index(self, t: float) -> int:
+        i = 0
+        for k, leg in enumerate(self._legs):
+            if t >= leg.t0:
+                i = k
+        return i
+
+    def turn_rate_at(self, t: float) -> float | None:
+        """The turn rate (rad/s) of the leg flown at ``t`` (None: unpaced)."""
+        return self._rate(self._legs[self._index(t)]) if self._legs else self.turn_rate
 
     def targets(self, t: float) -> tuple[float, float, float]:
-        alt = self.start_alt
-        heading, speed = self.legs[0][1], self.legs[0][3]
-        for i, (t0, h, climb, v) in enumerate(self.legs):
-            if t < t0:
-                break
-            t1 = self.legs[i + 1][0] if i + 1 < len(self.legs) else math.inf
-            alt += climb * (min(t, t1) - t0)
-            heading, speed = self._heading_on(self._starts[i], h, t - t0), v
-        return heading, alt, speed
+        """(heading rad in [0, 2 pi), altitude m, speed m/s) the plan flies at ``t``."""
+        if not self._legs:
+            return (self.start_heading or 0.0), self.start_alt, 0.0
+        i = self._index(t)
+        leg = self._legs[i]
+        start, target, alt0 = self._starts[i]
+        if t < leg.t0:  # before the plan starts
+            return start % (2.0 * math.pi), alt0, leg.speed
+        heading = _move(start, target, self._rate(leg), t - leg.t0)
+        alt = (self.start_alt + leg.altitude if leg.altitude is not None
+               else alt0 + leg.climb_rate * (t - leg.t0))
+        return heading % (2.0 * math.pi), alt, leg.speed
 
 
 class AutopilotNode:
     """Plays an aircraft's own autopilot on its CAN bus.
 
-    Sends the four telemetry frames at 10 Hz with the GPS time of validity, applies the
-    supervisor's ``SUP_Command`` targets while they are fresh and ``InControl`` is set, and
-    otherwise flies its own plan (if it has one) or holds its last targets.
+    Sends the four telemetry frames at 10 Hz with the GPS time of validity, and applies the
+    supervisor's ``SUP_Command`` targets while they are fresh and ``InControl`` is set.
+    Until the supervisor first takes control it flies its own plan (if it has one). When
+    the supervisor lets go (``InControl`` cleared, or no new command for
+    ``command_timeout_s``: ArduPilot's GUID_TIMEOUT, PX4's offboard loss) it does
+    ``on_timeout``: ``continue`` holds the last targets; ``loiter`` circles the point where
+    it let go, right-hand, at radius ``loiter_radius_m``, at that altitude and
+    ``cruise_speed``; ``own_plan`` flies its plan, its heading target slewed from the
+    heading it has at take-over to the plan's at the plan's turn rate (no snap across a
+    follower's path at the bank limit).
     """
 
     def __init__(self, aircraft: Aircraft, io: IOManager, *, gps_epoch_ms: int,
                  plan: OwnPlan | None = None, gps_noise: Callable[[], float] | None = None,
-                 lat0: float = 45.0) -> None:
+                 lat0: float = 45.0, command_timeout_s: float = COMMAND_TIMEOUT_S,
+                 on_timeout: str = "own_plan", loiter_radius_m: float = 150.0,
+                 cruise_speed: float = 20.0) -> None:
+        if on_timeout not in ON_TIMEOUT:
+            raise ValueError(f"on_timeout {on_timeout!r} is not one of {', '.join(ON_TIMEOUT)}")
         self.aircraft = aircraft
         self.io = io
         self.gps_epoch_ms = gps_epoch_ms
         self.plan = plan
         self.gps_noise_m = 0.0
+        self.gps_errors: list[GpsError] = []
         self.rng = random.Random(0)
         self._cmd_seq = 0
         self._cmd_t = -math.inf
         self.in_control = False
         self.lat0 = lat0
+        self.command_timeout_s = command_timeout_s
+        self.on_timeout = on_timeout
+        self.loiter_radius_m = loiter_radius_m
+        self.cruise_speed = cruise_speed
+        self.fallback: str | None = None  # what the autopilot flies after a take-over
+        self._had_control = False
+        self._loiter: tuple[float, float, float] | None = None  # lat, lon, alt
+        self._slew: tuple[float, float] | None = None  # heading, time at take-over
 
     def apply_commands(self, now: float) -> None:
-        """Take the supervisor's latest command, or fall back to the own plan."""
+        """Take the supervisor's latest command, or fall back (see the class)."""
         cmd = self.io.latest("SUP_Command")
+        was = self.in_control
         if cmd is not None and cmd.seq != self._cmd_seq:
             self._cmd_seq = cmd.seq
             self._cmd_t = now
             v = cmd.values
             self.in_control = bool(v["InControl"])
             if self.in_control:
+                self._had_control = True
+                self.fallback = None
                 self.aircraft.set_targets(
                     math.radians(v["TargetHeading"]) if v["HoldHeading"] else None,
                     v["TargetAltitude"] if v["HoldAltitude"] else None,
                     v["TargetSpeed"] if v["HoldSpeed"] else None)
-        if now - self._cmd_t > COMMAND_TIMEOUT_S:
+        if now - self._cmd_t > self.command_timeout_s:
             self.in_control = False
-        if not self.in_control and self.plan is not None:
-            h, a, s = self.plan.targets(now)
-            self.aircraft.set_targets(h, a, s)
+        if was and not self.in_control:
+            self._take_over(now)
+        if not self.in_control:
+            self._fly_own(now)
+
+    def _take_over(self, now: float) -> None:
+        """The supervisor let go at ``now``: start ``on_timeout``."""
+        self.fallback = self.on_timeout
+        s = self.aircraft.state()
+        if self.on_timeout == "loiter":
+            self._loiter = (s.lat_deg, s.lon_deg, s.alt_m)
+        elif self.on_timeout == "own_plan":
+            self._slew = (s.heading, now)
+
+    def _fly_own(self, now: float) -> None:
+        mode = self.fallback if self._had_control else "own_plan"
+        if mode == "loiter" and self._loiter is not None:
+            self.aircraft.set_targets(self._loiter_heading(), self._loiter[2],
+                                      self.cruise_speed)
+        elif mode == "own_plan" and self.plan is not None:
+            h, a, v = self.plan.targets(now)
+            if self._slew is not None:
+                h = self._slewed(h, now)
+            self.aircraft.set_targets(h, a, v)
+
+    def _slewed(self, plan_heading: float, now: float) -> float:
+        """The heading target on the way from the take-over heading to the plan's."""
+        assert self._slew is not None
+        h0, t0 = self._slew
+        rate = self.plan.turn_rate_at(now) if self.plan is not None else None
+        if rate is None:
+            self._slew = None
+            return plan_heading
+        d = math.remainder(plan_heading - h0, 2.0 * math.pi)
+        reach = rate * (now - t0)
+        if abs(d) <= reach:
+            self._slew = None
+            return plan_heading
+        return (h0 + math.copysign(reach, d)) % (2.0 * math.pi)
+
+    def _loiter_heading(self) -> float:
+        """Right-hand circle about the loiter point: the clockwise tangent, turned in or out
+        by the radial error (a vector field that converges on the circle)."""
+        assert self._loiter is not None
+        s = self.aircraft.state()
+        north = (s.lat_deg - self._loiter[0]) * 111_320.0
+        east = (s.lon_deg - self._loiter[1]) * 111_320.0 * math.cos(math.radians(self.lat0))
+        d = math.hypot(north, east)
+        r = self.loiter_radius_m
+        bearing = math.atan2(east, north) if d > 1.0 else s.course - 0.5 * math.pi
+        return (bearing + 0.5 * math.pi + math.atan(2.0 * (d - r) / r)) % (2.0 * math.pi)
 
     def send_telemetry(self, now: float) -> None:
         """Send one telemetry sample (position, kinematics, attitude, then status)."""
         s = self.aircraft.state()
         lat, lon = s.lat_deg, s.lon_deg
+        for err in self.gps_errors:
+            dn, de = err.offset(now)
+            lat += dn / 111_320.0
+            lon += de / (111_320.0 * math.cos(math.radians(self.lat0)))
         if self.gps_noise_m > 0.0:
             lat += self.rng.gauss(0.0, self.gps_noise_m) / 111_320.0
             lon += self.rng.gauss(0.0, self.gps_noise_m) / (111_320.0 * math.cos(
@@ -162,7 +302,8 @@ class RadioLink:
     Every new ``SUP_OwnPosition``/``SUP_OwnMotion`` pair on aircraft ``i``'s bus is delivered
     to every other bus as ``RADIO_PeerPosition<i>``/``RADIO_PeerMotion<i>`` after
     ``latency + U(0, jitter)`` seconds, unless lost (probability ``loss``), out of range, or
-    inside a blackout, or its sender was cut off (leader lost).
+    inside a blackout, or its sender was cut off (leader lost: ``silenced`` holds, per
+    aircraft, the intervals ``[from, until)`` its radio is silent; several are allowed).
     """
 
     def __init__(self, nodes: dict[int, IOManager], *, latency_s: float, jitter_s: float,
@@ -174,11 +315,19 @@ class RadioLink:
         self.range_m = range_m
         self.rng = random.Random(seed)
         self.blackouts: list[tuple[float, float]] = []
-        self.silenced: dict[int, float] = {}  # aircraft id -> from time
+        self.silenced: dict[int, list[tuple[float, float]]] = {}  # id -> [(from, until)]
         self._seen: dict[int, int] = {}
         self._queue: list[_Pending] = []
         self._order = 0
         self.stats = {"sent": 0, "delivered": 0, "lost": 0, "out_of_range": 0, "blackout": 0}
+
+    def silence(self, aircraft_id: int, start: float, until: float = math.inf) -> None:
+        """Silence ``aircraft_id``'s radio in ``[start, until)``."""
+        self.silenced.setdefault(aircraft_id, []).append((start, until))
+
+    def is_silenced(self, aircraft_id: int, now: float) -> bool:
+        """Whether ``aircraft_id``'s radio is silent at ``now``."""
+        return any(a <= now < b for a, b in self.silenced.get(aircraft_id, ()))
 
     def _blacked_out(self, now: float) -> bool:
         return any(a <= now < b for a, b in self.blackouts)
@@ -192,7 +341,7 @@ class RadioLink:
             if mot is None or pos is None or mot.seq == self._seen.get(src):
                 continue
             self._seen[src] = mot.seq
-            if src in self.silenced and now >= self.silenced[src]:
+            if self.is_silenced(src, now):
                 continue
             self.stats["sent"] += 1
             for dest in self.nodes:

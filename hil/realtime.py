@@ -37,21 +37,23 @@ import can
 
 from hil.bench import (
     CONTROL_DT,
-    GPS_EPOCH_MS,
     BenchResult,
     Sample,
     apply_gps_noise,
     apply_radio_faults,
+    apply_wind,
     build_formation,
     close_all,
-    leader_legs,
-    leader_turn_rate,
     make_aircraft,
+    make_autopilot,
+    make_plan,
     slot_error,
     start_state,
 )
-from hil.nodes import AutopilotNode, OwnPlan, RadioLink
+from hil.nodes import AutopilotNode, RadioLink
+from hil.preflight import check_flyable
 from hil.scenario import Scenario
+from hil.weather import WindField
 from supervisor.app import MODE_CODES, MODULE_CODES, NO_LEADER
 from supervisor.config import load_config
 from supervisor.errors import BusError, SupervisorError
@@ -484,9 +486,9 @@ class RealtimeBench:
 
     def _build_aircraft(self) -> None:
         sc = self.sc
-        legs = leader_legs(sc)
         limits = AircraftLimits()
-        turn_rate = leader_turn_rate(sc, self.formation, limits)
+        check_flyable(sc, limits)
+        self.wind = WindField(sc)
         for d in self.formation.drones:
             i = d.aircraft_id
             state = start_state(sc, self.formation, i)
@@ -502,9 +504,9 @@ class RealtimeBench:
             if not io.start():
                 raise BusError(f"cannot open {channel}: {io.health.last_error}")
             self.io[i] = io
-            plan = OwnPlan(legs, geo.alt_m, turn_rate) if d.is_leader else None
-            self.autopilots[i] = AutopilotNode(ac, io, gps_epoch_ms=GPS_EPOCH_MS, plan=plan,
-                                               lat0=sc.lat)
+            self.autopilots[i] = make_autopilot(sc, ac, io, i,
+                                                make_plan(sc, self.formation, limits,
+                                                          geo.alt_m))
         if self.log_can:
             for i, channel in self.channels.items():
                 rec = can.Bus(interface="socketcan", channel=channel)
@@ -583,6 +585,7 @@ class RealtimeBench:
             t = k * CONTROL_DT
             self._faults_at(t)
             if k > prev:
+                apply_wind(self.aircraft, self.wind, prev * CONTROL_DT)
                 for ac in self.aircraft.values():
                     ac.run_for((k - prev) * CONTROL_DT)
             prev = k
@@ -671,6 +674,9 @@ class RealtimeBench:
                     self._status_leader[i] = lead
             smp = Sample(t, i, *pos[i], s.course, s.ground_speed, mode, module)
             lead_id = self._status_leader.get(i, self.leader_id)
+            if i in alive:
+                smp.leader_id = lead_id
+                smp.role = "leader" if lead_id == i else "follower"
             if lead_id != i and lead_id in truth:
                 g = self._slot(i, lead_id)
                 if g is not None:

@@ -1,9 +1,11 @@
 """Bench scenarios: TOML files in ``hil/scenarios/``, checked field by field.
 
 A scenario names the formation (a template or a formation file), where the aircraft start,
-what the leader's own autopilot flies (legs of heading, altitude and duration), the radio
-link (latency, jitter, loss, range), wind, and faults to inject. Strict: unknown keys are
-errors that name the key.
+what the leader's own autopilot flies (legs of heading or relative turn, altitude and
+duration), the radio link (latency, jitter, loss, range), the weather (steady wind, a
+schedule of wind changes, gusts, turbulence), how each autopilot behaves when the
+supervisor's commands stop, and faults to inject. Strict: unknown keys are errors that name
+the file and the key. The format is documented in ``docs/bench-scenarios.md``.
 """
 
 from __future__ import annotations
@@ -21,26 +23,72 @@ SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
 @dataclass(frozen=True, slots=True)
 class Leg:
-    """One leg of the leader's own plan: fly ``heading`` for ``duration_s``, climbing at
-    ``climb_rate`` (m/s) or holding ``altitude`` (m above the start)."""
+    """One leg of the leader's own plan: fly ``heading_deg`` (true) for ``duration_s``,
+    climbing at ``climb_rate`` (m/s) or to ``altitude`` (m above the start, at the climb
+    limit), at ``speed`` (m/s; None: the start speed).
+
+    The turn onto the leg goes the shortest way unless ``turn`` says ``"left"`` or
+    ``"right"``; ``turn_deg`` (signed, + right, any size) gives the turn relative to the
+    previous leg's heading instead, and then ``heading_deg`` is where that turn ends.
+    """
 
     heading_deg: float
     duration_s: float
     climb_rate: float = 0.0
     speed: float | None = None
+    altitude: float | None = None
+    turn: str | None = None
+    turn_deg: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class WindChange:
+    """From ``at_s`` the steady wind ramps linearly over ``ramp_s`` to ``(north, east)`` m/s
+    (the direction the air moves to)."""
+
+    at_s: float
+    north: float
+    east: float
+    ramp_s: float = 10.0
+
+
+@dataclass(frozen=True, slots=True)
+class AutopilotSettings:
+    """How the bench's autopilots treat the supervisor's commands: a command older than
+    ``command_timeout_s`` is stale, and the autopilot then does ``on_timeout``
+    (``continue``: hold the last targets; ``loiter``: circle the point where it timed out,
+    right-hand, radius ``loiter_radius_m``; ``own_plan``: fly the scenario's legs as
+    scheduled). ``per_aircraft`` overrides ``on_timeout`` for some aircraft ids."""
+
+    command_timeout_s: float = 1.0
+    on_timeout: str = "own_plan"
+    loiter_radius_m: float = 150.0
+    per_aircraft: tuple[tuple[int, str], ...] = ()
+
+    def on_timeout_for(self, aircraft_id: int) -> str:
+        """The timeout behaviour of ``aircraft_id``."""
+        return dict(self.per_aircraft).get(aircraft_id, self.on_timeout)
 
 
 @dataclass(frozen=True, slots=True)
 class Fault:
-    """A fault injected at ``at_s``: ``leader_lost`` (the leader's radio goes silent),
-    ``blackout`` (no radio until ``until_s``), ``gps_noise`` (sigma ``value`` m from then on),
-    ``kill_supervisor`` (aircraft ``aircraft`` stops its supervisor until ``until_s``)."""
+    """A fault injected at ``at_s``: ``leader_lost`` (the leader's radio, or aircraft
+    ``aircraft``'s, goes silent until ``until_s``), ``blackout`` (no radio until ``until_s``),
+    ``gps_noise`` (sigma ``value`` m from then on), ``kill_supervisor`` (aircraft ``aircraft``
+    stops its supervisor until ``until_s``), ``gps_error`` (until ``until_s``: a constant
+    offset ``bias_m`` in a direction drawn from the seed, or ``bias_north_m``/``bias_east_m``;
+    a random walk of ``random_walk`` m/sqrt(s); white noise of sigma ``noise`` m)."""
 
     kind: str
     at_s: float
     until_s: float = math.inf
     aircraft: int | None = None
     value: float = 0.0
+    bias_m: float = 0.0
+    bias_north_m: float | None = None
+    bias_east_m: float | None = None
+    random_walk: float = 0.0
+    noise: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +125,10 @@ class Scenario:
     fdm: str = "jsbsim"
     join_s: float = 60.0
     leader_turn: float | str = "formation"
+    wind_changes: tuple[WindChange, ...] = ()
+    gust_speed: float = 0.0
+    gust_period_s: float = 0.0
+    autopilot: AutopilotSettings = AutopilotSettings()
 
     def with_(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (``compare`` swaps the algorithm)."""
@@ -86,16 +138,23 @@ class Scenario:
 
 
 _TOP = {"name", "duration_s", "seed", "algorithm", "fdm", "join_s", "formation", "start",
-        "leader", "link", "wind", "faults"}
+        "leader", "link", "wind", "faults", "autopilot"}
 _FORMATION = {"template", "file", "count", "spacing", "altitude_step", "personal_space",
               "emergency_space"}
 _START = {"lat", "lon", "alt", "heading_deg", "speed", "start_error_m"}
 _LEADER = {"legs", "turn_rate_deg_s"}
-_LEG = {"heading_deg", "duration_s", "climb_rate", "speed"}
+_LEG = {"heading_deg", "duration_s", "climb_rate", "speed", "altitude", "turn", "turn_deg"}
 _LINK = {"latency_s", "jitter_s", "loss", "range_m", "rate_hz"}
-_WIND = {"north", "east", "down", "turbulence"}
-_FAULT = {"kind", "at_s", "until_s", "aircraft", "value"}
-FAULT_KINDS = ("leader_lost", "blackout", "gps_noise", "kill_supervisor")
+_WIND = {"north", "east", "down", "turbulence", "from_deg", "speed", "changes", "gust_speed",
+         "gust_period_s"}
+_WIND_CHANGE = {"at_s", "north", "east", "from_deg", "speed", "ramp_s"}
+_AUTOPILOT = {"command_timeout_s", "on_timeout", "loiter_radius_m", "aircraft"}
+_AUTOPILOT_AC = {"id", "on_timeout"}
+ON_TIMEOUT = ("continue", "loiter", "own_plan")
+_FAULT = {"kind", "at_s", "until_s", "aircraft", "value", "bias_m", "bias_north_m",
+          "bias_east_m", "random_walk", "noise"}
+_GPS_ERROR_KEYS = {"bias_m", "bias_north_m", "bias_east_m", "random_walk", "noise"}
+FAULT_KINDS = ("leader_lost", "blackout", "gps_noise", "kill_supervisor", "gps_error")
 TEMPLATES = ("line_astern", "v", "box", "finger_right", "finger_left", "echelon_right",
              "echelon_left")
 
@@ -127,6 +186,39 @@ class _P:
         if not lo <= v <= hi:
             self.problems.append(f"{name}: {v:g} is not in [{lo:g}, {hi:g}]")
         return float(v)
+
+    def choice(self, table: dict[str, Any], key: str, where: str, default: str | None,
+               options: tuple[str, ...]) -> str:
+        v = table.get(key, default)
+        if v is None:
+            self.problems.append(f"{where}.{key}: required")
+            return options[0]
+        if v not in options:
+            self.problems.append(f"{where}.{key}: {v!r} is not one of {', '.join(options)}")
+            return options[0]
+        return str(v)
+
+    def wind(self, table: dict[str, Any], where: str, required: bool = False
+             ) -> tuple[float, float]:
+        """A horizontal wind (north, east) m/s, given as ``north``/``east`` (where the air
+        goes) or meteorologically as ``from_deg`` (true, where it blows from) and ``speed``."""
+        vec = "north" in table or "east" in table
+        met = "from_deg" in table or "speed" in table
+        if vec and met:
+            self.problems.append(f"{where}.from_deg: give north/east or from_deg/speed, "
+                                 "not both")
+            return 0.0, 0.0
+        if met:
+            frm = self.num(table, "from_deg", where, None, 0.0, 360.0)
+            spd = self.num(table, "speed", where, None, 0.0, 40.0)
+            return (-spd * math.cos(math.radians(frm)), -spd * math.sin(math.radians(frm)))
+        if required and not vec:
+            self.problems.append(f"{where}: give north/east or from_deg/speed")
+        n = self.num(table, "north", where, 0.0, -30, 30)
+        e = self.num(table, "east", where, 0.0, -30, 30)
+        if math.hypot(n, e) > 40.0:
+            self.problems.append(f"{where}: wind of {math.hypot(n, e):.1f} m/s is over 40 m/s")
+        return n, e
 
 
 def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
@@ -161,14 +253,39 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
     if not isinstance(legs_raw, list) or not legs_raw:
         p.problems.append("leader.legs: need at least one leg")
         legs_raw = []
+    # a turn_deg leg turns from the previous leg's heading (the first from the start's)
+    h0 = data.get("start", {}).get("heading_deg", 45.0) if isinstance(data.get("start"),
+                                                                       dict) else 45.0
+    heading = float(h0) % 360.0 if isinstance(h0, int | float) and not isinstance(h0, bool) \
+        and math.isfinite(h0) else 45.0
     for i, leg in enumerate(legs_raw):
         w = f"leader.legs[{i}]"
         t = p.keys(leg, _LEG, w)
         spd = t.get("speed")
-        legs.append(Leg(p.num(t, "heading_deg", w, None, 0, 360),
+        leg_turn = t.get("turn")
+        if leg_turn is not None and leg_turn not in ("left", "right"):
+            p.problems.append(f"{w}.turn: {leg_turn!r} is not \"left\" or \"right\"")
+            leg_turn = None
+        turn_deg = None
+        if "turn_deg" in t:
+            turn_deg = p.num(t, "turn_deg", w, None, -3600.0, 3600.0)
+            if "heading_deg" in t:
+                p.problems.append(f"{w}.turn_deg: give heading_deg or turn_deg, not both")
+            if leg_turn is not None:
+                p.problems.append(f"{w}.turn: turn_deg is signed (+ right): no turn with it")
+            heading = (heading + turn_deg) % 360.0
+        else:
+            heading = p.num(t, "heading_deg", w, None, 0, 360)
+        altitude = None
+        if "altitude" in t:
+            altitude = p.num(t, "altitude", w, None, -1000.0, 5000.0)
+            if "climb_rate" in t:
+                p.problems.append(f"{w}.altitude: give climb_rate or altitude, not both")
+        legs.append(Leg(heading,
                         p.num(t, "duration_s", w, None, 0.1, 36000),
                         p.num(t, "climb_rate", w, 0.0, -5, 5),
-                        p.num(t, "speed", w, 0.0, 10, 40) if spd is not None else None))
+                        p.num(t, "speed", w, 0.0, 10, 40) if spd is not None else None,
+                        altitude, leg_turn, turn_deg))
     link = p.keys(data.get("link", {}), _LINK, "link")
     wind = p.keys(data.get("wind", {}), _WIND, "wind")
     faults = []
@@ -185,10 +302,67 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         ac = t.get("aircraft")
         if ac is not None and (not isinstance(ac, int) or isinstance(ac, bool)):
             p.problems.append(f"{w}.aircraft: must be an integer aircraft id, got {ac!r}")
-        faults.append(Fault(str(k), p.num(t, "at_s", w, None, 0),
-                            p.num(t, "until_s", w, math.inf, 0) if "until_s" in t else math.inf,
-                            int(ac) if isinstance(ac, int) else None,
-                            p.num(t, "value", w, 0.0, 0)))
+        extra = sorted(x for x in _GPS_ERROR_KEYS if x in t)
+        if k != "gps_error" and extra:
+            p.problems.append(f"{w}.{extra[0]}: only for kind = \"gps_error\"")
+        at = p.num(t, "at_s", w, None, 0)
+        until = p.num(t, "until_s", w, math.inf, 0) if "until_s" in t else math.inf
+        if until <= at:
+            p.problems.append(f"{w}.until_s: {until:g} is not after at_s {at:g}")
+        bias_n = p.num(t, "bias_north_m", w, 0.0, -1000, 1000) if "bias_north_m" in t else None
+        bias_e = p.num(t, "bias_east_m", w, 0.0, -1000, 1000) if "bias_east_m" in t else None
+        bias = p.num(t, "bias_m", w, 0.0, 0, 1000)
+        if "bias_m" in t and (bias_n is not None or bias_e is not None):
+            p.problems.append(f"{w}.bias_m: give bias_m or bias_north_m/bias_east_m, not both")
+        walk = p.num(t, "random_walk", w, 0.0, 0, 100)
+        noise = p.num(t, "noise", w, 0.0, 0, 1000)
+        if k == "gps_error" and not (bias or walk or noise or bias_n or bias_e):
+            p.problems.append(f"{w}: a gps_error needs bias_m, bias_north_m/bias_east_m, "
+                              "random_walk or noise")
+        faults.append(Fault(str(k), at, until, int(ac) if isinstance(ac, int) else None,
+                            p.num(t, "value", w, 0.0, 0), bias, bias_n, bias_e, walk, noise))
+    north, east = p.wind(wind, "wind")
+    changes = []
+    raw_changes = wind.get("changes", [])
+    if not isinstance(raw_changes, list):
+        p.problems.append("wind.changes: must be an array of tables ([[wind.changes]])")
+        raw_changes = []
+    last_at = -math.inf
+    for i, ch in enumerate(raw_changes):
+        w = f"wind.changes[{i}]"
+        t = p.keys(ch, _WIND_CHANGE, w)
+        at = p.num(t, "at_s", w, None, 0.0, 36000.0)
+        if at <= last_at:
+            p.problems.append(f"{w}.at_s: {at:g} is not after the previous change's")
+        last_at = at
+        cn, ce = p.wind(t, w, required=True)
+        changes.append(WindChange(at, cn, ce, p.num(t, "ramp_s", w, 10.0, 0.0, 3600.0)))
+    gust_speed = p.num(wind, "gust_speed", "wind", 0.0, 0.0, 20.0)
+    gust_period = p.num(wind, "gust_period_s", "wind", 5.0 if gust_speed else 0.0, 0.5, 600.0) \
+        if ("gust_period_s" in wind or gust_speed) else 0.0
+    if "gust_period_s" in wind and not gust_speed:
+        p.problems.append("wind.gust_period_s: needs gust_speed")
+    ap = p.keys(data.get("autopilot", {}), _AUTOPILOT, "autopilot")
+    on_timeout = p.choice(ap, "on_timeout", "autopilot", "own_plan", ON_TIMEOUT)
+    per: list[tuple[int, str]] = []
+    raw_ac = ap.get("aircraft", [])
+    if not isinstance(raw_ac, list):
+        p.problems.append("autopilot.aircraft: must be an array of tables "
+                          "([[autopilot.aircraft]])")
+        raw_ac = []
+    for i, a in enumerate(raw_ac):
+        w = f"autopilot.aircraft[{i}]"
+        t = p.keys(a, _AUTOPILOT_AC, w)
+        aid = t.get("id")
+        if not isinstance(aid, int) or isinstance(aid, bool):
+            p.problems.append(f"{w}.id: must be an integer aircraft id, got {aid!r}")
+            continue
+        if aid in dict(per):
+            p.problems.append(f"{w}.id: aircraft {aid} is given twice")
+        per.append((aid, p.choice(t, "on_timeout", w, None, ON_TIMEOUT)))
+    autopilot = AutopilotSettings(
+        p.num(ap, "command_timeout_s", "autopilot", 1.0, 0.1, 60.0), on_timeout,
+        p.num(ap, "loiter_radius_m", "autopilot", 150.0, 30.0, 5000.0), tuple(per))
     algorithm = data.get("algorithm", "predictive")
     if algorithm not in ("predictive", "thesis"):
         p.problems.append(f"algorithm: {algorithm!r} is not predictive or thesis")
@@ -224,13 +398,13 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         loss=p.num(link, "loss", "link", 0.0, 0.0, 1.0),
         range_m=p.num(link, "range_m", "link", 5000.0, 10.0, 1e6),
         radio_hz=p.num(link, "rate_hz", "link", 5.0, 0.2, 10.0),
-        wind_ned=(p.num(wind, "north", "wind", 0.0, -30, 30), p.num(wind, "east", "wind", 0.0,
-                                                                    -30, 30),
-                  p.num(wind, "down", "wind", 0.0, -5, 5)),
+        wind_ned=(north, east, p.num(wind, "down", "wind", 0.0, -5, 5)),
         turbulence=p.num(wind, "turbulence", "wind", 0.0, 0.0, 7.0),
         faults=tuple(faults), fdm=str(fdm),
         join_s=p.num(data, "join_s", "", 60.0, 0.0, 3600.0),
         leader_turn=turn,
+        wind_changes=tuple(changes), gust_speed=gust_speed, gust_period_s=gust_period,
+        autopilot=autopilot,
     )
     if p.problems:
         raise ScenarioError("\n".join(f"{source}: {x}" for x in p.problems))
@@ -257,4 +431,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"TOML syntax error: {exc}", str(path)) from exc
-    return parse_scenario(data, str(path))
+    sc = parse_scenario(data, str(path))
+    from hil.preflight import check_flyable  # the bench's checks build the formation
+
+    check_flyable(sc)
+    return sc
