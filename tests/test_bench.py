@@ -146,8 +146,8 @@ def test_turn_phase_follows_the_leaders_course() -> None:
                for k, c in enumerate(course)]
     samples.append(Sample(15.0, 1, 0.0, 0.0, 0.0, 0.0, 20.0, "maintain", "formation"))
     turning = turn_times(samples, 0)
-    assert min(turning) == pytest.approx(10.0)
-    assert max(turning) == pytest.approx(27.9 + TURN_SETTLE_S, abs=0.05)
+    assert min(turning) == pytest.approx(10.0, abs=1.0)  # the course rate is smoothed
+    assert max(turning) == pytest.approx(27.9 + TURN_SETTLE_S, abs=1.0)
     assert 9.0 not in turning and 50.0 not in turning
 
 

@@ -30,7 +30,7 @@ def compare_table(th: dict, pr: dict) -> str:
     rows = [f"scenario {pr['scenario']} · link {pr['link']['latency_s']:g} s",
             f"{'follower':<9}{'metric':<22}{'thesis':>10}{'predictive':>12}{'ratio':>8}"]
     for name, a in pr["aircraft"].items():
-        if a["role"] != "follower":
+        if a["role"] != "follower" or "slot_error_rms" not in a:
             continue
         b = th["aircraft"][name]
         for label, get in (
@@ -43,13 +43,23 @@ def compare_table(th: dict, pr: dict) -> str:
             ("max total (m)", lambda x: x["slot_error_max"]["total"]),
             ("formation losses", lambda x: x["formation_losses"]),
             ("out of formation %", lambda x: x["time_out_of_formation_percent"]),
+            ("time as leader (s)", lambda x: x.get("time_as_leader_s", 0.0)),
             ("maintain %", lambda x: x["mode_percent"]["maintain"]),
         ):
             t, p = float(get(b)), float(get(a))
             ratio = t / p if p and math.isfinite(p) and math.isfinite(t) else math.nan
             rows.append(f"{name:<9}{label:<22}{t:>10.1f}{p:>12.1f}{ratio:>8.1f}")
-    rows.append(f"min separation (m): thesis {th['min_separation_m']:.1f}, "
-                f"predictive {pr['min_separation_m']:.1f}")
+    for label, get in (
+        ("min separation (m)", lambda x: x["min_separation_m"]),
+        ("min sep. after join (m)", lambda x: x["min_separation_after_join_m"]),
+        ("formation splits", lambda x: x["splits"]["episodes"]),
+        ("time split (s)", lambda x: x["splits"]["time_split_s"]),
+        ("worst re-merge (s)", lambda x: x["splits"]["worst_remerge_s"]),
+    ):
+        t, p = get(th), get(pr)
+        t, p = (math.nan if t is None else float(t)), (math.nan if p is None else float(p))
+        ratio = t / p if p and math.isfinite(p) and math.isfinite(t) else math.nan
+        rows.append(f"{'all':<9}{label:<22}{t:>10.1f}{p:>12.1f}{ratio:>8.1f}")
     return "\n".join(rows)
 
 
