@@ -22,6 +22,8 @@ COMMAND_TIMEOUT_S = 1.0
 """Default age (s) after which the supervisor's last command is stale (``[autopilot]``)."""
 MODE_GUIDED, MODE_MISSION = 4, 3
 ON_TIMEOUT = ("continue", "loiter", "own_plan")
+LOITER_LEAD_S = 1.0
+"""How far (s) the loiter's heading target leads the circle's tangent (heading-hold lag)."""
 
 
 class Aircraft(Protocol):
@@ -253,7 +255,10 @@ class AutopilotNode:
         d = math.hypot(north, east)
         r = self.loiter_radius_m
         bearing = math.atan2(east, north) if d > 1.0 else s.course - 0.5 * math.pi
-        return (bearing + 0.5 * math.pi + math.atan(2.0 * (d - r) / r)) % (2.0 * math.pi)
+        # lead the tangent by the circle's turn over LOITER_LEAD_S: a heading hold lags
+        lead = self.cruise_speed / r * LOITER_LEAD_S
+        return (bearing + 0.5 * math.pi + math.atan(2.0 * (d - r) / r)
+                + lead) % (2.0 * math.pi)
 
     def send_telemetry(self, now: float) -> None:
         """Send one telemetry sample (position, kinematics, attitude, then status)."""
