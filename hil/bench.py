@@ -291,7 +291,7 @@ def apply_gps_noise(autopilots: dict[int, AutopilotNode], sc: Scenario, t: float
             continue
         for i, ap in autopilots.items():
             if (f.aircraft is None or f.aircraft == i) and \
-                    not any(getattr(e, "fault_index", None) == k for e in ap.gps_errors):
+                    not any(e.fault_index == k for e in ap.gps_errors):
                 ap.gps_errors.append(gps_error(sc, k, i))
 
 
@@ -305,10 +305,8 @@ def gps_error(sc: Scenario, index: int, aircraft_id: int) -> GpsError:
         f.bias_m * math.cos(a) if f.bias_east_m is None else 0.0)
     be = f.bias_east_m if f.bias_east_m is not None else (
         f.bias_m * math.sin(a) if f.bias_north_m is None else 0.0)
-    err = GpsError(bias_north=bn, bias_east=be, random_walk=f.random_walk, noise=f.noise,
-                   at_s=f.at_s, until_s=f.until_s, seed=rng.random())
-    err.fault_index = index  # type: ignore[attr-defined]
-    return err
+    return GpsError(bias_north=bn, bias_east=be, random_walk=f.random_walk, noise=f.noise,
+                    at_s=f.at_s, until_s=f.until_s, seed=rng.random(), fault_index=index)
 
 
 def apply_radio_faults(radio: RadioLink, sc: Scenario, leader_id: int) -> None:

@@ -18,11 +18,13 @@ class GpsError:
     ``[at_s, until_s)``."""
 
     def __init__(self, *, bias_north: float, bias_east: float, random_walk: float,
-                 noise: float, at_s: float, until_s: float, seed: int | str) -> None:
+                 noise: float, at_s: float, until_s: float, seed: int | float | str,
+                 fault_index: int | None = None) -> None:
         self.bias = (bias_north, bias_east)
         self.random_walk = random_walk
         self.noise = noise
         self.at_s, self.until_s = at_s, until_s
+        self.fault_index = fault_index  # which scenario fault this is
         self.rng = random.Random(seed)
         self.walk = (0.0, 0.0)
         self._t: float | None = None

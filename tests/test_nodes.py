@@ -3,6 +3,7 @@ command timeout and fall-backs, the radio's silences, wind, GPS errors."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from types import SimpleNamespace
 from typing import Any
@@ -192,7 +193,7 @@ def test_loiter_circles_the_point_of_the_timeout_right_hand() -> None:
             bearings.append(math.atan2(dx, dy))
     assert ap.fallback == "loiter"
     assert all(140.0 < d < 160.0 for d in dists), (min(dists), max(dists))
-    turned = sum(math.remainder(b - a, 2 * math.pi) for a, b in zip(bearings, bearings[1:]))
+    turned = sum(math.remainder(b - a, 2 * math.pi) for a, b in itertools.pairwise(bearings))
     assert turned > math.radians(180.0)  # clockwise about the point
 
 

@@ -182,7 +182,7 @@ def _load(tmp_path: Path, text: str):  # -> Scenario
 
 def test_wind_from_direction_and_speed(tmp_path: Path) -> None:
     sc = _load(tmp_path, _V + _LEG1 + "[wind]\nfrom_deg = 270\nspeed = 8\n")
-    north, east, down = sc.wind_ned
+    north, east, _down = sc.wind_ned
     assert north == pytest.approx(0.0, abs=1e-9) and east == pytest.approx(8.0)  # a westerly
     sc = _load(tmp_path, _V + _LEG1 + "[wind]\nfrom_deg = 0\nspeed = 5\n")
     assert sc.wind_ned[0] == pytest.approx(-5.0)  # from the north: the air moves south
