@@ -201,3 +201,41 @@ def test_crosswind_is_flown_through_the_wind_triangle(monkeypatch: pytest.Monkey
         raw = _straight_rms(bench.run(), 50.0)
     assert compensated < 2.0, compensated
     assert raw > 3.0 * compensated, (raw, compensated)
+
+
+def test_samples_record_whom_each_supervisor_follows(pointmass_run: BenchResult) -> None:
+    assert {(s.aircraft, s.leader_id, s.role) for s in pointmass_run.samples} == {
+        (0, 0, "leader"), (1, 0, "follower"), (2, 0, "follower")}
+
+
+def test_faults_weather_and_timeouts_in_one_short_flight() -> None:
+    """Point mass, 40 s: a wind change, a GPS bias on aircraft 1, the leader's radio silent
+    10-13 s (then back), and aircraft 2's supervisor killed 20-32 s with its autopilot set
+    to loiter on timeout."""
+    from hil.scenario import AutopilotSettings, Fault, WindChange
+
+    base = load_scenario("v3")
+    sc = base.with_(fdm="pointmass", duration_s=40.0, join_s=5.0,
+                    wind_changes=(WindChange(5.0, 0.0, 4.0, 5.0),),
+                    autopilot=AutopilotSettings(per_aircraft=((2, "loiter"),)),
+                    faults=(Fault("leader_lost", 10.0, 13.0),
+                            Fault("kill_supervisor", 20.0, 32.0, 2),
+                            Fault("gps_error", 1.0, math.inf, 1, bias_north_m=5.0)))
+    with Bench(sc) as bench:
+        res = bench.run()
+        assert bench.autopilots[2].fallback is None  # the supervisor took it back
+        assert bench.autopilots[2].on_timeout == "loiter"
+        assert bench.autopilots[1].on_timeout == "own_plan"
+        assert bench.radio.is_silenced(0, 11.0) and not bench.radio.is_silenced(0, 14.0)
+        assert bench.aircraft[0].pm.wind == (4.0, 0.0)
+    dead = [s for s in res.samples if s.aircraft == 2 and 20.0 <= s.t < 32.0]
+    assert dead and all(s.leader_id is None and s.role == "" for s in dead)
+    # the dead follower's autopilot circled: its course swept far round; aircraft 1 did not
+    sweep = sum(abs(math.remainder(b.course - a.course, 2 * math.pi))
+                for a, b in zip(dead, dead[1:], strict=False))
+    assert sweep > math.radians(120.0)
+    # aircraft 1 keeps its slot as it believes it (its GPS is 5 m north): about 5 m off
+    late = [s for s in res.samples if s.aircraft == 1 and s.t >= 25.0]
+    assert all(4.0 < math.hypot(s.err_along, s.err_cross) < 6.0 for s in late)
+    m = compute_metrics(res)
+    assert m["aircraft"]["3"]["formation_losses"] >= 1
