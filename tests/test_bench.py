@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import itertools
 import json
 import math
 from pathlib import Path
@@ -230,9 +231,9 @@ def test_faults_weather_and_timeouts_in_one_short_flight() -> None:
         assert bench.aircraft[0].pm.wind == (4.0, 0.0)
     dead = [s for s in res.samples if s.aircraft == 2 and 20.0 <= s.t < 32.0]
     assert dead and all(s.leader_id is None and s.role == "" for s in dead)
-    # the dead follower's autopilot circled: its course swept far round; aircraft 1 did not
+    # the dead follower's autopilot circled: its course swept far round
     sweep = sum(abs(math.remainder(b.course - a.course, 2 * math.pi))
-                for a, b in zip(dead, dead[1:], strict=False))
+                for a, b in itertools.pairwise(dead))
     assert sweep > math.radians(120.0)
     # aircraft 1 keeps its slot as it believes it (its GPS is 5 m north): about 5 m off
     late = [s for s in res.samples if s.aircraft == 1 and s.t >= 25.0]

@@ -274,3 +274,29 @@ def test_gps_error_faults_reach_the_autopilots() -> None:
     assert aps[2].gps_errors[1].offset(10.0) == (4.0, 0.0)
     assert gps_error(sc, 0, 1).bias == gps_error(sc, 0, 1).bias  # from the seed
     assert gps_error(sc, 0, 1).bias != gps_error(sc, 0, 0).bias
+
+
+def test_jsbsim_wind_can_change_in_flight() -> None:
+    """A 5 m/s headwind set in flight: the airspeed jumps by it at once (the ground speed
+    has inertia), and the next step writes nothing when the wind is unchanged."""
+    from hil.fdm import JSBSimAircraft
+
+    with JSBSimAircraft(lat_deg=LAT, lon_deg=LON, alt_m=ALT, heading_rad=0.0,
+                        speed_mps=20.0) as ac:
+        ac.run_for(1.0)
+        before = ac.state()
+        ac.set_wind(-5.0, 0.0, 0.0)
+        ac.run_for(0.05)
+        after = ac.state()
+        assert after.airspeed - before.airspeed == pytest.approx(5.0, abs=0.5)
+        assert after.ground_speed == pytest.approx(before.ground_speed, abs=0.5)
+        written: list[str] = []
+        real = ac.set_property
+
+        def spy(name: str, value: float) -> None:
+            written.append(name)
+            real(name, value)
+
+        ac.set_property = spy  # type: ignore[method-assign]
+        ac.set_wind(-5.0, 0.0, 0.0)
+        assert written == []
