@@ -357,12 +357,15 @@ def write_outputs(res: BenchResult, metrics: dict[str, Any], out: Path) -> list[
     with tpath.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["t", "aircraft", "name", "east_m", "north_m", "up_m", "course_deg",
-                    "speed_mps", "mode", "module", "err_along_m", "err_cross_m", "err_up_m"])
+                    "speed_mps", "mode", "module", "err_along_m", "err_cross_m", "err_up_m",
+                    "leader", "role"])
         for s in res.samples:
             w.writerow([f"{s.t:.2f}", s.aircraft, res.names[s.aircraft], f"{s.x:.2f}",
                         f"{s.y:.2f}", f"{s.z:.2f}", f"{math.degrees(s.course):.2f}",
                         f"{s.speed:.2f}", s.mode, s.module, f"{s.err_along:.2f}",
-                        f"{s.err_cross:.2f}", f"{s.err_up:.2f}"])
+                        f"{s.err_cross:.2f}", f"{s.err_up:.2f}",
+                        "" if s.leader_id is None else res.names.get(s.leader_id, s.leader_id),
+                        s.role])
     return [mpath, tpath]
 
 

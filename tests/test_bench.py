@@ -93,6 +93,8 @@ def test_hil_bench_fly_writes_readable_outputs(
         rows = list(csv.DictReader(f))
     assert len(rows) == 3 * 401
     assert {r["name"] for r in rows} == set(metrics["aircraft"])
+    assert {(r["name"], r["leader"], r["role"]) for r in rows} == {
+        ("1", "1", "leader"), ("2", "1", "follower"), ("3", "1", "follower")}
     db = cantools.database.load_file(str(DBC))
     assert isinstance(db, cantools.database.can.Database)
     logs = sorted(out.glob("can-*.log"))
