@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import itertools
 import json
 import math
 from pathlib import Path
@@ -92,6 +93,8 @@ def test_hil_bench_fly_writes_readable_outputs(
         rows = list(csv.DictReader(f))
     assert len(rows) == 3 * 401
     assert {r["name"] for r in rows} == set(metrics["aircraft"])
+    assert {(r["name"], r["leader"], r["role"]) for r in rows} == {
+        ("1", "1", "leader"), ("2", "1", "follower"), ("3", "1", "follower")}
     db = cantools.database.load_file(str(DBC))
     assert isinstance(db, cantools.database.can.Database)
     logs = sorted(out.glob("can-*.log"))
@@ -146,8 +149,8 @@ def test_turn_phase_follows_the_leaders_course() -> None:
                for k, c in enumerate(course)]
     samples.append(Sample(15.0, 1, 0.0, 0.0, 0.0, 0.0, 20.0, "maintain", "formation"))
     turning = turn_times(samples, 0)
-    assert min(turning) == pytest.approx(10.0)
-    assert max(turning) == pytest.approx(27.9 + TURN_SETTLE_S, abs=0.05)
+    assert min(turning) == pytest.approx(10.0, abs=1.0)  # the course rate is smoothed
+    assert max(turning) == pytest.approx(27.9 + TURN_SETTLE_S, abs=1.0)
     assert 9.0 not in turning and 50.0 not in turning
 
 
@@ -201,3 +204,41 @@ def test_crosswind_is_flown_through_the_wind_triangle(monkeypatch: pytest.Monkey
         raw = _straight_rms(bench.run(), 50.0)
     assert compensated < 2.0, compensated
     assert raw > 3.0 * compensated, (raw, compensated)
+
+
+def test_samples_record_whom_each_supervisor_follows(pointmass_run: BenchResult) -> None:
+    assert {(s.aircraft, s.leader_id, s.role) for s in pointmass_run.samples} == {
+        (0, 0, "leader"), (1, 0, "follower"), (2, 0, "follower")}
+
+
+def test_faults_weather_and_timeouts_in_one_short_flight() -> None:
+    """Point mass, 40 s: a wind change, a GPS bias on aircraft 1, the leader's radio silent
+    10-13 s (then back), and aircraft 2's supervisor killed 20-32 s with its autopilot set
+    to loiter on timeout."""
+    from hil.scenario import AutopilotSettings, Fault, WindChange
+
+    base = load_scenario("v3")
+    sc = base.with_(fdm="pointmass", duration_s=40.0, join_s=5.0,
+                    wind_changes=(WindChange(5.0, 0.0, 4.0, 5.0),),
+                    autopilot=AutopilotSettings(per_aircraft=((2, "loiter"),)),
+                    faults=(Fault("leader_lost", 10.0, 13.0),
+                            Fault("kill_supervisor", 20.0, 32.0, 2),
+                            Fault("gps_error", 1.0, math.inf, 1, bias_north_m=5.0)))
+    with Bench(sc) as bench:
+        res = bench.run()
+        assert bench.autopilots[2].fallback is None  # the supervisor took it back
+        assert bench.autopilots[2].on_timeout == "loiter"
+        assert bench.autopilots[1].on_timeout == "own_plan"
+        assert bench.radio.is_silenced(0, 11.0) and not bench.radio.is_silenced(0, 14.0)
+        assert bench.aircraft[0].pm.wind == (4.0, 0.0)
+    dead = [s for s in res.samples if s.aircraft == 2 and 20.0 <= s.t < 32.0]
+    assert dead and all(s.leader_id is None and s.role == "" for s in dead)
+    # the dead follower's autopilot circled: its course swept far round
+    sweep = sum(abs(math.remainder(b.course - a.course, 2 * math.pi))
+                for a, b in itertools.pairwise(dead))
+    assert sweep > math.radians(120.0)
+    # aircraft 1 keeps its slot as it believes it (its GPS is 5 m north): about 5 m off
+    late = [s for s in res.samples if s.aircraft == 1 and s.t >= 25.0]
+    assert all(4.0 < math.hypot(s.err_along, s.err_cross) < 6.0 for s in late)
+    m = compute_metrics(res)
+    assert m["aircraft"]["3"]["formation_losses"] >= 1
