@@ -15,19 +15,48 @@ import math
 
 from hil.scenario import Scenario
 from supervisor.errors import FormationError, ScenarioError
+from supervisor.formation.margins import Conditions, check_margins
 from supervisor.formation.spec import FormationSpec
 from supervisor.model import AircraftLimits
+
+
+def flight_conditions(sc: Scenario) -> Conditions:
+    """The link, wind and GPS error ``sc`` flies in, as the formation margins take them:
+    the strongest wind of its schedule plus its gusts, and the worst GPS error of its
+    faults (white noise as is; a bias counts half, as the margins take two sigma; a random
+    walk as its spread after a minute)."""
+    winds = [math.hypot(sc.wind_ned[0], sc.wind_ned[1])]
+    winds += [math.hypot(c.north, c.east) for c in sc.wind_changes]
+    gps = 0.0
+    for f in sc.faults:
+        if f.kind == "gps_noise":
+            gps = max(gps, f.value)
+        elif f.kind == "gps_error":
+            bias = (math.hypot(f.bias_north_m or 0.0, f.bias_east_m or 0.0)
+                    if f.bias_north_m is not None or f.bias_east_m is not None else f.bias_m)
+            gps = max(gps, f.noise + 0.5 * bias + f.random_walk * math.sqrt(60.0))
+    return Conditions(latency_s=sc.latency_s, jitter_s=sc.jitter_s, rate_hz=sc.radio_hz,
+                      wind_mps=max(winds) + sc.gust_speed, gps_sigma_m=gps)
 
 
 def check_formation(sc: Scenario, formation: FormationSpec) -> list[str]:
     """Problems (``key: why``) that make ``formation`` unfit to fly in ``sc``.
 
-    This is the one place where the bench vets a formation before flight; the formation
-    safety margins (``supervisor.formation.margins``, when it exists) belong here.
+    This is the one place where the bench vets a formation before flight: a leader, and the
+    formation safety margins in the scenario's conditions
+    (:func:`supervisor.formation.margins.check_margins`, what ``supervisor formation check``
+    refuses, the bench refuses too).
     """
     problems = []
     if formation.leader() is None:
         problems.append("formation: the bench needs a formation with a leader")
+        return problems
+    key = "formation.file" if sc.formation_file is not None else "formation.spacing"
+    report = check_margins(formation, flight_conditions(sc))
+    for pair in report.refused:
+        problems.append(f"{key}: refused in this scenario's link, wind and GPS error: "
+                        + pair.explain(report.errors[pair.a], report.errors[pair.b],
+                                       report.age_margin))
     return problems
 
 
