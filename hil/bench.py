@@ -137,12 +137,17 @@ def leg_turn_limits(sc: Scenario, formation: FormationSpec,
     """The rate (rad/s) at which the leader's own plan turns onto each leg.
 
     ``formation`` (the default): the fastest turn every slot of the formation can fly at
-    that leg's own speed (:func:`leader_turn_limit`; 0 where the formation cannot turn at
-    all, which :func:`hil.preflight.check_flyable` refuses); ``autopilot``: no pacing, the
+    that leg's own speed in the scenario's strongest wind, from any side
+    (:func:`leader_turn_limit`: into the wind the formation's ground course turns faster
+    than the leader's heading; 0 where the formation cannot turn at all, which
+    :func:`hil.preflight.check_flyable` refuses); ``autopilot``: no pacing, the
     autopilot turns at its bank limit (a leg with a set direction or a turn of 180 deg or
     more is paced at the bank-limited rate, so it goes the way it says); a number: that
     many degrees per second.
     """
+    from hil.preflight import flight_conditions
+
+    wind = flight_conditions(sc).wind_mps
     out: list[float | None] = []
     for leg in sc.legs:
         v = leg.speed or sc.speed
@@ -153,7 +158,7 @@ def leg_turn_limits(sc: Scenario, formation: FormationSpec,
         elif isinstance(sc.leader_turn, float | int):
             out.append(math.radians(sc.leader_turn))
         else:
-            out.append(leader_turn_limit(formation, limits, v))
+            out.append(leader_turn_limit(formation, limits, v, wind))
     return out
 
 

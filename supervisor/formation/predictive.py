@@ -161,10 +161,11 @@ class PredictiveController(FormationController):
             return
         cap = 1.5 * self.limits.max_turn_rate(leader.ground_speed)
         if last is None:
-            self._turn_rate = clamp(leader.turn_rate, -cap, cap)
+            self._turn_rate = clamp(leader.turn_rate if wind is None else 0.0, -cap, cap)
         else:
             dt = leader.t - last.t
-            raw = (leader.turn_rate if leader.turn_rate != 0.0
+            # a reported rate is the ground course's: usable as is only in still air
+            raw = (leader.turn_rate if leader.turn_rate != 0.0 and wind is None
                    else wrap_pi(self._heading(leader) - self._heading(last)) / dt)
             raw = clamp(raw, -cap, cap)
             if dt > self.params.stale_after_s:  # a gap: the old filter state means nothing

@@ -29,7 +29,8 @@ def slot_speed_in_turn(speed: float, turn_rate: float, along: float, cross: floa
 
 def formation_turn_rate(slots: Iterable[SlotGeometry], limits: AircraftLimits, speed: float,
                         *, speed_margin: float = 3.0, bank_fraction: float = 0.6,
-                        max_swing: float = math.radians(20.0), steps: int = 400) -> float:
+                        max_swing: float = math.radians(20.0), steps: int = 400,
+                        wind_speed: float = 0.0, directions: int = 24) -> float:
     """The largest leader turn rate (rad/s) every slot can fly at leader speed ``speed``.
 
     Each slot's speed must stay in ``[min_speed + speed_margin, max_speed - speed_margin]``
@@ -39,17 +40,34 @@ def formation_turn_rate(slots: Iterable[SlotGeometry], limits: AircraftLimits, s
     own bank limit caps the result. Rates are scanned upward in ``steps`` increments and the
     first violation ends the scan, so the answer is conservative to one increment. With no
     slots (a lone leader) the answer is the leader's bank-limited turn rate.
+
+    In wind (``wind_speed`` m/s, from any direction) ``speed`` is the leader's airspeed and
+    the answer the rate of its *air heading*, as a banked turn holds it. The formation,
+    though, is rigid over the ground: its frame turns with the leader's ground course, which
+    turns faster into the wind (by ``V_a / V_g`` with the wind dead ahead) and slower
+    downwind, so at 8 m/s a 20 m/s leader's course turns 1.7 times its heading rate
+    heading into the wind, and the slots' ground speeds and swing follow the ground rate.
+    Each rate is therefore checked at ``directions`` headings relative to the wind: the
+    slots' ground velocities from the leader's ground speed and course rate there, their
+    airspeeds through the wind, their swing over the ground.
     """
     if not (math.isfinite(speed) and speed > 0.0):
         raise ValueError(f"speed {speed!r} m/s must be finite and > 0")
     if not 0.0 < bank_fraction <= 1.0:
         raise ValueError(f"bank_fraction {bank_fraction!r} is not in (0, 1]")
+    if not (math.isfinite(wind_speed) and wind_speed >= 0.0):
+        raise ValueError(f"wind_speed {wind_speed!r} m/s must be finite and >= 0")
     offsets = [(s.along, s.cross) for s in slots] + [(0.0, 0.0)]
     w_cap = limits.max_turn_rate(speed) * bank_fraction
     # never ask for more than level flight at ``speed`` itself needs
     lo = min(limits.min_speed + speed_margin, speed)
     hi = max(limits.max_speed - speed_margin, speed)
     tan_bank = math.tan(bank_fraction * limits.max_bank)
+    if wind_speed > 0.0:
+        if wind_speed >= speed:
+            return 0.0
+        return _turn_rate_in_wind(offsets, speed, wind_speed, w_cap, lo, hi, tan_bank,
+                                  max_swing, steps, directions)
     best = 0.0
     for k in range(1, steps + 1):
         w = w_cap * k / steps
@@ -64,10 +82,64 @@ def formation_turn_rate(slots: Iterable[SlotGeometry], limits: AircraftLimits, s
     return best
 
 
+def _turn_rate_in_wind(offsets: list[tuple[float, float]], va: float, wind: float,
+                       w_cap: float, lo: float, hi: float, tan_bank: float, max_swing: float,
+                       steps: int, directions: int) -> float:
+    """:func:`formation_turn_rate`'s scan with the wind blowing toward north (any direction
+    will do: the air headings are scanned all round)."""
+    cases = []
+    for j in range(directions):
+        psi = 2.0 * math.pi * j / directions
+        ax, ay = va * math.sin(psi), va * math.cos(psi)
+        gx, gy = ax, ay + wind
+        vg = math.hypot(gx, gy)
+        # course rate per unit heading rate: (a . g) / |g|^2
+        ratio = (ax * gx + ay * gy) / (vg * vg)
+        fx, fy = gx / vg, gy / vg  # the leader's ground track frame
+        w_along, w_right = fy * wind, -fx * wind  # the wind in it (forward, right)
+        cases.append((vg, ratio, w_along, w_right))
+    best = 0.0
+    for k in range(1, steps + 1):
+        w = w_cap * k / steps
+        for vg, ratio, w_along, w_right in cases:
+            wg = w * ratio
+            for along, cross in offsets:
+                for sign in (1.0, -1.0):
+                    fwd = vg - sign * wg * cross
+                    side = sign * wg * along
+                    airspeed = math.hypot(fwd - w_along, side - w_right)
+                    swing = math.atan2(abs(side), fwd)
+                    if (not lo <= airspeed <= hi or airspeed * w / G > tan_bank
+                            or fwd <= 0.0 or swing > max_swing):
+                        return best
+        best = w
+    return best
+
+
 def leader_turn_limit(formation: FormationSpec, limits: AircraftLimits,
-                      speed: float) -> float | None:
-    """:func:`formation_turn_rate` for the leader of ``formation`` at ``speed``: the slots of
-    all its followers; None when it has no follower to keep up (the leader turns as its
-    autopilot does)."""
+                      speed: float, wind_speed: float = 0.0) -> float | None:
+    """:func:`formation_turn_rate` for the leader of ``formation`` at ``speed`` (its
+    airspeed) in a wind of up to ``wind_speed`` from any side: the slots of all its
+    followers; None when it has no follower to keep up (the leader turns as its autopilot
+    does)."""
     slots = [formation.slot_geometry(d.name) for d in formation.followers()]
-    return formation_turn_rate(slots, limits, speed) if slots else None
+    return (formation_turn_rate(slots, limits, speed, wind_speed=wind_speed) if slots
+            else None)
+
+
+def course_rate_limit(heading_rate: float, course: float, airspeed: float,
+                      wind: tuple[float, float] | None) -> float:
+    """The ground-course rate (rad/s) that an air-heading rate ``heading_rate`` gives on
+    ``course`` at ``airspeed`` in ``wind`` (east, north m/s): what a leader steering its
+    ground course (its navigation) may turn at to stay within an air-heading limit."""
+    if wind is None:
+        return heading_rate
+    we, wn = wind
+    fx, fy = math.sin(course), math.cos(course)
+    w_along, w_cross = we * fx + wn * fy, we * fy - wn * fx
+    a_along = math.sqrt(max(airspeed * airspeed - w_cross * w_cross, 1e-6))
+    vg = a_along + w_along
+    if vg <= 0.5:
+        return heading_rate
+    # air velocity . ground velocity over |ground|^2, in the track frame: (a_along*vg)/vg^2
+    return heading_rate * a_along / vg
