@@ -15,6 +15,7 @@ from supervisor.rules.engine import (
 )
 from supervisor.rules.facts import (
     HOST_TEMPLATES,
+    HeardFacts,
     LeaderFacts,
     LinkFacts,
     OperatorCommand,
@@ -29,6 +30,7 @@ __all__ = [
     "HOST_TEMPLATES",
     "Decision",
     "EngineStatus",
+    "HeardFacts",
     "LeaderFacts",
     "LinkFacts",
     "OperatorCommand",

@@ -9,13 +9,15 @@ Test cases live in ``DIR/tests/*.toml``. A file holds ``[[case]]`` tables::
     expect = { module = "collision_avoidance", in_control = true }
 
 ``given`` is one tick's input (see :func:`tick_input`): ``now``, ``own``, ``leader``,
-``peers``, ``link``, ``proposals``, ``operator``, ``succession``, ``config``. A case with
+``peers``, ``heard`` (default: the peers and the leader), ``link``, ``proposals``,
+``operator``, ``succession``, ``config``. A case with
 ``[[case.step]]`` runs several ticks: each step's ``given`` is merged onto the case's
 ``given`` (tables merged key by key, lists replaced; ``leader = false`` removes the leader),
 its ``at`` sets ``now``, and its ``expect`` (optional) is checked after that tick. ``expect``
 keys are :class:`~supervisor.rules.decision.Decision` fields (``module``, ``mode``,
 ``in_control``, ``action``, ``weights``, ``heading``, ``new_leader_id``, ``formation_index``,
-``agent_enabled``, ``fallback``, ``rule``, ``mode_times``), plus ``reason_contains``.
+``rank_first``, ``agent_enabled``, ``fallback``, ``rule``, ``mode_times``), plus
+``reason_contains`` and ``leader_reason_contains``.
 
 Each case runs on a fresh engine, so cases do not leak state into each other. The runner also
 watches which rules fired: a rule no case fires is reported, so every rule has cases.
@@ -36,6 +38,7 @@ from supervisor.model import Mode, Module, Proposal
 from supervisor.rules.decision import Decision
 from supervisor.rules.engine import RuleEngine, RulesPath
 from supervisor.rules.facts import (
+    HeardFacts,
     LeaderFacts,
     LinkFacts,
     OperatorCommand,
@@ -220,8 +223,8 @@ def tick_input(given: Mapping[str, Any]) -> TickInput:
     ``own`` defaults to aircraft 2, a follower in formation with fresh telemetry;
     ``proposals`` lists ``{module, heading, altitude, speed, urgency, mode}``.
     """
-    g = _only(given, {"now", "own", "leader", "peers", "link", "proposals", "operator",
-                      "succession", "config"}, "given")
+    g = _only(given, {"now", "own", "leader", "peers", "heard", "link", "proposals",
+                      "operator", "succession", "config"}, "given")
     own_t = _only(g.get("own", {}), {f for f in OwnFacts.__dataclass_fields__} | {"id"}, "own")
     if "id" in own_t:
         own_t["aircraft_id"] = own_t.pop("id")
@@ -239,6 +242,10 @@ def tick_input(given: Mapping[str, Any]) -> TickInput:
         module = Module(p.pop("module"))
         mode = Mode(p.pop("mode")) if "mode" in p else None
         proposals.append(Proposal(module, mode=mode, **p))
+    heard = None
+    if "heard" in g:
+        heard = [HeardFacts(**_only(h, set(HeardFacts.__dataclass_fields__), "heard"))
+                 for h in g["heard"]]
     commands = [OperatorCommand(**_only(c, {"seq", "command", "argument"}, "operator"))
                 for c in g.get("operator", [])]
     return TickInput(
@@ -252,12 +259,14 @@ def tick_input(given: Mapping[str, Any]) -> TickInput:
         succession=tuple(int(i) for i in g.get("succession", ())),
         config=RuleConfig(**_only(g.get("config", {}), set(RuleConfig.__dataclass_fields__),
                                   "config")),
+        heard=heard,
     )
 
 
 _EXPECT_KEYS = {"module", "mode", "in_control", "action", "weights", "heading", "altitude",
-                "speed", "new_leader_id", "formation_index", "agent_enabled", "fallback",
-                "rule", "mode_times", "reason_contains", "priority"}
+                "speed", "new_leader_id", "formation_index", "rank_first", "agent_enabled",
+                "fallback",
+                "rule", "mode_times", "reason_contains", "leader_reason_contains", "priority"}
 
 
 def compare(decision: Decision, expect: Mapping[str, Any]) -> list[str]:
@@ -268,6 +277,11 @@ def compare(decision: Decision, expect: Mapping[str, Any]) -> list[str]:
         if key == "reason_contains":
             if str(want) not in decision.reason:
                 out.append(f"reason {decision.reason!r} does not contain {want!r}")
+            continue
+        if key == "leader_reason_contains":
+            if str(want) not in decision.leader_reason:
+                out.append(f"leader_reason {decision.leader_reason!r} does not contain "
+                           f"{want!r}")
             continue
         got: Any = getattr(decision, key)
         if key == "weights":
@@ -284,8 +298,8 @@ def compare(decision: Decision, expect: Mapping[str, Any]) -> list[str]:
                 if not math.isclose(got_map.get(m, 0.0), float(t), abs_tol=FLOAT_TOLERANCE):
                     out.append(f"mode_times[{m}]: expected {t}, got {got_map.get(m, 0.0)}")
             continue
-        if want == "none" and key in ("new_leader_id", "formation_index", "heading",
-                                      "altitude", "speed"):
+        if want == "none" and key in ("new_leader_id", "formation_index", "rank_first",
+                                      "heading", "altitude", "speed"):
             want = None
         if isinstance(got, float) and isinstance(want, int | float) and not isinstance(
                 want, bool):

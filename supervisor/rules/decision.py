@@ -8,6 +8,8 @@ The command encoder turns a :class:`Decision` into ``SUP_Command``:
   ``NONE`` commands nothing;
 * ``in_control`` False releases the autopilot to fly its own plan (``Command.release()``);
 * ``new_leader_id`` / ``formation_index`` are one-tick requests (succession, operator);
+  ``leader_reason`` says why the leader changes (logged); ``rank_first`` re-ranks the
+  succession list (the operator's change-leader: that aircraft becomes rank 0);
 * ``fallback`` True means the rules failed this tick and :func:`safe_default` decided.
 """
 
@@ -36,6 +38,8 @@ class Decision:
     speed: float | None = None
     new_leader_id: int | None = None
     formation_index: int | None = None
+    rank_first: int | None = None
+    leader_reason: str = ""
     agent_enabled: bool = True
     fallback: bool = False
     reason: str = ""

@@ -45,7 +45,7 @@ import re
 import threading
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -159,6 +159,7 @@ class _Session:
         # key -> (fact, slots last written)
         self.single: dict[str, tuple[Any, dict[str, object]]] = {}
         self.peers: dict[int, tuple[Any, dict[str, object]]] = {}
+        self.heard: dict[int, tuple[Any, dict[str, object]]] = {}
         self.proposals: dict[str, tuple[Any, dict[str, object]]] = {}
         self.modifiers: dict[str, Any] = {}
         self.builders: dict[str, Any] = {}
@@ -175,7 +176,7 @@ class _Session:
 
     def close(self) -> None:
         # Fact handles reference the environment's memory: drop them before it goes.
-        for table in (self.single, self.peers, self.proposals):
+        for table in (self.single, self.peers, self.heard, self.proposals):
             for fact, _ in table.values():
                 lib.ReleaseFact(fact)
         self.single.clear()
@@ -447,6 +448,15 @@ class RuleEngine:
             self._set(s, s.peers, pid, "peer", slots)
         for pid in [k for k in s.peers if k not in seen]:
             self._drop(s, s.peers, pid)
+        heard: set[int] = set()
+        for h in inp.heard_facts():
+            hid = int(h.id)
+            if hid in heard:
+                raise RuleError(f"aircraft {hid} heard twice in one tick")
+            heard.add(hid)
+            self._set(s, s.heard, hid, "heard", san.heard(h))
+        for hid in [k for k in s.heard if k not in heard]:
+            self._drop(s, s.heard, hid)
         by_module: dict[str, Any] = {}
         for prop in inp.proposals:
             name = str(prop.source)
@@ -491,11 +501,18 @@ class RuleEngine:
                 continue
         new_leader: int | None = None
         formation: int | None = None
+        rank_first: int | None = None
+        why = ""
         for _, f in _rows(s, "request"):
-            if str(f["kind"]) == "change-leader":
+            kind = str(f["kind"])
+            if kind == "change-leader":
                 new_leader = int(f["value"])
+                why = str(f["reason"])
+            elif kind == "rank-first":
+                rank_first = int(f["value"])
             else:
                 formation = int(f["value"])
+        extra: dict[str, Any] = {"rank_first": rank_first, "leader_reason": why}
         if fault is None:
             decisions = [f for _, f in _rows(s, "decision")]
             if not decisions:
@@ -510,16 +527,13 @@ class RuleEngine:
                                    "priority")
                 d = max(decisions, key=lambda d: int(d["priority"]))
                 self.last_fault = None
-                return _decision(d, agent_enabled, new_leader, formation, mode_times)
+                decided = _decision(d, agent_enabled, new_leader, formation, mode_times)
+                return replace(decided, **extra) if rank_first is not None or why else decided
         self.faults.fallbacks += 1
         self.last_fault = fault
         self._log_once(logging.ERROR, fault, fault + "; using the safe default decision")
         fb = safe_default(inp, agent_enabled=agent_enabled, reason=fault, mode_times=mode_times)
-        if new_leader is not None or formation is not None:
-            from dataclasses import replace
-
-            fb = replace(fb, new_leader_id=new_leader, formation_index=formation)
-        return fb
+        return replace(fb, new_leader_id=new_leader, formation_index=formation, **extra)
 
     def _log_once(self, level: int, key: str, message: str) -> None:
         if key in self._logged:

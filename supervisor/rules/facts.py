@@ -8,7 +8,8 @@ may define templates of their own for their own bookkeeping, but never redefine 
 Three kinds of fact:
 
 * **input** facts are written by the host every tick (``clock``, ``config``, ``own``,
-  ``leader``, ``peer``, ``link``, ``proposal``, ``succession``, ``operator-command``);
+  ``leader``, ``peer``, ``heard``, ``link``, ``proposal``, ``succession``,
+  ``operator-command``);
 * **state** facts persist across ticks, are created by the rules' ``deffacts`` and changed
   only by rules (``agent``, ``leader-failsafe``, ``return-home``, ``leadership``,
   ``mode-time``, ``mode-clock``); they are carried over when the rules are reloaded;
@@ -77,6 +78,8 @@ HOST_TEMPLATES = r"""
 (deftemplate config "Timeouts and thresholds, from the supervisor's configuration."
   (slot leader-stale-s (type FLOAT))      ; leader data older than this: failsafe hold
   (slot leader-lost-s (type FLOAT))       ; leader data older than this: succession
+  (slot succession-grace-s (type FLOAT) (default 3.0))  ; per rank behind the first successor
+  (slot rejoin-confirm-s (type FLOAT) (default 2.0))    ; fresh this long: a better rank is back
   (slot hold-s (type FLOAT))              ; hold the leader's last heading this long
   (slot loiter-s (type FLOAT))            ; then loiter this long, then return home
   (slot telemetry-stale-s (type FLOAT))   ; own telemetry older than this: stop commanding
@@ -109,6 +112,10 @@ HOST_TEMPLATES = r"""
   (slot dcpa (type FLOAT))                ; m at closest approach
   (slot age (type FLOAT)))                ; s since its last broadcast
 
+(deftemplate heard "An aircraft heard on the radio, however long ago (coasted peers too)."
+  (slot id (type INTEGER))
+  (slot age (type FLOAT)))                ; s since its last broadcast
+
 (deftemplate link "Health of the radio link and the CAN bus."
   (slot peers-heard (type INTEGER))
   (slot worst-age (type FLOAT))
@@ -126,8 +133,8 @@ HOST_TEMPLATES = r"""
                      failsafe))
   (slot reason (type STRING) (default "")))
 
-(deftemplate succession "The formation's succession list, first = original leader."
-  (multislot order (type INTEGER)))
+(deftemplate succession "The succession list this aircraft uses, best rank first."
+  (multislot order (type INTEGER)))       ; the flight plan's, re-ranked by change-leader
 
 (deftemplate operator-command "An operator command received this tick (retracted after it)."
   (slot seq (type INTEGER))
@@ -167,12 +174,13 @@ HOST_TEMPLATES = r"""
 """ + _DECISION_SLOTS + r"""
 
 (deftemplate request "A one-tick request to the host (retracted after it is read)."
-  (slot kind (type SYMBOL) (allowed-symbols change-leader change-formation))
-  (slot value (type INTEGER)))
+  (slot kind (type SYMBOL) (allowed-symbols change-leader change-formation rank-first))
+  (slot value (type INTEGER))
+  (slot reason (type STRING) (default "")))  ; why (logged by the host)
 """
 
 INPUT_TEMPLATES = (
-    "clock", "config", "own", "leader", "peer", "link", "proposal", "succession",
+    "clock", "config", "own", "leader", "peer", "heard", "link", "proposal", "succession",
     "operator-command",
 )
 STATE_TEMPLATES = ("agent", "leader-failsafe", "return-home", "leadership", "mode-time",
@@ -189,7 +197,10 @@ class RuleConfig:
     """Timeouts and thresholds the rules compare against (seconds, percent).
 
     Defaults follow ArduPilot's plane follower (hold 10 s, then return home), with a loiter
-    stage in between so a short radio outage does not end the mission.
+    stage in between so a short radio outage does not end the mission. Succession: the k-th
+    successor elects itself only after ``leader_lost_s + (k - 1) * succession_grace_s``, and a
+    better-ranked aircraft heard fresh (age <= ``leader_stale_s``) for ``rejoin_confirm_s``
+    takes the lead back (``rules/succession.clp``).
     """
 
     leader_stale_s: float = 2.0
@@ -198,10 +209,13 @@ class RuleConfig:
     loiter_s: float = 30.0
     telemetry_stale_s: float = 0.5
     low_battery_percent: float = 20.0
+    succession_grace_s: float = 3.0
+    rejoin_confirm_s: float = 2.0
 
     def __post_init__(self) -> None:
         for name in ("leader_stale_s", "leader_lost_s", "hold_s", "loiter_s",
-                     "telemetry_stale_s", "low_battery_percent"):
+                     "telemetry_stale_s", "low_battery_percent", "succession_grace_s",
+                     "rejoin_confirm_s"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise RuleError(f"rule config: {name} must be a finite number >= 0, got {value!r}")
@@ -249,6 +263,19 @@ class PeerFacts:
 
 
 @dataclass(frozen=True, slots=True)
+class HeardFacts:
+    """An aircraft heard on the radio: who, and how long ago (s), however long that is.
+
+    Unlike :class:`PeerFacts` (the collision-avoidance threats, which drop a peer that has
+    coasted too long) this covers every aircraft ever heard: succession needs to know how
+    long a silent aircraft has been silent.
+    """
+
+    id: int
+    age: float
+
+
+@dataclass(frozen=True, slots=True)
 class LinkFacts:
     """Radio and bus health."""
 
@@ -282,6 +309,16 @@ class TickInput:
     operator: Sequence[OperatorCommand] = ()
     succession: Sequence[int] = ()
     config: RuleConfig = field(default_factory=RuleConfig)
+    heard: Sequence[HeardFacts] | None = None
+
+    def heard_facts(self) -> list[HeardFacts]:
+        """``heard`` if given; else what ``peers`` and ``leader`` say (rule test cases)."""
+        if self.heard is not None:
+            return list(self.heard)
+        out = {int(p.id): HeardFacts(int(p.id), p.age) for p in self.peers}
+        if self.leader is not None and int(self.leader.id) not in out:
+            out[int(self.leader.id)] = HeardFacts(int(self.leader.id), self.leader.age)
+        return list(out.values())
 
 
 class Sanitiser:
@@ -375,6 +412,10 @@ class Sanitiser:
             "age": self.age(peer.age, "peer.age"),
         }
 
+    def heard(self, heard: HeardFacts) -> dict[str, object]:
+        """Slots of a ``heard`` fact."""
+        return {"id": int(heard.id), "age": self.age(heard.age, "heard.age")}
+
     def link(self, link: LinkFacts) -> dict[str, object]:
         """Slots of the ``link`` fact."""
         return {
@@ -410,6 +451,8 @@ class Sanitiser:
         return {
             "leader-stale-s": float(cfg.leader_stale_s),
             "leader-lost-s": float(cfg.leader_lost_s),
+            "succession-grace-s": float(cfg.succession_grace_s),
+            "rejoin-confirm-s": float(cfg.rejoin_confirm_s),
             "hold-s": float(cfg.hold_s),
             "loiter-s": float(cfg.loiter_s),
             "telemetry-stale-s": float(cfg.telemetry_stale_s),
