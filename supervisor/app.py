@@ -50,6 +50,7 @@ from supervisor.navigation.guidance import clamp_speed
 from supervisor.navigation.mission import Mission, load_mission
 from supervisor.rules import (
     Decision,
+    HeardFacts,
     LeaderFacts,
     LinkFacts,
     OperatorCommand,
@@ -125,8 +126,16 @@ class Supervisor:
                  mission: Mission | None = None, engine: RuleEngine | None = None) -> None:
         self.config = config
         self.io = io
-        self.formation = formation or (
+        # The flight plan's formation: the formation for any leader is derived from it
+        # (``_formation_for``), so an old leader coming back gets its slots back.
+        self._plan = formation or (
             load_formation(config.formation_file) if config.formation_file else None)
+        self.formation = self._plan
+        self._derived: dict[int, FormationSpec] = {}
+        # The succession list this aircraft uses (ids, best rank first): the plan's,
+        # re-ranked only by the operator's change-leader.
+        self._order: list[int] = [self._plan.drone(n).aircraft_id
+                                  for n in self._plan.succession] if self._plan else []
         self.mission = mission or (load_mission(config.mission_file) if config.mission_file
                                    else None)
         frame = None
@@ -176,7 +185,8 @@ class Supervisor:
         self._rule_config = RuleConfig(
             leader_stale_s=t.leader_stale_s, leader_lost_s=t.leader_lost_s,
             hold_s=t.leader_hold_s, loiter_s=t.loiter_s, telemetry_stale_s=t.telemetry_stale_s,
-            low_battery_percent=config.low_battery_percent)
+            low_battery_percent=config.low_battery_percent,
+            succession_grace_s=t.succession_grace_s, rejoin_confirm_s=t.rejoin_confirm_s)
 
     # -- formation bookkeeping ---------------------------------------------------------
     def _me(self) -> DroneSpec | None:
@@ -366,6 +376,7 @@ class Supervisor:
                 speed=leader.ground_speed if leader else math.nan)
         peer_facts = [PeerFacts(id=t.peer_id, distance=t.distance, zone=t.zone, tcpa=t.tcpa,
                                 dcpa=t.dcpa, age=t.age) for t in threats]
+        heard = [HeardFacts(pid, now - p.local.t) for pid, p in self.state.peers.items()]
         ages = [now - p.local.t for p in self.state.peers.values()]
         link = LinkFacts(peers_heard=len(self.state.peers),
                          worst_age=max(ages) if ages else BIG,
@@ -381,38 +392,84 @@ class Supervisor:
                 continue
             ops.append(OperatorCommand(seq=int(ev.values["Sequence"]), command=name,
                                        argument=int(ev.values["Argument"])))
-        succession = []
-        if self.formation is not None:
-            for n in self.formation.succession:
-                succession.append(self.formation.drone(n).aircraft_id)
         return TickInput(
             now=now, own=own_facts, leader=leader_facts, peers=peer_facts, link=link,
-            proposals=list(proposals.values()), operator=ops, succession=succession,
-            config=self._rule_config)
+            proposals=list(proposals.values()), operator=ops, succession=list(self._order),
+            config=self._rule_config, heard=heard)
 
     def _apply_bookkeeping(self, d: Decision) -> None:
         self.agent_enabled = d.agent_enabled
         if d.formation_index is not None:
             self._change_formation(d.formation_index)
+        if d.rank_first is not None:
+            self._rank_first(d.rank_first)
         if d.new_leader_id is not None and d.new_leader_id != self.leader_id:
-            log.warning("leader %s lost: aircraft %s takes the lead", self.leader_id,
-                        d.new_leader_id)
-            self.leader_id = d.new_leader_id
-            if d.new_leader_id == self.config.aircraft_id:
-                self._take_the_lead()
-            if self.formation is not None:
-                new = self.formation.drone_by_id(d.new_leader_id)
-                if new is None:
-                    log.warning("cannot re-form around aircraft %s: not in formation %s",
-                                d.new_leader_id, self.formation.name)
-                else:
-                    try:
-                        self.formation = self.formation.with_leader(new.name)
-                    except FormationError as exc:
-                        log.warning("cannot re-form around aircraft %s: %s", d.new_leader_id,
-                                    exc)
-            self._refresh_leading()
-            self.controller.reset()
+            why = d.leader_reason or ("the operator's change-leader"
+                                      if d.rank_first == d.new_leader_id else d.reason)
+            self._change_leader(d.new_leader_id, why)
+
+    def _formation_for(self, leader_id: int) -> FormationSpec | None:
+        """The plan's formation re-formed around ``leader_id``: the plan itself for its own
+        leader, else ``with_leader`` keeping the plan's leader in a slot at its old place
+        (so it can come back, or fly under an operator-chosen leader). Every aircraft keeps
+        its place relative to every other, so merging back restores the same slots. None
+        when ``leader_id`` is not in the plan or the plan cannot be re-formed around it."""
+        if self._plan is None:
+            return None
+        if leader_id in self._derived:
+            return self._derived[leader_id]
+        drone = self._plan.drone_by_id(leader_id)
+        if drone is None:
+            log.warning("cannot re-form around aircraft %s: not in formation %s", leader_id,
+                        self._plan.name)
+            return None
+        if drone.is_leader:
+            derived = self._plan
+        else:
+            try:
+                derived = self._plan.with_leader(drone.name, keep_old_leader=True)
+            except FormationError as exc:
+                log.warning("cannot re-form around aircraft %s: %s", leader_id, exc)
+                return None
+        self._derived[leader_id] = derived
+        return derived
+
+    def _rank_first(self, aircraft_id: int) -> None:
+        """The operator's change-leader re-ranks: ``aircraft_id`` becomes rank 0 of the
+        succession list this aircraft uses, the others keep their order behind it."""
+        if self._plan is None or self._plan.drone_by_id(aircraft_id) is None:
+            self.counters["leader_change_rejected"] += 1
+            log.warning("change leader to %s ignored: not in the formation", aircraft_id)
+            return
+        self._order = [aircraft_id, *(i for i in self._order if i != aircraft_id)]
+
+    def _change_leader(self, new_id: int, why: str) -> None:
+        """Follow ``new_id`` (or lead, if it is this aircraft), in the formation derived for
+        it. A leader that gives up the lead drops its leader hold and becomes a follower;
+        either way the formation controller starts afresh on the new leader."""
+        formation = self._formation_for(new_id)
+        if formation is None:
+            self.counters["leader_change_rejected"] += 1
+            return
+        me = self.config.aircraft_id
+        was_leading = self.role == "leader"
+        old = self.leader_id
+        self.leader_id = new_id
+        self.formation = formation
+        self.counters["leader_changes"] += 1
+        if new_id == me:
+            self.counters["leader_elections"] += 1
+            log.warning("aircraft %s: takes the lead from %s: %s", me, old, why)
+            self._take_the_lead()
+        else:
+            if was_leading:
+                self.counters["leader_yields"] += 1
+                self._lead_hold = None
+            log.warning("aircraft %s: %s to leader %s (was %s): %s", me,
+                        "yields the lead and follows" if was_leading else "follows", new_id,
+                        old, why)
+        self._refresh_leading()
+        self.controller.reset()
 
     def _paced(self, nav: Proposal, own: LocalState, now: float) -> Proposal:
         """A formation leader's navigation heading, slewed at the formation's turn-rate
@@ -500,6 +557,7 @@ class Supervisor:
         log.warning("formation changed from %s to %s by the operator", self.formation.name,
                     new.name)
         self.formation = new
+        self._plan, self._derived = new, {}  # later leader changes derive from it
         self.counters["formation_changes"] += 1
         self._refresh_leading()
         self.controller.reset()

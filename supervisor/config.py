@@ -32,7 +32,14 @@ class ConfigProblems(ConfigError):
 
 @dataclass(frozen=True, slots=True)
 class Timeouts:
-    """Data ages (s) that trigger the failsafe stages; see rules/README.md."""
+    """Data ages (s) that trigger the failsafe stages; see rules/README.md.
+
+    Succession (``rules/succession.clp``): the k-th successor of a lost leader elects itself
+    after ``leader_lost_s + (k - 1) * succession_grace_s`` (the grace must exceed a radio
+    broadcast period plus the link latency, so the first successor is heard first); a
+    better-ranked aircraft heard with fresh data for ``rejoin_confirm_s`` takes the lead
+    back (against flapping on a lossy link).
+    """
 
     telemetry_stale_s: float = 1.0
     leader_stale_s: float = 5.0
@@ -40,6 +47,8 @@ class Timeouts:
     loiter_s: float = 60.0
     leader_lost_s: float = 15.0
     ready_grace_s: float = 10.0
+    succession_grace_s: float = 3.0
+    rejoin_confirm_s: float = 2.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -234,6 +243,13 @@ def parse_config(data: dict[str, Any], source: Path) -> Config:
     })
     if not timeouts.leader_stale_s < timeouts.leader_lost_s:
         r.problems.append("timeouts: leader_stale_s must be below leader_lost_s")
+    if not timeouts.succession_grace_s > 2.0 / own_state_hz:
+        r.problems.append(f"timeouts.succession_grace_s: {timeouts.succession_grace_s:g} must "
+                          f"exceed two radio broadcast periods ({2.0 / own_state_hz:g} s at "
+                          f"loop.own_state_hz {own_state_hz:g}): the first successor must be "
+                          "heard before the second acts")
+    if not timeouts.rejoin_confirm_s < timeouts.leader_lost_s:
+        r.problems.append("timeouts: rejoin_confirm_s must be below leader_lost_s")
     formation_file = r.path("formation", "file")
     rules_dir = r.path("rules", "dir", must_be_dir=True)
     mission_file = r.path("mission", "file")

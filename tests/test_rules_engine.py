@@ -173,7 +173,8 @@ def test_non_finite_inputs_never_reach_clips(caplog: pytest.LogCaptureFixture) -
             d = engine.tick(tick_input(k * 0.1, peers=peers, proposals=props,
                                        leader_age=math.nan))
         assert not d.fallback
-        assert engine.faults.sanitised_values == 3 * 7
+        # 7 values, plus the peer's and the leader's ages again as their ``heard`` facts
+        assert engine.faults.sanitised_values == 3 * 9
         # a NaN formation heading is "no opinion": not the formation module
         assert d.module != Module.FORMATION
     warned = [r for r in caplog.records if "non-finite" in r.getMessage()]
