@@ -94,8 +94,8 @@
   (if (< (member$ ?best ?order) (member$ ?cur ?order)) then
     (return (str-cat ?who " (rank " (- (member$ ?best ?order) 1) ") is heard again, ranked "
                      "before leader " ?cur ": it leads")))
-  (return (str-cat "leader " ?cur " lost (silent " (integer (heard-age ?cur)) " s > "
-                   (integer ?lost) " s): " ?who " is the best-ranked aircraft heard, it leads")))
+  (return (str-cat "leader " ?cur " lost (silent " (format nil "%.1f" (heard-age ?cur))
+                   " s > " (format nil "%.1f" ?lost) " s): " ?who " is the best-ranked aircraft heard, it leads")))
 
 (defrule follow-best-ranked
   "The leader is the best-ranked aircraft heard, or this aircraft: switch when it is not."

@@ -465,7 +465,7 @@ class Supervisor:
             if was_leading:
                 self.counters["leader_yields"] += 1
                 self._lead_hold = None
-            log.warning("aircraft %s: %s to leader %s (was %s): %s", me,
+            log.warning("aircraft %s: %s leader %s (was %s): %s", me,
                         "yields the lead and follows" if was_leading else "follows", new_id,
                         old, why)
         self._refresh_leading()
