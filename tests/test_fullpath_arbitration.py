@@ -559,6 +559,79 @@ def test_operator_change_leader_to_self_takes_the_lead(rig_factory: Any,
     assert abs(angle_diff(f.heading, to_wp)) < 10.0, (f.heading, to_wp)
 
 
+def test_operator_change_leader_is_not_undone_by_the_rank_rule(rig_factory: Any,
+                                                               v3: FormationSpec) -> None:
+    """The operator's change-leader re-ranks: with the old leader still heard, the "best-
+    ranked aircraft heard leads" rule keeps the chosen leader."""
+    rig = rig_factory(formation=v3, timeouts={"rejoin_confirm_s": 0.5})
+    flight = in_formation_flight(rig)
+    flight.run(1.0)
+    rig.operator(CHANGE_LEADER, argument=2)
+    flight.run(10.0)
+    st = flight.status()
+    assert st["LeaderId"] == 2 and st["Role"] == ROLE_FOLLOWER
+    assert rig.sup is not None and rig.sup.counters["leader_changes"] == 1
+    assert rig.sup.counters["leader_yields"] == 0
+
+
+_FAST_SUCCESSION = {"leader_stale_s": 1.0, "leader_hold_s": 1.0, "leader_lost_s": 2.0,
+                    "succession_grace_s": 1.0, "rejoin_confirm_s": 0.5}
+
+
+def test_self_elected_leader_yields_when_the_old_leader_is_heard_again(
+        rig_factory: Any, v3: FormationSpec) -> None:
+    """A radio blackout: this aircraft (first successor) elects itself after leader_lost_s;
+    when the old leader is heard again it follows it, in the flight plan's slot."""
+    rig = rig_factory(formation=v3, timeouts=_FAST_SUCCESSION)
+    flight = in_formation_flight(rig)
+    flight.run(1.0)
+    flight.heard = set()
+    flight.run(1.9)
+    assert flight.status()["LeaderId"] == 0
+    flight.run(0.4)
+    st = flight.status()
+    assert st["LeaderId"] == 1 and st["Role"] == ROLE_LEADER
+    flight.run(2.0)
+    assert flight.status()["LeaderId"] == 1
+    flight.heard = {0, 2}
+    flight.run(0.3)  # fresh, not yet confirmed
+    assert flight.status()["LeaderId"] == 1
+    flight.run(1.0)
+    st = flight.status()
+    assert st["LeaderId"] == 0 and st["Role"] == ROLE_FOLLOWER
+    sup = rig.sup
+    assert sup is not None and sup.formation is v3  # the flight plan's formation, slots too
+    assert sup.counters["leader_elections"] == 1 and sup.counters["leader_yields"] == 1
+    assert sup._lead_hold is None
+    f = flight.last
+    assert f is not None and f.in_control
+    assert_status(st, module=Module.FORMATION, mode=Mode.MAINTAIN)
+
+
+def test_second_successor_waits_one_grace_then_follows_the_first(
+        rig_factory: Any, v3: FormationSpec) -> None:
+    """Aircraft 2 (second successor) does not elect itself at leader_lost_s: aircraft 1 is
+    heard, so it follows aircraft 1 instead, in the slot derived from the flight plan."""
+    rig = rig_factory(aircraft_id=2, formation=v3, timeouts=_FAST_SUCCESSION)
+    leader = Aircraft(0.0, 200.0, 0.0)
+    own = Aircraft(*slot_of(leader, cross=-SLOT_CROSS), 0.0)
+    flight = Flight(rig, own, leader, {1: Aircraft(*slot_of(leader), 0.0)})
+    flight.run(1.0)
+    flight.heard = set()  # nobody heard: the blackout
+    flight.run(2.5)  # past leader_lost_s, inside the grace
+    assert flight.status()["LeaderId"] == 0
+    flight.heard = {1}  # aircraft 1 heard again (leading, as it happens)
+    flight.run(0.5)
+    st = flight.status()
+    assert st["LeaderId"] == 1 and st["Role"] == ROLE_FOLLOWER
+    sup = rig.sup
+    assert sup is not None and sup.formation is not None
+    assert sup.formation.drone_by_id(0) is not None  # the old leader keeps a slot
+    g = sup.formation.slot_geometry("3")
+    assert (g.along, g.cross) == pytest.approx((0.0, -2 * SLOT_CROSS))
+    assert sup.counters["leader_elections"] == 0
+
+
 # ====================================================================== failsafes
 def test_own_telemetry_stale_stops_commanding(rig_factory: Any, v3: FormationSpec) -> None:
     rig = rig_factory(formation=v3, timeouts={"telemetry_stale_s": 0.5})
