@@ -438,8 +438,7 @@ class Supervisor:
         """The operator's change-leader re-ranks: ``aircraft_id`` becomes rank 0 of the
         succession list this aircraft uses, the others keep their order behind it."""
         if self._plan is None or self._plan.drone_by_id(aircraft_id) is None:
-            self.counters["leader_change_rejected"] += 1
-            log.warning("change leader to %s ignored: not in the formation", aircraft_id)
+            log.warning("re-ranking %s ignored: not in the formation", aircraft_id)
             return
         self._order = [aircraft_id, *(i for i in self._order if i != aircraft_id)]
 
