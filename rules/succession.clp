@@ -17,7 +17,8 @@
 ;;;   included, when it leads) that has been heard with fresh data (age <= leader-stale-s)
 ;;;   for rejoin-confirm-s takes the lead back: the old leader coming back leads again, a
 ;;;   self-elected leader becomes a follower, and partitions that heal merge on the
-;;;   best-ranked aircraft. A lossy link only ever delays the confirmation.
+;;;   best-ranked aircraft. A lossy link only ever delays the confirmation; while a better
+;;;   rank's confirmation runs, no worse one is taken instead (one switch, not one per rank).
 ;;; * The operator's change-leader re-ranks (operator.clp: request rank-first): the chosen
 ;;;   aircraft is rank 0 of the list, so this rule keeps it as leader.
 ;;;
@@ -63,6 +64,10 @@
   (return (any-factp ((?f fresh-since))
                      (and (eq ?f:id ?id) (>= (- ?now ?f:since) ?confirm)))))
 
+(deffunction heard-fresh (?id)
+  "Aircraft ?id is heard with fresh data (its confirmation clock runs)."
+  (return (any-factp ((?f fresh-since)) (eq ?f:id ?id))))
+
 (deffunction may-elect-self (?order ?me ?lost ?grace)
   "Every aircraft ranked before ?me is silent longer than its rank-dependent timeout."
   (bind ?r-me (member$ ?me ?order))
@@ -83,7 +88,10 @@
         (return ?me))
       (return ?cur))
     (if (< ?i ?r-cur) then
+      ;; the best-ranked one heard fresh: once confirmed it leads; until then nobody
+      ;; worse-ranked is taken instead (merging goes straight to it, not rank by rank)
       (if (heard-back ?id ?now ?confirm) then (return ?id))
+      (if (heard-fresh ?id) then (return ?cur))
      else
       (if (<= (heard-age ?id) ?lost) then (return ?id))))
   (return ?cur))
