@@ -29,7 +29,7 @@ from supervisor.formation import make_controller, templates
 from supervisor.formation.base import FormationOutput
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.spec import DroneSpec, FormationSpec, load_formation
-from supervisor.formation.turns import leader_turn_limit
+from supervisor.formation.turns import course_rate_limit, leader_turn_limit
 from supervisor.geodesy import LocalFrame
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
@@ -183,6 +183,7 @@ class Supervisor:
         self._paced_heading: float | None = None
         self._wind_sample_t: float | None = None
         self._turn_limit: float | None = None
+        self._turn_limit_wind = 0
         self._refresh_leading()
         self.last: TickReport | None = None
         self._closed = False
@@ -335,7 +336,8 @@ class Supervisor:
         leader changes: the followers give way to their leader (it leaves personal-space
         conflicts with them to them and still reacts in emergency space: a leader that
         dodged its followers would move the very reference they dead-reckon), and the leader
-        turns no faster than they can follow (``supervisor.formation.turns``)."""
+        turns no faster than they can follow (``supervisor.formation.turns``: in the
+        wind estimate's speed, rounded up to whole m/s; recomputed when that changes)."""
         led = self.formation if self.role == "leader" else None
         self.avoidance.give_way = frozenset(
             d.aircraft_id for d in led.followers()) if led is not None else frozenset()
@@ -343,7 +345,8 @@ class Supervisor:
         if led is not None:
             try:
                 self._turn_limit = leader_turn_limit(led, self.config.limits,
-                                                     self.config.limits.cruise_speed)
+                                                     self.config.limits.cruise_speed,
+                                                     self._turn_limit_wind)
             except (KeyError, FormationError) as exc:
                 self.counters["slot_errors"] += 1
                 log.warning("no turn-rate limit for formation %s: %s", led.name, exc)
@@ -489,10 +492,22 @@ class Supervisor:
         where the airspeed leaves ``FORMATION_SPEED_RESERVE`` either side in the wind
         estimate: a leader holding 20 m/s over the ground into an 8 m/s headwind flies at
         28 m/s, the airframe's limit, and no follower can catch up."""
+        wind = self.wind.wind(now)
+        w_speed = wind.speed if wind is not None else 0.0
+        # planned for the wind rounded up; lowered only 1.5 m/s below (no recomputing
+        # every tick for an estimate that hovers about a whole number)
+        if w_speed > self._turn_limit_wind or w_speed < self._turn_limit_wind - 1.5:
+            self._turn_limit_wind = math.ceil(w_speed)
+            self._refresh_leading()
         limit = self._turn_limit
         if limit is None or nav.heading is None:
             self._paced_heading = None
             return nav
+        # the limit is of the air heading; the route is a ground course
+        telem = self.state.own
+        limit = course_rate_limit(limit, own.course, telem.airspeed if telem is not None
+                                  else self.config.limits.cruise_speed,
+                                  (wind.east, wind.north) if wind is not None else None)
         prev = self._paced_heading
         last = self.last
         if (prev is None or self._last_tick is None or last is None

@@ -106,3 +106,34 @@ def test_predictive_dead_reckons_a_turning_leader_in_wind_better_than_over_the_g
         errs[name] = math.hypot(est.x - truth.x, est.y - truth.y)
     assert errs["air"] < 0.1
     assert errs["ground"] > 2.0
+
+
+def test_formation_turn_rate_in_wind_keeps_the_slots_margins_at_every_heading() -> None:
+    from supervisor.formation.templates import make_formation
+    from supervisor.formation.turns import (
+        course_rate_limit,
+        formation_turn_rate,
+        leader_turn_limit,
+    )
+
+    v3 = make_formation("v", 3, 40.0)
+    calm = leader_turn_limit(v3, LIM, 20.0)
+    assert calm is not None
+    rates = [leader_turn_limit(v3, LIM, 20.0, w) for w in (0.0, 2.0, 4.0, 8.0)]
+    assert rates[0] == calm
+    assert all(a is not None and b is not None and a > b for a, b in zip(rates, rates[1:]))
+    w8 = rates[-1]
+    assert w8 is not None
+    # at the limit, heading into an 8 m/s wind: the course turns V_a / V_g faster than the
+    # heading, and the inside slot's airspeed still keeps the 3 m/s reserve
+    course_rate = course_rate_limit(w8, 0.0, 20.0, (0.0, -8.0))
+    assert course_rate == pytest.approx(w8 * 20.0 / 12.0)
+    inside_cross = max(abs(v3.slot_geometry(d.name).cross) for d in v3.followers())
+    assert 20.0 - course_rate * inside_cross >= LIM.min_speed + 3.0 - 0.1
+    # downwind the course turns slower than the heading; no wind: the same
+    assert course_rate_limit(w8, math.pi, 20.0, (0.0, -8.0)) == pytest.approx(w8 * 20 / 28)
+    assert course_rate_limit(w8, 1.0, 20.0, None) == w8
+    # a wind as strong as the airspeed leaves no turn at all; bad winds are refused
+    assert formation_turn_rate([v3.slot_geometry("2")], LIM, 20.0, wind_speed=20.0) == 0.0
+    with pytest.raises(ValueError):
+        formation_turn_rate([], LIM, 20.0, wind_speed=-1.0)
