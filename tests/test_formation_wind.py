@@ -3,6 +3,7 @@ on that course, and the leader dead-reckoned in the air mass."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -121,7 +122,7 @@ def test_formation_turn_rate_in_wind_keeps_the_slots_margins_at_every_heading() 
     assert calm is not None
     rates = [leader_turn_limit(v3, LIM, 20.0, w) for w in (0.0, 2.0, 4.0, 8.0)]
     assert rates[0] == calm
-    assert all(a is not None and b is not None and a > b for a, b in zip(rates, rates[1:]))
+    assert all(a is not None and b is not None and a > b for a, b in itertools.pairwise(rates))
     w8 = rates[-1]
     assert w8 is not None
     # at the limit, heading into an 8 m/s wind: the course turns V_a / V_g faster than the
