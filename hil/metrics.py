@@ -129,19 +129,20 @@ def formation_at(ss: list[Sample], original_leader: int) -> Instant:
     """The formation's groups at one instant from the samples ``ss`` of that time.
 
     A live supervisor belongs to the group of the leader it follows (``leader_id``); a dead
-    one (``leader_id`` None) believes nothing. The main group is the original leader's if it
-    still leads, else the largest (ties: the lowest leader id). Dead aircraft are counted
-    with the main group (their slot errors decide)."""
+    one (``leader_id`` None) believes nothing. The main group is the largest; of groups as
+    large, the original leader's, else the lowest leader id's (a leader cut off from its
+    followers, whose radio died, does not make the formation that re-formed without it the
+    splinter). Dead aircraft are counted with the main group (their slot errors decide)."""
     group: dict[int, int] = {s.aircraft: s.leader_id for s in ss if s.leader_id is not None}
     leaders = frozenset(i for i, lead in group.items() if lead == i)
-    if not group or original_leader in leaders:
+    if not group:
         main = original_leader
     else:
         sizes: defaultdict[int, int] = defaultdict(int)
         for lead in group.values():
             sizes[lead] += 1
         pool = leaders or frozenset(sizes)
-        main = min(pool, key=lambda i: (-sizes.get(i, 0), i))
+        main = min(pool, key=lambda i: (-sizes.get(i, 0), i != original_leader, i))
     members = frozenset(s.aircraft for s in ss
                         if s.leader_id is None or s.leader_id == main or s.aircraft == main)
     return Instant(main, leaders, members)

@@ -156,3 +156,19 @@ def test_min_separation_after_the_join_excludes_a_close_pass_during_it() -> None
     assert m["min_separation_after_join_m"] == pytest.approx(40.0, abs=1e-6)
     assert m["min_separation_after_join_at_s"] >= SC.join_s
     assert "after the join 40.0 m" in summary_table(m)
+
+
+def test_the_main_group_is_the_largest_a_cut_off_leader_is_the_splinter() -> None:
+    def at(who: dict[int, int | None]) -> list[Sample]:
+        return [Sample(0.0, i, 0.0, 0.0, 0.0, 0.0, 20.0, "maintain", "formation",
+                       leader_id=lead) for i, lead in who.items()]
+
+    # the old leader (0) lost its radio and still leads itself; 1 and 2 re-formed on 1
+    inst = formation_at(at({0: 0, 1: 1, 2: 1}), original_leader=0)
+    assert inst.split and inst.main_leader == 1 and inst.main_group == {1, 2}
+    # a blackout: everyone leads itself; groups as large: the original leader's is main
+    inst = formation_at(at({0: 0, 1: 1, 2: 2}), original_leader=0)
+    assert inst.main_leader == 0 and inst.main_group == {0}
+    # one formation
+    inst = formation_at(at({0: 0, 1: 0, 2: 0}), original_leader=0)
+    assert not inst.split and inst.main_group == {0, 1, 2}
