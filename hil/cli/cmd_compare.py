@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 
 from hil.cli.cmd_fly import fly
@@ -22,6 +23,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fdm", choices=("jsbsim", "pointmass"))
     p.add_argument("--duration", type=float)
     p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--seeds", metavar="N|S,S,...",
+                   help="fly N seeds from the scenario's own (or the seeds listed), in a "
+                        "process per core, and print one line per flight and the worst")
+    p.add_argument("--wind-from", metavar="N|DEG,DEG,...",
+                   help="also turn the scenario's wind to blow from each of these "
+                        "directions (degrees), or from N evenly spaced ones")
+    p.add_argument("--algorithms", default="thesis,predictive", metavar="A,B",
+                   help="with --seeds/--wind-from: which algorithms (default: both)")
     p.set_defaults(func=run)
 
 
@@ -69,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
         from hil.scenario import resolve_scenario
 
         out = out / f"{resolve_scenario(args.scenario).stem}-compare"
+    if args.seeds or args.wind_from:
+        return run_sweep(args, out)
     th = fly(args.scenario, out / "thesis", algorithm="thesis", fdm=args.fdm,
              duration=args.duration, plots=not args.no_plots)
     pr = fly(args.scenario, out / "predictive", algorithm="predictive", fdm=args.fdm,
@@ -77,4 +88,40 @@ def run(args: argparse.Namespace) -> int:
     (out / "compare.json").write_text(json.dumps({"thesis": th, "predictive": pr}, indent=2,
                                                  default=float) + "\n")
     print(table)
+    return 0
+
+
+def run_sweep(args: argparse.Namespace, out: Path) -> int:
+    """``--seeds`` / ``--wind-from``: every seed in every wind direction, both algorithms."""
+    from hil import sweep
+    from hil.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    changes: dict[str, object] = {}
+    if args.fdm:
+        changes["fdm"] = args.fdm
+    if args.duration:
+        changes["duration_s"] = args.duration
+    if changes:
+        sc = sc.with_(**changes)
+    try:
+        seeds = sweep.parse_seeds(args.seeds, sc.seed) if args.seeds else [sc.seed]
+        dirs: list[float | None] = (list(sweep.parse_directions(args.wind_from))
+                                    if args.wind_from else [None])
+    except ValueError as exc:
+        print(f"hil-bench compare: {exc}", file=sys.stderr)
+        return 2
+    algos = [a.strip() for a in args.algorithms.split(",") if a.strip()]
+    if not algos or any(a not in ("thesis", "predictive") for a in algos):
+        print(f"hil-bench compare: --algorithms {args.algorithms!r}: thesis and/or "
+              "predictive", file=sys.stderr)
+        return 2
+    vs = sweep.variants(sc, seeds, dirs, algos, out)
+    print(f"flying {len(vs)} flights of {sc.name} ...", file=sys.stderr)
+    metrics = sweep.fly_variants(vs, plots=not args.no_plots)
+    rows = [sweep.row(v, m) for v, m in zip(vs, metrics, strict=True)]
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep.json").write_text(json.dumps(rows, indent=2, default=float) + "\n")
+    print(sweep.table(sc, rows))
+    print(f"outputs in {out}/: sweep.json, and per flight seedN[-fromDDD]/ALGORITHM/")
     return 0

@@ -11,9 +11,12 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from hil.metrics import compute_metrics, summary_table, write_outputs
+
+if TYPE_CHECKING:
+    from hil.scenario import Scenario
 
 MODES = ("inprocess", "realtime")
 
@@ -67,11 +70,8 @@ def fly(scenario: str, out: Path, *, algorithm: str | None = None, fdm: str | No
         ) -> dict[str, Any]:
     """Fly and write everything; returns the metrics (``realtime`` mode adds a ``realtime``
     section: late and skipped steps, supervisor process health)."""
-    from hil.bench import Bench, BenchResult
     from hil.scenario import load_scenario
 
-    if mode not in MODES:
-        raise ValueError(f"mode {mode!r} is not one of {', '.join(MODES)}")
     sc = load_scenario(scenario)
     changes: dict[str, object] = {}
     if fdm:
@@ -80,6 +80,18 @@ def fly(scenario: str, out: Path, *, algorithm: str | None = None, fdm: str | No
         changes["duration_s"] = duration
     if changes:
         sc = sc.with_(**changes)
+    return fly_scenario(sc, out, algorithm=algorithm, plots=plots, quiet=quiet, mode=mode,
+                        channel_prefix=channel_prefix, channel_offset=channel_offset)
+
+
+def fly_scenario(sc: Scenario, out: Path, *, algorithm: str | None = None,
+                 plots: bool = True, quiet: bool = False, mode: str = "inprocess",
+                 channel_prefix: str = "vcan", channel_offset: int = 0) -> dict[str, Any]:
+    """:func:`fly` for a scenario already loaded (and perhaps changed: ``hil.sweep``)."""
+    from hil.bench import Bench, BenchResult
+
+    if mode not in MODES:
+        raise ValueError(f"mode {mode!r} is not one of {', '.join(MODES)}")
     algo = algorithm or sc.algorithm
     show = None if quiet else progress_bar(f"{sc.name} ({algo}, {mode})")
     res: BenchResult
