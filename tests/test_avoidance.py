@@ -38,6 +38,7 @@ from supervisor.model import (
     wrap_2pi,
     wrap_pi,
 )
+from supervisor.wind import Wind
 
 LIMITS = AircraftLimits()
 PARAMS = AvoidanceParams(personal_space=20.0, emergency_space=10.0)
@@ -773,18 +774,251 @@ def test_personal_horizon_is_checked() -> None:
         AvoidanceParams(personal_space=20.0, emergency_space=10.0, personal_horizon_s=1.0)
 
 
-def test_a_peer_silent_too_long_coasts_out() -> None:
-    """A track older than peer_coast_s is dropped, not dead-reckoned into a ghost whose age
-    margin would push everyone about."""
-    own = st_(0, 0, c=NORTH)
+# ---------------------------------------------------------------------- wind
+
+
+def test_per_heading_bounds_are_ground_speed_bounds() -> None:
+    from supervisor.wind import ground_speed_bounds
+
+    heads = np.linspace(0.0, 2 * math.pi, 37)
+    for wind in (None, Wind(0.0, -8.0), Wind(5.0, -6.0), Wind(-20.0, 3.0)):
+        lo, hi = resolution._ground_bounds(heads, wind, LIMITS)
+        for h, a, b in zip(heads, lo, hi, strict=True):
+            assert (a, b) == pytest.approx(ground_speed_bounds(float(h), wind, LIMITS), abs=1e-9)
+
+
+def _side_threat_tick(wind: Wind | None, pref_speed: float) -> Proposal:
+    """A peer keeping station 15 m abeam (personal space): the resolution runs; the
+    formation wants ``pref_speed`` over the ground, straight north."""
     ca = CollisionAvoidance(1, LIMITS, PARAMS)
-    old = st_(0, 15, c=NORTH, t=0.0)  # moving with us: still 15 m ahead when projected
-    (th,) = ca.assess(own, {2: old}, 9.0)
-    assert th.zone is Zone.EMERGENCY or th.zone is Zone.PERSONAL
-    assert ca.assess(own, {2: old}, 10.5) == []
-    assert ca.counters["coasted_out"] == 1
+    gs = 20.0 if wind is None else 20.0 + wind.north
+    own = st_(0, 0, v=gs, c=NORTH)
+    peer = st_(-15, 0, v=gs, c=NORTH)
+    out = ca.update(own, {2: peer}, 0.0, straight(NORTH, speed=pref_speed), wind=wind)
+    assert out.proposal is not None and out.proposal.speed is not None
+    return out.proposal
+
+
+def test_tailwind_escape_flies_ground_speeds_above_max_airspeed() -> None:
+    from supervisor.wind import ground_speed_bounds
+
+    tail = Wind(0.0, 8.0)  # flying north: 23-36 m/s over the ground
+    p = _side_threat_tick(tail, pref_speed=34.0)
+    assert p.speed > LIMITS.max_speed  # type: ignore[operator]
+    lo, hi = ground_speed_bounds(p.heading, tail, LIMITS)  # type: ignore[arg-type]
+    assert lo - 1e-9 <= p.speed <= hi + 1e-9  # type: ignore[operator]
+    # still air: the same wish is clamped to the airspeed range, as before
+    assert _side_threat_tick(None, pref_speed=34.0).speed <= LIMITS.max_speed  # type: ignore[operator]
+    # and a slow wish in a tailwind is never below what min airspeed makes over the ground
+    p = _side_threat_tick(tail, pref_speed=10.0)
+    lo, hi = ground_speed_bounds(p.heading, tail, LIMITS)  # type: ignore[arg-type]
+    assert p.speed >= lo - 1e-9 and lo > LIMITS.min_speed  # type: ignore[operator]
+
+
+def test_headwind_escape_flies_ground_speeds_below_min_airspeed() -> None:
+    from supervisor.wind import ground_speed_bounds
+
+    head = Wind(0.0, -8.0)  # flying north: 7-20 m/s over the ground
+    p = _side_threat_tick(head, pref_speed=9.0)
+    assert p.speed < LIMITS.min_speed  # type: ignore[operator]
+    lo, hi = ground_speed_bounds(p.heading, head, LIMITS)  # type: ignore[arg-type]
+    assert lo - 1e-9 <= p.speed <= hi + 1e-9  # type: ignore[operator]
+    p = _side_threat_tick(head, pref_speed=30.0)
+    lo, hi = ground_speed_bounds(p.heading, head, LIMITS)  # type: ignore[arg-type]
+    assert p.speed <= hi + 1e-9 and hi < LIMITS.max_speed  # type: ignore[operator]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    we=st.floats(-12, 12),
+    wn=st.floats(-12, 12),
+    own_course=st.floats(0, 2 * math.pi),
+    peers=st.lists(
+        st.tuples(st.floats(-40, 40), st.floats(-40, 40), st.floats(0, 2 * math.pi)),
+        min_size=1,
+        max_size=4,
+    ),
+    pref_speed=st.floats(0, 45),
+)
+def test_escapes_stay_within_the_ground_speed_bounds(
+    we: float, wn: float, own_course: float, peers: list, pref_speed: float
+) -> None:
+    from supervisor.wind import air_targets, ground_speed_bounds
+
+    wind = Wind(we, wn)
+    lo, hi = ground_speed_bounds(own_course, wind, LIMITS)
+    own = st_(0, 0, v=0.5 * (lo + hi), c=own_course)
+    table = {10 + i: st_(x, y, v=20.0, c=c) for i, (x, y, c) in enumerate(peers)}
+    ca = CollisionAvoidance(3, LIMITS, PARAMS)
+    out = ca.update(own, table, 0.0, straight(own_course, speed=pref_speed), wind=wind)
+    if out.proposal is None:
+        return
+    p = out.proposal
+    assert p.heading is not None and p.speed is not None
+    lo, hi = ground_speed_bounds(p.heading, wind, LIMITS)
+    assert lo - 1e-9 <= p.speed <= hi + 1e-9
+    if p.speed > 0.0:  # the wind triangle can fly it within the airspeed range
+        _, va = air_targets(p.heading, p.speed, wind, LIMITS)
+        assert va is not None and LIMITS.min_speed <= va <= LIMITS.max_speed
+
+
+@pytest.mark.parametrize("geometry", ["side", "head-on", "crossing"])
+def test_still_air_wind_is_no_wind(geometry: str) -> None:
+    """A zero wind estimate takes the air-mass path and must choose what no wind does."""
+    own = st_(0, 0, v=21.0, c=NORTH)
+    peer = {
+        "side": st_(-15, 0, c=NORTH),
+        "head-on": st_(2, 60, c=SOUTH),
+        "crossing": st_(-50, 50, c=EAST),
+    }[geometry]
+    outs = []
+    for wind in (None, Wind(0.0, 0.0)):
+        ca = CollisionAvoidance(1, LIMITS, PARAMS)
+        outs.append(ca.update(own, {2: peer}, 0.0, straight(NORTH, speed=22.0), wind=wind))
+    a, b = outs
+    assert a.proposal is not None and b.proposal is not None
+    assert a.resolution == b.resolution
+    assert b.proposal.heading == pytest.approx(a.proposal.heading, abs=1e-9)
+    assert b.proposal.speed == pytest.approx(a.proposal.speed, abs=1e-9)
+    bad = CollisionAvoidance(1, LIMITS, PARAMS)
+    c = bad.update(own, {2: peer}, 0.0, straight(NORTH, speed=22.0), wind=Wind(math.nan, 0.0))
+    assert c.proposal == a.proposal and bad.counters["rejected_wind"] == 1
+
+
+# ---------------------------------------------------------------------- silent peers
+
+SUP = AvoidanceParams(personal_space=20.0, emergency_space=10.0, margin_per_second_of_age=1.5)
+
+
+@pytest.mark.parametrize("age", [5.0, 15.0, 40.0])
+def test_a_silent_peer_stays_a_hazard_while_it_could_be_near(age: float) -> None:
+    """A peer that stops reporting is dead-reckoned straight on: still a hazard at 15 s and
+    40 s of silence (beyond peer_coast_s it is a silent track), with the margin it had."""
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    own = st_(0, 15 + 20 * age, c=NORTH, t=age)
+    last = st_(0, 0, c=NORTH, t=0.0)  # flew on with us: 15 m behind when dead-reckoned
+    (th,) = ca.assess(own, {2: last}, age)
+    assert th.zone is Zone.EMERGENCY
+    assert th.distance == pytest.approx(15.0)
+    assert th.silent is (age > PARAMS.peer_coast_s)
+    assert ca.counters["silent_tracked"] == (1 if age > PARAMS.peer_coast_s else 0)
+    out = ca.update(own, {2: last}, age)
+    assert out.proposal is not None and out.threats[0].silent is th.silent
+
+
+def test_a_silent_track_keeps_the_margin_it_had_and_holds_its_altitude() -> None:
+    ca = CollisionAvoidance(1, LIMITS, SUP)
+    last = st_(0, 0, 100.0, c=NORTH, vs=1.0, w=0.2, t=0.0)
+    for age in (20.0, 60.0):
+        own = st_(0, 20 * age + 36.0, 110.0, c=NORTH, t=age)
+        (th,) = ca.assess(own, {2: last}, age)
+        assert th.silent
+        # straight on at 20 m/s (no turn), climb extrapolated for peer_coast_s only
+        assert th.horizontal_distance == pytest.approx(36.0)
+        assert th.vertical_distance == pytest.approx(0.0)
+        # margin capped at 1.5 m/s x 10 s = 15 m: 36 m is outside personal space + 15
+        assert th.zone is Zone.SYNCHRONIZATION
+    assert SUP.age_margin_max == pytest.approx(15.0)
+    capped = AvoidanceParams(personal_space=20, emergency_space=10, max_age_margin=4.0)
+    assert capped.age_margin_max == 4.0
+
+
+def test_a_silent_peer_is_dropped_once_outside_everything_it_can_reach() -> None:
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    last = st_(0, 0, c=SOUTH, t=0.0)
+    # 11 s of silence, 20 s with the horizon: at most 560 m + personal space from its last fix
+    near = st_(0, 550, c=NORTH, t=11.0)
+    (th,) = ca.assess(near, {2: last}, 11.0)
+    assert th.silent and th.zone is Zone.FAR  # far, but it could be here: kept
+    towards = st_(0, 700, c=SOUTH, t=11.0)
+    assert len(ca.assess(towards, {2: last}, 11.0)) == 1  # outside but closing: kept
+    away = st_(0, 700, c=NORTH, t=11.0)
+    assert ca.assess(away, {2: last}, 11.0) == []
+    assert ca.counters["silent_dropped_clear"] == 1
+    assert ca.assess(near, {2: last}, 12.0) == []  # stays dropped
+    # it reports again: a peer like any other; silent again later: a new silent track
+    fresh = st_(0, 0, c=SOUTH, t=12.0)
+    assert len(ca.assess(near, {2: fresh}, 12.0)) == 1
+    (th,) = ca.assess(replace(near, t=23.0), {2: fresh}, 23.0)
+    assert th.silent and ca.counters["silent_tracked"] == 2
+    # in a wind the reachable set drifts with the air mass
+    ca2 = CollisionAvoidance(1, LIMITS, PARAMS)
+    downwind = st_(0, 700, c=NORTH, t=11.0)
+    assert len(ca2.assess(downwind, {2: last}, 11.0, wind=Wind(0.0, 10.0))) == 1
+    assert ca2.assess(downwind, {2: last}, 11.0, wind=Wind(0.0, -10.0)) == []
+
+
+def test_a_silent_ghost_that_stays_far_is_dropped_and_one_alongside_is_kept() -> None:
+    """A peer out of radio range, or an old leader whose formation turned away, stops
+    counting after silent_clear_s beyond watch space; a dead follower flying on in its slot
+    stays watched (it may really be there) but pushes nobody out of a 40 m slot."""
+    ca = CollisionAvoidance(1, LIMITS, SUP)
+    ghost = st_(-300, 0, c=NORTH, t=0.0)  # 300 m to the west, flying parallel
+    neighbour = st_(40, 0, c=NORTH, t=0.0)  # a dead follower 40 m abeam
+    for k in range(0, 301):
+        now = 11.0 + 0.1 * k
+        own = st_(0, 20 * now, c=NORTH, t=now)
+        out = ca.update(own, {2: ghost, 3: neighbour}, now, straight(NORTH))
+        assert out.proposal is None  # neither pushes the formation about
+        ids = {th.peer_id for th in out.threats}
+        assert 3 in ids
+        if now < 11.0 + SUP.silent_clear_s - 0.05:
+            assert 2 in ids
+    assert 2 not in ids and ca.counters["silent_dropped_far"] == 1
+    (th,) = out.threats
+    assert th.silent and th.zone is Zone.SYNCHRONIZATION
+
+
+def test_a_silent_follower_no_longer_gives_way_to_its_leader() -> None:
+    own = st_(0, 0, c=NORTH, t=12.0)
+    ca = CollisionAvoidance(1, LIMITS, SUP)
+    ca.give_way = frozenset({2})
+    # 30 m ahead, 9 s old (margin 13.5 m): personal space, but a live follower keeps out
+    # of our way
+    late = st_(0, 30 - 20 * 9.0, c=NORTH, t=3.0)
+    (th,) = ca.assess(own, {2: late}, 12.0)
+    assert not th.silent and th.zone is Zone.SYNCHRONIZATION
+    dead = st_(0, 30 - 20 * 12.0, c=NORTH, t=0.0)  # 12 s: dead-reckoned to the same place
+    (th,) = ca.assess(own, {2: dead}, 12.0)
+    assert th.silent and th.zone is Zone.PERSONAL
+
+
+def test_a_dead_follower_flying_on_is_avoided_when_the_formation_turns() -> None:
+    """Closed loop: the bench's dead follower. Peer 2 stops reporting at 5 s and its
+    autopilot flies straight on; at 20 s the own aircraft's formation wish turns across its
+    track. Without avoidance it would fly through it."""
+
+    def run(avoid: bool) -> float:
+        a = Aircraft(1, 40.0, 20.0, 100, 20, NORTH)  # its slot: 40 m abeam, 20 m ahead
+        b = Aircraft(2, 0.0, 0.0, 100, 20, NORTH)
+        ca = CollisionAvoidance(1, LIMITS, SUP)
+        last = b.state(0.0)
+        closest = math.inf
+        for k in range(500):
+            t = 0.1 * k
+            if t <= 5.0:
+                last = b.state(t)
+            wish = straight(NORTH if t < 20.0 else WEST)
+            chosen = wish
+            if avoid:
+                out = ca.update(a.state(t), {2: last}, t, wish)
+                if out.proposal is not None:
+                    p = out.proposal
+                    chosen = Proposal(p.source, p.heading, p.altitude or 100.0, p.speed)
+            a.step(chosen, 0.1)
+            b.step(straight(NORTH), 0.1)
+            closest = min(closest, math.dist((a.x, a.y, a.z), (b.x, b.y, b.z)))
+        return closest
+
+    assert run(avoid=False) < SUP.emergency_space
+    assert run(avoid=True) > SUP.personal_space
+
+
+def test_peer_coast_s_must_be_positive() -> None:
     with pytest.raises(ConfigError, match="peer_coast_s"):
         AvoidanceParams(personal_space=20.0, emergency_space=10.0, peer_coast_s=0.0)
+    with pytest.raises(ConfigError, match="max_age_margin"):
+        AvoidanceParams(personal_space=20.0, emergency_space=10.0, max_age_margin=-1.0)
 
 
 def test_a_better_estimate_replaces_the_projection_but_not_the_age() -> None:

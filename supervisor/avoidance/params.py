@@ -43,10 +43,14 @@ class AvoidanceParams:
     rate estimated from a few course reports of a manoeuvring aircraft, extrapolated for
     seconds, swings its predicted position (and closest approach) about by tens of metres,
     and the age margin (always of the data's full age) covers what it may have done since.
-    ``peer_coast_s``: a
-    peer whose data is older than this is dropped (a track coasts only so long: dead-reckoned
-    for a minute, with its age margin grown to a hundred metres, it would be a ghost that
-    pushes everyone about). ``min_altitude``: lowest
+    ``peer_coast_s``: a peer whose data is older than this is a *silent track*: it stays a
+    hazard, dead-reckoned straight at its last course and speed, until it is surely clear
+    (a dead follower's autopilot flies on by itself). ``max_age_margin``: the age margin
+    never grows beyond this (m); ``None``: what it has grown to at ``peer_coast_s``, so a
+    silent track keeps the margin it had (grown on for a minute it would be a ghost that
+    pushes a whole formation apart; what it may really have done by then is far wider than
+    any margin, which is what dropping it reasons about). ``silent_clear_s``: a silent track
+    that has stayed beyond watch space this long is dropped. ``min_altitude``: lowest
     altitude (local ``z``, m) a descend may target; ``None``: no floor.
     """
 
@@ -67,6 +71,8 @@ class AvoidanceParams:
     turn_rate_fraction: float = 0.8
     peer_turn_extrapolation_s: float = 0.0
     peer_coast_s: float = 10.0
+    max_age_margin: float | None = None
+    silent_clear_s: float = 10.0
     min_altitude: float | None = None
 
     def __post_init__(self) -> None:
@@ -80,6 +86,7 @@ class AvoidanceParams:
                 "synchronization_space",
                 "vertical_separation",
                 "min_altitude",
+                "max_age_margin",
             ):
                 continue
             if f.name == "speed_samples":
@@ -132,6 +139,13 @@ class AvoidanceParams:
         """The synchronization-space radius actually used (m)."""
         s = self.synchronization_space
         return 3.0 * self.personal_space if s is None else s
+
+    @property
+    def age_margin_max(self) -> float:
+        """The largest age margin actually used (m): ``max_age_margin`` or, without it, the
+        margin at ``peer_coast_s``."""
+        m = self.max_age_margin
+        return self.margin_per_second_of_age * self.peer_coast_s if m is None else m
 
     @property
     def detach_separation(self) -> float:

@@ -55,6 +55,7 @@ from supervisor.model import (
     wrap_2pi,
     wrap_pi,
 )
+from supervisor.wind import Wind
 
 #: Above this many peers :meth:`CollisionAvoidance.assess` uses numpy (measured break-even,
 #: ``benchmarks/bench_modules.py``).
@@ -95,7 +96,9 @@ class Threat:
     Distances in metres (``vertical_distance`` signed, positive when the peer is above),
     ``tcpa`` seconds from now (>= 0) and ``dcpa`` the miss distance, both from the projected
     states; ``age`` how old the peer's data is (s); ``zone`` already accounts for the age
-    margin and for a predicted conflict within the horizon.
+    margin and for a predicted conflict within the horizon. ``silent``: the peer has not
+    reported for longer than ``peer_coast_s`` and is a *silent track*, dead-reckoned
+    straight from its last report (see :meth:`CollisionAvoidance.assess`).
     """
 
     peer_id: int
@@ -106,6 +109,7 @@ class Threat:
     tcpa: float
     dcpa: float
     age: float
+    silent: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,6 +138,12 @@ class _Commit:
 
 
 @dataclass(slots=True)
+class _Silent:
+    t: float  # time of validity of the last report: a newer one ends the silence
+    far_since: float | None = None  # since when the track has been beyond watch space
+
+
+@dataclass(slots=True)
 class _Assessment:
     own: LocalState
     threats: list[Threat]
@@ -149,6 +159,24 @@ def _finite(s: LocalState) -> bool:
         math.isfinite(v)
         for v in (s.x, s.y, s.z, s.ground_speed, s.course, s.vertical_speed, s.t, s.turn_rate)
     )
+
+
+def _ground_bounds(
+    headings: FloatArray, wind: Wind | None, lim: AircraftLimits
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`supervisor.wind.ground_speed_bounds` of every course in ``headings`` at once.
+
+    The airspeed range turned into ground speed along each course (``sqrt(V_a^2 -
+    W_cross^2) + W_along``, never negative); in still air the airspeed range itself.
+    """
+    if wind is None:
+        return np.full(headings.shape, lim.min_speed), np.full(headings.shape, lim.max_speed)
+    fx, fy = np.sin(headings), np.cos(headings)
+    along = wind.east * fx + wind.north * fy
+    cross2 = (wind.east * fy - wind.north * fx) ** 2
+    lo = np.sqrt(np.maximum(lim.min_speed * lim.min_speed - cross2, 0.0)) + along
+    hi = np.sqrt(np.maximum(lim.max_speed * lim.max_speed - cross2, 0.0)) + along
+    return np.maximum(lo, 0.0), np.maximum(hi, 0.0)
 
 
 class CollisionAvoidance:
@@ -174,19 +202,24 @@ class CollisionAvoidance:
             "ticks": 0,
             "rejected_own": 0,
             "rejected_peer": 0,
-            "coasted_out": 0,
+            "rejected_wind": 0,
+            "silent_tracked": 0,
+            "silent_dropped_clear": 0,
+            "silent_dropped_far": 0,
             "emergency_ticks": 0,
             "personal_ticks": 0,
             "side_switches": 0,
         }
         self._sides: dict[int, _Commit] = {}
         self._vertical: dict[int, _Commit] = {}
+        self._silent: dict[int, _Silent] = {}
+        self._dropped: dict[int, float] = {}  # peer -> time of validity of the dropped report
         self._last_heading: float | None = None
         self._last_time: float = -math.inf
         n = max(1, math.ceil(params.horizon_s / params.step_s - 1e-9))
         self._times = params.step_s * np.arange(1, n + 1, dtype=float)
         self._mid_times = self._times - 0.5 * params.step_s
-        self._speed_grid = np.linspace(limits.min_speed, limits.max_speed, params.speed_samples)
+        self._speed_frac = np.linspace(0.0, 1.0, params.speed_samples)
         #: Peers that give way to this aircraft (a formation leader's followers): they keep
         #: out of its personal space, so it reacts to them only in emergency space and flies
         #: the predictable path their formation keeping relies on.
@@ -196,6 +229,8 @@ class CollisionAvoidance:
         """Forget commitments and the last output (e.g. after the supervisor re-engages)."""
         self._sides.clear()
         self._vertical.clear()
+        self._silent.clear()
+        self._dropped.clear()
         self._last_heading = None
         self._last_time = -math.inf
 
@@ -208,6 +243,8 @@ class CollisionAvoidance:
         now: float,
         extra_margin: float = 0.0,
         estimates: Mapping[int, LocalState] | None = None,
+        *,
+        wind: Wind | None = None,
     ) -> list[Threat]:
         """One :class:`Threat` per valid peer (own id and non-finite states skipped), worst first.
 
@@ -216,9 +253,81 @@ class CollisionAvoidance:
         to ``now`` (the formation controller's estimate of the leader, which knows its turn):
         used instead of this module's straight-line projection, with the margin still grown
         by the age of the data in ``peers``.
+
+        A peer silent for longer than ``peer_coast_s`` stays a hazard as a *silent track*
+        (``Threat.silent``): dead-reckoned straight at its last course and speed, holding
+        its altitude, with the age margin it had (at most ``max_age_margin``). It is dropped
+        once surely clear: when the own aircraft is outside everything the peer can have
+        reached (a fixed wing at most ``max_speed`` through the air, drifting with ``wind``)
+        plus personal space, for the whole horizon, and moving away; or when the track has
+        been beyond watch space for ``silent_clear_s``. A newer report ends the silence.
+        ``wind`` (the own wind estimate, ``None``: still air) only moves that reachable set.
         """
-        a = self._assess(own, peers, now, extra_margin, estimates)
+        a = self._assess(own, peers, now, extra_margin, estimates, self._wind_ok(wind))
         return [] if a is None else a.threats
+
+    def _wind_ok(self, wind: Wind | None) -> Wind | None:
+        if wind is None:
+            return None
+        if math.isfinite(wind.east) and math.isfinite(wind.north):
+            return wind
+        self.counters["rejected_wind"] += 1
+        return None
+
+    def _forget_absent(self, peers: Mapping[int, LocalState]) -> None:
+        for store in (self._silent, self._dropped):
+            for pid in [k for k in store if k not in peers]:
+                del store[pid]
+
+    def _silent_track(
+        self,
+        pid: int,
+        s: LocalState,
+        own: LocalState,
+        age: float,
+        own_margin: float,
+        now: float,
+        wind: Wind | None,
+    ) -> LocalState | None:
+        """The state a silent peer is tracked with, or None once it is surely clear."""
+        if self._dropped.get(pid) == s.t:
+            return None
+        track = self._silent.get(pid)
+        if track is None or track.t != s.t:
+            track = self._silent[pid] = _Silent(s.t)
+            self._dropped.pop(pid, None)
+            self.counters["silent_tracked"] += 1
+        p = self.params
+        # Everything it can have reached, and will reach over the horizon: a disc around its
+        # last position drifting with the air mass, growing at its top airspeed.
+        we, wn = (wind.east, wind.north) if wind is not None else (0.0, 0.0)
+        rx, ry = own.x - (s.x + we * age), own.y - (s.y + wn * age)
+        reach = self.limits.max_speed * (age + p.horizon_s) + p.personal_space + own_margin
+        opening = rx * (own.ve - we) + ry * (own.vn - wn) > 0.0
+        dropped = None
+        if opening and math.hypot(rx, ry) > reach:
+            dropped = "silent_dropped_clear"
+        elif track.far_since is not None and now - track.far_since >= p.silent_clear_s:
+            dropped = "silent_dropped_far"
+        if dropped is not None:
+            self.counters[dropped] += 1
+            del self._silent[pid]
+            self._dropped[pid] = s.t
+            return None
+        # Flies on: straight at its last course and speed; its climb extrapolated no longer
+        # than the data is trusted, then level (an autopilot holds its last altitude).
+        return replace(
+            s, turn_rate=0.0, vertical_speed=0.0, z=s.z + s.vertical_speed * p.peer_coast_s
+        )
+
+    def _note_far(self, a: _Assessment, now: float) -> None:
+        for th in a.threats:
+            if th.silent:
+                track = self._silent[th.peer_id]
+                if th.zone is not Zone.FAR:
+                    track.far_since = None
+                elif track.far_since is None:
+                    track.far_since = now
 
     def _assess(
         self,
@@ -227,6 +336,7 @@ class CollisionAvoidance:
         now: float,
         extra_margin: float,
         estimates: Mapping[int, LocalState] | None = None,
+        wind: Wind | None = None,
     ) -> _Assessment | None:
         if not _finite(own) or not math.isfinite(now):
             self.counters["rejected_own"] += 1
@@ -241,6 +351,9 @@ class CollisionAvoidance:
         turn_cap = self.params.peer_turn_extrapolation_s
         coast = self.params.peer_coast_s
         ages: list[float] = []
+        silent: list[bool] = []
+        if self._silent or self._dropped:
+            self._forget_absent(peers)
         for pid, s in peers.items():
             if pid == self.own_id:
                 continue
@@ -249,8 +362,17 @@ class CollisionAvoidance:
                 continue
             age = now - s.t  # of the data as received: the margin grows with it
             if age > coast:
-                self.counters["coasted_out"] += 1
+                track = self._silent_track(pid, s, own_now, age, own_margin, now, wind)
+                if track is None:
+                    continue  # surely clear: dropped
+                ids.append(pid)
+                states.append(track)
+                ages.append(age)
+                silent.append(True)
                 continue
+            if pid in self._silent or pid in self._dropped:  # heard again
+                self._silent.pop(pid, None)
+                self._dropped.pop(pid, None)
             better = estimates.get(pid) if estimates else None
             if better is not None and _finite(better):
                 s = better  # already projected by a better model: keep the data's age
@@ -259,11 +381,18 @@ class CollisionAvoidance:
             ids.append(pid)
             states.append(s)
             ages.append(age)
+            silent.append(False)
         if len(states) > VECTOR_THRESHOLD:
-            return self._assess_vector(own_now, ids, states, now, own_margin, ages)
-        return self._assess_scalar(own_now, ids, states, now, own_margin, ages)
+            a = self._assess_vector(own_now, ids, states, now, own_margin, ages, silent)
+        else:
+            a = self._assess_scalar(own_now, ids, states, now, own_margin, ages, silent)
+        if self._silent:
+            self._note_far(a, now)
+        return a
 
-    def _classify(self, pid: int, d: float, tcpa: float, dcpa: float, margin: float) -> Zone:
+    def _classify(
+        self, pid: int, d: float, tcpa: float, dcpa: float, margin: float, silent: bool = False
+    ) -> Zone:
         """Zone of a peer from its current distance and its CPA within the horizon.
 
         A predicted miss inside emergency space within ``emergency_horizon_s`` is an
@@ -272,10 +401,11 @@ class CollisionAvoidance:
         peer a personal-space threat. A peer with a live side commitment keeps being a
         threat until its predicted miss clears personal space by ``_CLEAR_FACTOR`` (hysteresis,
         so the escape is not dropped the tick it first looks sufficient). A peer in
-        :attr:`give_way` is never worse than watched until it is an emergency.
+        :attr:`give_way` is never worse than watched until it is an emergency, unless it is
+        a silent track: a follower that no longer reports cannot be giving way either.
         """
         zone = self._zone(pid, d, tcpa, dcpa, margin)
-        if zone is Zone.PERSONAL and pid in self.give_way:
+        if zone is Zone.PERSONAL and pid in self.give_way and not silent:
             return Zone.SYNCHRONIZATION
         return zone
 
@@ -306,6 +436,7 @@ class CollisionAvoidance:
         now: float,
         own_margin: float,
         ages: list[float],
+        silent: list[bool],
     ) -> _Assessment:
         n = len(states)
         pos = np.empty((n, 3))
@@ -313,16 +444,27 @@ class CollisionAvoidance:
         margin = np.empty(n)
         threats: list[Threat] = []
         rate = self.params.margin_per_second_of_age
+        cap = self.params.age_margin_max
         for i, (pid, s) in enumerate(zip(ids, states, strict=True)):
             age = ages[i]
             q = s.predict(now)
-            m = own_margin + rate * max(0.0, age)
+            m = own_margin + min(rate * max(0.0, age), cap)
             dx, dy, dz = q.x - own.x, q.y - own.y, q.z - own.z
             dh = math.hypot(dx, dy)
             d = math.sqrt(dh * dh + dz * dz)
             tcpa, dcpa = cpa(own, q)
             threats.append(
-                Threat(pid, d, dh, dz, self._classify(pid, d, tcpa, dcpa, m), tcpa, dcpa, age)
+                Threat(
+                    pid,
+                    d,
+                    dh,
+                    dz,
+                    self._classify(pid, d, tcpa, dcpa, m, silent[i]),
+                    tcpa,
+                    dcpa,
+                    age,
+                    silent[i],
+                )
             )
             pos[i] = (q.x, q.y, q.z)
             vel[i] = (q.ve, q.vn, q.vertical_speed)
@@ -337,6 +479,7 @@ class CollisionAvoidance:
         now: float,
         own_margin: float,
         ages: list[float],
+        silent: list[bool],
     ) -> _Assessment:
         raw = np.array(
             [
@@ -364,17 +507,28 @@ class CollisionAvoidance:
         dh = np.hypot(rel[:, 0], rel[:, 1])
         d = np.sqrt(dh * dh + rel[:, 2] * rel[:, 2])
         age = np.array(ages)
-        margin = own_margin + self.params.margin_per_second_of_age * np.maximum(0.0, age)
+        margin = own_margin + np.minimum(
+            self.params.margin_per_second_of_age * np.maximum(0.0, age),
+            self.params.age_margin_max,
+        )
         threats = [
             Threat(
                 pid,
                 float(d[i]),
                 float(dh[i]),
                 float(rel[i, 2]),
-                self._classify(pid, float(d[i]), float(tcpa[i]), float(dcpa[i]), float(margin[i])),
+                self._classify(
+                    pid,
+                    float(d[i]),
+                    float(tcpa[i]),
+                    float(dcpa[i]),
+                    float(margin[i]),
+                    silent[i],
+                ),
                 float(tcpa[i]),
                 float(dcpa[i]),
                 float(age[i]),
+                silent[i],
             )
             for i, pid in enumerate(ids)
         ]
@@ -403,17 +557,25 @@ class CollisionAvoidance:
         preferred: Proposal | None = None,
         extra_margin: float = 0.0,
         estimates: Mapping[int, LocalState] | None = None,
+        *,
+        wind: Wind | None = None,
     ) -> AvoidanceOutput:
         """Assess the peers and, if any is in personal or emergency space, propose an escape.
 
         ``preferred`` is what the formation module wants (its heading/speed/altitude are the
         reference the escape deviates from as little as safety allows); ``None`` means "keep
-        the current course, speed and altitude"; ``estimates`` as in :meth:`assess`. Never
+        the current course, speed and altitude"; ``estimates`` as in :meth:`assess`.
+        ``wind`` is the own wind estimate (``None``: still air, or none yet): the escape is
+        still a ground course and ground speed, but its speeds are sampled within what the
+        airspeed range makes over the ground along each course (above ``max_speed`` with a
+        tailwind, below ``min_speed`` into a headwind) and its trajectories are flown in the
+        air mass; a non-finite wind is counted and taken as none. Never
         raises on bad states: a non-finite own state gives no opinion (``resolution ==
         "invalid-own-state"``), non-finite peers are skipped; both are counted.
         """
         self.counters["ticks"] += 1
-        a = self._assess(own, peers, now, extra_margin, estimates)
+        wind = self._wind_ok(wind)
+        a = self._assess(own, peers, now, extra_margin, estimates, wind)
         if a is None:
             return AvoidanceOutput(None, (), Zone.FAR, "invalid-own-state")
         threats = tuple(a.threats)
@@ -422,7 +584,7 @@ class CollisionAvoidance:
             self._last_heading = None
             return AvoidanceOutput(None, threats, worst, "clear")
         self.counters["emergency_ticks" if worst is Zone.EMERGENCY else "personal_ticks"] += 1
-        return self._resolve(a, now, worst, preferred)
+        return self._resolve(a, now, worst, preferred, wind)
 
     def _expire(self, now: float) -> None:
         for store in (self._sides, self._vertical):
@@ -479,7 +641,12 @@ class CollisionAvoidance:
         return 1 if s > 0.0 else -1
 
     def _resolve(
-        self, a: _Assessment, now: float, worst: Zone, preferred: Proposal | None
+        self,
+        a: _Assessment,
+        now: float,
+        worst: Zone,
+        preferred: Proposal | None,
+        wind: Wind | None = None,
     ) -> AvoidanceOutput:
         own, p, lim = a.own, self.params, self.limits
         altitude, direction = self._vertical_plan(a, now, worst, preferred)
@@ -514,21 +681,62 @@ class CollisionAvoidance:
         headings = np.array(heads)
         dpsi = np.array([wrap_pi(h - course) for h in heads])
 
-        v0 = min(max(own.ground_speed, lim.min_speed), lim.max_speed)
-        pref_speed = v0
+        # Candidate speeds: over the ground (the trajectories are flown over the ground), so
+        # per heading within that heading's ground-speed bounds in the wind (the airspeed
+        # range itself in still air), plus the current and preferred speeds clamped into them.
+        lo, hi = _ground_bounds(headings, wind, lim)
+        gs_now = own.ground_speed
+        pref_speed = gs_now
         if preferred is not None and preferred.speed is not None and math.isfinite(preferred.speed):
-            pref_speed = min(max(preferred.speed, lim.min_speed), lim.max_speed)
-        speeds = np.unique(np.concatenate((self._speed_grid, [v0, pref_speed])))
+            pref_speed = preferred.speed
+        pref_h = np.clip(pref_speed, lo, hi)  # (nh,)
+        speeds = np.sort(
+            np.concatenate(
+                (
+                    lo[:, None] + (hi - lo)[:, None] * self._speed_frac[None, :],
+                    np.clip(gs_now, lo, hi)[:, None],
+                    pref_h[:, None],
+                ),
+                axis=1,
+            ),
+            axis=1,
+        )  # (nh, ns)
 
-        # Own predicted trajectories: turn at the bank-limited rate, then straight.
-        omega = p.turn_rate_fraction * lim.max_turn_rate(v0)
+        # Own predicted trajectories, flown in the air mass and carried by the wind: the
+        # heading turns at the bank-limited rate onto the one that flies the candidate's
+        # course, the airspeed ramps to the one that flies its ground speed, then straight.
+        # Still air: heading = course, airspeed = ground speed.
+        if wind is None:
+            we = wn = 0.0
+            va0 = min(max(gs_now, lim.min_speed), lim.max_speed)
+            psi0 = course
+            psi_t = np.broadcast_to(headings[:, None], speeds.shape)
+            dturn = np.broadcast_to(dpsi[:, None], speeds.shape)
+            va_t = speeds
+            rate_speed = va0
+        else:
+            we, wn = wind.east, wind.north
+            ax0, ay0 = own.ve - we, own.vn - wn
+            va0 = min(max(math.hypot(ax0, ay0), lim.min_speed), lim.max_speed)
+            psi0 = math.atan2(ax0, ay0) if math.hypot(ax0, ay0) > 1e-6 else course
+            cax = speeds * np.sin(headings)[:, None] - we
+            cay = speeds * np.cos(headings)[:, None] - wn
+            psi_t = np.arctan2(cax, cay)
+            va_t = np.clip(np.hypot(cax, cay), lim.min_speed, lim.max_speed)
+            # The bank-limited rate is g tan(bank) / airspeed; the airspeed here comes from
+            # the wind estimate, so take the lower of the rates at air and ground speed.
+            rate_speed = max(va0, min(max(gs_now, lim.min_speed), lim.max_speed))
+            dturn = np.remainder(psi_t - psi0 + math.pi, 2.0 * math.pi) - math.pi  # (nh, ns)
+        omega = p.turn_rate_fraction * lim.max_turn_rate(rate_speed)
         tm = self._mid_times
-        psi = course + np.sign(dpsi)[:, None] * np.minimum(omega * tm, np.abs(dpsi)[:, None])
+        psi = psi0 + np.sign(dturn)[..., None] * np.minimum(
+            omega * tm, np.abs(dturn)[..., None]
+        )  # (nh, ns, K)
         ramp = p.speed_change_rate * tm
-        vk = v0 + np.clip(speeds[:, None] - v0, -ramp, ramp)  # (ns, K)
+        vk = va0 + np.clip(va_t[..., None] - va0, -ramp, ramp)  # (nh, ns, K)
         dt = p.step_s
-        ox = own.x + np.cumsum(np.sin(psi)[:, None, :] * vk[None, :, :], axis=-1) * dt
-        oy = own.y + np.cumsum(np.cos(psi)[:, None, :] * vk[None, :, :], axis=-1) * dt
+        ox = own.x + np.cumsum(np.sin(psi) * vk + we, axis=-1) * dt
+        oy = own.y + np.cumsum(np.cos(psi) * vk + wn, axis=-1) * dt
         t = self._times
         alt_target = own.z if altitude is None else altitude
         oz = own.z + np.clip(alt_target - own.z, -lim.max_sink_rate * t, lim.max_climb_rate * t)
@@ -555,8 +763,8 @@ class CollisionAvoidance:
         # Passing side of each candidate w.r.t. each watched peer (reciprocal, see module doc).
         rx = pos[:, 0] - own.x
         ry = pos[:, 1] - own.y
-        fvx = speeds[None, :, None] * np.sin(headings)[:, None, None] - vel[None, None, :, 0]
-        fvy = speeds[None, :, None] * np.cos(headings)[:, None, None] - vel[None, None, :, 1]
+        fvx = (speeds * np.sin(headings)[:, None])[:, :, None] - vel[None, None, :, 0]
+        fvy = (speeds * np.cos(headings)[:, None])[:, :, None] - vel[None, None, :, 1]
         cross = rx * fvy - ry * fvx
         scale = np.hypot(rx, ry) * np.hypot(fvx, fvy)
         side = np.where(np.abs(cross) > _SIDE_EPS * scale, -np.sign(cross), 0.0)
@@ -585,9 +793,7 @@ class CollisionAvoidance:
             * ((np.array([wrap_pi(h - pref_heading) for h in heads]) / math.pi) ** 2)[:, None]
         )
         cost = (
-            cost
-            + _W_SPEED
-            * (((speeds - pref_speed) / max(lim.max_speed - lim.min_speed, 1e-9)) ** 2)[None, :]
+            cost + _W_SPEED * ((speeds - pref_h[:, None]) / np.maximum(hi - lo, 1e-9)[:, None]) ** 2
         )
         if self._last_heading is not None and now - self._last_time <= 1.0:
             last = self._last_heading
@@ -599,7 +805,7 @@ class CollisionAvoidance:
 
         ih, js = np.unravel_index(int(np.argmin(cost)), cost.shape)
         heading = wrap_2pi(float(headings[ih]))
-        speed = float(speeds[js])
+        speed = float(speeds[ih, js])
         separation = float(dmin[ih, js].min()) if dmin.shape[-1] else math.inf
 
         # Record the passing side for every threat; count switches.
