@@ -10,7 +10,8 @@ Prints p50/p99 in microseconds of:
   ``VECTOR_THRESHOLD`` comes from;
 * ``avoid quiet``: :meth:`CollisionAvoidance.update` with every peer far (assessment only);
 * ``avoid busy``: the same with an intruder keeping station in personal space, so the
-  resolution runs (against every watched peer) on every tick;
+  resolution runs (against every watched peer) on every tick; ``busy wind``: the same with a
+  wind estimate (candidate speeds per course, trajectories flown in the air mass);
 * ``all modules``: the formation controller (``supervisor.formation.make_controller``, default
   algorithm) plus collision avoidance fed its proposal, as one supervisor tick does.
 
@@ -42,6 +43,7 @@ from supervisor.avoidance import (
 )
 from supervisor.avoidance.cpa import state_arrays
 from supervisor.model import AircraftLimits, LocalState, Module, Proposal
+from supervisor.wind import Wind
 
 LIMITS = AircraftLimits()
 PARAMS = AvoidanceParams(personal_space=20.0, emergency_space=10.0)
@@ -135,14 +137,16 @@ def bench_assess(n: int, ticks: int, rng: random.Random) -> tuple[tuple[float, f
     return tuple(results)
 
 
-def bench_update(n: int, ticks: int, rng: random.Random, intruder: bool) -> tuple[float, float]:
+def bench_update(
+    n: int, ticks: int, rng: random.Random, intruder: bool, wind: Wind | None = None
+) -> tuple[float, float]:
     base = make_peers(n, rng, intruder)
     frames = [advance(base, k) for k in range(ticks + 20)]
     ca = CollisionAvoidance(1, LIMITS, PARAMS)
     wish = Proposal(Module.FORMATION, heading=0.0, altitude=100.0, speed=20.0, urgency=0.5)
 
     def tick(k: int) -> object:
-        return ca.update(own_at(k), frames[k], k * DT, wish)
+        return ca.update(own_at(k), frames[k], k * DT, wish, wind=wind)
 
     return measure(tick, ticks)
 
@@ -218,15 +222,22 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(f"modules per tick (p50/p99 us, {args.ticks} ticks)")
     print(
-        f"{'peers':>5} | {'avoid quiet':>19} | {'avoid busy':>19} | {'all modules':>19} | "
-        f"{'busy/quiet':>10}"
+        f"{'peers':>5} | {'avoid quiet':>19} | {'avoid busy':>19} | {'busy wind':>19} | "
+        f"{'all modules':>19} | {'busy/quiet':>10}"
     )
     for n in args.peers:
         quiet = bench_update(n, args.ticks, rng, intruder=False)
         busy = bench_update(n, args.ticks, rng, intruder=True)
         everything = bench_all(n, args.ticks, rng)
+        # own scenario stream, so adding this case leaves the others' scenarios as they were
+        windy = bench_update(
+            n, args.ticks, random.Random(args.seed + n), intruder=True, wind=Wind(3.0, -6.0)
+        )
         all_text = fmt(everything) if everything else f"{'n/a (no formation)':>19}"
-        print(f"{n:5d} | {fmt(quiet)} | {fmt(busy)} | {all_text} | {busy[0] / quiet[0]:10.2f}")
+        print(
+            f"{n:5d} | {fmt(quiet)} | {fmt(busy)} | {fmt(windy)} | {all_text} | "
+            f"{busy[0] / quiet[0]:10.2f}"
+        )
     print(f"\ntotal {time.perf_counter() - t_start:.1f} s")
     return 0
 

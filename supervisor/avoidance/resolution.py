@@ -690,17 +690,17 @@ class CollisionAvoidance:
         if preferred is not None and preferred.speed is not None and math.isfinite(preferred.speed):
             pref_speed = preferred.speed
         pref_h = np.clip(pref_speed, lo, hi)  # (nh,)
-        speeds = np.sort(
-            np.concatenate(
-                (
-                    lo[:, None] + (hi - lo)[:, None] * self._speed_frac[None, :],
-                    np.clip(gs_now, lo, hi)[:, None],
-                    pref_h[:, None],
-                ),
-                axis=1,
-            ),
-            axis=1,
-        )  # (nh, ns)
+        cur_h = np.clip(gs_now, lo, hi)
+        if wind is None:  # the same speeds along every course: each once, as a row
+            row = np.unique(
+                np.concatenate((lo[0] + (hi[0] - lo[0]) * self._speed_frac, [cur_h[0], pref_h[0]]))
+            )
+            speeds = np.broadcast_to(row, (len(heads), len(row)))  # (nh, ns)
+        else:
+            cols = [lo[:, None] + (hi - lo)[:, None] * self._speed_frac[None, :], cur_h[:, None]]
+            if not np.array_equal(pref_h, cur_h):
+                cols.append(pref_h[:, None])
+            speeds = np.sort(np.concatenate(cols, axis=1), axis=1)  # (nh, ns)
 
         # Own predicted trajectories, flown in the air mass and carried by the wind: the
         # heading turns at the bank-limited rate onto the one that flies the candidate's
@@ -710,8 +710,7 @@ class CollisionAvoidance:
             we = wn = 0.0
             va0 = min(max(gs_now, lim.min_speed), lim.max_speed)
             psi0 = course
-            psi_t = np.broadcast_to(headings[:, None], speeds.shape)
-            dturn = np.broadcast_to(dpsi[:, None], speeds.shape)
+            dturn = dpsi[:, None]  # (nh, 1): the same for every speed
             va_t = speeds
             rate_speed = va0
         else:
@@ -735,8 +734,11 @@ class CollisionAvoidance:
         ramp = p.speed_change_rate * tm
         vk = va0 + np.clip(va_t[..., None] - va0, -ramp, ramp)  # (nh, ns, K)
         dt = p.step_s
-        ox = own.x + np.cumsum(np.sin(psi) * vk + we, axis=-1) * dt
-        oy = own.y + np.cumsum(np.cos(psi) * vk + wn, axis=-1) * dt
+        ox = own.x + np.cumsum(np.sin(psi) * vk, axis=-1) * dt
+        oy = own.y + np.cumsum(np.cos(psi) * vk, axis=-1) * dt
+        if wind is not None:  # carried by the air mass
+            ox = ox + we * self._times
+            oy = oy + wn * self._times
         t = self._times
         alt_target = own.z if altitude is None else altitude
         oz = own.z + np.clip(alt_target - own.z, -lim.max_sink_rate * t, lim.max_climb_rate * t)
