@@ -885,6 +885,67 @@ def test_still_air_wind_is_no_wind(geometry: str) -> None:
     assert c.proposal == a.proposal and bad.counters["rejected_wind"] == 1
 
 
+@dataclass
+class AirPlane:
+    """Point-mass fixed wing in a wind: holds a heading and an airspeed (the wind triangle
+    turns the avoidance's ground course and speed into them), drifts with the air mass."""
+
+    x: float
+    y: float
+    va: float
+    psi: float
+
+    def state(self, t: float, w: Wind) -> LocalState:
+        ve, vn = self.va * math.sin(self.psi) + w.east, self.va * math.cos(self.psi) + w.north
+        return LocalState(self.x, self.y, 100.0, math.hypot(ve, vn), math.atan2(ve, vn), 0.0, t)
+
+    def step(self, p: Proposal, w: Wind, dt: float) -> None:
+        from supervisor.wind import air_targets
+
+        assert p.heading is not None
+        h, va = air_targets(p.heading, p.speed, w, LIMITS, self.va)
+        turn = LIMITS.max_turn_rate(self.va) * dt
+        self.psi = wrap_2pi(self.psi + max(-turn, min(turn, wrap_pi(h - self.psi))))
+        if va is not None:
+            self.va += max(-dt, min(dt, va - self.va))
+        self.x += (self.va * math.sin(self.psi) + w.east) * dt
+        self.y += (self.va * math.cos(self.psi) + w.north) * dt
+
+
+@pytest.mark.parametrize(
+    ("geometry", "wind"),
+    [("head-on", Wind(0.0, 10.0)), ("head-on", Wind(10.0, 0.0)), ("crossing", Wind(7.0, 7.0))],
+)
+def test_closed_loop_in_wind_keeps_personal_space(geometry: str, wind: Wind) -> None:
+    from supervisor.wind import ground_speed_bounds
+
+    if geometry == "head-on":
+        planes = {1: AirPlane(0, -400, 20, NORTH), 2: AirPlane(0, 400, 20, SOUTH)}
+        wish = {1: NORTH, 2: SOUTH}
+    else:
+        planes = {1: AirPlane(-300, 0, 20, EAST), 2: AirPlane(0, -300, 20, NORTH)}
+        wish = {1: EAST, 2: NORTH}
+    cas = {i: CollisionAvoidance(i, LIMITS, PARAMS) for i in planes}
+    closest = math.inf
+    acted = 0
+    for k in range(350):
+        t = 0.1 * k
+        states = {i: a.state(t, wind) for i, a in planes.items()}
+        for i, a in planes.items():
+            pref = straight(wish[i], speed=states[i].ground_speed)
+            peers = {j: s for j, s in states.items() if j != i}
+            out = cas[i].update(states[i], peers, t, pref, wind=wind)
+            p = out.proposal or pref
+            if out.proposal is not None:
+                acted += 1
+                lo, hi = ground_speed_bounds(p.heading, wind, LIMITS)  # type: ignore[arg-type]
+                assert lo - 1e-9 <= p.speed <= hi + 1e-9  # type: ignore[operator]
+            a.step(p, wind, 0.1)
+        closest = min(closest, math.dist((planes[1].x, planes[1].y), (planes[2].x, planes[2].y)))
+    assert acted > 0
+    assert closest > 0.75 * PARAMS.personal_space
+
+
 # ---------------------------------------------------------------------- silent peers
 
 SUP = AvoidanceParams(personal_space=20.0, emergency_space=10.0, margin_per_second_of_age=1.5)
