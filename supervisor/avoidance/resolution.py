@@ -9,14 +9,18 @@ or descending".
 How it works, per tick (see docs/collision-avoidance.md for the reasoning):
 
 1. *Assess.* Each peer is dead-reckoned from its time of validity to ``now`` (its data age);
-   both spheres grow by ``margin_per_second_of_age`` per second of age. The peer's zone comes
-   from its current distance and from its closest point of approach (CPA) within the horizon,
-   so a peer on a collision course is a threat while still far away.
-2. *Resolve* (only with a peer in personal or emergency space). Candidate (heading, speed)
-   pairs on a fixed grid around the current course, all in ``[min_speed, max_speed]`` (a fixed
-   wing cannot stop), are flown forward over the horizon with the bank-limited turn rate and
-   scored: penetration of every watched peer's emergency and personal space (the
-   velocity-obstacle test done by sampling, so it handles turns and several peers at once)
+   both spheres grow by ``margin_per_second_of_age`` per second of age (up to
+   ``max_age_margin``). The peer's zone comes from its current distance and from its closest
+   point of approach (CPA) within the horizon, so a peer on a collision course is a threat
+   while still far away. A peer silent for longer than ``peer_coast_s`` stays a hazard as a
+   *silent track* (straight on at its last course and speed) until it is surely clear.
+2. *Resolve* (only with a peer in personal or emergency space). Candidate (ground course,
+   ground speed) pairs on a fixed grid around the current course, the speeds within what the
+   airspeed range ``[min_speed, max_speed]`` makes over the ground along each course in the
+   wind (a fixed wing cannot stop), are flown forward over the horizon in the air mass with
+   the bank-limited turn rate and scored: penetration of every watched peer's emergency and
+   personal space (the velocity-obstacle test done by sampling, so it handles turns and
+   several peers at once)
    plus deviation from the formation's ``preferred`` proposal, from the last output, a
    tie-break and the side commitment. The cheapest wins.
 3. *Tie-break and commit.* The *passing side* of a candidate with respect to a peer is the
@@ -182,8 +186,9 @@ def _ground_bounds(
 class CollisionAvoidance:
     """Per-aircraft collision avoidance (one instance per supervisor, ``own_id`` its drone).
 
-    Keeps only the side/vertical commitments and the last output between ticks; everything
-    else is computed from the arguments. Time is passed in (``now``); never read here.
+    Keeps only the side/vertical commitments, the last output and the silent tracks (which
+    report each silence started from, and since when it has been far) between ticks;
+    everything else is computed from the arguments. Time is passed in (``now``); never read here.
     ``counters`` books rejected input and decisions for the status report.
     """
 
