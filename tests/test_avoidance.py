@@ -774,6 +774,30 @@ def test_personal_horizon_is_checked() -> None:
         AvoidanceParams(personal_space=20.0, emergency_space=10.0, personal_horizon_s=1.0)
 
 
+def test_hysteresis_holds_an_encounter_but_does_not_latch_a_slot_neighbour() -> None:
+    """After a brief intrusion a side is committed and the peer stays a threat until its miss
+    clears personal space by 25 %, but only in an encounter: a slot neighbour keeping station
+    24 m away (inside 1.25 x 20 m) must not stay a threat for ever (bench: V at 25 m with
+    avoidance active half the time)."""
+    own = st_(0, 0, c=NORTH)
+    # station keeping: 0.5 m/s of relative drift, the closest point 0.4 s ahead
+    for peer_now, expect in (
+        (st_(-24.0, -0.2, v=20.5, c=NORTH), Zone.SYNCHRONIZATION),
+        # an encounter: head-on at 40 m/s relative, predicted to miss by 24 m in 2 s
+        (st_(-24.0, 80.0, v=20.0, c=SOUTH), Zone.PERSONAL),
+    ):
+        ca = CollisionAvoidance(1, LIMITS, PARAMS)
+        intrusion = replace(peer_now, x=-17.0)
+        assert ca.update(own, {2: intrusion}, 0.0).proposal is not None  # side committed
+        (th,) = ca.assess(own, {2: peer_now}, 0.0)
+        assert PARAMS.personal_space < th.dcpa < resolution._CLEAR_FACTOR * PARAMS.personal_space
+        assert th.tcpa <= PARAMS.personal_horizon_s
+        assert th.zone is expect
+        fresh = CollisionAvoidance(1, LIMITS, PARAMS)  # without a commitment: watched
+        (th,) = fresh.assess(own, {2: peer_now}, 0.0)
+        assert th.zone not in URGENCY
+
+
 # ---------------------------------------------------------------------- wind
 
 

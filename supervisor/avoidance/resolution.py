@@ -82,6 +82,9 @@ _W_RIGHT = 0.05  # per converging threat passed on its left: "each turns right"
 _W_TIE = 1e-3  # co-located peers: split by id
 _CLOSING_SPEED = 1.0  # m/s: below this a peer is station-keeping, not converging
 _CLEAR_FACTOR = 1.25  # hysteresis on the predicted miss of a committed peer
+# Relative speed (m/s) below which a peer is keeping station with us (a slot neighbour
+# correcting its slot error), not in an encounter: no hysteresis for it.
+_ENCOUNTER_SPEED = 3.0
 _SIDE_EPS = 1e-3  # |sin| of the angle below which a passing side is undefined
 
 
@@ -396,7 +399,14 @@ class CollisionAvoidance:
         return a
 
     def _classify(
-        self, pid: int, d: float, tcpa: float, dcpa: float, margin: float, silent: bool = False
+        self,
+        pid: int,
+        d: float,
+        tcpa: float,
+        dcpa: float,
+        margin: float,
+        silent: bool = False,
+        rel_speed: float = math.inf,
     ) -> Zone:
         """Zone of a peer from its current distance and its CPA within the horizon.
 
@@ -405,16 +415,22 @@ class CollisionAvoidance:
         course), or inside personal space within ``personal_horizon_s``, makes the
         peer a personal-space threat. A peer with a live side commitment keeps being a
         threat until its predicted miss clears personal space by ``_CLEAR_FACTOR`` (hysteresis,
-        so the escape is not dropped the tick it first looks sufficient). A peer in
+        so the escape is not dropped the tick it first looks sufficient), but only in an
+        encounter (relative speed ``rel_speed`` above ``_ENCOUNTER_SPEED``): a slot neighbour
+        keeping station 25 m away would otherwise stay a threat for ever once it had been one
+        (25 m is inside 1.25 x (20 m + margin)), and avoidance would hold the formation off
+        its slots half the time. A peer in
         :attr:`give_way` is never worse than watched until it is an emergency, unless it is
         a silent track: a follower that no longer reports cannot be giving way either.
         """
-        zone = self._zone(pid, d, tcpa, dcpa, margin)
+        zone = self._zone(pid, d, tcpa, dcpa, margin, rel_speed)
         if zone is Zone.PERSONAL and pid in self.give_way and not silent:
             return Zone.SYNCHRONIZATION
         return zone
 
-    def _zone(self, pid: int, d: float, tcpa: float, dcpa: float, margin: float) -> Zone:
+    def _zone(
+        self, pid: int, d: float, tcpa: float, dcpa: float, margin: float, rel_speed: float
+    ) -> Zone:
         p = self.params
         emergency = p.emergency_space + margin
         personal = p.personal_space + margin
@@ -425,7 +441,7 @@ class CollisionAvoidance:
         if tcpa <= p.horizon_s:
             if dcpa < emergency and tcpa <= p.emergency_horizon_s:
                 return Zone.EMERGENCY
-            if pid in self._sides:
+            if pid in self._sides and rel_speed > _ENCOUNTER_SPEED:
                 personal *= _CLEAR_FACTOR
             if dcpa < emergency or (dcpa < personal and tcpa <= p.personal_horizon_s):
                 return Zone.PERSONAL
@@ -458,13 +474,18 @@ class CollisionAvoidance:
             dh = math.hypot(dx, dy)
             d = math.sqrt(dh * dh + dz * dz)
             tcpa, dcpa = cpa(own, q)
+            rel_speed = math.sqrt(
+                (q.ve - own.ve) ** 2
+                + (q.vn - own.vn) ** 2
+                + (q.vertical_speed - own.vertical_speed) ** 2
+            )
             threats.append(
                 Threat(
                     pid,
                     d,
                     dh,
                     dz,
-                    self._classify(pid, d, tcpa, dcpa, m, silent[i]),
+                    self._classify(pid, d, tcpa, dcpa, m, silent[i], rel_speed),
                     tcpa,
                     dcpa,
                     age,
@@ -509,6 +530,7 @@ class CollisionAvoidance:
         own_vel = np.array([own.ve, own.vn, own.vertical_speed])
         rel = pos - own_pos
         tcpa, dcpa = cpa_arrays(rel, vel - own_vel)
+        rel_speed = np.linalg.norm(vel - own_vel, axis=1)
         dh = np.hypot(rel[:, 0], rel[:, 1])
         d = np.sqrt(dh * dh + rel[:, 2] * rel[:, 2])
         age = np.array(ages)
@@ -529,6 +551,7 @@ class CollisionAvoidance:
                     float(dcpa[i]),
                     float(margin[i]),
                     silent[i],
+                    float(rel_speed[i]),
                 ),
                 float(tcpa[i]),
                 float(dcpa[i]),
