@@ -739,7 +739,7 @@ class CollisionAvoidance:
             va0 = min(max(gs_now, lim.min_speed), lim.max_speed)
             psi0 = course
             dturn = dpsi[:, None]  # (nh, 1): the same for every speed
-            va_t = speeds
+            va_t = speeds[:1]  # (1, ns): every row is the same
             rate_speed = va0
         else:
             we, wn = wind.east, wind.north
