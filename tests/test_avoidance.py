@@ -886,6 +886,57 @@ def test_escapes_stay_within_the_ground_speed_bounds(
         assert va is not None and LIMITS.min_speed <= va <= LIMITS.max_speed
 
 
+#: Outputs of the module before it took a wind (commit 42da8b9), for the scenarios below.
+_BEFORE_WIND = [
+    (2.6673327318360354, 23.916622448427315, 100.0, "pass-right"),
+    (2.792526803190927, 27.80276914365384, 82.91204311617928, "pass-right+descend"),
+    (2.523605290112771, 28.0, 118.36636285673973, "pass-right+climb"),
+    (3.018411462962043, 17.796307855450486, 100.0, "pass-right"),
+    (5.926721568860389, 28.0, 100.0, "pass-right"),
+    (1.0471975511965976, 19.14881285642887, 100.0, "pass-right"),
+    (5.145426993548502, 28.0, 115.03130394390045, "pass-right+climb"),
+    (3.3161255787892263, 21.5, 100.0, "pass-right"),
+    (3.6793282873000073, 23.229738707327748, 100.0, "pass-left"),
+    (0.9262990518100644, 16.348507041397383, 84.27152169308036, "pass-right+descend"),
+    (1.7946234312214788, 15.0, 116.40248404195967, "pass-right+climb"),
+    (2.0943951023931953, 15.0, 119.73091239420434, "pass-right+climb"),
+]
+
+
+def test_without_wind_the_escapes_are_what_they_were_before() -> None:
+    import random
+
+    rng = random.Random(7)
+    got = []
+    while len(got) < len(_BEFORE_WIND):
+        own = LocalState(0, 0, 100, rng.uniform(15, 28), rng.uniform(0, 2 * math.pi), 0, 0.0)
+        peers = {
+            10 + i: LocalState(
+                rng.uniform(-60, 60),
+                rng.uniform(-60, 60),
+                100 + rng.uniform(-8, 8),
+                rng.uniform(15, 28),
+                rng.uniform(0, 2 * math.pi),
+                0,
+                -rng.uniform(0, 2),
+            )
+            for i in range(rng.randint(1, 4))
+        }
+        pref = Proposal(
+            Module.FORMATION,
+            heading=rng.uniform(0, 2 * math.pi),
+            altitude=100.0,
+            speed=rng.uniform(10, 35),
+        )
+        out = CollisionAvoidance(3, LIMITS, PARAMS).update(own, peers, 0.0, pref)
+        if out.proposal is not None:
+            p = out.proposal
+            got.append((p.heading, p.speed, p.altitude, out.resolution))
+    for (h, v, alt, res), (eh, ev, ealt, eres) in zip(got, _BEFORE_WIND, strict=True):
+        assert res == eres
+        assert (h, v, alt) == pytest.approx((eh, ev, ealt), abs=1e-9)
+
+
 @pytest.mark.parametrize("geometry", ["side", "head-on", "crossing"])
 def test_still_air_wind_is_no_wind(geometry: str) -> None:
     """A zero wind estimate takes the air-mass path and must choose what no wind does."""
