@@ -907,7 +907,7 @@ def test_without_wind_the_escapes_are_what_they_were_before() -> None:
     import random
 
     rng = random.Random(7)
-    got = []
+    got: list[tuple[float | None, float | None, float | None, str]] = []
     while len(got) < len(_BEFORE_WIND):
         own = LocalState(0, 0, 100, rng.uniform(15, 28), rng.uniform(0, 2 * math.pi), 0, 0.0)
         peers = {
