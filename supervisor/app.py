@@ -268,7 +268,7 @@ class Supervisor:
                     estimates = {self.leader_id: lead_now}
             av = self.avoidance.update(own_now, peers, now,
                                        preferred=proposals.get(Module.FORMATION),
-                                       estimates=estimates)
+                                       estimates=estimates, wind=self.wind.wind(now))
             threats = av.threats
             worst = av.worst_zone
             if av.proposal is not None:
