@@ -306,6 +306,21 @@ def test_each_bad_leg_value_is_named(tmp_path: Path, leg: str, field: str) -> No
 
 
 @pytest.mark.parametrize("speed", [18.0, 25.0, 27.0])
+def test_a_leg_near_the_ends_of_the_speed_range_turns_at_its_own_limit(
+        tmp_path: Path, speed: float) -> None:
+    import math
+
+    from hil.bench import build_formation, leg_turn_limits
+    from supervisor.model import AircraftLimits
+
+    sc = _load(tmp_path, _V + "[leader]\nlegs = [{heading_deg = 45, duration_s = 20},"
+               f" {{heading_deg = 135, duration_s = 20, speed = {speed}}}]\n")
+    rates = leg_turn_limits(sc, build_formation(sc), AircraftLimits())
+    assert rates[1] is not None and 0.0 < rates[1] < rates[0]  # slower than at 20 m/s
+    assert math.degrees(rates[1]) > 0.3
+
+
+@pytest.mark.parametrize("speed", [12.0, 15.0, 28.0, 32.0])
 def test_a_leg_the_formation_cannot_turn_at_is_refused_at_load(tmp_path: Path,
                                                                speed: float) -> None:
     probs = _problems(tmp_path, _V + "[leader]\nlegs = [{heading_deg = 45, duration_s = 20},"

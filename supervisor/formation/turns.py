@@ -34,7 +34,9 @@ def formation_turn_rate(slots: Iterable[SlotGeometry], limits: AircraftLimits, s
     """The largest leader turn rate (rad/s) every slot can fly at leader speed ``speed``.
 
     Each slot's speed must stay in ``[min_speed + speed_margin, max_speed - speed_margin]``
-    and its bank under ``bank_fraction * max_bank``, turning either way, and its track may
+    (less margin for a leader within ``speed_margin / 0.75`` of an end of the range: three
+    quarters of what is left; none, and no turn, for a leader at or beyond an end) and its
+    bank under ``bank_fraction * max_bank``, turning either way, and its track may
     swing at most ``max_swing`` off the leader's course (a slot far behind a turning leader
     first moves out of the turn, sideways: ``atan(w*along / (V - w*cross))``); the leader's
     own bank limit caps the result. Rates are scanned upward in ``steps`` increments and the
@@ -59,9 +61,11 @@ def formation_turn_rate(slots: Iterable[SlotGeometry], limits: AircraftLimits, s
         raise ValueError(f"wind_speed {wind_speed!r} m/s must be finite and >= 0")
     offsets = [(s.along, s.cross) for s in slots] + [(0.0, 0.0)]
     w_cap = limits.max_turn_rate(speed) * bank_fraction
-    # never ask for more than level flight at ``speed`` itself needs
-    lo = min(limits.min_speed + speed_margin, speed)
-    hi = max(limits.max_speed - speed_margin, speed)
+    # A leader near an end of the speed range leaves its slots less than the full margin on
+    # that side: they get three quarters of what there is (a leader at 18 m/s of a 15-28 m/s
+    # airframe still turns, slowly, its inside slots keeping 2.25 m/s; at 15 m/s it cannot).
+    lo = limits.min_speed + min(speed_margin, max(0.75 * (speed - limits.min_speed), 0.0))
+    hi = limits.max_speed - min(speed_margin, max(0.75 * (limits.max_speed - speed), 0.0))
     tan_bank = math.tan(bank_fraction * limits.max_bank)
     if wind_speed > 0.0:
         if wind_speed >= speed:
