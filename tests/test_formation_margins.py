@@ -77,3 +77,30 @@ def test_cli_check_warns_refuses_and_exits_2(tmp_path: Path,
     assert out[-1].startswith(f"{f}: refused (v_3: 2 pair(s) may come inside emergency space")
     assert main(["formation", "check", str(f), "--latency", "-1"]) == 2
     assert "bad flight conditions" in capsys.readouterr().err
+
+
+def test_the_bench_refuses_before_flight_what_formation_check_refuses() -> None:
+    from hil.preflight import check_flyable
+    from hil.scenario import parse_scenario
+    from supervisor.errors import ScenarioError
+
+    def scenario(latency: float, gps: float) -> dict:
+        return {
+            "name": "close", "duration_s": 60,
+            "formation": {"template": "v", "count": 3, "spacing": 25.0,
+                          "personal_space": 20.0, "emergency_space": 10.0},
+            "leader": {"legs": [{"heading_deg": 45.0, "duration_s": 60.0}]},
+            "link": {"latency_s": latency, "jitter_s": 0.3, "loss": 0.3},
+            "wind": {"east": 3.0, "turbulence": 1.5},
+            "faults": [{"kind": "gps_noise", "at_s": 0.0, "value": gps}],
+        }
+
+    # the close formation under link stress: 1.5 s, jitter, loss, 1.5 m GPS noise
+    with pytest.raises(ScenarioError) as exc:
+        check_flyable(parse_scenario(scenario(1.5, 1.5), "close.toml"))
+    lines = str(exc.value).splitlines()
+    assert len(lines) == 2
+    assert all(line.startswith("close.toml: formation.spacing: refused in this scenario's "
+                               "link, wind and GPS error: 1 and ") for line in lines)
+    # the shipped close_link_stress conditions (1 s, 0.5 m GPS noise) are flown
+    check_flyable(parse_scenario(scenario(1.0, 0.5), "close.toml"))
