@@ -124,8 +124,14 @@ def radio_back_at(sc: Scenario, t: float) -> float | None:
 
 
 def row(v: Variant, m: dict[str, Any]) -> dict[str, Any]:
-    """The figures of one flight that the claims are judged by (worst follower)."""
-    followers = [a for a in m["aircraft"].values() if "phases" in a]
+    """The figures of one flight that the claims are judged by (worst follower).
+
+    An aircraft whose supervisor the scenario kills for good is lost: its formation loss
+    counts, but its slot error (it flies its autopilot's own way) would hide the others'."""
+    dead = {f.aircraft for f in v.scenario.faults
+            if f.kind == "kill_supervisor" and math.isinf(f.until_s)}
+    followers = [a for a in m["aircraft"].values()
+                 if "phases" in a and a.get("aircraft_id") not in dead]
 
     def worst(get: Any) -> float:
         vals = [get(a) for a in followers]
