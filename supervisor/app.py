@@ -28,8 +28,9 @@ from supervisor.errors import FormationError
 from supervisor.formation import make_controller, templates
 from supervisor.formation.base import FormationOutput
 from supervisor.formation.geometry import SlotGeometry
+from supervisor.formation.margins import AGE_MARGIN_PER_S
 from supervisor.formation.spec import DroneSpec, FormationSpec, load_formation
-from supervisor.formation.turns import course_rate_limit, leader_turn_limit
+from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_turn_limit
 from supervisor.geodesy import LocalFrame
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
@@ -62,7 +63,7 @@ from supervisor.rules import (
 )
 from supervisor.rules.facts import BIG
 from supervisor.state import OwnTelemetry, StateManager
-from supervisor.wind import WindEstimator, air_targets, ground_speed_bounds
+from supervisor.wind import Wind, WindEstimator, air_targets, ground_speed_bounds
 
 log = logging.getLogger("supervisor")
 
@@ -76,11 +77,6 @@ def rules_dir(config: Config) -> Path:
     return config.rules_dir or SHIPPED_RULES
 
 NO_LEADER = 31
-
-#: Airspeed (m/s) a formation leader keeps from either end of the airframe's range, so that
-#: its followers have speed left to close up and to fly the outside of a turn (the same
-#: reserve as the formation turn-rate limit's, ``supervisor.formation.turns``).
-FORMATION_SPEED_RESERVE = 3.0
 
 FAULT_BITS = {
     "telemetry_stale": 0, "leader_stale": 1, "tx_failing": 2, "bus_down": 3,
@@ -163,7 +159,7 @@ class Supervisor:
         # Peers are dead-reckoned from their time of validity with a turn-rate model; on the
         # bench its error stays within a few metres at 3 s of age, so the age margin can be
         # far below the module's stand-alone default without eating the slots' spacing.
-        aparams.setdefault("margin_per_second_of_age", 1.5)
+        aparams.setdefault("margin_per_second_of_age", AGE_MARGIN_PER_S)
         self.avoidance = CollisionAvoidance(
             config.aircraft_id, config.limits,
             AvoidanceParams(personal_space=ps, emergency_space=es, **aparams))
@@ -236,6 +232,7 @@ class Supervisor:
             self._wind_sample_t = own.geo.t_valid
             self.wind.update(own.geo.t_valid, own.geo.ground_speed, own.geo.course, own.airspeed,
                              own.heading)
+        wind = self.wind.wind(now)  # every module and the wind triangle use this tick's
 
         # the peers, projected to now
         peers = {pid: p.local for pid, p in self.state.peers.items()}
@@ -251,7 +248,7 @@ class Supervisor:
                 slot = self._slot_geometry(me.name)
                 if slot is not None:
                     formation_out = self.controller.update(own_now, leader, slot, now,
-                                                           wind=self.wind.wind(now))
+                                                           wind=wind)
                     proposals[Module.FORMATION] = formation_out.proposal
                     if formation_out.speed_limited:
                         self.counters["formation_speed_limited_ticks"] += 1
@@ -268,7 +265,7 @@ class Supervisor:
                     estimates = {self.leader_id: lead_now}
             av = self.avoidance.update(own_now, peers, now,
                                        preferred=proposals.get(Module.FORMATION),
-                                       estimates=estimates, wind=self.wind.wind(now))
+                                       estimates=estimates, wind=wind)
             threats = av.threats
             worst = av.worst_zone
             if av.proposal is not None:
@@ -279,7 +276,7 @@ class Supervisor:
             elif self._lead_hold is not None and self.role == "leader":
                 nav = self._lead_hold
             if nav is not None:
-                proposals[Module.NAVIGATION] = self._paced(nav, own_now, now)
+                proposals[Module.NAVIGATION] = self._paced(nav, own_now, now, wind)
         breach = None
         if own_now is not None and self.geofence is not None:
             breach = self.geofence.breach(own_now)
@@ -297,7 +294,7 @@ class Supervisor:
         self._apply_bookkeeping(decision)
 
         # 3. the command
-        cmd = self._air_command(self._command(decision, proposals, own_now, leader), now)
+        cmd = self._air_command(self._command(decision, proposals, own_now, leader), wind)
         if "telemetry_stale" in faults or not self.agent_enabled:
             cmd = Command.release()
         self.io.send("SUP_Command", cmdlib.command_values(cmd))
@@ -481,7 +478,8 @@ class Supervisor:
         self._refresh_leading()
         self.controller.reset()
 
-    def _paced(self, nav: Proposal, own: LocalState, now: float) -> Proposal:
+    def _paced(self, nav: Proposal, own: LocalState, now: float,
+               wind: Wind | None) -> Proposal:
         """A formation leader's navigation: heading slewed at the formation's turn-rate
         limit (``supervisor.formation.turns``), speed within what its followers can match.
 
@@ -489,10 +487,9 @@ class Supervisor:
         formation, however good their guidance; so does one returning to its route after a
         collision-avoidance manoeuvre or a failsafe, so the slew restarts from the course
         flown whenever the last tick flew anything but navigation. The ground speed is kept
-        where the airspeed leaves ``FORMATION_SPEED_RESERVE`` either side in the wind
-        estimate: a leader holding 20 m/s over the ground into an 8 m/s headwind flies at
+        where the airspeed leaves ``SPEED_RESERVE`` either side in the wind estimate
+        ``wind``: a leader holding 20 m/s over the ground into an 8 m/s headwind flies at
         28 m/s, the airframe's limit, and no follower can catch up."""
-        wind = self.wind.wind(now)
         w_speed = wind.speed if wind is not None else 0.0
         # planned for the wind rounded up; lowered only 1.5 m/s below (no recomputing
         # every tick for an estimate that hovers about a whole number)
@@ -506,8 +503,7 @@ class Supervisor:
         # the limit is of the air heading; the route is a ground course
         telem = self.state.own
         limit = course_rate_limit(limit, own.course, telem.airspeed if telem is not None
-                                  else self.config.limits.cruise_speed,
-                                  (wind.east, wind.north) if wind is not None else None)
+                                  else self.config.limits.cruise_speed, wind)
         prev = self._paced_heading
         last = self.last
         if (prev is None or self._last_tick is None or last is None
@@ -519,21 +515,18 @@ class Supervisor:
         self._paced_heading = heading
         speed = nav.speed
         if speed is not None:
-            lo, hi = ground_speed_bounds(heading, self.wind.wind(now), self.config.limits,
-                                         reserve=FORMATION_SPEED_RESERVE)
+            lo, hi = ground_speed_bounds(heading, wind, self.config.limits,
+                                         reserve=SPEED_RESERVE)
             if not lo <= speed <= hi:
                 self.counters["formation_speed_limited_ticks"] += 1
                 speed = min(max(speed, lo), hi)
         return replace(nav, heading=heading, speed=speed)
 
-    def _air_command(self, cmd: Command, now: float) -> Command:
+    def _air_command(self, cmd: Command, wind: Wind | None) -> Command:
         """The modules' ground course and ground speed as the autopilot's true heading and
-        airspeed, through the wind estimate (``supervisor.wind``); as they are in still air
-        or before the estimate has settled."""
-        if not cmd.in_control or cmd.heading is None:
-            return cmd
-        wind = self.wind.wind(now)
-        if wind is None:
+        airspeed, through the wind estimate ``wind`` (``supervisor.wind``); as they are in
+        still air or before the estimate has settled."""
+        if not cmd.in_control or cmd.heading is None or wind is None:
             return cmd
         own = self.state.own
         heading, speed = air_targets(cmd.heading, cmd.speed, wind, self.config.limits,

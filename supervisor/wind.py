@@ -33,6 +33,11 @@ class Wind:
     def speed(self) -> float:
         return math.hypot(self.east, self.north)
 
+    def along_right(self, course: float) -> tuple[float, float]:
+        """The wind's components (m/s) along ``course`` and to its right."""
+        fx, fy = math.sin(course), math.cos(course)
+        return self.east * fx + self.north * fy, self.east * fy - self.north * fx
+
 
 class WindEstimator:
     """Wind from successive own samples: ``ground velocity - airspeed * heading vector``.
@@ -110,9 +115,7 @@ def air_targets(course: float, ground_speed: float | None, wind: Wind | None,
     """
     if wind is None:
         return course, ground_speed
-    fx, fy = math.sin(course), math.cos(course)
-    w_along = wind.east * fx + wind.north * fy
-    w_right = wind.east * fy - wind.north * fx
+    w_along, w_right = wind.along_right(course)
     if ground_speed is None:
         va = airspeed_now if airspeed_now and math.isfinite(airspeed_now) else limits.cruise_speed
         speed_out = None
@@ -142,9 +145,8 @@ def ground_speed_bounds(course: float, wind: Wind | None, limits: AircraftLimits
         lo_a = hi_a = 0.5 * (limits.min_speed + limits.max_speed)
     if wind is None:
         return lo_a, hi_a
-    fx, fy = math.sin(course), math.cos(course)
-    w_along = wind.east * fx + wind.north * fy
-    w_cross2 = (wind.east * fy - wind.north * fx) ** 2
+    w_along, w_cross = wind.along_right(course)
+    w_cross2 = w_cross * w_cross
 
     def along(va: float) -> float:
         return math.sqrt(max(va * va - w_cross2, 0.0)) + w_along

@@ -127,12 +127,12 @@ def test_formation_turn_rate_in_wind_keeps_the_slots_margins_at_every_heading() 
     assert w8 is not None
     # at the limit, heading into an 8 m/s wind: the course turns V_a / V_g faster than the
     # heading, and the inside slot's airspeed still keeps the 3 m/s reserve
-    course_rate = course_rate_limit(w8, 0.0, 20.0, (0.0, -8.0))
+    course_rate = course_rate_limit(w8, 0.0, 20.0, Wind(0.0, -8.0))
     assert course_rate == pytest.approx(w8 * 20.0 / 12.0)
     inside_cross = max(abs(v3.slot_geometry(d.name).cross) for d in v3.followers())
     assert 20.0 - course_rate * inside_cross >= LIM.min_speed + 3.0 - 0.1
     # downwind the course turns slower than the heading; no wind: the same
-    assert course_rate_limit(w8, math.pi, 20.0, (0.0, -8.0)) == pytest.approx(w8 * 20 / 28)
+    assert course_rate_limit(w8, math.pi, 20.0, Wind(0.0, -8.0)) == pytest.approx(w8 * 20 / 28)
     assert course_rate_limit(w8, 1.0, 20.0, None) == w8
     # a wind as strong as the airspeed leaves no turn at all; bad winds are refused
     assert formation_turn_rate([v3.slot_geometry("2")], LIM, 20.0, wind_speed=20.0) == 0.0

@@ -117,7 +117,6 @@ def run_check(args: argparse.Namespace) -> int:
     try:
         conditions = Conditions(args.latency, args.jitter, args.rate, args.wind,
                                 args.gps_sigma)
-        check_margins(make_formation("v", 2, 40.0), conditions)
     except ValueError as exc:
         print(f"formation check: bad flight conditions: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

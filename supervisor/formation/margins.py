@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 from supervisor.formation.spec import FormationSpec
 
-#: Metres per second of data age by which collision avoidance grows both spheres (the
-#: supervisor's default, ``supervisor.app``).
+#: Metres per second of data age by which collision avoidance grows both spheres: the
+#: supervisor's default ``avoidance.margin_per_second_of_age`` (``supervisor.app``).
 AGE_MARGIN_PER_S = 1.5
 
 
@@ -44,6 +44,11 @@ class Conditions:
     rate_hz: float = 5.0
     wind_mps: float = 0.0
     gps_sigma_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (self.rate_hz > 0.0 and all(math.isfinite(v) and v >= 0.0 for v in (
+                self.latency_s, self.jitter_s, self.gps_sigma_m, abs(self.wind_mps)))):
+            raise ValueError(f"conditions must be finite and non-negative, rate > 0: {self}")
 
     @property
     def data_age_s(self) -> float:
@@ -128,9 +133,6 @@ class MarginReport:
 def check_margins(spec: FormationSpec, conditions: Conditions | None = None) -> MarginReport:
     """Every pair of placed aircraft of ``spec`` against its spheres in ``conditions``."""
     c = conditions or Conditions()
-    if not (c.rate_hz > 0.0 and all(math.isfinite(v) and v >= 0.0 for v in (
-            c.latency_s, c.jitter_s, c.gps_sigma_m, abs(c.wind_mps)))):
-        raise ValueError(f"conditions must be finite and non-negative, rate > 0: {c}")
     e = expected_slot_error(c)
     age_margin = AGE_MARGIN_PER_S * c.data_age_s
     placed = [d for d in spec.drones if d.is_leader or d.name in spec.slots]

@@ -182,19 +182,18 @@ class PredictiveController(FormationController):
         base = replace(self._last, turn_rate=self._turn_rate,
                        vertical_speed=clamp(self._last.vertical_speed,
                                             -lim.max_sink_rate, lim.max_climb_rate))
-        age = now - base.t
         wind = self._wind
-        if wind is not None:
-            if age <= p.turn_extrapolation_s:
-                s = predict_in_wind(base, self._turn_rate, wind, now)
-                return s, s.turn_rate
-            bend = predict_in_wind(base, self._turn_rate, wind, base.t + p.turn_extrapolation_s)
-            s = predict_in_wind(bend, 0.0, wind, now)
-            return s, 0.0
-        if age <= p.turn_extrapolation_s:
-            return base.predict(now), self._turn_rate
-        bend = base.predict(base.t + p.turn_extrapolation_s)
-        return replace(bend, turn_rate=0.0).predict(now), 0.0
+
+        def fly(s: LocalState, rate: float, t: float) -> LocalState:
+            if wind is not None:  # in the air mass: the rate is the air heading's
+                return predict_in_wind(s, rate, wind, t)
+            return replace(s, turn_rate=rate).predict(t)
+
+        if now - base.t <= p.turn_extrapolation_s:
+            s = fly(base, self._turn_rate, now)
+        else:
+            s = fly(fly(base, self._turn_rate, base.t + p.turn_extrapolation_s), 0.0, now)
+        return s, s.turn_rate
 
     def leader_estimate(self, now: float) -> LocalState | None:
         if self._last is None or not math.isfinite(now) or now - self._last.t > \

@@ -19,6 +19,13 @@ from collections.abc import Iterable
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.spec import FormationSpec
 from supervisor.model import AircraftLimits, G
+from supervisor.wind import Wind
+
+#: Airspeed (m/s) kept in reserve at either end of the airframe's range: a formation's slots
+#: keep it through the leader's turns (:func:`formation_turn_rate`), a formation leader's
+#: navigation keeps it in its own speed (``supervisor.app``), so that followers have speed
+#: left to close up and to fly the outside of a turn.
+SPEED_RESERVE = 3.0
 
 
 def slot_speed_in_turn(speed: float, turn_rate: float, along: float, cross: float) -> float:
@@ -28,7 +35,7 @@ def slot_speed_in_turn(speed: float, turn_rate: float, along: float, cross: floa
 
 
 def formation_turn_rate(slots: Iterable[SlotGeometry], limits: AircraftLimits, speed: float,
-                        *, speed_margin: float = 3.0, bank_fraction: float = 0.6,
+                        *, speed_margin: float = SPEED_RESERVE, bank_fraction: float = 0.6,
                         max_swing: float = math.radians(20.0), steps: int = 400,
                         wind_speed: float = 0.0, directions: int = 24) -> float:
     """The largest leader turn rate (rad/s) every slot can fly at leader speed ``speed``.
@@ -132,15 +139,13 @@ def leader_turn_limit(formation: FormationSpec, limits: AircraftLimits,
 
 
 def course_rate_limit(heading_rate: float, course: float, airspeed: float,
-                      wind: tuple[float, float] | None) -> float:
+                      wind: Wind | None) -> float:
     """The ground-course rate (rad/s) that an air-heading rate ``heading_rate`` gives on
-    ``course`` at ``airspeed`` in ``wind`` (east, north m/s): what a leader steering its
-    ground course (its navigation) may turn at to stay within an air-heading limit."""
+    ``course`` at ``airspeed`` in ``wind``: what a leader steering its ground course (its
+    navigation) may turn at to stay within an air-heading limit."""
     if wind is None:
         return heading_rate
-    we, wn = wind
-    fx, fy = math.sin(course), math.cos(course)
-    w_along, w_cross = we * fx + wn * fy, we * fy - wn * fx
+    w_along, w_cross = wind.along_right(course)
     a_along = math.sqrt(max(airspeed * airspeed - w_cross * w_cross, 1e-6))
     vg = a_along + w_along
     if vg <= 0.5:
