@@ -162,14 +162,6 @@ def leg_turn_limits(sc: Scenario, formation: FormationSpec,
     return out
 
 
-def leader_turn_rate(sc: Scenario, formation: FormationSpec,
-                     limits: AircraftLimits) -> float | None:
-    """The slowest of the leader plan's turn rates (:func:`leg_turn_limits`), rad/s; None
-    when no leg is paced."""
-    rates = [w for w in leg_turn_limits(sc, formation, limits) if w is not None]
-    return min(rates) if rates else None
-
-
 def supervisor_config(sc: Scenario, name: str, aircraft_id: int, channel: str,
                       algorithm: str) -> Config:
     """The config a bench aircraft's supervisor runs with."""
@@ -216,11 +208,14 @@ def leader_legs(sc: Scenario, rates: list[float | None] | None = None) -> list[P
 
 
 def make_plan(sc: Scenario, formation: FormationSpec, limits: AircraftLimits,
-              start_alt: float) -> OwnPlan:
+              start_alt: float, rates: list[float | None] | None = None) -> OwnPlan:
     """The own plan every aircraft's autopilot carries: the scenario's leader legs as
     scheduled in time, from ``start_alt`` (m AMSL) and the start heading, each turn paced at
-    its leg's own rate."""
-    return OwnPlan(leader_legs(sc, leg_turn_limits(sc, formation, limits)), start_alt,
+    its leg's own rate (``rates``, :func:`leg_turn_limits`: computed here if not given; a
+    bench building a plan per aircraft computes them once)."""
+    if rates is None:
+        rates = leg_turn_limits(sc, formation, limits)
+    return OwnPlan(leader_legs(sc, rates), start_alt,
                    start_heading=math.radians(sc.heading_deg))
 
 
@@ -356,7 +351,7 @@ class Bench:
         limits = AircraftLimits()
         check_flyable(scenario, limits)
         self.wind = WindField(scenario)
-        self.leader_turn_rate = leader_turn_rate(scenario, self.formation, limits)
+        rates = leg_turn_limits(scenario, self.formation, limits)
         try:
             for d in self.formation.drones:
                 i = d.aircraft_id
@@ -367,7 +362,7 @@ class Bench:
                 self._closers.append(ac.shutdown)
                 self.aircraft[i] = ac
                 ap_io = self._io(channel, ("SUP_Command",))
-                plan = make_plan(scenario, self.formation, limits, geo.alt_m)
+                plan = make_plan(scenario, self.formation, limits, geo.alt_m, rates)
                 self.autopilots[i] = make_autopilot(scenario, ac, ap_io, i, plan)
                 radio_io[i] = self._io(channel, ("SUP_OwnPosition", "SUP_OwnMotion"))
                 sio = self._io(channel)

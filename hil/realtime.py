@@ -44,6 +44,7 @@ from hil.bench import (
     apply_wind,
     build_formation,
     close_all,
+    leg_turn_limits,
     make_aircraft,
     make_autopilot,
     make_plan,
@@ -489,6 +490,7 @@ class RealtimeBench:
         limits = AircraftLimits()
         check_flyable(sc, limits)
         self.wind = WindField(sc)
+        rates = leg_turn_limits(sc, self.formation, limits)
         for d in self.formation.drones:
             i = d.aircraft_id
             state = start_state(sc, self.formation, i)
@@ -506,7 +508,7 @@ class RealtimeBench:
             self.io[i] = io
             self.autopilots[i] = make_autopilot(sc, ac, io, i,
                                                 make_plan(sc, self.formation, limits,
-                                                          geo.alt_m))
+                                                          geo.alt_m, rates))
         if self.log_can:
             for i, channel in self.channels.items():
                 rec = can.Bus(interface="socketcan", channel=channel)

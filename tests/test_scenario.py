@@ -156,10 +156,10 @@ def test_leader_turn_pacing(tmp_path: Path, value: str | None, expect: object) -
                  + 'legs = [{heading_deg = 1, duration_s = 5}]\n')
     sc = load_scenario(p)
     assert sc.leader_turn == expect
-    from hil.bench import build_formation, leader_turn_rate
+    from hil.bench import build_formation, leg_turn_limits
     from supervisor.model import AircraftLimits
 
-    w = leader_turn_rate(sc, build_formation(sc), AircraftLimits())
+    (w,) = leg_turn_limits(sc, build_formation(sc), AircraftLimits())
     if expect == "autopilot":
         assert w is None
     elif expect == "formation":
