@@ -70,9 +70,11 @@ def with_wind_from(sc: Scenario, from_deg: float) -> Scenario:
     base_from = math.atan2(-e, -n)
     delta = math.radians(from_deg) - base_from
     n2, e2 = _rotate(n, e, delta)
-    changes = tuple(replace(c, north=_rotate(c.north, c.east, delta)[0],
-                            east=_rotate(c.north, c.east, delta)[1]) for c in sc.wind_changes)
-    return sc.with_(wind_ned=(n2, e2, d), wind_changes=changes,
+    changes = []
+    for c in sc.wind_changes:
+        cn, ce = _rotate(c.north, c.east, delta)
+        changes.append(replace(c, north=cn, east=ce))
+    return sc.with_(wind_ned=(n2, e2, d), wind_changes=tuple(changes),
                     name=f"{sc.name}-from{from_deg:03.0f}")
 
 
