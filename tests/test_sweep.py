@@ -59,3 +59,19 @@ def test_one_formation_is_timed_from_the_radio_coming_back(tmp_path: Path) -> No
     assert math.isinf(sweep.row(v, m)["one_formation_after_s"])
     text = sweep.table(sc, [sweep.row(v, m)])
     assert "never" in text and "predictive (worst)" in text
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--seeds", "x"], "--seeds 'x'"),
+    (["--wind-from", "400"], "--wind-from '400'"),
+    (["--seeds", "2", "--algorithms", "bogus"], "--algorithms 'bogus'"),
+])
+def test_bad_sweep_options_are_one_line_and_fly_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str],
+        message: str) -> None:
+    from hil.cli.main import main
+
+    assert main(["compare", "v3", "--out", str(tmp_path / "o"), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("hil-bench compare: ") and message in err[0]
+    assert not (tmp_path / "o").exists()
