@@ -12,9 +12,10 @@ Metrics that cannot flatter:
   its slot in the scenario's formation relative to the main group's leader.
 * A follower "loses the formation" when its slot error exceeds ``loss_threshold`` after the
   join phase, or when it is outside the main group; each such excursion counts once.
-* Turns are the main leader's own turns: its smoothed course rate above a fraction of the
-  flight's peak leader turn rate (with a small floor against turbulence), plus
-  ``TURN_SETTLE_S`` of recovery, so a large formation's slow turns are turns too.
+* Turns are the main leader's own turns: its course rate, smoothed over ``TURN_SMOOTH_S``,
+  above a fraction of the flight's peak leader turn rate (with a small floor) for at least
+  ``TURN_MIN_S``, plus ``TURN_SETTLE_S`` of recovery, so a large formation's slow turns are
+  turns too and the course wobble turbulence gives the leader in straight flight is not.
 * The minimum separation is reported for the whole flight and after the join.
 * Formation splits: episodes, time split, time to re-merge of each; time each aircraft
   spent as leader.
@@ -49,8 +50,13 @@ TURN_FRACTION = 0.3
 """A turn: the leader's smoothed course rate above this fraction of its peak in the flight."""
 TURN_FLOOR = math.radians(0.25)
 """...and above this floor (rad/s), so turbulence in straight flight is no turn."""
-TURN_SMOOTH_S = 2.0
-"""Width (s) of the central difference that smooths the leader's course rate."""
+TURN_SMOOTH_S = 10.0
+"""Width (s) of the central difference that smooths the leader's course rate. In 8 m/s
+wind with light turbulence the leader's course swings by a few degrees every few seconds:
+over 2 s that reads as 1-3 deg/s, a turn's rate, over 10 s under 1 deg/s."""
+TURN_MIN_S = 4.0
+"""A turn lasts at least this long above the threshold (s); shorter excursions are
+turbulence."""
 TURN_SETTLE_S = 15.0
 """Recovery after a turn that still belongs to it (s)."""
 
@@ -93,12 +99,25 @@ def turn_times(samples: list[Sample], leader_id: int,
             series.append((t, r))
     peak = max((r for _, r in series), default=0.0)
     threshold = max(TURN_FLOOR, TURN_FRACTION * peak)
-    turning_until = -math.inf
-    out: set[float] = set()
+    spans: list[tuple[float, float]] = []  # (first, last) time above the threshold
+    start: float | None = None
+    last = -math.inf
     for t, r in series:
         if r > threshold:
-            turning_until = t + TURN_SETTLE_S
-        if t <= turning_until:
+            start = t if start is None else start
+            last = t
+        elif start is not None:
+            spans.append((start, last))
+            start = None
+    if start is not None:
+        spans.append((start, last))
+    spans = [(a, b) for a, b in spans if b - a >= TURN_MIN_S]
+    out: set[float] = set()
+    k = 0
+    for t, _ in series:
+        while k < len(spans) and t > spans[k][1] + TURN_SETTLE_S:
+            k += 1
+        if k < len(spans) and spans[k][0] <= t:
             out.add(t)
     return out
 

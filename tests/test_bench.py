@@ -149,9 +149,11 @@ def test_turn_phase_follows_the_leaders_course() -> None:
                for k, c in enumerate(course)]
     samples.append(Sample(15.0, 1, 0.0, 0.0, 0.0, 0.0, 20.0, "maintain", "formation"))
     turning = turn_times(samples, 0)
-    assert min(turning) == pytest.approx(10.0, abs=1.0)  # the course rate is smoothed
-    assert max(turning) == pytest.approx(27.9 + TURN_SETTLE_S, abs=1.0)
-    assert 9.0 not in turning and 50.0 not in turning
+    # the course rate is smoothed over TURN_SMOOTH_S (10 s): the window opens when 3 s of
+    # the 5 deg/s turn are inside it (threshold 30 % of the peak), 2 s before the turn
+    assert min(turning) == pytest.approx(8.0, abs=0.5)
+    assert max(turning) == pytest.approx(30.0 + TURN_SETTLE_S, abs=0.5)
+    assert 7.0 not in turning and 50.0 not in turning
 
 
 def test_metrics_split_straight_and_turn(pointmass_run: BenchResult) -> None:

@@ -78,6 +78,23 @@ def test_turbulence_in_straight_flight_is_no_turn() -> None:
     assert turn_times(res.samples, 0) == set()
 
 
+def test_the_course_wobble_of_turbulence_is_no_turn() -> None:
+    """In wind and light turbulence the leader's course swings +-3 deg every 8 s (as on the
+    bench in 8 m/s): 2.4 deg/s at its fastest, most of a 3 deg/s turn's rate. Only the
+    turn, at 60-90 s, is a turn."""
+    w = 2.0 * math.pi / 8.0
+
+    def rate(t: float) -> float:
+        return 3.0 * w * math.cos(w * t) + \
+            (3.0 if 60.0 <= t < 90.0 else 0.0)
+
+    turning = turn_times(_fly(rate).samples, 0)
+    assert turning
+    assert min(turning) >= 60.0 - 5.0  # at most half the smoothing window early
+    assert max(turning) <= 90.0 + 5.0 + 15.0 + 0.5
+    assert not any(t < 50.0 for t in turning)
+
+
 def test_slot_error_splits_into_straight_and_turn() -> None:
     # the follower is 6 m off its slot only during the turn and its recovery
     res = _fly(lambda t: 3.0 if 50.0 <= t < 70.0 else 0.0,
