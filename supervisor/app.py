@@ -82,6 +82,7 @@ FAULT_BITS = {
     "telemetry_stale": 0, "leader_stale": 1, "tx_failing": 2, "bus_down": 3,
     "rules_fallback": 4, "rules_reload_failed": 5, "geofence": 6, "low_battery": 7,
     "collision_avoidance": 8, "link_degraded": 9, "agent_off": 10, "no_gps_time": 11,
+    "peer_implausible": 12,
 }
 MODULE_CODES = {Module.NONE: 0, Module.FORMATION: 1, Module.COLLISION_AVOIDANCE: 2,
                 Module.NAVIGATION: 3, Module.BLEND: 4, Module.FAILSAFE: 5}
@@ -316,6 +317,8 @@ class Supervisor:
             faults.add("agent_off")
         if self.state.gps_time_ms(now) is None:
             faults.add("no_gps_time")
+        if self.state.failing_peers:
+            faults.add("peer_implausible")
         report = TickReport(now, state, decision, cmd, formation_out, len(threats), worst,
                             faults)
         if now >= self._next_heartbeat:

@@ -5,17 +5,31 @@ frames form one sample, closed by ``AP_Status``; a peer's position and motion fr
 one state), how old each state is (GPS time of validity against the aircraft's own GPS time),
 and whether a value is plausible. Implausible or incomplete data is counted by kind and not
 used, so modules only ever see states they can trust, each with its time of validity.
+
+Peer states come over an unprotected radio, so each is checked against the peer's last
+trusted state (``supervisor.plausibility``: speed, position jump, climb, acceleration, turn,
+time order). A peer's first state, and the first after its track was lost, has nothing to be
+checked against; it is held as a *candidate* and trusted only once a second state agrees
+with it (one radio period later). A state that disagrees with the track but agrees with the
+candidate before it restarts the track: the peer really moved (a GPS glitch that recovered,
+a restarted radio), and one stray frame cannot lock a peer out. A peer whose states keep
+failing is reported (``failing_peers``, one warning) until one is trusted again.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections import Counter
 from dataclasses import dataclass
 
 from supervisor.geodesy import LocalFrame
 from supervisor.io.manager import IOManager, Received
+from supervisor.logs import RateLimitedLogger
 from supervisor.model import AircraftLimits, GeoState, LocalState, wrap_pi
+from supervisor.plausibility import Envelope, implausible
+
+log = logging.getLogger("supervisor.state")
 
 GPS_WEEK_MS = 604_800_000
 TOW16 = 65_536
@@ -23,6 +37,7 @@ SAMPLE_SKEW_S = 0.5  # telemetry frames older than this at AP_Status are not par
 MAX_PEER_AGE_S = 30.0  # a state claiming to be older is not worth dead-reckoning
 MAX_FUTURE_S = 0.5  # clock skew tolerated before a peer's time of validity is implausible
 MAX_PEERS = 16
+FAILING_AFTER = 10  # consecutive untrusted states (1 s at 10 Hz) before a peer is reported
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,14 +85,22 @@ class StateManager:
     """
 
     def __init__(self, io: IOManager, own_id: int, limits: AircraftLimits,
-                 frame: LocalFrame | None = None) -> None:
+                 frame: LocalFrame | None = None, envelope: Envelope | None = None) -> None:
         self.io = io
         self.own_id = own_id
         self.limits = limits
         self.frame = frame
+        self.envelope = envelope or Envelope.for_limits(limits)
         self.own: OwnTelemetry | None = None
         self.peers: dict[int, PeerTrack] = {}
+        #: rejected or unusable data by kind (their sum goes into SUP_Counters.RxBadFrames)
         self.counters: Counter[str] = Counter()
+        #: what happened to tracks: ``peer_tracks_started``, ``peer_tracks_restarted``
+        self.track_events: Counter[str] = Counter()
+        self._candidates: dict[int, PeerTrack] = {}
+        self._failures: dict[int, Counter[str]] = {}
+        self._failing: set[int] = set()
+        self._limited = RateLimitedLogger(log, interval_s=30.0)
         self._status_seq = 0
         self._peer_seq: dict[int, int] = {}
         self._tow_ref: tuple[float, int] | None = None  # (supervisor time, GPS tow ms)
@@ -165,35 +188,79 @@ class StateManager:
         diff = (int(m["TimeOfValidity"]) - int(gps_now) % TOW16 + TOW16 // 2) % TOW16 - TOW16 // 2
         age_at_rx = -diff / 1000.0
         if age_at_rx < -MAX_FUTURE_S or age_at_rx > MAX_PEER_AGE_S:
-            self.counters["peer_implausible_time"] += 1
-            return
-        if m["GroundSpeed"] > 2.0 * self.limits.max_speed:
-            self.counters["peer_implausible_speed"] += 1
+            self._reject(peer_id, "implausible_time", now)
             return
         t_valid = motion.t - max(age_at_rx, 0.0)
-        geo = GeoState(position.values["Latitude"], position.values["Longitude"], m["Altitude"],
-                       m["GroundSpeed"], math.radians(m["Course"]), 0.0, t_valid)
         if self.frame is None:
             self.counters["peer_no_frame"] += 1
             return
-        prev = self.peers.get(peer_id)
+        geo = GeoState(position.values["Latitude"], position.values["Longitude"], m["Altitude"],
+                       m["GroundSpeed"], math.radians(m["Course"]), 0.0, t_valid)
+        state = _local(self.frame, geo)
+        track = self.peers.get(peer_id)
+        kind = implausible(track.local if track is not None else None, state, self.envelope)
+        if kind is None and track is not None:
+            self._trust(peer_id, track, geo, motion.t, now)
+            return
+        if kind is not None:
+            self._reject(peer_id, kind, now)
+            if kind in ("implausible_speed", "out_of_order"):
+                return  # never a candidate: impossible on its own, or older than the track
+        cand = self._candidates.get(peer_id)
+        if cand is not None and implausible(cand.local, state, self.envelope) is None:
+            event = "peer_tracks_restarted" if track is not None else "peer_tracks_started"
+            self.track_events[event] += 1
+            if track is not None:
+                log.warning("peer %d: track restarted: two states agree with each other but "
+                            "not with the old track (%s)", peer_id, kind)
+            self._trust(peer_id, cand, geo, motion.t, now)
+            return
+        if cand is not None and track is None:
+            # two states that disagree and no track: the older one is never trusted
+            self._reject(peer_id, "unconfirmed", now)
+        # nothing to vouch for it yet: hold it until the next state agrees
+        self._candidates[peer_id] = PeerTrack(peer_id, geo, state, motion.t)
+
+    def _trust(self, peer_id: int, prev: PeerTrack, geo: GeoState, received_at: float,
+               now: float) -> None:
+        """Make ``geo`` peer ``peer_id``'s track, its turn and climb rates estimated from the
+        trusted (or agreeing candidate) state ``prev`` before it."""
+        assert self.frame is not None
         turn_rate = vertical = 0.0
-        if prev is not None:
-            dt = t_valid - prev.local.t
-            if dt <= 0.0:
-                self.counters["peer_out_of_order"] += 1
-                return
-            if dt < 3.0:
-                turn_rate = wrap_pi(geo.course - prev.geo.course) / dt
-                vertical = (geo.alt_m - prev.geo.alt_m) / dt
-                # smooth the estimates: the radio delivers at a few hertz with jitter
-                # (altitude is quantised to 0.2 m: the climb rate needs a longer filter)
-                turn_rate = 0.5 * turn_rate + 0.5 * prev.local.turn_rate
-                vertical = 0.15 * vertical + 0.85 * prev.local.vertical_speed
+        dt = geo.t_valid - prev.local.t
+        if 0.0 < dt < 3.0:
+            turn_rate = wrap_pi(geo.course - prev.geo.course) / dt
+            vertical = (geo.alt_m - prev.geo.alt_m) / dt
+            # smooth the estimates: the radio delivers at a few hertz with jitter
+            # (altitude is quantised to 0.2 m: the climb rate needs a longer filter)
+            turn_rate = 0.5 * turn_rate + 0.5 * prev.local.turn_rate
+            vertical = 0.15 * vertical + 0.85 * prev.local.vertical_speed
         geo = GeoState(geo.lat_deg, geo.lon_deg, geo.alt_m, geo.ground_speed, geo.course,
-                       vertical, t_valid)
+                       vertical, geo.t_valid)
         self.peers[peer_id] = PeerTrack(peer_id, geo, _local(self.frame, geo, turn_rate),
-                                        motion.t)
+                                        received_at)
+        self._candidates.pop(peer_id, None)
+        self._failures.pop(peer_id, None)
+        if peer_id in self._failing:
+            self._failing.discard(peer_id)
+            log.warning("peer %d: its states are plausible again", peer_id)
+
+    def _reject(self, peer_id: int, kind: str, now: float) -> None:
+        """Count an untrusted state of ``peer_id``; report the peer once it keeps failing."""
+        self.counters[f"peer_{kind}"] += 1
+        fails = self._failures.setdefault(peer_id, Counter())
+        fails[kind] += 1
+        if sum(fails.values()) >= FAILING_AFTER and peer_id not in self._failing:
+            self._failing.add(peer_id)
+            why = ", ".join(f"{k.replace('_', ' ')} {n}" for k, n in fails.most_common())
+            self._limited.warning(("failing", peer_id), "peer %d: its last %d states were "
+                                  "implausible (%s): not used", peer_id, sum(fails.values()),
+                                  why, now=now)
+
+    @property
+    def failing_peers(self) -> frozenset[int]:
+        """Peers whose last ``FAILING_AFTER`` or more states were all rejected."""
+        return frozenset(self._failing)
 
     def peer_age(self, peer_id: int, now: float) -> float:
         """Age (s) of a peer's state at ``now`` (infinity if never heard)."""

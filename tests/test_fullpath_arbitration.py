@@ -316,9 +316,10 @@ def test_peer_in_emergency_space_gives_collision_avoidance_turning_away(
     # aircraft 2 cuts in: 3 m to our right (east), same altitude, same course
     intruder = flight.peers[2]
     intruder.x, intruder.y = flight.own.x + 3.0, flight.own.y
-    f = flight.step()
-    f = flight.step()
-    assert f.in_control and f.command["HoldHeading"] == 1
+    # a jump the state manager trusts once a second state agrees; then a heartbeat
+    flight.run(0.6)
+    f = flight.last
+    assert f is not None and f.in_control and f.command["HoldHeading"] == 1
     assert_status(flight.status(), module=Module.COLLISION_AVOIDANCE,
                   mode=Mode.COLLISION_AVOIDANCE, state=SupState.ACTIVE)
     assert fault(flight.status(), "collision_avoidance")
@@ -771,21 +772,26 @@ def test_leader_returns_to_its_route_at_the_formation_turn_rate_after_avoidance(
     intruder = Aircraft(3.0, 2.0)
     flight = Flight(rig, Aircraft(0.0, 0.0), None,
                     {1: intruder, 2: Aircraft(-SLOT_CROSS, SLOT_ALONG)}, follow_commands=True)
-    rows = flight.run(3.0)
-    assert any(f.status is not None and f.status["ActiveModule"]
-               == MODULE_CODES[Module.COLLISION_AVOIDANCE] for _, f in rows)
+    # the module of every tick (the heartbeat, at 2 Hz, can miss a short escape)
+    rows: list[tuple[float, Any]] = []
+    modules: list[Module] = []
+
+    def run(seconds: float) -> None:
+        for _ in range(round(seconds / DT)):
+            rows.append((rig.t, flight.step()))
+            assert rig.sup is not None and rig.sup.last is not None
+            modules.append(rig.sup.last.module)
+
+    run(3.0)
+    assert Module.COLLISION_AVOIDANCE in modules
     intruder.x, intruder.y = 400.0, -400.0  # gone
-    rows += flight.run(25.0)
+    run(25.0)
     limit = math.degrees(_turn_limit(v3)) * DT
-    nav = MODULE_CODES[Module.NAVIGATION]
-    modules = []
-    for _, f in rows:
-        if f.status is not None:
-            modules.append(f.status["ActiveModule"])
-    assert modules[-1] == nav
+    assert modules[-1] is Module.NAVIGATION
+    assert [f.status["ActiveModule"] for _, f in rows if f.status is not None][-1] == \
+        MODULE_CODES[Module.NAVIGATION]
     # every heading step once the avoidance has let go is within the formation's limit
-    last_ca = max(i for i, (_, f) in enumerate(rows) if f.status is not None
-                  and f.status["ActiveModule"] != nav)
+    last_ca = max(i for i, m in enumerate(modules) if m is not Module.NAVIGATION)
     steps = [abs(angle_diff(b.heading, a.heading)) for (_, a), (_, b)
              in itertools.pairwise(rows[last_ca + 5:]) if a.in_control and b.in_control]
     assert max(steps) <= limit + 0.05, (max(steps), limit)

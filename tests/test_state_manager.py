@@ -50,11 +50,18 @@ class Rig:
                 self.send(name, values)
 
     def peer(self, peer_id: int, tov_ms: int, *, lat: float = LAT + 0.001,
-             lon: float = LON, speed: float = 20.0) -> None:
+             lon: float = LON, speed: float = 20.0, course: float = 45.0,
+             alt: float = 305.0) -> None:
         pos, mot = self.tx.peer_frame_names(peer_id)
         self.send(pos, {"Latitude": lat, "Longitude": lon})
         self.send(mot, {"TimeOfValidity": tov_ms % 65_536, "GroundSpeed": speed,
-                        "Course": 45.0, "Altitude": 305.0})
+                        "Course": course, "Altitude": alt})
+
+    def peer_pair(self, peer_id: int, tov_ms: int, **kw: float) -> None:
+        """Two agreeing states 100 ms apart, ending at ``tov_ms``: a trusted track."""
+        self.peer(peer_id, tov_ms - 100, **kw)
+        self.step()
+        self.peer(peer_id, tov_ms, **kw)
 
     def step(self) -> None:
         self.io.poll()
@@ -152,7 +159,7 @@ def test_peer_state_is_dated_by_its_time_of_validity(rig: Rig) -> None:
     rig.t += 0.5
     rx = rig.t
     # own GPS time now is TOW0 + 500; the peer's state is 3000 ms older
-    rig.peer(0, TOW0 + 500 - 3000)
+    rig.peer_pair(0, TOW0 + 500 - 3000)
     rig.step()
     track = rig.sm.peers[0]
     assert track.received_at == rx
@@ -168,7 +175,7 @@ def test_peer_time_across_the_16_bit_wrap(rig: Rig) -> None:
     tow = 65_536 * 5000 + 1000  # own time just past a 65.536 s wrap of the 16-bit field
     rig.telemetry(tow=tow)
     rig.step()
-    rig.peer(2, tow - 2000)  # 2 s old: the field value wrapped to ~64536
+    rig.peer_pair(2, tow - 2000)  # 2 s old: the field value wrapped to ~64536
     rig.step()
     assert rig.sm.peers[2].local.t == pytest.approx(rig.t - 2.0, abs=0.002)
 
@@ -206,6 +213,102 @@ def test_peer_before_own_time_and_incomplete_peer_are_counted(rig: Rig) -> None:
 def test_own_id_frames_are_not_a_peer(rig: Rig) -> None:
     rig.telemetry()
     rig.step()
-    rig.peer(1, TOW0)  # our own id echoed by the radio
+    rig.peer_pair(1, TOW0)  # our own id echoed by the radio
     rig.step()
     assert 1 not in rig.sm.peers
+
+
+# -- peer plausibility (issue 11, item 3) ----------------------------------------------------
+M_PER_DEG = 111_320.0
+
+
+def test_a_peer_first_state_is_trusted_only_when_a_second_agrees(rig: Rig) -> None:
+    rig.telemetry()
+    rig.step()
+    rig.peer(3, TOW0 - 200)
+    rig.step()
+    assert 3 not in rig.sm.peers  # nothing to check it against yet: a candidate
+    rig.peer(3, TOW0 - 100)
+    rig.step()
+    assert 3 in rig.sm.peers and rig.sm.track_events["peer_tracks_started"] == 1
+    assert sum(rig.sm.counters.values()) == 0
+
+
+def test_garbage_on_a_trusted_track_is_rejected_by_kind(rig: Rig) -> None:
+    rig.telemetry()
+    rig.step()
+    rig.peer_pair(0, TOW0 - 100)
+    rig.step()
+    good = rig.sm.peers[0]
+    cases = [
+        ("position_jump", {"lat": LAT + 0.01}),  # 1.1 km in 100 ms
+        ("implausible_speed", {"speed": 60.0}),  # above 28 m/s + 25 m/s of wind
+        ("implausible_climb", {"alt": 340.0}),  # 35 m in 100 ms
+        ("implausible_acceleration", {"speed": 35.0}),  # +15 m/s in 100 ms
+        ("implausible_turn", {"course": 135.0}),  # 90 degrees in 100 ms
+    ]
+    for k, (kind, kw) in enumerate(cases):
+        rig.t += 0.01
+        rig.peer(0, TOW0 + k, **kw)
+        rig.step()
+        assert rig.sm.counters[f"peer_{kind}"] == 1, kind
+        assert rig.sm.peers[0] is good, kind
+    rig.peer(0, TOW0 - 150)  # older than the track
+    rig.step()
+    assert rig.sm.counters["peer_out_of_order"] == 1
+    rig.peer(0, TOW0 + 2000)  # 2 s in the future
+    rig.step()
+    assert rig.sm.counters["peer_implausible_time"] == 1
+    assert rig.sm.peers[0] is good
+    # and the next good state is trusted again
+    rig.peer(0, TOW0 + 100, lat=LAT + 0.001 + 2.0 / M_PER_DEG)
+    rig.step()
+    assert rig.sm.peers[0].local.t > good.local.t
+
+
+def test_a_garbage_first_state_never_locks_the_peer_out(rig: Rig) -> None:
+    rig.telemetry()
+    rig.step()
+    rig.peer(5, TOW0 - 300, lat=12.0, lon=-40.0)  # garbage, as the first frame ever
+    rig.step()
+    for k in range(2):
+        rig.peer(5, TOW0 - 200 + 100 * k)
+        rig.step()
+    track = rig.sm.peers[5]
+    assert track.geo.lat_deg == pytest.approx(LAT + 0.001, abs=1e-6)
+    assert rig.sm.counters["peer_unconfirmed"] == 1  # the garbage, never trusted
+
+
+def test_a_peer_that_really_moved_gets_its_track_restarted(rig: Rig) -> None:
+    rig.telemetry()
+    rig.step()
+    rig.peer_pair(2, TOW0 - 300)
+    rig.step()
+    moved = LAT + 0.01  # 1.1 km away: a GPS that was wrong and recovered
+    rig.peer(2, TOW0 - 200, lat=moved)
+    rig.step()
+    assert rig.sm.peers[2].geo.lat_deg == pytest.approx(LAT + 0.001, abs=1e-6)
+    rig.peer(2, TOW0 - 100, lat=moved)
+    rig.step()
+    assert rig.sm.peers[2].geo.lat_deg == pytest.approx(moved, abs=1e-6)
+    assert rig.sm.track_events["peer_tracks_restarted"] == 1
+
+
+def test_a_peer_that_keeps_failing_is_reported_once(rig: Rig,
+                                                     caplog: pytest.LogCaptureFixture) -> None:
+    rig.telemetry()
+    rig.step()
+    rig.peer_pair(4, TOW0 - 2000)
+    rig.step()
+    caplog.set_level("WARNING", logger="supervisor.state")
+    for k in range(30):  # alternating far-away garbage: never two that agree
+        rig.peer(4, TOW0 - 1900 + 50 * k, lat=LAT + (0.05 if k % 2 else -0.05))
+        rig.step()
+    assert rig.sm.failing_peers == {4}
+    lines = [r.getMessage() for r in caplog.records if "peer 4" in r.getMessage()]
+    assert len(lines) == 1 and "position jump 30" not in lines[0]
+    assert "implausible" in lines[0] and "position jump" in lines[0]
+    rig.peer(4, TOW0 - 1900 + 50 * 30, lat=LAT + 0.001 + 30.0 / M_PER_DEG)
+    rig.step()
+    assert rig.sm.failing_peers == frozenset()
+    assert any("plausible again" in r.getMessage() for r in caplog.records)
