@@ -10,10 +10,12 @@ Peer states come over an unprotected radio, so each is checked against the peer'
 trusted state (``supervisor.plausibility``: speed, position jump, climb, acceleration, turn,
 time order). A peer's first state, and the first after its track was lost, has nothing to be
 checked against; it is held as a *candidate* and trusted only once a second state agrees
-with it (one radio period later). A state that disagrees with the track but agrees with the
-candidate before it restarts the track: the peer really moved (a GPS glitch that recovered,
-a restarted radio), and one stray frame cannot lock a peer out. A peer whose states keep
-failing is reported (``failing_peers``, one warning) until one is trusted again.
+with it (one radio period later). Three states in a row that agree with each other but not
+with the track restart it: the peer really moved (a GPS glitch that recovered, a restarted
+radio), and stray frames cannot lock a peer out. A state is one new position frame with one
+new motion frame: one garbage position frame paired with several motion frames would
+otherwise agree with itself. A peer whose states keep failing is reported
+(``failing_peers``, one warning) until one is trusted again.
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ MAX_PEER_AGE_S = 30.0  # a state claiming to be older is not worth dead-reckonin
 MAX_FUTURE_S = 0.5  # clock skew tolerated before a peer's time of validity is implausible
 MAX_PEERS = 16
 FAILING_AFTER = 10  # consecutive untrusted states (1 s at 10 Hz) before a peer is reported
+CONFIRM_START = 2  # agreeing states that start a peer's track
+CONFIRM_RESTART = 3  # agreeing states that replace a track they contradict
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,12 +101,13 @@ class StateManager:
         self.counters: Counter[str] = Counter()
         #: what happened to tracks: ``peer_tracks_started``, ``peer_tracks_restarted``
         self.track_events: Counter[str] = Counter()
-        self._candidates: dict[int, PeerTrack] = {}
+        self._candidates: dict[int, list[PeerTrack]] = {}
         self._failures: dict[int, Counter[str]] = {}
         self._failing: set[int] = set()
         self._limited = RateLimitedLogger(log, interval_s=30.0)
         self._status_seq = 0
         self._peer_seq: dict[int, int] = {}
+        self._peer_pos_seq: dict[int, int] = {}
         self._tow_ref: tuple[float, int] | None = None  # (supervisor time, GPS tow ms)
         self._peer_names = {pid: io.contract.peer_frame_names(pid)
                             for pid in range(MAX_PEERS) if pid != own_id}
@@ -130,11 +135,15 @@ class StateManager:
             motion = self.io.latest(mot_name)
             if motion is None or motion.seq == self._peer_seq.get(peer_id):
                 continue
-            self._peer_seq[peer_id] = motion.seq
             position = self.io.latest(pos_name)
             if position is None or abs(motion.t - position.t) > SAMPLE_SKEW_S:
+                self._peer_seq[peer_id] = motion.seq
                 self.counters["peer_incomplete"] += 1
                 continue
+            if position.seq == self._peer_pos_seq.get(peer_id):
+                continue  # a state is a new position with a new motion: wait for its position
+            self._peer_seq[peer_id] = motion.seq
+            self._peer_pos_seq[peer_id] = position.seq
             self._take_peer(peer_id, position, motion, now)
 
     def _take_sample(self, status: Received) -> None:
@@ -206,20 +215,25 @@ class StateManager:
             self._reject(peer_id, kind, now)
             if kind in ("implausible_speed", "out_of_order"):
                 return  # never a candidate: impossible on its own, or older than the track
-        cand = self._candidates.get(peer_id)
-        if cand is not None and implausible(cand.local, state, self.envelope) is None:
-            event = "peer_tracks_restarted" if track is not None else "peer_tracks_started"
-            self.track_events[event] += 1
-            if track is not None:
-                log.warning("peer %d: track restarted: two states agree with each other but "
-                            "not with the old track (%s)", peer_id, kind)
-            self._trust(peer_id, cand, geo, motion.t, now)
+        # Untrusted states that agree with each other, oldest first: a peer's first track
+        # needs CONFIRM_START of them, replacing a track that they contradict CONFIRM_RESTART
+        chain = self._candidates.get(peer_id, [])
+        if chain and implausible(chain[-1].local, state, self.envelope) is not None:
+            if track is None:
+                self._reject(peer_id, "unconfirmed", now)  # the chain is never trusted
+            chain = []
+        candidate = PeerTrack(peer_id, geo, state, motion.t)
+        chain = [*chain[-(CONFIRM_RESTART - 1):], candidate]
+        need = CONFIRM_START if track is None else CONFIRM_RESTART
+        if len(chain) < need:
+            self._candidates[peer_id] = chain
             return
-        if cand is not None and track is None:
-            # two states that disagree and no track: the older one is never trusted
-            self._reject(peer_id, "unconfirmed", now)
-        # nothing to vouch for it yet: hold it until the next state agrees
-        self._candidates[peer_id] = PeerTrack(peer_id, geo, state, motion.t)
+        event = "peer_tracks_restarted" if track is not None else "peer_tracks_started"
+        self.track_events[event] += 1
+        if track is not None:
+            log.warning("peer %d: track restarted: %d states agree with each other but not "
+                        "with the old track (%s)", peer_id, len(chain), kind)
+        self._trust(peer_id, chain[-2], geo, motion.t, now)
 
     def _trust(self, peer_id: int, prev: PeerTrack, geo: GeoState, received_at: float,
                now: float) -> None:

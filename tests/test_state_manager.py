@@ -285,13 +285,28 @@ def test_a_peer_that_really_moved_gets_its_track_restarted(rig: Rig) -> None:
     rig.peer_pair(2, TOW0 - 300)
     rig.step()
     moved = LAT + 0.01  # 1.1 km away: a GPS that was wrong and recovered
-    rig.peer(2, TOW0 - 200, lat=moved)
-    rig.step()
-    assert rig.sm.peers[2].geo.lat_deg == pytest.approx(LAT + 0.001, abs=1e-6)
-    rig.peer(2, TOW0 - 100, lat=moved)
+    for tov in (TOW0 - 200, TOW0 - 150):
+        rig.peer(2, tov, lat=moved)
+        rig.step()
+        assert rig.sm.peers[2].geo.lat_deg == pytest.approx(LAT + 0.001, abs=1e-6)
+    rig.peer(2, TOW0 - 100, lat=moved)  # the third that agrees
     rig.step()
     assert rig.sm.peers[2].geo.lat_deg == pytest.approx(moved, abs=1e-6)
     assert rig.sm.track_events["peer_tracks_restarted"] == 1
+
+
+def test_one_position_frame_is_one_state(rig: Rig) -> None:
+    """A garbage position frame followed by several motion frames is one state, not several
+    that agree with each other."""
+    rig.telemetry()
+    rig.step()
+    pos, mot = rig.tx.peer_frame_names(6)
+    rig.send(pos, {"Latitude": 10.0, "Longitude": 10.0})
+    for k in range(4):
+        rig.send(mot, {"TimeOfValidity": (TOW0 - 400 + 100 * k) % 65_536, "GroundSpeed": 20.0,
+                       "Course": 45.0, "Altitude": 305.0})
+        rig.step()
+    assert 6 not in rig.sm.peers
 
 
 def test_a_peer_that_keeps_failing_is_reported_once(rig: Rig,
