@@ -156,18 +156,18 @@ def run(steps: int, mutated_per_step: int, seed: int = 0, channel: str = "fuzz")
             for _ in range(mutated_per_step):
                 queue.insert(rng.randrange(len(queue) + 1),
                              (None, _mutate(rng, [m for _, m in msgs], ids)))
-            for name, msg in queue:
+            for frame_name, msg in queue:
                 before = io.counters["rx_frames"]
                 crc_before = io.counters["rx_bad_counter"]
                 sender.send(msg)
                 io.poll()
                 res.frames += 1
-                if name is None:
+                if frame_name is None:
                     res.mutated += 1
                     res.mutated_accepted_by_io += io.counters["rx_frames"] - before
                 else:
                     res.valid += 1
-                    got = io.latest(name)
+                    got = io.latest(frame_name)
                     spec = tx.specs[msg.arbitration_id]
                     if got is not None and io.counters["rx_frames"] > before and \
                             got.values == tx.decode(msg.arbitration_id, msg.data)[1]:
