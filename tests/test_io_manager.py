@@ -4,6 +4,7 @@ and a failing bus is reopened with back-off while the caller keeps running."""
 from __future__ import annotations
 
 import itertools
+import logging
 import random
 import time
 from collections import Counter
@@ -276,3 +277,70 @@ def test_unopenable_interface_does_not_raise_and_shutdown_is_idempotent() -> Non
                                    "RuleFaults": 0}) is False
     m.shutdown()
     m.shutdown()
+
+
+def test_interface_down_for_a_minute_logs_a_handful_of_lines(
+        caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 11: a socket opens on a SocketCAN interface that is down, and every send then
+    fails. The outage is one line when it starts, a reminder every 30 s and one when the bus
+    works again; the back-off applies although every open succeeds; the bus is back within
+    one back-off step of the interface's return."""
+    FlakyBus.instances.clear()
+    clock = {"t": 0.0}
+    iface = {"up": True}
+
+    def opens_even_when_down(config: BusConfig, ids: Any = None) -> can.BusABC:
+        bus = FlakyBus()
+        bus.broken = not iface["up"]
+        return bus
+
+    monkeypatch.setattr(manager_mod, "open_bus", opens_even_when_down)
+    m = IOManager(Contract.load(), BusConfig("flaky", "x"), clock=lambda: clock["t"],
+                  threaded=False)
+    m.start()
+    status: dict[str, float] = {"SupState": 1, "ActiveModule": 0, "FormationMode": 0, "FaultBits": 0,
+              "LeaderId": 31, "AircraftId": 1, "Role": 0}
+    caplog.set_level(logging.DEBUG, logger="supervisor.io")
+    try:
+        iface["up"] = False
+        FlakyBus.instances[0].broken = True
+        for step in range(600):  # a minute of control ticks at 10 Hz, interface down
+            clock["t"] = step * 0.1
+            m.service(clock["t"])
+            m.poll()
+            m.send("SUP_Status", status)
+        lines = [r for r in caplog.records if r.levelno >= logging.INFO]
+        assert 1 <= len(lines) <= 4, [r.getMessage() for r in lines]
+        assert "down" in lines[0].getMessage()
+        assert all("still down" in r.getMessage() for r in lines[1:])
+        assert m.health.restarts <= 60 / 5.0 + 5  # one attempt per back-off step, not per tick
+        caplog.clear()
+        iface["up"] = True
+        back = clock["t"]
+        while not (m.health.up and any("back" in r.getMessage() for r in caplog.records)):
+            clock["t"] += 0.1
+            m.service(clock["t"])
+            m.poll()
+            m.send("SUP_Status", status)
+            assert clock["t"] - back <= 5.0 + 0.2, "not back within one back-off step"
+        after = [r.getMessage() for r in caplog.records if r.levelno >= logging.INFO]
+        assert len(after) <= 2 and "back after" in after[-1], after  # (a reminder, then) back
+    finally:
+        m.shutdown()
+        for b in FlakyBus.instances:
+            b.shutdown()
+
+
+def test_a_down_socketcan_interface_is_not_opened(tmp_path: Any) -> None:
+    """A socket would bind to a down interface; open_bus reads IFF_UP first."""
+    from supervisor.errors import BusError
+    from supervisor.io.bus import link_is_up, open_bus
+
+    (tmp_path / "can7").mkdir()
+    (tmp_path / "can7" / "flags").write_text("0x80\n")  # IFF_NOARP, not IFF_UP
+    assert link_is_up("can7", tmp_path) is False
+    assert link_is_up("nope0", tmp_path) is None
+    with pytest.raises(BusError, match=r"can7.*the interface is down"):
+        open_bus(BusConfig("socketcan", "can7"), sys_net=tmp_path)
+    (tmp_path / "can7" / "flags").write_text("0xc1\n")
+    assert link_is_up("can7", tmp_path) is True

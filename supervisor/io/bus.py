@@ -8,12 +8,17 @@ them (SocketCAN). Other backends get no filters: python-can would only apply the
 software, where a foreign id costs the same as a rejected one, and a filtered frame makes a
 non-blocking ``recv(0)`` return None early (which would end a lock-step drain too soon).
 Foreign ids are then counted as ``unknown_id``.
+
+A SocketCAN socket binds to an interface that is down without complaint (and then every send
+fails with ``ENETDOWN``), so :func:`open_bus` checks the interface's ``IFF_UP`` flag first and
+refuses to open a down interface: the IO manager's back-off then applies to it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import can
@@ -21,6 +26,8 @@ import can
 from supervisor.errors import BusError
 
 KNOWN_INTERFACES = ("socketcan", "virtual", "slcan")
+IFF_UP = 0x1
+SYS_NET = Path("/sys/class/net")
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,11 +65,28 @@ def _filters(frame_ids: Iterable[int]) -> list[dict[str, Any]]:
     return filters
 
 
-def open_bus(config: BusConfig, frame_ids: Iterable[int] | None = None) -> can.BusABC:
+def link_is_up(channel: str, sys_net: Path = SYS_NET) -> bool | None:
+    """Whether network interface ``channel`` is administratively up (``IFF_UP`` in
+    ``/sys/class/net/<channel>/flags``); None when that cannot be read (no such interface,
+    no sysfs): the caller then lets the socket say what is wrong."""
+    try:
+        flags = int((sys_net / channel / "flags").read_text().strip(), 16)
+    except (OSError, ValueError):
+        return None
+    return bool(flags & IFF_UP)
+
+
+def open_bus(config: BusConfig, frame_ids: Iterable[int] | None = None, *,
+             sys_net: Path = SYS_NET) -> can.BusABC:
     """Open the bus described by ``config``, filtered to ``frame_ids`` if given.
 
-    Raises ``BusError`` (an ``OSError``) with the interface and channel in the message.
+    Raises ``BusError`` (an ``OSError``) with the interface and channel in the message, also
+    for a SocketCAN interface that exists but is down.
     """
+    if config.interface == "socketcan" and link_is_up(config.channel, sys_net) is False:
+        raise BusError(f"cannot open CAN interface 'socketcan' channel {config.channel!r}: "
+                       f"the interface is down (ip link set {config.channel} up, or "
+                       "systemd-networkd: deploy/network/80-can0.network)")
     kwargs: dict[str, Any] = dict(config.options)
     if frame_ids is not None and config.kernel_filters and config.interface == "socketcan":
         kwargs["can_filters"] = _filters(frame_ids)

@@ -6,6 +6,8 @@ queued so that none is lost between two control ticks. Bad input is counted by k
 dropped, never raised into the loop. Send failures are counted; a bus that fails (interface
 down, bus-off, a receive thread that died) is closed and reopened with exponential back-off
 from the control loop's ``service()`` call, and the heartbeat says so through ``health``.
+An outage is logged once when it starts, reminded of every 30 s and logged once when the bus
+works again (``supervisor.io.reconnect``), however many attempts it takes.
 
 For the bench's lock-step mode the manager runs without a thread: the caller drains the bus
 with ``poll()`` at each step, so a run is deterministic.
@@ -28,6 +30,7 @@ from supervisor import lifecycle
 from supervisor.errors import BusError, ContractError, FrameError
 from supervisor.io.bus import BusConfig, open_bus
 from supervisor.io.contract import BAD_FRAME_KINDS, Contract
+from supervisor.io.reconnect import Reconnect
 from supervisor.logs import RateLimitedLogger
 
 log = logging.getLogger("supervisor.io")
@@ -84,7 +87,8 @@ class IOManager:
     ``clock`` stamps receive times (monotonic seconds by default; the bench passes its
     simulated clock). ``bus`` injects an already open bus (tests, bench); the manager then
     does not reopen it on failure but still counts. ``event_frames`` are queued as well as
-    stored.
+    stored. ``opener`` opens the bus (default :func:`supervisor.io.bus.open_bus`), and
+    ``backoff_s`` bounds the wait between reopen attempts.
     """
 
     def __init__(
@@ -97,6 +101,7 @@ class IOManager:
         bus: can.BusABC | None = None,
         event_frames: tuple[str, ...] = ("GND_OperatorCommand",),
         backoff_s: tuple[float, float] = (0.2, 5.0),
+        opener: Callable[[BusConfig, list[int]], can.BusABC] | None = None,
     ) -> None:
         self.contract = contract
         self._decode = contract.decode  # bound once: it runs for every frame
@@ -121,11 +126,11 @@ class IOManager:
             events_dropped=0, open_failures=0,
         )
         self._up = False
-        self._down_reason: str | None = None
         self._last_error: str | None = None
-        self._backoff_min, self._backoff_max = backoff_s
-        self._backoff = self._backoff_min
-        self._next_open = 0.0
+        self._opener = opener
+        self._reconnect = Reconnect(f"{self.config.interface}:{self.config.channel}", log,
+                                    backoff_min=backoff_s[0], backoff_max=backoff_s[1])
+        self._worked_at = (0, 0)  # (rx, tx) frames when the bus was (re)opened
         # bad frames come in floods: one line per kind per 10 s, with the count suppressed
         self._limited = RateLimitedLogger(log, interval_s=10.0)
         self._lock = threading.Lock()
@@ -136,23 +141,23 @@ class IOManager:
         """Open the bus and start receiving. Returns False (and keeps retrying from
         ``service()``) if the interface cannot be opened yet."""
         lifecycle.track(self, f"IO manager on {self.config.interface}:{self.config.channel}")
-        return self._open()
+        return self._open(self._clock())
 
-    def _open(self) -> bool:
+    def _open(self, now: float) -> bool:
         try:
-            bus = self._injected or open_bus(self.config, self.contract.frame_ids)
+            opener = self._opener or open_bus
+            bus = self._injected or opener(self.config, self.contract.frame_ids)
         except BusError as exc:
             self._stats["open_failures"] += 1
-            self._down(str(exc))
-            self._schedule_reopen()
+            self._last_error = str(exc)
+            self._reconnect.lost(now, str(exc))
             return False
         self._bus = bus
         self.contract.reset_receivers()
         if self._threaded:
             self._notifier = can.Notifier(bus, [_Listener(self)], timeout=0.1)
+        self._worked_at = (sum(self._seq.values()), self._stats["tx_frames"])
         self._up = True
-        self._down_reason = None
-        self._backoff = self._backoff_min
         return True
 
     def _close_bus(self) -> None:
@@ -184,22 +189,16 @@ class IOManager:
 
     # -- health -----------------------------------------------------------------------
     def _fail(self, reason: str) -> None:
+        """The bus failed (receive thread or send): down until ``service`` reopens it."""
         with self._lock:
             if self._up:
-                self._down(reason)
-
-    def _down(self, reason: str) -> None:
-        self._up = False
-        self._down_reason = reason
-        self._last_error = reason
-        self._warn("bus", f"CAN bus {self.config.interface}:{self.config.channel} down: {reason}")
-
-    def _schedule_reopen(self) -> None:
-        self._next_open = self._clock() + self._backoff
-        self._backoff = min(self._backoff * 2.0, self._backoff_max)
+                self._up = False
+                self._last_error = reason
+                self._reconnect.lost(self._clock(), reason)
 
     def service(self, now: float | None = None) -> None:
-        """Called once per control tick: notice a dead receive thread, reopen with back-off."""
+        """Called once per control tick: notice a dead receive thread, reopen with back-off,
+        and notice when a reopened bus works again (a frame in or out since it opened)."""
         if self._closed:
             return
         now = self._clock() if now is None else now
@@ -208,14 +207,19 @@ class IOManager:
             threads = getattr(n, "_readers", [])
             if any(isinstance(t, threading.Thread) and not t.is_alive() for t in threads):
                 self._fail(f"receive thread died: {n.exception}")
-        if self._up or self._injected is not None or now < self._next_open:
+        rc = self._reconnect
+        if self._up:
+            if rc.in_outage and (sum(self._seq.values()), self._stats["tx_frames"]) \
+                    != self._worked_at:
+                rc.worked(now)
+            return
+        if self._injected is not None or not rc.due(now):
             return
         self._close_bus()
-        if self._open():
+        rc.attempted()
+        if self._open(now):
             self._stats["bus_restarts"] += 1
-            log.warning("CAN bus %s:%s reopened", self.config.interface, self.config.channel)
-        else:
-            self._next_open = now + self._backoff
+            log.debug("CAN bus %s:%s reopened", self.config.interface, self.config.channel)
 
     @property
     def health(self) -> BusHealth:
