@@ -298,8 +298,8 @@ def test_interface_down_for_a_minute_logs_a_handful_of_lines(
     m = IOManager(Contract.load(), BusConfig("flaky", "x"), clock=lambda: clock["t"],
                   threaded=False)
     m.start()
-    status: dict[str, float] = {"SupState": 1, "ActiveModule": 0, "FormationMode": 0, "FaultBits": 0,
-              "LeaderId": 31, "AircraftId": 1, "Role": 0}
+    status: dict[str, float] = {"SupState": 1, "ActiveModule": 0, "FormationMode": 0,
+                                "FaultBits": 0, "LeaderId": 31, "AircraftId": 1, "Role": 0}
     caplog.set_level(logging.DEBUG, logger="supervisor.io")
     try:
         iface["up"] = False
