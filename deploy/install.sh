@@ -15,6 +15,7 @@
 #   /opt/NAME/share/doc/README.md       deploy/README.md
 #   /etc/NAME/supervisor.toml           configuration (+ formations/, rules/ when shipped)
 #   /etc/systemd/system/NAME.service, NAME-failure@.service
+#   /etc/systemd/network/79-can0-restart.network   can0 on a HAT, restarts after bus-off
 #   /etc/systemd/network/80-can0.network   can0 at 500 kbit/s via systemd-networkd
 #   /etc/sysctl.d/60-NAME-can.conf      larger socket receive buffers
 #   /etc/sysusers.d/NAME.conf           the service user, created by systemd-sysusers
@@ -144,6 +145,22 @@ put_config() {
     say "installed: $2"
 }
 
+# Remove $1 if it is byte for byte one of the earlier shipped versions (sha256 $2...), so
+# that put_config installs the current one instead of keeping it as "edited".
+replace_if_shipped() {
+    local dst=$ROOT$1 sum old
+    shift
+    [ -e "$dst" ] || return 0
+    sum=$(sha256sum "$dst" | cut -d' ' -f1)
+    for old in "$@"; do
+        if [ "$sum" = "$old" ]; then
+            rm -f "$dst"
+            say "replacing an earlier release's unedited ${dst#"$ROOT"}"
+            return 0
+        fi
+    done
+}
+
 say "installing $NAME into ${DESTDIR:-/} (prefix $PREFIX, config $CONFDIR)"
 
 # 1. The service user (system user, no login, no home of its own besides the state dir).
@@ -197,7 +214,19 @@ fi
 # 5. systemd units, can0, socket buffers.
 put "$HERE/systemd/uav-supervisor.service" "/etc/systemd/system/$NAME.service" 0644
 put "$HERE/systemd/uav-supervisor-failure@.service" "/etc/systemd/system/$NAME-failure@.service" 0644
+# Earlier releases shipped an 80-can0.network with RestartSec=100ms, which leaves can0 down for
+# good on drivers that cannot restart from bus-off (slcan, gs_usb): an unedited copy of one of
+# them is replaced; an edited one that still sets RestartSec= gets a warning.
+replace_if_shipped "/etc/systemd/network/80-can0.network" \
+    fe30c1db088152a48d079676f0dcb599febd7218b2910db8f4ea5bacc0303cbc \
+    bfda239eef5a025bf4b5fcc795160bcaccbca3ea8f85b398918709a1c42a256f
+put_config "$HERE/network/79-can0-restart.network" "/etc/systemd/network/79-can0-restart.network" 0644
 put_config "$HERE/network/80-can0.network" "/etc/systemd/network/80-can0.network" 0644
+if grep -qs '^[[:space:]]*RestartSec[[:space:]]*=' "$ROOT/etc/systemd/network/80-can0.network"; then
+    say "warning: /etc/systemd/network/80-can0.network sets RestartSec=, which the kernel" \
+        "refuses for drivers that cannot restart from bus-off (slcan, gs_usb): networkd then" \
+        "leaves can0 down. Move it to 79-can0-restart.network (matched by driver)."
+fi
 put "$HERE/sysctl.d/60-uav-supervisor-can.conf" "/etc/sysctl.d/60-$NAME-can.conf" 0644
 
 host sysctl -q -p "/etc/sysctl.d/60-$NAME-can.conf"

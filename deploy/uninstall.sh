@@ -14,8 +14,8 @@ PURGE=0
 usage() {
     cat <<USAGE
 usage: $0 [--prefix DIR] [--destdir DIR] [--name NAME] [--purge]
-  --purge   also remove /etc/NAME, /etc/systemd/network/80-can0.network, /var/lib/NAME,
-            /etc/sysusers.d/NAME.conf and the service user
+  --purge   also remove /etc/NAME, /etc/systemd/network/{79-can0-restart,80-can0}.network,
+            /var/lib/NAME, /etc/sysusers.d/NAME.conf and the service user
 USAGE
 }
 die() { echo "uninstall.sh: error: $*" >&2; exit 2; }
@@ -73,12 +73,14 @@ remove "/etc/systemd/system/$NAME.service" "/etc/systemd/system/$NAME-failure@.s
     "/etc/sysctl.d/60-$NAME-can.conf" "$PREFIX"
 host systemctl daemon-reload
 if [ "$PURGE" = 1 ]; then
-    remove "/etc/$NAME" "/etc/systemd/network/80-can0.network" "/var/lib/$NAME" \
+    remove "/etc/$NAME" "/etc/systemd/network/80-can0.network" \
+        "/etc/systemd/network/79-can0-restart.network" "/var/lib/$NAME" \
         "/etc/sysusers.d/$NAME.conf"
     if [ "$HOST" = 0 ] || getent passwd "$NAME" >/dev/null; then host userdel "$NAME"; fi
     if [ "$HOST" = 0 ] || getent group "$NAME" >/dev/null; then host groupdel "$NAME"; fi
 else
-    say "kept: /etc/$NAME, /etc/systemd/network/80-can0.network and the user $NAME" \
+    say "kept: /etc/$NAME, /etc/systemd/network/{79-can0-restart,80-can0}.network and the" \
+        "user $NAME" \
         "(--purge removes them)"
 fi
 say "done"

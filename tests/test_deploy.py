@@ -104,7 +104,11 @@ def test_unit_contents() -> None:
     assert (DEPLOY / "systemd/uav-supervisor-failure@.service").exists()
     net = unit_items(DEPLOY / "network/80-can0.network")
     assert values(net, "Match", "Name") == ["can0"]
-    assert values(net, "CAN", "BitRate") == ["500K"] and values(net, "CAN", "RestartSec")
+    assert values(net, "CAN", "BitRate") == ["500K"]
+    assert not values(net, "CAN", "RestartSec")  # refused by slcan and gs_usb: link down
+    hat = unit_items(DEPLOY / "network/79-can0-restart.network")
+    assert values(hat, "Match", "Driver") == ["mcp251x mcp251xfd"]
+    assert values(hat, "CAN", "RestartSec") == ["100ms"]
     sysctl = (DEPLOY / "sysctl.d/60-uav-supervisor-can.conf").read_text()
     assert "net.core.rmem_default = 1048576" in sysctl and "net.core.rmem_max" in sysctl
 
@@ -119,6 +123,7 @@ def test_example_config_loads() -> None:
 EXPECTED = [
     "etc/systemd/system/uav-supervisor.service",
     "etc/systemd/system/uav-supervisor-failure@.service",
+    "etc/systemd/network/79-can0-restart.network",
     "etc/systemd/network/80-can0.network",
     "etc/sysctl.d/60-uav-supervisor-can.conf",
     "etc/sysusers.d/uav-supervisor.conf",
@@ -214,6 +219,48 @@ def test_uninstall_keeps_config_unless_purged(tmp_path: Path) -> None:
     sh("bash", UNINSTALL, "--destdir", root, "--purge")
     assert not (root / "etc/uav-supervisor").exists()
     assert not (root / "etc/systemd/network/80-can0.network").exists()
+    assert not (root / "etc/systemd/network/79-can0-restart.network").exists()
+
+
+#: 80-can0.network as shipped before issue 11 (RestartSec=100ms for every driver).
+OLD_CAN0 = """\
+# systemd-networkd brings up can0 at boot with the contract's bitrate (see deploy/README.md).
+# Installed to /etc/systemd/network/; needs: systemctl enable --now systemd-networkd
+#
+# The bitrate must match the autopilot's and the [can] bitrate in supervisor.toml (the
+# supervisor only reports SocketCAN's bitrate, it cannot set it without privileges).
+
+[Match]
+Name=can0
+
+[Link]
+# The supervisor does not need can0 for the system to count as "online".
+RequiredForOnline=no
+
+[CAN]
+BitRate=500K
+# After bus-off the controller restarts by itself 100 ms later instead of staying off.
+RestartSec=100ms
+"""
+
+
+def test_upgrade_replaces_the_old_shipped_can0_file_and_warns_about_an_edited_one(
+        tmp_path: Path) -> None:
+    import hashlib
+    old = OLD_CAN0
+    assert hashlib.sha256(old.encode()).hexdigest() in INSTALL.read_text()
+    root = tmp_path / "root"
+    net = root / "etc/systemd/network/80-can0.network"
+    net.parent.mkdir(parents=True)
+    net.write_text(old)
+    out = install(root, "--no-venv")
+    assert "replacing an earlier release's unedited /etc/systemd/network/80-can0.network" in out
+    assert net.read_text() == (DEPLOY / "network/80-can0.network").read_text()
+    assert "warning" not in out
+    net.write_text(old.replace("BitRate=500K", "BitRate=250K"))  # edited: kept, with a warning
+    out = install(root, "--no-venv")
+    assert "kept (edited): /etc/systemd/network/80-can0.network" in out
+    assert "warning: /etc/systemd/network/80-can0.network sets RestartSec=" in out
 
 
 def test_on_failure_reporter(tmp_path: Path) -> None:

@@ -243,3 +243,26 @@ def test_missing_socketcan_interface() -> None:
     assert doc.run(args, out) == 1
     assert "interface nosuchcan7 not found" in out.getvalue()
     assert "listening" not in out.getvalue()
+
+
+def test_restart_advice_follows_the_driver() -> None:
+    """Issue 11: RestartSec= is recommended only to drivers that can restart from bus-off
+    (the kernel refuses it on the others and networkd leaves the link down)."""
+    from dataclasses import replace
+
+    base = doc.parse_ip_link_json(IP_CAN0_DOWN)
+    assert base is not None and base.restart_ms == 0
+
+    def advice(driver: str | None) -> doc.Finding:
+        found = doc.assess_link(replace(base, driver=driver), "can0", 500_000)
+        return next(f for f in found if "automatic restart" in f.text)
+
+    hat = advice("mcp251x")
+    assert hat.level == doc.WARN and "79-can0-restart.network" in hat.text
+    for cannot in ("gs_usb", ""):
+        f = advice(cannot)
+        assert f.level == doc.INFO and "cannot restart" in f.text, f
+        assert "ip link set can0 down && sudo ip link set can0 up" in f.text
+    unknown = advice("some_new_driver")
+    assert unknown.level == doc.WARN and "only if the kernel accepts it" in unknown.text
+    assert "restart-ms 100" in unknown.text

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from supervisor.errors import BusError, ConfigError, FrameError, SupervisorError
+from supervisor.io import candrivers
 from supervisor.io.bus import BusConfig, open_bus
 from supervisor.io.contract import Contract
 
@@ -72,6 +73,7 @@ class LinkInfo:
     rx_over_errors: int | None = None
     txqlen: int | None = None
     parent: str | None = None
+    driver: str | None = None  # the kernel driver (sysfs device/driver); None: none, or unknown
 
     @property
     def is_up(self) -> bool:
@@ -187,6 +189,7 @@ def query_link(name: str, *, ip: str | None = None,
     notes: list[Finding] = []
     if not (sys_net / name).exists():
         return None, notes
+    driver = candrivers.link_driver(name, sys_net)
     ip_cmd = ip or shutil.which("ip")
     if ip_cmd:
         try:
@@ -194,13 +197,14 @@ def query_link(name: str, *, ip: str | None = None,
                 [ip_cmd, "-details", "-statistics", "-json", "link", "show", "dev", name],
                 capture_output=True, text=True, timeout=5, check=True,
             )
-            return parse_ip_link_json(out.stdout, name), notes
+            return replace(parse_ip_link_json(out.stdout, name), driver=driver), notes
         except (OSError, subprocess.SubprocessError, ValueError) as exc:
             notes.append(Finding(INFO, f"'ip -json link show {name}' failed ({exc}); "
                                        "reading /sys instead"))
     else:
         notes.append(Finding(INFO, "no 'ip' command (install iproute2); reading /sys instead"))
-    return read_sysfs_link(name, sys_net), notes
+    link = read_sysfs_link(name, sys_net)
+    return (replace(link, driver=driver) if link is not None else None), notes
 
 
 def assess_link(link: LinkInfo | None, channel: str, expected_bitrate: int | None) -> list[Finding]:
@@ -260,12 +264,37 @@ def _assess_controller(link: LinkInfo) -> list[Finding]:
         out.append(Finding(FAIL, "controller STOPPED (interface down)"))
     elif state is not None:
         out.append(Finding(WARN, f"controller state {state}{counters}"))
-    if link.restart_ms == 0:
-        out.append(Finding(WARN, "no automatic restart after bus-off (restart-ms 0): set "
-                                 "RestartSec= in the [CAN] section of the .network file"))
-    elif link.restart_ms is not None:
-        out.append(Finding(OK, f"restarts {link.restart_ms} ms after bus-off"))
+    out.extend(_assess_restart(link))
     return out
+
+
+def _assess_restart(link: LinkInfo) -> list[Finding]:
+    """Automatic restart after bus-off, as far as the link's driver allows it: recommending
+    ``RestartSec=`` to a driver that cannot restart would have networkd leave the link down
+    (``supervisor.io.candrivers``)."""
+    if link.restart_ms is None:
+        return []
+    if link.restart_ms:
+        return [Finding(OK, f"restarts {link.restart_ms} ms after bus-off")]
+    name = link.driver or "this interface's driver (none in sysfs: slcan?)"
+    able = candrivers.can_restart(link.driver)
+    manual = (f"after a bus-off: 'sudo ip link set {link.name} down && sudo ip link set "
+              f"{link.name} up'")
+    if able is True:
+        return [Finding(WARN, f"no automatic restart after bus-off (restart-ms 0), though "
+                              f"{name} can: install deploy/network/79-can0-restart.network "
+                              "(RestartSec=100ms for it) or add RestartSec=100ms to the "
+                              "[CAN] section of the file that matches "
+                              f"{link.name}")]
+    if able is False:
+        return [Finding(INFO, f"no automatic restart after bus-off: {name} cannot restart "
+                              "by itself (the kernel refuses RestartSec=/restart-ms for it, "
+                              f"and networkd would leave the link down); {manual}")]
+    return [Finding(WARN, f"no automatic restart after bus-off (restart-ms 0); whether "
+                          f"{name} can restart is not known here: try 'ip link set "
+                          f"{link.name} down; ip link set {link.name} type can restart-ms 100'"
+                          " and only if the kernel accepts it, add RestartSec=100ms for it "
+                          "(a Driver= match, as in deploy/network/79-can0-restart.network)")]
 
 
 def _assess_counters(link: LinkInfo) -> list[Finding]:

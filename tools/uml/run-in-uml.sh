@@ -59,7 +59,7 @@ version=$("$kernel" --version 2>/dev/null | head -n1 | tr -d '[:space:]') || tru
 moddir=${UML_MODULES_DIR:-/usr/lib/uml/modules/$version/kernel}
 required_modules=(net/can/can.ko net/can/can-raw.ko drivers/net/can/dev/can-dev.ko
     drivers/net/can/vcan.ko net/can/can-gw.ko)
-optional_modules=(net/can/can-bcm.ko)
+optional_modules=(net/can/can-bcm.ko drivers/net/can/slcan/slcan.ko)
 for m in "${required_modules[@]}"; do
     [[ -f $moddir/$m ]] || fail "UML kernel module $moddir/$m missing (apt-get install user-mode-linux)"
 done
