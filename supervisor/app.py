@@ -49,6 +49,7 @@ from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.guidance import clamp_speed
 from supervisor.navigation.mission import Mission, load_mission
+from supervisor.periodic import Periodic
 from supervisor.rules import (
     Decision,
     HeardFacts,
@@ -169,9 +170,10 @@ class Supervisor:
         self.leader_id: int | None = self._initial_leader()
         self.agent_enabled = True
         self.counters: Counter[str] = Counter()
-        self._next_heartbeat = 0.0
-        self._next_counters = 0.0
-        self._next_own_state = 0.0
+        # each frame at its own rate, scheduled from its previous target (supervisor.periodic)
+        self._heartbeat = Periodic(1.0 / config.heartbeat_hz)
+        self._counters_due = Periodic(1.0)
+        self._own_state_due = Periodic(1.0 / config.own_state_hz)
         self._last_tick: float | None = None
         self._loiter_center: tuple[float, float] | None = None
         self._hold: Proposal | None = None
@@ -299,8 +301,7 @@ class Supervisor:
         if "telemetry_stale" in faults or not self.agent_enabled:
             cmd = Command.release()
         self.io.send("SUP_Command", cmdlib.command_values(cmd))
-        if own is not None and now >= self._next_own_state:
-            self._next_own_state = now + 1.0 / self.config.own_state_hz
+        if own is not None and self._own_state_due.due(now):
             self._send_own_state(own)
         state = self._sup_state(decision, faults, own)
         if not self.io.health.up:
@@ -321,11 +322,9 @@ class Supervisor:
             faults.add("peer_implausible")
         report = TickReport(now, state, decision, cmd, formation_out, len(threats), worst,
                             faults)
-        if now >= self._next_heartbeat:
-            self._next_heartbeat = now + 1.0 / self.config.heartbeat_hz
+        if self._heartbeat.due(now):
             self._send_status(report)
-        if now >= self._next_counters:
-            self._next_counters = now + 1.0
+        if self._counters_due.due(now):
             self._send_counters()
         self.last = report
         self._last_tick = now

@@ -589,7 +589,7 @@ def test_self_elected_leader_yields_when_the_old_leader_is_heard_again(
     flight.heard = set()
     flight.run(1.9)
     assert flight.status()["LeaderId"] == 0
-    flight.run(0.4)
+    flight.run(0.6)  # the election at 2.1 s of silence, then a heartbeat (every 0.5 s)
     st = flight.status()
     assert st["LeaderId"] == 1 and st["Role"] == ROLE_LEADER
     flight.run(2.0)
