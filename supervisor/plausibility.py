@@ -46,7 +46,8 @@ class Envelope:
     max_climb: float = 9.0  # m/s
     max_sink: float = 9.0  # m/s
     altitude_slack: float = 10.0  # m: GPS altitude noise and the frame's 0.2 m steps
-    max_acceleration: float = 10.0  # m/s^2 of ground speed (thrust, dive, wind in a turn)
+    max_acceleration: float = 5.0  # m/s^2 of ground speed: half a g (thrust, a dive, a
+    # 25 m/s wind seen from a turn at 0.2 rad/s)
     speed_slack: float = 3.0  # m/s
     max_course_rate: float = 1.5  # rad/s of ground course (air turn rate times wind)
     course_slack: float = math.radians(20.0)

@@ -23,6 +23,7 @@ DBC = Path(__file__).resolve().parents[1] / "can_dbc" / "uav_formation.dbc"
 def cycle_times() -> dict[int, tuple[str, float]]:
     """Frame id -> (name, cycle time in s) for every frame with a cycle time."""
     db = cantools.database.load_file(str(DBC))
+    assert isinstance(db, cantools.database.can.Database)
     out = {}
     for m in db.messages:
         if m.cycle_time:
