@@ -137,6 +137,19 @@ def test_command_retransmission_acts_once_and_unknown_commands_are_counted() -> 
         assert not any("operator-command" in f for f in engine.facts())
 
 
+def test_a_ground_station_that_restarted_its_numbering_is_heard() -> None:
+    """Issue 11: seq numbers already seen were ignored for good (the last 64, no time
+    limit), so a restarted ground station's agent-off was dropped without a word."""
+    with RuleEngine(RULES) as engine:
+        engine.tick(tick_input(0.0, operator=[OperatorCommand(1, "agent-on")]))
+        engine.tick(tick_input(1.0, operator=[OperatorCommand(2, "resume")]))
+        d = engine.tick(tick_input(10.0, operator=[OperatorCommand(1, "agent-off")]))
+        assert not d.agent_enabled
+        # a replay of the old session's agent-on is still refused
+        d = engine.tick(tick_input(11.0, operator=[OperatorCommand(1, "agent-on")]))
+        assert not d.agent_enabled and engine.faults.replayed_commands == 1
+
+
 def test_post_from_another_thread_reaches_the_next_tick() -> None:
     with RuleEngine(RULES) as engine:
         engine.tick(tick_input(0.0))

@@ -32,8 +32,9 @@ and uses its own FactBuilder/FactModifier per template.
 
 State that persists across ticks (failsafe stage and timer, agent on/off, elected leader,
 mode times) lives in CLIPS facts owned by the rules. The host keeps only: the operator
-command ``seq`` numbers already seen (so a retransmitted command acts once) and the previous
-tick's ``now`` (for ``clock.dt``).
+commands accepted in the last minute (``supervisor.command_filter``: a retransmission acts
+once, a replay is refused, a ground station that restarted its numbering is heard) and the
+previous tick's ``now`` (for ``clock.dt``).
 """
 
 from __future__ import annotations
@@ -43,7 +44,6 @@ import logging
 import queue
 import re
 import threading
-from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -56,6 +56,7 @@ from clips.facts import fact_pp_string
 from clips.values import CLIPS_VALUES, clips_value, python_value
 
 from supervisor import lifecycle
+from supervisor.command_filter import CommandFilter
 from supervisor.errors import RuleError
 from supervisor.model import Mode, Module
 from supervisor.rules.decision import Decision, safe_default
@@ -83,7 +84,6 @@ UpdateStrategy = Literal["modify", "replace"]
 
 _NIL = clips.Symbol("nil")
 _FIRE_RE = re.compile(r"FIRE\s+\d+\s+([^:\s]+):")
-_SEEN_SEQS = 64
 
 
 @dataclass(slots=True)
@@ -97,7 +97,8 @@ class RuleFaults:
     ambiguous_decisions: int = 0
     sanitised_values: int = 0
     unhandled_commands: int = 0
-    duplicate_commands: int = 0
+    duplicate_commands: int = 0  # retransmissions (acted on once) and refused replays
+    replayed_commands: int = 0
     warnings: int = 0
     reload_failures: int = 0
     reloads: int = 0
@@ -230,7 +231,7 @@ class RuleEngine:
         self._owner: int | None = None
         self._posted: queue.SimpleQueue[OperatorCommand] = queue.SimpleQueue()
         self._reload_requested = threading.Event()
-        self._seen_seqs: deque[int] = deque(maxlen=_SEEN_SEQS)
+        self._commands = CommandFilter()
         self._prev_now: float | None = None
         self._tick_count = 0
         self._closed = False
@@ -368,7 +369,7 @@ class RuleEngine:
             except queue.Empty:
                 break
         self._update_inputs(s, inp, sanitiser)
-        self._assert_commands(s, commands, sanitiser)
+        self._assert_commands(s, commands, sanitiser, inp.now)
         if sanitiser.count:
             self.faults.sanitised_values += sanitiser.count
             self._log_once(logging.WARNING, "sanitised:" + ",".join(sorted(sanitiser.fields)),
@@ -469,12 +470,14 @@ class RuleEngine:
                       san.proposal(name, by_module.get(name)))
 
     def _assert_commands(self, s: _Session, commands: list[OperatorCommand],
-                         san: Sanitiser) -> None:
+                         san: Sanitiser, now: float) -> None:
         for cmd in commands:
-            if cmd.seq in self._seen_seqs:
+            verdict = self._commands.check(cmd, now)
+            if verdict != "accept":
                 self.faults.duplicate_commands += 1
+                if verdict == "replay":
+                    self.faults.replayed_commands += 1
                 continue
-            self._seen_seqs.append(cmd.seq)
             lib.ReleaseFact(_assert(s, "operator-command", san.command(cmd)))
 
     def _cleanup(self, s: _Session) -> None:
