@@ -346,6 +346,7 @@ class Bench:
         self.autopilots: dict[int, AutopilotNode] = {}
         self.supervisors: dict[int, Supervisor] = {}
         self.sup_io: dict[int, IOManager] = {}
+        self._dead: set[int] = set()  # supervisors inside a kill_supervisor fault
         radio_io: dict[int, IOManager] = {}
         self.recorders: dict[int, tuple[can.BusABC, Any]] = {}
         limits = AircraftLimits()
@@ -452,7 +453,13 @@ class Bench:
             sio = self.sup_io[i]
             sio.poll()
             if self._alive(i, t):
+                if i in self._dead:
+                    # back from kill_supervisor: a new process, its alive counters from 0
+                    self._dead.discard(i)
+                    sio.contract.reset_transmitters()
                 sup.tick(t)
+            else:
+                self._dead.add(i)
         for ap in self.autopilots.values():
             ap.io.poll()
             ap.apply_commands(t)

@@ -461,6 +461,33 @@ def test_operator_agent_off_releases_and_says_so_then_agent_on_resumes(
     assert_status(st, module=Module.FORMATION, mode=Mode.MAINTAIN)
 
 
+def test_a_restarted_ground_station_is_heard_from_its_first_frame(
+        rig_factory: Any, v3: FormationSpec) -> None:
+    """Issue 11: the ground station restarts (alive counters and sequence numbers from the
+    start) and sends agent-off once, no retransmission: it is heard. A replay of its old
+    agent-on is still refused."""
+    rig = rig_factory(formation=v3)
+    flight = in_formation_flight(rig)
+    flight.run(0.6)
+    rig.operator(AGENT_OFF, target=1)
+    flight.run(0.3)
+    rig.operator(AGENT_ON, target=1)
+    flight.run(3.0)
+    assert flight.last is not None and flight.last.in_control
+    old_on = rig.contract.encode("GND_OperatorCommand", {
+        "Command": AGENT_ON, "TargetAircraft": 1, "Argument": 0, "Sequence": 2})
+    rig.contract = Contract.load()  # the restarted station: counters from 0
+    rig._op_seq = 0
+    rig.send("GND_OperatorCommand", {"Command": AGENT_OFF, "TargetAircraft": 1,
+                                     "Argument": 0, "Sequence": 1})
+    assert not flight.step().in_control
+    flight.run(3.0)
+    rig.bus.send(can.Message(arbitration_id=old_on[0], data=old_on[1], is_extended_id=False))
+    flight.run(3.0)
+    assert flight.last is not None and not flight.last.in_control
+    assert rig.sup is not None and rig.sup.engine.faults.replayed_commands == 1
+
+
 def test_operator_return_home_heads_home(rig_factory: Any, v3: FormationSpec) -> None:
     rig = rig_factory(formation=v3)
     flight = in_formation_flight(rig)

@@ -43,6 +43,11 @@ BAD_FRAME_KINDS = (
 
 _PEER_NAME = re.compile(r"^RADIO_Peer(Position|Motion)(\d\d)$")
 
+#: A protected frame's receiver forgets its sender's alive counter after this many of the
+#: frame's DBC cycle times without a valid frame (event frames: E2E_MIN_TIMEOUT_S).
+E2E_TIMEOUT_CYCLES = 5
+E2E_MIN_TIMEOUT_S = 0.5
+
 #: Frames the supervisor must find in any DBC it is given.
 REQUIRED_FRAMES = (
     "AP_Position", "AP_Kinematics", "AP_Attitude", "AP_Status", "SUP_Command", "SUP_Status",
@@ -261,6 +266,13 @@ def compile_encoder(message: Message) -> FastEncoder | None:
     return encode
 
 
+def e2e_timeout_s(message: Message) -> float:
+    """How long a receiver of ``message`` waits before it takes a new alive-counter stream:
+    ``E2E_TIMEOUT_CYCLES`` of its DBC cycle time, at least ``E2E_MIN_TIMEOUT_S``."""
+    cycle = (message.cycle_time or 0) / 1000.0
+    return max(E2E_TIMEOUT_CYCLES * cycle, E2E_MIN_TIMEOUT_S)
+
+
 @dataclass(slots=True)
 class FrameSpec:
     """What the receive path needs to know about one frame, precomputed once.
@@ -326,7 +338,8 @@ class Contract:
                 ranges=ranges,
                 has_float=any(s.is_float for s in m.signals),
                 peer_id=int(match.group(2)) if match else None,
-                receiver=e2e.E2EReceiver(m.frame_id, self.max_counter_delta) if protected else None,
+                receiver=e2e.E2EReceiver(m.frame_id, self.max_counter_delta,
+                                         timeout_s=e2e_timeout_s(m)) if protected else None,
                 fast=compile_decoder(m, ranges) if self.fast_decode else None,
                 fast_encode=compile_encoder(m) if self.fast_decode else None,
             )
@@ -368,8 +381,10 @@ class Contract:
 
     def decode(self, arbitration_id: int, data: bytes | bytearray, *, is_error_frame: bool = False,
                is_remote_frame: bool = False, is_extended_id: bool = False,
-               ) -> tuple[FrameSpec, dict[str, float]]:
-        """Decode and check one received frame, or raise ``FrameError``."""
+               now: float | None = None) -> tuple[FrameSpec, dict[str, float]]:
+        """Decode and check one received frame, or raise ``FrameError``. ``now`` (the
+        receive time, s) lets a protected frame's receiver resynchronise on a sender that
+        was silent longer than its timeout (``e2e_timeout_s``)."""
         if is_error_frame or is_remote_frame or is_extended_id:
             if is_error_frame:
                 raise FrameError("error_frame", arbitration_id, "CAN error frame")
@@ -384,7 +399,7 @@ class Contract:
                              f"{spec.name} has {len(data)} bytes, expected {spec.length}")
         receiver = spec.receiver
         if receiver is not None:
-            result = receiver.check(data)
+            result = receiver.check(data, now)
             if result is not e2e.Check.OK:
                 self._e2e_verdict(spec, arbitration_id, result)
         fast = spec.fast
@@ -456,6 +471,11 @@ class Contract:
         for spec in self.specs.values():
             if spec.receiver is not None:
                 spec.receiver.reset()
+
+    def reset_transmitters(self) -> None:
+        """Start every protected frame's alive counter at 0 again, as a restarted sender
+        does (the bench's revived supervisor)."""
+        self._tx.clear()
 
     def clamp(self, name: str, values: dict[str, float]) -> dict[str, float]:
         """``values`` clamped into the DBC ranges of frame ``name``, for a sender whose

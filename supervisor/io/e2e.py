@@ -7,6 +7,12 @@ nibble of byte 1 is an alive counter 0..14 that the sender increments by one per
 id), whose counter did not move (repeated or stale), or that jumped further than
 ``max_delta`` (frames lost: accepted, but the gap is counted). The counter value 15 is
 never sent (profile 1 reserves it), so a stuck-at-ones sender is caught too.
+
+A receiver that has heard nothing valid from its sender for longer than ``timeout_s``
+forgets the stream and takes the next frame as a new one (``INITIAL``), as AUTOSAR E2E's
+state machine does after its timeout: a sender that restarted begins again at counter 0, and
+its first frames must not be rejected as a "wrong sequence" against the counter of the
+process that died. Time is passed in with each frame.
 """
 
 from __future__ import annotations
@@ -86,19 +92,26 @@ class E2EReceiver:
 
     data_id: int
     max_delta: int = 3
+    timeout_s: float | None = None
     last_counter: int | None = None
+    last_t: float | None = None
     _start: int = field(init=False, repr=False, default=0)
 
     def __post_init__(self) -> None:
         self._start = _id_crc(self.data_id)
 
-    def check(self, payload: bytes | bytearray) -> Check:
-        """Check one frame and update the receiver state."""
+    def check(self, payload: bytes | bytearray, now: float | None = None) -> Check:
+        """Check one frame received at ``now`` (s; None: no timeout) and update the state."""
         if len(payload) < 2 or payload[0] != _payload_crc(self._start, payload):
             return Check.CRC
         counter = payload[1] & 0x0F
         if counter >= COUNTER_MODULO:
             return Check.BAD_COUNTER
+        if now is not None:
+            if (self.timeout_s is not None and self.last_t is not None
+                    and now - self.last_t > self.timeout_s):
+                self.last_counter = None  # the sender was silent: a new stream
+            self.last_t = now
         last, self.last_counter = self.last_counter, counter
         if last is None:
             return Check.INITIAL
@@ -112,5 +125,6 @@ class E2EReceiver:
         return Check.WRONG_SEQUENCE
 
     def reset(self) -> None:
-        """Forget the stream (after a timeout, the next frame is accepted as initial)."""
+        """Forget the stream (the next frame is accepted as initial)."""
         self.last_counter = None
+        self.last_t = None

@@ -260,6 +260,7 @@ class IOManager:
             spec, values = self._decode(
                 msg.arbitration_id, msg.data, is_error_frame=msg.is_error_frame,
                 is_remote_frame=msg.is_remote_frame, is_extended_id=msg.is_extended_id,
+                now=now,
             )
         except FrameError as exc:
             self._reject(msg, exc)
