@@ -17,7 +17,7 @@ from supervisor.errors import FrameError
 from supervisor.io import e2e
 from supervisor.io.contract import Contract, e2e_timeout_s
 
-STATUS = {"SupState": 2, "ActiveModule": 1, "FormationMode": 2, "FaultBits": 0,
+STATUS: dict[str, float] = {"SupState": 2, "ActiveModule": 1, "FormationMode": 2, "FaultBits": 0,
           "LeaderId": 0, "AircraftId": 1, "Role": 2}
 
 
