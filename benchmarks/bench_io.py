@@ -21,9 +21,13 @@ import time
 
 import can
 
+from supervisor.faults import fault_signals, fault_values
 from supervisor.io.bus import BusConfig
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
+
+NO_FAULTS = fault_values(fault_signals(Contract.load().by_name["SUP_Status"]), set())
+
 
 
 def frames(n: int) -> list[can.Message]:
@@ -38,7 +42,7 @@ def frames(n: int) -> list[can.Message]:
         "AP_Attitude": {"Roll": 1, "Pitch": 2, "TrueHeading": 44, "Airspeed": 20},
         "AP_Status": {"GpsTimeOfWeek": 1000, "AutopilotMode": 4, "GpsFix": 3, "Armed": 1,
                       "BatteryPercent": 90, "BatteryVoltage": 16},
-        "SUP_Status": {"SupState": 2, "ActiveModule": 1, "FormationMode": 2, "FaultBits": 0,
+        "SUP_Status": {"SupState": 2, "ActiveModule": 1, "FormationMode": 2, **NO_FAULTS,
                        "LeaderId": 0, "AircraftId": 1, "Role": 2},
     }
     for k in range(n):

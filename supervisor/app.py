@@ -25,6 +25,7 @@ from supervisor import command as cmdlib
 from supervisor.avoidance import AvoidanceParams, CollisionAvoidance, Threat
 from supervisor.config import Config
 from supervisor.errors import FormationError
+from supervisor.faults import fault_signals, fault_values
 from supervisor.formation import make_controller, templates
 from supervisor.formation.base import FormationOutput
 from supervisor.formation.geometry import SlotGeometry
@@ -34,6 +35,7 @@ from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_
 from supervisor.geodesy import LocalFrame
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
+from supervisor.logs import log_once
 from supervisor.model import (
     Command,
     LocalState,
@@ -79,12 +81,6 @@ def rules_dir(config: Config) -> Path:
 
 NO_LEADER = 31
 
-FAULT_BITS = {
-    "telemetry_stale": 0, "leader_stale": 1, "tx_failing": 2, "bus_down": 3,
-    "rules_fallback": 4, "rules_reload_failed": 5, "geofence": 6, "low_battery": 7,
-    "collision_avoidance": 8, "link_degraded": 9, "agent_off": 10, "no_gps_time": 11,
-    "peer_implausible": 12,
-}
 MODULE_CODES = {Module.NONE: 0, Module.FORMATION: 1, Module.COLLISION_AVOIDANCE: 2,
                 Module.NAVIGATION: 3, Module.BLEND: 4, Module.FAILSAFE: 5}
 MODE_CODES = {Mode.UNATTENDED: 0, Mode.SYNCHRONIZATION: 1, Mode.MAINTAIN: 2,
@@ -147,6 +143,8 @@ class Supervisor:
         elif self.mission is not None:
             frame = self.mission.frame()
         self.state = StateManager(io, config.aircraft_id, config.limits, frame)
+        # fault name -> its SUP_Status signal, from the DBC (supervisor.faults)
+        self.fault_signals = fault_signals(io.contract.by_name["SUP_Status"])
         self.engine = engine or RuleEngine(rules_dir(config))
         fparams = dict(config.params.get("formation", {}))
         if config.algorithm == "predictive":
@@ -656,12 +654,16 @@ class Supervisor:
         }))
 
     def _send_status(self, r: TickReport) -> None:
-        bits = 0
-        for f in r.faults:
-            bits |= 1 << FAULT_BITS[f]
+        unknown = r.faults - self.fault_signals.keys()
+        if unknown:
+            self.counters["faults_not_in_dbc"] += 1
+            log_once(log, "faults_not_in_dbc", logging.ERROR, "faults %s have no Fault* signal "
+                     "in SUP_Status of %s: not sent", ", ".join(sorted(unknown)),
+                     self.io.contract.path)
         self.io.send("SUP_Status", {
             "SupState": int(r.state), "ActiveModule": MODULE_CODES[r.module],
-            "FormationMode": MODE_CODES[r.mode], "FaultBits": bits,
+            "FormationMode": MODE_CODES[r.mode],
+            **fault_values(self.fault_signals, r.faults),
             "LeaderId": self.leader_id if self.leader_id is not None else NO_LEADER,
             "AircraftId": self.config.aircraft_id,
             "Role": {"none": 0, "leader": 1, "follower": 2}[self.role],

@@ -14,10 +14,13 @@ import pytest
 from hil.bench import Bench
 from hil.scenario import Fault, load_scenario
 from supervisor.errors import FrameError
+from supervisor.faults import fault_signals, fault_values
 from supervisor.io import e2e
 from supervisor.io.contract import Contract, e2e_timeout_s
 
-STATUS: dict[str, float] = {"SupState": 2, "ActiveModule": 1, "FormationMode": 2, "FaultBits": 0,
+NO_FAULTS = fault_values(fault_signals(Contract.load().by_name["SUP_Status"]), set())
+
+STATUS: dict[str, float] = {"SupState": 2, "ActiveModule": 1, "FormationMode": 2, **NO_FAULTS,
           "LeaderId": 0, "AircraftId": 1, "Role": 2}
 
 

@@ -10,10 +10,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from supervisor.faults import fault_signals, fault_values
 from supervisor.io.contract import Contract, compile_encoder, default_dbc_path
 
 DB = cantools.database.load_file(str(default_dbc_path()))
 MESSAGES = list(DB.messages)
+NO_FAULTS = fault_values(fault_signals(Contract.load().by_name["SUP_Status"]), set())
+
 
 
 def _value(sig: cantools.database.can.Signal, rng: random.Random) -> float:
@@ -80,7 +83,7 @@ def test_fast_never_disagrees(msg: cantools.database.can.Message, data: st.DataO
 
 def test_contract_encode_keeps_its_errors_and_e2e() -> None:
     fast, slow = Contract.load(), Contract.load(fast_decode=False)
-    values = {"SupState": 2, "ActiveModule": 1, "FormationMode": 2, "FaultBits": 0,
+    values = {"SupState": 2, "ActiveModule": 1, "FormationMode": 2, **NO_FAULTS,
               "LeaderId": 0, "AircraftId": 1, "Role": 2}
     for _ in range(20):  # alive counter and CRC advance the same way
         assert fast.encode("SUP_Status", values) == slow.encode("SUP_Status", values)

@@ -27,8 +27,9 @@ from typing import Any
 import can
 import pytest
 
-from supervisor.app import FAULT_BITS, MODE_CODES, MODULE_CODES, Supervisor
+from supervisor.app import MODE_CODES, MODULE_CODES, Supervisor
 from supervisor.config import parse_config
+from supervisor.faults import fault_signals
 from supervisor.formation.spec import FormationSpec, load_formation
 from supervisor.formation.templates import KINDS
 from supervisor.formation.turns import formation_turn_rate
@@ -302,8 +303,12 @@ def assert_status(status: dict[str, float], *, module: Module, mode: Mode,
         assert status["SupState"] == int(state), status
 
 
+FAULTS = fault_signals(Contract.load().by_name["SUP_Status"])
+
+
 def fault(status: dict[str, float], name: str) -> bool:
-    return bool(int(status["FaultBits"]) >> FAULT_BITS[name] & 1)
+    """Whether fault ``name`` is set in a decoded heartbeat (its DBC signal)."""
+    return status[FAULTS[name]] == 1
 
 
 # ====================================================================== arbitration cases

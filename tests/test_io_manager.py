@@ -14,6 +14,7 @@ from typing import Any
 import can
 import pytest
 
+from supervisor.faults import fault_signals, fault_values
 from supervisor.io import manager as manager_mod
 from supervisor.io.bus import BusConfig
 from supervisor.io.contract import Contract
@@ -30,6 +31,8 @@ def sender(channel: str) -> Iterator[can.BusABC]:
     bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     yield bus
     bus.shutdown()
+NO_FAULTS = fault_values(fault_signals(Contract.load().by_name["SUP_Status"]), set())
+
 
 
 def random_values(c: Contract, name: str, rng: random.Random) -> dict[str, float]:
@@ -226,7 +229,7 @@ def test_bus_going_down_is_counted_and_reopened_with_backoff(
     m = IOManager(Contract.load(), BusConfig("flaky", "x"), clock=lambda: clock["t"],
                   threaded=False, backoff_s=(0.5, 4.0))
     m.start()
-    status = {"SupState": 1, "ActiveModule": 0, "FormationMode": 0, "FaultBits": 0,
+    status = {"SupState": 1, "ActiveModule": 0, "FormationMode": 0, **NO_FAULTS,
               "LeaderId": 31, "AircraftId": 1, "Role": 0}
     try:
         assert m.send("SUP_Status", status)
@@ -299,7 +302,7 @@ def test_interface_down_for_a_minute_logs_a_handful_of_lines(
                   threaded=False)
     m.start()
     status: dict[str, float] = {"SupState": 1, "ActiveModule": 0, "FormationMode": 0,
-                                "FaultBits": 0, "LeaderId": 31, "AircraftId": 1, "Role": 0}
+                                **NO_FAULTS, "LeaderId": 31, "AircraftId": 1, "Role": 0}
     caplog.set_level(logging.DEBUG, logger="supervisor.io")
     try:
         iface["up"] = False

@@ -73,6 +73,28 @@ FMODES = {0: "UNATTENDED", 1: "SYNCHRONIZATION", 2: "MAINTAIN", 3: "COLLISION_AV
 OPS = {0: "NONE", 1: "AGENT_ON", 2: "AGENT_OFF", 3: "RETURN_HOME", 4: "CHANGE_FORMATION",
        5: "CHANGE_LEADER", 6: "RESUME"}
 
+#: The supervisor's faults in SUP_Status, one 1-bit signal each from bit 24 in this order
+#: (the bits of the former 16-bit FaultBits, so the payload is unchanged). The supervisor
+#: takes the names from the DBC (supervisor/faults.py: FaultTelemetryStale is the fault
+#: "telemetry_stale"); can_dbc/README.md says what each means.
+FAULTS = [
+    ("TelemetryStale", "No complete autopilot telemetry for timeouts.telemetry_stale_s: "
+                       "control released"),
+    ("LeaderStale", "The leader's state is older than timeouts.leader_stale_s"),
+    ("TxFailing", "A frame could not be sent since the last heartbeat"),
+    ("BusDown", "The CAN bus is down; the supervisor is reopening it"),
+    ("RulesFallback", "The rule engine failed this tick; the safe default decided"),
+    ("RulesReloadFailed", "Reserved: a rules reload failed (not raised by this version)"),
+    ("Geofence", "Outside the mission's geofence"),
+    ("LowBattery", "Battery below low_battery_percent"),
+    ("CollisionAvoidance", "A peer inside personal or emergency space"),
+    ("LinkDegraded", "Reserved: radio link degraded (not raised by this version)"),
+    ("AgentOff", "The operator's agent-off: control released"),
+    ("NoGpsTime", "No GPS time yet: peer states cannot be dated"),
+    ("PeerImplausible", "A peer's last states were all implausible and are not used"),
+]
+FAULT_CHOICES = {0: "OK", 1: "FAULT"}
+
 
 def msg(frame_id, name, senders, signals, cycle_ms, comment):
     return Message(frame_id=frame_id, name=name, length=8, signals=signals, senders=senders,
@@ -109,7 +131,8 @@ def build() -> Database:
             sig("SupState", 12, 4, lo=0, hi=5, choices=SUP_STATE),
             sig("ActiveModule", 16, 4, lo=0, hi=5, choices=MODULES),
             sig("FormationMode", 20, 4, lo=0, hi=5, choices=FMODES),
-            sig("FaultBits", 24, 16, lo=0, hi=65535, comment="See can_dbc/README.md"),
+            *(sig(f"Fault{name}", 24 + k, 1, lo=0, hi=1, comment=text, choices=FAULT_CHOICES)
+              for k, (name, text) in enumerate(FAULTS)),
             sig("LeaderId", 40, 5, lo=0, hi=31, comment="31 = no leader"),
             sig("AircraftId", 45, 5, lo=0, hi=31),
             sig("Role", 50, 2, lo=0, hi=2, choices={0: "NONE", 1: "LEADER", 2: "FOLLOWER"}),

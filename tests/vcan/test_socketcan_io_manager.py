@@ -19,6 +19,7 @@ import pytest
 from cantools.database.can import Database
 from vcan_tools import DBC, load_db, tool
 
+from supervisor.faults import fault_signals, fault_values
 from supervisor.io import e2e
 from supervisor.io.bus import BusConfig
 from supervisor.io.contract import Contract
@@ -130,15 +131,16 @@ def test_operator_commands_with_e2e_from_cansend_are_all_queued(manager, vcan0, 
 def test_sent_status_is_seen_by_candump_and_decodes(manager, vcan0, candump, db):
     dump = candump(vcan0)
     status = db.get_message_by_name("SUP_Status")
-    values = {"Role": 1, "AircraftId": 3, "LeaderId": 1, "FaultBits": 0x0104,
-              "FormationMode": 2, "ActiveModule": 1, "SupState": 4}
+    faults = fault_signals(status)
+    values = {"Role": 1, "AircraftId": 3, "LeaderId": 1, "FormationMode": 2, "ActiveModule": 1,
+              "SupState": 4, **fault_values(faults, {"tx_failing", "collision_avoidance"})}
     assert manager.send("SUP_Status", values)
-    assert manager.send("SUP_Status", {**values, "FaultBits": 0})
+    assert manager.send("SUP_Status", {**values, **fault_values(faults, set())})
     frames = dump.frames(2)
     assert [f.arbitration_id for f in frames] == [status.frame_id] * 2
     decoded = [status.decode(f.data, decode_choices=False) for f in frames]
     assert {k: decoded[0][k] for k in values} == values
-    assert decoded[1]["FaultBits"] == 0
+    assert all(decoded[1][sig] == 0 for sig in faults.values())
     # End-to-end protection on the wire: CRC-8 over id and payload, counter 0 then 1.
     assert [d["AliveCounter"] for d in decoded] == [0, 1]
     assert [f.data[0] for f in frames] == [e2e.frame_crc(status.frame_id, f.data)
@@ -149,7 +151,11 @@ def test_sent_status_is_seen_by_candump_and_decodes(manager, vcan0, candump, db)
                           text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.count("SUP_Status(") == 2, proc.stdout
-    assert "AircraftId: 3" in proc.stdout and "FaultBits: 260" in proc.stdout, proc.stdout
+    # every fault by name (issue 11): the two set ones FAULT, every other one OK
+    first = proc.stdout.splitlines()[0]
+    assert "AircraftId: 3" in first, proc.stdout
+    assert "FaultTxFailing: FAULT" in first and "FaultCollisionAvoidance: FAULT" in first
+    assert "FaultTelemetryStale: OK" in first and "FaultBits" not in first, first
     assert manager.counters["tx_frames"] == 2 and manager.counters["tx_failures"] == 0
 
 
@@ -158,8 +164,9 @@ def test_flood_does_not_stall_the_20hz_control_loop(manager, vcan0, cansend, db)
     period, duration = 0.05, 3.0
     ticks: list[float] = []
     stop = threading.Event()
-    status = {"Role": 1, "AircraftId": 3, "LeaderId": 1, "FaultBits": 0, "FormationMode": 2,
-              "ActiveModule": 1, "SupState": 4}
+    status = {"Role": 1, "AircraftId": 3, "LeaderId": 1, "FormationMode": 2,
+              "ActiveModule": 1, "SupState": 4,
+              **fault_values(fault_signals(db.get_message_by_name("SUP_Status")), set())}
 
     def control_loop() -> None:
         t_next = time.monotonic()

@@ -15,13 +15,16 @@ import time
 import pytest
 from vcan_tools import require_interface, tool
 
+from supervisor.faults import fault_signals, fault_values
 from supervisor.io.bus import BusConfig
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
 
 pytestmark = pytest.mark.vcan
 
-STATUS: dict[str, float] = {"SupState": 1, "ActiveModule": 0, "FormationMode": 0, "FaultBits": 0,
+NO_FAULTS = fault_values(fault_signals(Contract.load().by_name["SUP_Status"]), set())
+
+STATUS: dict[str, float] = {"SupState": 1, "ActiveModule": 0, "FormationMode": 0, **NO_FAULTS,
           "LeaderId": 31, "AircraftId": 1, "Role": 0}
 BACKOFF_MAX = 2.0
 
