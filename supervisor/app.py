@@ -35,7 +35,7 @@ from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_
 from supervisor.geodesy import LocalFrame
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
-from supervisor.logs import log_once
+from supervisor.logs import RateLimitedLogger, log_once
 from supervisor.model import (
     Command,
     LocalState,
@@ -183,6 +183,7 @@ class Supervisor:
         self._turn_limit_wind = 0
         self._refresh_leading()
         self.last: TickReport | None = None
+        self._changes = RateLimitedLogger(log, interval_s=10.0)
         self._closed = False
         t = config.timeouts
         self._rule_config = RuleConfig(
@@ -324,9 +325,28 @@ class Supervisor:
             self._send_status(report)
         if self._counters_due.due(now):
             self._send_counters()
+        self._log_change(report)
         self.last = report
         self._last_tick = now
         return report
+
+    def _log_change(self, r: TickReport) -> None:
+        """One INFO line when the state, mode, module or control changes (ACTIVE, MAINTAIN,
+        failsafe on telemetry loss, agent off...), so the journal says what the aircraft
+        did and not only systemd's status line; a transition that flaps logs once per
+        10 s with the count of the ones held back."""
+        prev = self.last
+        now_key = (r.state, r.mode, r.module, r.command.in_control)
+        if prev is not None and now_key == (prev.state, prev.mode, prev.module,
+                                            prev.command.in_control):
+            return
+        was = (f" (was {prev.state.name.lower()}, mode {prev.mode.value}, module "
+               f"{prev.module.value})" if prev is not None else "")
+        why = f": {r.decision.reason}" if r.decision is not None and r.decision.reason else ""
+        self._changes.info(now_key, "aircraft %d: %s, mode %s, module %s, %s%s%s",
+                           self.config.aircraft_id, r.state.name.lower(), r.mode.value,
+                           r.module.value, "in control" if r.command.in_control
+                           else "control released", was, why, now=r.now)
 
     def _refresh_leading(self) -> None:
         """What leading the formation implies, recomputed whenever the formation or the

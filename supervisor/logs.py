@@ -61,6 +61,18 @@ def under_systemd(environ: Mapping[str, str] | None = None) -> bool:
     return bool(env.get("JOURNAL_STREAM") or env.get("INVOCATION_ID"))
 
 
+def print_problem(line: str, *, stream: TextIO | None = None,
+                  environ: Mapping[str, str] | None = None) -> None:
+    """Print one problem line (a bad config, say) to stderr, at priority "err" for the
+    journal when under systemd: without the ``<3>`` prefix journald stores it at the
+    stream's default, info, and ``journalctl -p warning`` shows that a start failed but not
+    why."""
+    out = sys.stderr if stream is None else stream
+    prefix = f"<{SYSLOG_PRIORITY[logging.ERROR]}>" if under_systemd(environ) else ""
+    for part in line.split("\n"):
+        print(prefix + part, file=out)
+
+
 def parse_level(level: int | str) -> int:
     """A logging level from a number or a name (``"warning"``); ``ConfigError`` if unknown."""
     if isinstance(level, int):

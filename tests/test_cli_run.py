@@ -104,6 +104,16 @@ def test_run_starts_degraded_and_stops_cleanly_on_sigterm(
         rc, out, err = _stop(proc)
     assert rc == 0, err
     assert "Traceback" not in err and "Traceback" not in out
+    assert "rejected frames: none" in err, err  # the per-kind summary at exit
+
+
+def test_the_rejected_frames_summary_names_each_kind() -> None:
+    from supervisor.cli.cmd_run import rejected_summary
+
+    line = rejected_summary({"rx_frames": 900, "rx_bad_crc": 3, "rx_bad_unknown_id": 40,
+                             "rx_bad_total": 43, "rx_bad_counter": 0},
+                            {"peer_position_jump": 5})
+    assert line == "rejected frames: 48 (unknown_id 40, peer_position_jump 5, crc 3)"
 
 
 def test_sighup_reloads_rules_and_does_not_kill_it(
@@ -132,3 +142,19 @@ def test_run_refuses_a_broken_config(tmp_path: Path) -> None:
                        text=True, timeout=30)
     assert r.returncode == 2
     assert "aircraft.id" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_refused_start_is_an_error_in_the_journal(tmp_path: Path) -> None:
+    """Issue 11: under systemd the lines naming the bad file and key are priority err
+    (<3>), so 'journalctl -p warning' shows why the start failed, not only that it did."""
+    p = tmp_path / "broken.toml"
+    p.write_text('[aircraft]\nname = "x"\nid = 40\n[can]\ninterface = "virtual"\n')
+    env = dict(os.environ, INVOCATION_ID="0123456789abcdef", JOURNAL_STREAM="8:1234")
+    for cmd in ("run", "check"):
+        r = subprocess.run([str(SUPERVISOR), cmd, "--config", str(p)], capture_output=True,
+                           text=True, timeout=30, env=env)
+        assert r.returncode == 2, r.stderr
+        lines = r.stderr.splitlines()
+        named = [x for x in lines if "aircraft.id" in x]
+        assert named and all(x.startswith("<3>") for x in named), r.stderr
+        assert str(p) in named[0]

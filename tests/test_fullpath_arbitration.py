@@ -18,6 +18,7 @@ personal space 15 m, emergency space 5 m).
 from __future__ import annotations
 
 import itertools
+import logging
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -491,6 +492,28 @@ def test_a_restarted_ground_station_is_heard_from_its_first_frame(
     flight.run(3.0)
     assert flight.last is not None and not flight.last.in_control
     assert rig.sup is not None and rig.sup.engine.faults.replayed_commands == 1
+
+
+def test_mode_and_control_changes_are_info_lines(rig_factory: Any, v3: FormationSpec,
+                                                  caplog: pytest.LogCaptureFixture) -> None:
+    """Issue 11: the journal says what the aircraft did: one INFO line per change of state,
+    mode, module or control, not one per tick."""
+    caplog.set_level(logging.INFO, logger="supervisor")
+    rig = rig_factory(formation=v3)
+    flight = in_formation_flight(rig)
+    flight.run(1.0)
+    rig.operator(AGENT_OFF, target=1)
+    flight.run(1.0)
+    flight.own_telemetry = False
+    rig.operator(AGENT_ON, target=1)
+    flight.run(3.0)
+    lines = [r.getMessage() for r in caplog.records
+             if r.name == "supervisor" and r.levelno == logging.INFO]
+    assert any("active, mode maintain, module formation, in control" in x for x in lines), lines
+    assert any(x.startswith("aircraft 1: agent_off") and "control released" in x
+               for x in lines), lines
+    assert any("failsafe" in x and "control released" in x for x in lines), lines
+    assert len(lines) < 12, lines  # changes, not ticks (50 ticks here)
 
 
 def test_operator_return_home_heads_home(rig_factory: Any, v3: FormationSpec) -> None:

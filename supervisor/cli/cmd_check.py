@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
 from supervisor.errors import SupervisorError
 
@@ -68,9 +67,11 @@ def check_all(config_path: str) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from supervisor.logs import print_problem
+
     problems = check_all(args.config)
     for line in problems:
-        print(line, file=sys.stderr)
+        print_problem(line)
     if problems:
         return 2
     print(f"{args.config}: ok")

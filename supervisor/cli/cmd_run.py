@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
-import sys
 import threading
+from collections.abc import Mapping
 from types import FrameType
 
 from supervisor.errors import SupervisorError
@@ -28,8 +28,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def rejected_summary(io_counters: Mapping[str, int], state_counters: Mapping[str, int]) -> str:
+    """One line: the frames rejected by the IO manager and the data rejected by the state
+    manager during the run, by kind, most first (``none`` if nothing was)."""
+    kinds = {k.removeprefix("rx_bad_"): v for k, v in io_counters.items()
+             if k.startswith("rx_bad_") and k != "rx_bad_total" and v}
+    kinds.update({k: v for k, v in state_counters.items() if v})
+    if not kinds:
+        return "rejected frames: none"
+    parts = ", ".join(f"{k} {v}" for k, v in sorted(kinds.items(), key=lambda kv: -kv[1]))
+    return f"rejected frames: {sum(kinds.values())} ({parts})"
+
+
 def run(args: argparse.Namespace) -> int:
-    from supervisor.logs import setup_logging
+    from supervisor.logs import print_problem, setup_logging
 
     setup_logging(args.log_level)
     from supervisor.cli.cmd_check import check_all
@@ -37,7 +49,9 @@ def run(args: argparse.Namespace) -> int:
     problems = check_all(args.config)
     if problems:
         for line in problems:
-            print(line, file=sys.stderr)
+            print_problem(line)
+        print_problem(f"supervisor: not started: {len(problems)} problem(s) in "
+                      f"{args.config} (exit status 2)")
         return 2
     from supervisor.app import Supervisor, make_contract
     from supervisor.config import load_config
@@ -56,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             sup = Supervisor(cfg, io)
         except SupervisorError as exc:
-            print(f"supervisor: error: {exc}", file=sys.stderr)
+            print_problem(f"supervisor: error: {exc}")
             return 2
         stop = threading.Event()
         loop = ControlLoop(sup, notifier, rate_hz=cfg.loop_hz,
@@ -81,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
         stats = loop.run()
         log.info("stopped after %d ticks (%d overruns, max tick %.1f ms)", stats.ticks,
                  stats.overruns, stats.max_tick_s * 1e3)
+        log.info("%s", rejected_summary(io.counters, sup.state.counters))
         return 0
     finally:
         if sup is not None:
