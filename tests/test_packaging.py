@@ -25,3 +25,22 @@ def test_package_data_globs_cover_the_data_files() -> None:
     found = {g: list((ROOT / "supervisor").glob(g)) for g in globs}
     assert found["data/rules/*.clp"] and found["data/*.dbc"], found
     assert default_dbc_path().read_bytes() == (ROOT / "can_dbc" / "uav_formation.dbc").read_bytes()
+
+
+def test_every_declared_dependency_is_used() -> None:
+    """Issue 11: sdnotify was declared but never imported (supervisor/notify.py speaks the
+    protocol itself). Each dependency is imported by the package, or named here with the
+    reason it is needed without an import."""
+    import re
+
+    root = Path(__file__).resolve().parents[1]
+    deps = tomllib.loads((root / "pyproject.toml").read_text())["project"]["dependencies"]
+    names = {re.split(r"[<>=!~ \[]", d, maxsplit=1)[0].lower() for d in deps}
+    imports = {"python-can": "can", "cantools": "cantools", "clipspy": "clips",
+               "numpy": "numpy", "pymap3d": "pymap3d"}
+    without_import = {"pyserial": "python-can's slcan interface (USB-serial adapters)"}
+    assert names == set(imports) | set(without_import), names
+    source = "\n".join(p.read_text() for d in ("supervisor", "hil")
+                       for p in (root / d).rglob("*.py"))
+    for dist, module in imports.items():
+        assert re.search(rf"^\s*(import|from) {module}\b", source, re.M), dist
