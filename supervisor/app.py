@@ -25,6 +25,7 @@ from supervisor import command as cmdlib
 from supervisor.avoidance import AvoidanceParams, CollisionAvoidance, Threat
 from supervisor.config import Config
 from supervisor.errors import FormationError
+from supervisor.faults import fault_signals, fault_values
 from supervisor.formation import make_controller, templates
 from supervisor.formation.base import FormationOutput
 from supervisor.formation.geometry import SlotGeometry
@@ -34,6 +35,7 @@ from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_
 from supervisor.geodesy import LocalFrame
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
+from supervisor.logs import RateLimitedLogger, log_once
 from supervisor.model import (
     Command,
     LocalState,
@@ -49,6 +51,7 @@ from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.guidance import clamp_speed
 from supervisor.navigation.mission import Mission, load_mission
+from supervisor.periodic import Periodic
 from supervisor.rules import (
     Decision,
     HeardFacts,
@@ -78,11 +81,6 @@ def rules_dir(config: Config) -> Path:
 
 NO_LEADER = 31
 
-FAULT_BITS = {
-    "telemetry_stale": 0, "leader_stale": 1, "tx_failing": 2, "bus_down": 3,
-    "rules_fallback": 4, "rules_reload_failed": 5, "geofence": 6, "low_battery": 7,
-    "collision_avoidance": 8, "link_degraded": 9, "agent_off": 10, "no_gps_time": 11,
-}
 MODULE_CODES = {Module.NONE: 0, Module.FORMATION: 1, Module.COLLISION_AVOIDANCE: 2,
                 Module.NAVIGATION: 3, Module.BLEND: 4, Module.FAILSAFE: 5}
 MODE_CODES = {Mode.UNATTENDED: 0, Mode.SYNCHRONIZATION: 1, Mode.MAINTAIN: 2,
@@ -145,6 +143,8 @@ class Supervisor:
         elif self.mission is not None:
             frame = self.mission.frame()
         self.state = StateManager(io, config.aircraft_id, config.limits, frame)
+        # fault name -> its SUP_Status signal, from the DBC (supervisor.faults)
+        self.fault_signals = fault_signals(io.contract.by_name["SUP_Status"])
         self.engine = engine or RuleEngine(rules_dir(config))
         fparams = dict(config.params.get("formation", {}))
         if config.algorithm == "predictive":
@@ -168,9 +168,10 @@ class Supervisor:
         self.leader_id: int | None = self._initial_leader()
         self.agent_enabled = True
         self.counters: Counter[str] = Counter()
-        self._next_heartbeat = 0.0
-        self._next_counters = 0.0
-        self._next_own_state = 0.0
+        # each frame at its own rate, scheduled from its previous target (supervisor.periodic)
+        self._heartbeat = Periodic(1.0 / config.heartbeat_hz)
+        self._counters_due = Periodic(1.0)
+        self._own_state_due = Periodic(1.0 / config.own_state_hz)
         self._last_tick: float | None = None
         self._loiter_center: tuple[float, float] | None = None
         self._hold: Proposal | None = None
@@ -182,6 +183,7 @@ class Supervisor:
         self._turn_limit_wind = 0
         self._refresh_leading()
         self.last: TickReport | None = None
+        self._changes = RateLimitedLogger(log, interval_s=10.0)
         self._closed = False
         t = config.timeouts
         self._rule_config = RuleConfig(
@@ -298,8 +300,7 @@ class Supervisor:
         if "telemetry_stale" in faults or not self.agent_enabled:
             cmd = Command.release()
         self.io.send("SUP_Command", cmdlib.command_values(cmd))
-        if own is not None and now >= self._next_own_state:
-            self._next_own_state = now + 1.0 / self.config.own_state_hz
+        if own is not None and self._own_state_due.due(now):
             self._send_own_state(own)
         state = self._sup_state(decision, faults, own)
         if not self.io.health.up:
@@ -316,17 +317,36 @@ class Supervisor:
             faults.add("agent_off")
         if self.state.gps_time_ms(now) is None:
             faults.add("no_gps_time")
+        if self.state.failing_peers:
+            faults.add("peer_implausible")
         report = TickReport(now, state, decision, cmd, formation_out, len(threats), worst,
                             faults)
-        if now >= self._next_heartbeat:
-            self._next_heartbeat = now + 1.0 / self.config.heartbeat_hz
+        if self._heartbeat.due(now):
             self._send_status(report)
-        if now >= self._next_counters:
-            self._next_counters = now + 1.0
+        if self._counters_due.due(now):
             self._send_counters()
+        self._log_change(report)
         self.last = report
         self._last_tick = now
         return report
+
+    def _log_change(self, r: TickReport) -> None:
+        """One INFO line when the state, mode, module or control changes (ACTIVE, MAINTAIN,
+        failsafe on telemetry loss, agent off...), so the journal says what the aircraft
+        did and not only systemd's status line; a transition that flaps logs once per
+        10 s with the count of the ones held back."""
+        prev = self.last
+        now_key = (r.state, r.mode, r.module, r.command.in_control)
+        if prev is not None and now_key == (prev.state, prev.mode, prev.module,
+                                            prev.command.in_control):
+            return
+        was = (f" (was {prev.state.name.lower()}, mode {prev.mode.value}, module "
+               f"{prev.module.value})" if prev is not None else "")
+        why = f": {r.decision.reason}" if r.decision is not None and r.decision.reason else ""
+        self._changes.info(now_key, "aircraft %d: %s, mode %s, module %s, %s%s%s",
+                           self.config.aircraft_id, r.state.name.lower(), r.mode.value,
+                           r.module.value, "in control" if r.command.in_control
+                           else "control released", was, why, now=r.now)
 
     def _refresh_leading(self) -> None:
         """What leading the formation implies, recomputed whenever the formation or the
@@ -654,12 +674,16 @@ class Supervisor:
         }))
 
     def _send_status(self, r: TickReport) -> None:
-        bits = 0
-        for f in r.faults:
-            bits |= 1 << FAULT_BITS[f]
+        unknown = r.faults - self.fault_signals.keys()
+        if unknown:
+            self.counters["faults_not_in_dbc"] += 1
+            log_once(log, "faults_not_in_dbc", logging.ERROR, "faults %s have no Fault* signal "
+                     "in SUP_Status of %s: not sent", ", ".join(sorted(unknown)),
+                     self.io.contract.path)
         self.io.send("SUP_Status", {
             "SupState": int(r.state), "ActiveModule": MODULE_CODES[r.module],
-            "FormationMode": MODE_CODES[r.mode], "FaultBits": bits,
+            "FormationMode": MODE_CODES[r.mode],
+            **fault_values(self.fault_signals, r.faults),
             "LeaderId": self.leader_id if self.leader_id is not None else NO_LEADER,
             "AircraftId": self.config.aircraft_id,
             "Role": {"none": 0, "leader": 1, "follower": 2}[self.role],

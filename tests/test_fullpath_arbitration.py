@@ -18,6 +18,7 @@ personal space 15 m, emergency space 5 m).
 from __future__ import annotations
 
 import itertools
+import logging
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -27,8 +28,9 @@ from typing import Any
 import can
 import pytest
 
-from supervisor.app import FAULT_BITS, MODE_CODES, MODULE_CODES, Supervisor
+from supervisor.app import MODE_CODES, MODULE_CODES, Supervisor
 from supervisor.config import parse_config
+from supervisor.faults import fault_signals
 from supervisor.formation.spec import FormationSpec, load_formation
 from supervisor.formation.templates import KINDS
 from supervisor.formation.turns import formation_turn_rate
@@ -302,8 +304,12 @@ def assert_status(status: dict[str, float], *, module: Module, mode: Mode,
         assert status["SupState"] == int(state), status
 
 
+FAULTS = fault_signals(Contract.load().by_name["SUP_Status"])
+
+
 def fault(status: dict[str, float], name: str) -> bool:
-    return bool(int(status["FaultBits"]) >> FAULT_BITS[name] & 1)
+    """Whether fault ``name`` is set in a decoded heartbeat (its DBC signal)."""
+    return status[FAULTS[name]] == 1
 
 
 # ====================================================================== arbitration cases
@@ -316,9 +322,10 @@ def test_peer_in_emergency_space_gives_collision_avoidance_turning_away(
     # aircraft 2 cuts in: 3 m to our right (east), same altitude, same course
     intruder = flight.peers[2]
     intruder.x, intruder.y = flight.own.x + 3.0, flight.own.y
-    f = flight.step()
-    f = flight.step()
-    assert f.in_control and f.command["HoldHeading"] == 1
+    # a jump the state manager trusts once a second state agrees; then a heartbeat
+    flight.run(0.6)
+    f = flight.last
+    assert f is not None and f.in_control and f.command["HoldHeading"] == 1
     assert_status(flight.status(), module=Module.COLLISION_AVOIDANCE,
                   mode=Mode.COLLISION_AVOIDANCE, state=SupState.ACTIVE)
     assert fault(flight.status(), "collision_avoidance")
@@ -460,6 +467,55 @@ def test_operator_agent_off_releases_and_says_so_then_agent_on_resumes(
     assert_status(st, module=Module.FORMATION, mode=Mode.MAINTAIN)
 
 
+def test_a_restarted_ground_station_is_heard_from_its_first_frame(
+        rig_factory: Any, v3: FormationSpec) -> None:
+    """Issue 11: the ground station restarts (alive counters and sequence numbers from the
+    start) and sends agent-off once, no retransmission: it is heard. A replay of its old
+    agent-on is still refused."""
+    rig = rig_factory(formation=v3)
+    flight = in_formation_flight(rig)
+    flight.run(0.6)
+    rig.operator(AGENT_OFF, target=1)
+    flight.run(0.3)
+    rig.operator(AGENT_ON, target=1)
+    flight.run(3.0)
+    assert flight.last is not None and flight.last.in_control
+    old_on = rig.contract.encode("GND_OperatorCommand", {
+        "Command": AGENT_ON, "TargetAircraft": 1, "Argument": 0, "Sequence": 2})
+    rig.contract = Contract.load()  # the restarted station: counters from 0
+    rig._op_seq = 0
+    rig.send("GND_OperatorCommand", {"Command": AGENT_OFF, "TargetAircraft": 1,
+                                     "Argument": 0, "Sequence": 1})
+    assert not flight.step().in_control
+    flight.run(3.0)
+    rig.bus.send(can.Message(arbitration_id=old_on[0], data=old_on[1], is_extended_id=False))
+    flight.run(3.0)
+    assert flight.last is not None and not flight.last.in_control
+    assert rig.sup is not None and rig.sup.engine.faults.replayed_commands == 1
+
+
+def test_mode_and_control_changes_are_info_lines(rig_factory: Any, v3: FormationSpec,
+                                                  caplog: pytest.LogCaptureFixture) -> None:
+    """Issue 11: the journal says what the aircraft did: one INFO line per change of state,
+    mode, module or control, not one per tick."""
+    caplog.set_level(logging.INFO, logger="supervisor")
+    rig = rig_factory(formation=v3)
+    flight = in_formation_flight(rig)
+    flight.run(1.0)
+    rig.operator(AGENT_OFF, target=1)
+    flight.run(1.0)
+    flight.own_telemetry = False
+    rig.operator(AGENT_ON, target=1)
+    flight.run(3.0)
+    lines = [r.getMessage() for r in caplog.records
+             if r.name == "supervisor" and r.levelno == logging.INFO]
+    assert any("active, mode maintain, module formation, in control" in x for x in lines), lines
+    assert any(x.startswith("aircraft 1: agent_off") and "control released" in x
+               for x in lines), lines
+    assert any("failsafe" in x and "control released" in x for x in lines), lines
+    assert len(lines) < 12, lines  # changes, not ticks (50 ticks here)
+
+
 def test_operator_return_home_heads_home(rig_factory: Any, v3: FormationSpec) -> None:
     rig = rig_factory(formation=v3)
     flight = in_formation_flight(rig)
@@ -588,7 +644,7 @@ def test_self_elected_leader_yields_when_the_old_leader_is_heard_again(
     flight.heard = set()
     flight.run(1.9)
     assert flight.status()["LeaderId"] == 0
-    flight.run(0.4)
+    flight.run(0.6)  # the election at 2.1 s of silence, then a heartbeat (every 0.5 s)
     st = flight.status()
     assert st["LeaderId"] == 1 and st["Role"] == ROLE_LEADER
     flight.run(2.0)
@@ -771,21 +827,26 @@ def test_leader_returns_to_its_route_at_the_formation_turn_rate_after_avoidance(
     intruder = Aircraft(3.0, 2.0)
     flight = Flight(rig, Aircraft(0.0, 0.0), None,
                     {1: intruder, 2: Aircraft(-SLOT_CROSS, SLOT_ALONG)}, follow_commands=True)
-    rows = flight.run(3.0)
-    assert any(f.status is not None and f.status["ActiveModule"]
-               == MODULE_CODES[Module.COLLISION_AVOIDANCE] for _, f in rows)
+    # the module of every tick (the heartbeat, at 2 Hz, can miss a short escape)
+    rows: list[tuple[float, Any]] = []
+    modules: list[Module] = []
+
+    def run(seconds: float) -> None:
+        for _ in range(round(seconds / DT)):
+            rows.append((rig.t, flight.step()))
+            assert rig.sup is not None and rig.sup.last is not None
+            modules.append(rig.sup.last.module)
+
+    run(3.0)
+    assert Module.COLLISION_AVOIDANCE in modules
     intruder.x, intruder.y = 400.0, -400.0  # gone
-    rows += flight.run(25.0)
+    run(25.0)
     limit = math.degrees(_turn_limit(v3)) * DT
-    nav = MODULE_CODES[Module.NAVIGATION]
-    modules = []
-    for _, f in rows:
-        if f.status is not None:
-            modules.append(f.status["ActiveModule"])
-    assert modules[-1] == nav
+    assert modules[-1] is Module.NAVIGATION
+    assert [f.status["ActiveModule"] for _, f in rows if f.status is not None][-1] == \
+        MODULE_CODES[Module.NAVIGATION]
     # every heading step once the avoidance has let go is within the formation's limit
-    last_ca = max(i for i, (_, f) in enumerate(rows) if f.status is not None
-                  and f.status["ActiveModule"] != nav)
+    last_ca = max(i for i, m in enumerate(modules) if m is not Module.NAVIGATION)
     steps = [abs(angle_diff(b.heading, a.heading)) for (_, a), (_, b)
              in itertools.pairwise(rows[last_ca + 5:]) if a.in_control and b.in_control]
     assert max(steps) <= limit + 0.05, (max(steps), limit)
