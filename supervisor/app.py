@@ -22,14 +22,14 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from supervisor import command as cmdlib
-from supervisor.avoidance import AvoidanceParams, CollisionAvoidance, Threat
+from supervisor.assembly import assemble
+from supervisor.avoidance import CollisionAvoidance, Threat
 from supervisor.config import Config
 from supervisor.errors import FormationError
-from supervisor.formation import make_controller, templates
+from supervisor.formation import templates
 from supervisor.formation.base import FormationOutput
 from supervisor.formation.geometry import SlotGeometry
-from supervisor.formation.margins import AGE_MARGIN_PER_S
-from supervisor.formation.spec import DroneSpec, FormationSpec, load_formation
+from supervisor.formation.spec import DroneSpec, FormationSpec
 from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_turn_limit
 from supervisor.geodesy import LocalFrame
 from supervisor.io.contract import Contract
@@ -48,7 +48,7 @@ from supervisor.model import (
 from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.guidance import clamp_speed
-from supervisor.navigation.mission import Mission, load_mission
+from supervisor.navigation.mission import Mission
 from supervisor.rules import (
     Decision,
     HeardFacts,
@@ -127,18 +127,19 @@ class Supervisor:
                  mission: Mission | None = None, engine: RuleEngine | None = None) -> None:
         self.config = config
         self.io = io
+        setup = assemble(config, formation=formation, mission=mission)
         # The flight plan's formation: the formation for any leader is derived from it
         # (``_formation_for``), so an old leader coming back gets its slots back.
-        self._plan = formation or (
-            load_formation(config.formation_file) if config.formation_file else None)
+        self._plan = setup.formation
         self.formation = self._plan
+        #: this aircraft's entry in the formation (``supervisor.assembly.my_entry``)
+        self.my_name = setup.me.name if setup.me is not None else None
         self._derived: dict[int, FormationSpec] = {}
         # The succession list this aircraft uses (ids, best rank first): the plan's,
         # re-ranked only by the operator's change-leader.
         self._order: list[int] = [self._plan.drone(n).aircraft_id
                                   for n in self._plan.succession] if self._plan else []
-        self.mission = mission or (load_mission(config.mission_file) if config.mission_file
-                                   else None)
+        self.mission = setup.mission
         frame = None
         if config.home is not None:
             frame = LocalFrame(*config.home)
@@ -146,23 +147,8 @@ class Supervisor:
             frame = self.mission.frame()
         self.state = StateManager(io, config.aircraft_id, config.limits, frame)
         self.engine = engine or RuleEngine(rules_dir(config))
-        fparams = dict(config.params.get("formation", {}))
-        if config.algorithm == "predictive":
-            # one notion of "stale" and "lost" for the controller and the rules' failsafes
-            fparams.setdefault("stale_after_s", config.timeouts.leader_stale_s)
-            fparams.setdefault("lost_after_s", config.timeouts.leader_lost_s)
-        self.controller = make_controller(config.algorithm, config.limits, **fparams)
-        me = self._me()
-        ps = me.personal_space if me else 20.0
-        es = me.emergency_space if me else 10.0
-        aparams = dict(config.params.get("avoidance", {}))
-        # Peers are dead-reckoned from their time of validity with a turn-rate model; on the
-        # bench its error stays within a few metres at 3 s of age, so the age margin can be
-        # far below the module's stand-alone default without eating the slots' spacing.
-        aparams.setdefault("margin_per_second_of_age", AGE_MARGIN_PER_S)
-        self.avoidance = CollisionAvoidance(
-            config.aircraft_id, config.limits,
-            AvoidanceParams(personal_space=ps, emergency_space=es, **aparams))
+        self.controller = setup.controller
+        self.avoidance = CollisionAvoidance(config.aircraft_id, config.limits, setup.avoidance)
         self.route: RouteFollower | None = None
         self.geofence: Geofence | None = None
         self.leader_id: int | None = self._initial_leader()
@@ -192,9 +178,14 @@ class Supervisor:
 
     # -- formation bookkeeping ---------------------------------------------------------
     def _me(self) -> DroneSpec | None:
-        if self.formation is None:
+        """This aircraft's entry in the formation flown now (found by the name chosen at
+        start-up: every derived or reshaped formation keeps the names)."""
+        if self.formation is None or self.my_name is None:
             return None
-        return self.formation.drone_by_id(self.config.aircraft_id)
+        try:
+            return self.formation.drone(self.my_name)
+        except KeyError:
+            return None
 
     def _initial_leader(self) -> int | None:
         if self.formation is None:

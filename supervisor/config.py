@@ -23,10 +23,11 @@ FORMATION_ALGORITHMS = ("predictive", "thesis")
 
 
 class ConfigProblems(ConfigError):
-    """Several problems in one config file; ``problems`` holds one line each."""
+    """Several problems in one config file (or the files it names); ``problems`` holds one
+    line each, prefixed with ``source`` when given (else each line names its own file)."""
 
-    def __init__(self, source: str, problems: list[str]) -> None:
-        self.problems = [f"{source}: {p}" for p in problems]
+    def __init__(self, source: str | None, problems: list[str]) -> None:
+        self.problems = [f"{source}: {p}" if source is not None else p for p in problems]
         super().__init__("\n".join(self.problems))
 
 

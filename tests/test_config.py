@@ -204,4 +204,97 @@ def test_check_reports_aircraft_not_in_formation(
     good.write_text(GOOD.replace("id = 1", "id = 9"))
     assert main(["check", "--config", str(good)]) == 2
     err = capsys.readouterr().err
-    assert "aircraft.id 9" in err and "Traceback" not in err
+    assert "aircraft.id is 9" in err and "Traceback" not in err
+
+
+# -- one validation path: what check runs is what Supervisor.__init__ runs ------------------
+
+def _supervisor(cfg_path: Path):  # type: ignore[no-untyped-def]
+    """A Supervisor built from the config file (the bus is never opened)."""
+    from supervisor.app import Supervisor
+    from supervisor.io.contract import Contract
+    from supervisor.io.manager import IOManager
+
+    cfg = load_config(cfg_path)
+    io = IOManager(Contract.load(cfg.dbc), cfg.can, threaded=False)
+    return Supervisor(cfg, io)
+
+
+def test_avoidance_deg_keys_check_and_start(
+        good: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The documented ``*_deg`` keys reached ``AvoidanceParams(**table)`` as unknown keyword
+    arguments: a TypeError at start-up that check did not see."""
+    good.write_text(GOOD + "\n[avoidance]\nparams = { max_heading_offset_deg = 90, "
+                           "heading_step_deg = 15, horizon_s = 8.0 }\n")
+    assert main(["check", "--config", str(good)]) == 0, capsys.readouterr().err
+    sup = _supervisor(good)
+    try:
+        p = sup.avoidance.params
+        assert p.max_heading_offset == pytest.approx(math.radians(90))
+        assert p.heading_step == pytest.approx(math.radians(15)) and p.horizon_s == 8.0
+        assert p.personal_space == 15.0 and p.emergency_space == 5.0  # drone "2" of v_3
+    finally:
+        sup.shutdown()
+
+
+@pytest.mark.parametrize(("table", "key"), [
+    ("horizon_s = -1.0", "avoidance.params.horizon_s"),
+    ("heading_step = 0.2", "avoidance.params.heading_step"),  # radians are not a config key
+    ("colour = 3", "avoidance.params: unknown key 'colour'"),
+    ("personal_space = 30.0", "avoidance.params.personal_space: set per drone in the formation"),
+    ("vertical_separation = 4.0", "avoidance.params.vertical_separation"),  # <= emergency 5
+])
+def test_bad_avoidance_params_are_one_line_at_check(
+        good: Path, capsys: pytest.CaptureFixture[str], table: str, key: str) -> None:
+    good.write_text(GOOD + f"\n[avoidance]\nparams = {{ {table} }}\n")
+    assert main(["check", "--config", str(good)]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"{good}: {key}"), lines
+    with pytest.raises(ConfigProblems) as ei:  # and the supervisor refuses it the same way
+        _supervisor(good)
+    assert ei.value.problems == lines
+
+
+def test_bad_formation_params_refused_by_check_and_supervisor(
+        good: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    good.write_text(GOOD.replace('algorithm = "thesis"',
+                                 'algorithm = "thesis"\nparams = { lookahead_s = 3.0 }'))
+    assert main(["check", "--config", str(good)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and f"{good}: formation.params:" in lines[0], lines
+    assert "lookahead_s" in lines[0]
+    with pytest.raises(ConfigProblems):
+        _supervisor(good)
+
+
+# -- formation.drone: which entry is mine --------------------------------------------------
+
+@pytest.mark.parametrize(("aircraft", "formation", "why"), [
+    # the example config's name with v_3: there is no drone "uav1" (id 1 used to pick "2")
+    ('name = "uav1"\nid = 1', 'file = "formations/v_3.json"',
+     "formation.drone: 'uav1' is not a drone of formation v_3"),
+    ('name = "uav1"\nid = 1', 'file = "formations/v_3.json"\ndrone = "3"',
+     "formation.drone: drone '3' of formation v_3 has id 2, but aircraft.id is 1"),
+])
+def test_formation_entry_name_and_id_must_agree(
+        good: Path, capsys: pytest.CaptureFixture[str], aircraft: str, formation: str,
+        why: str) -> None:
+    text = GOOD.replace('name = "2"\nid = 1', aircraft).replace(
+        'file = "formations/v_3.json"\ndrone = "2"', formation)
+    good.write_text(text)
+    assert main(["check", "--config", str(good)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == [f"{good}: {why} (drones: '1' (id 0), '2' (id 1), '3' (id 2))"
+                     if "not a drone" in why else f"{good}: {why}"], lines
+
+
+def test_formation_drone_selects_the_entry(good: Path) -> None:
+    good.write_text(GOOD.replace('name = "2"', 'name = "uav1"'))  # drone = "2", id 1
+    assert main(["check", "--config", str(good)]) == 0
+    sup = _supervisor(good)
+    try:
+        me = sup._me()
+        assert me is not None and me.name == "2" and me.aircraft_id == 1
+    finally:
+        sup.shutdown()

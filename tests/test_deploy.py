@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -268,3 +269,75 @@ def test_installed_config_with_shipped_formation_checks(tmp_path: Path) -> None:
     conf.write_text(conf.read_text().replace("bitrate = 500000", "bitrate = 123"))
     proc = sh(exe, "check", "--config", conf, check=False)
     assert proc.returncode == 2 and "can.bitrate: 123" in proc.stderr
+
+
+_COMMENTED_KEY = re.compile(r"^# ?(?P<key>[a-z_]+) = (?P<value>.+?)(?:\s+# .*)?$")
+
+
+def example_with_every_key(dest: Path) -> Path:
+    """The example config with every commented ``# key = value`` line set, in ``dest`` with
+    the files it names (the installed formations, a mission, rules, the DBC)."""
+    from supervisor.config import _SCHEMA
+
+    lines, section, seen = [], "", set()
+    for line in (DEPLOY / "supervisor.toml.example").read_text().splitlines():
+        if line.startswith("["):
+            section = line.strip("[]")
+        m = _COMMENTED_KEY.match(line)
+        if m:
+            line = f"{m['key']} = {m['value']}"
+        key = line.split("=", 1)[0].strip()
+        if "=" in line and not line.startswith("#"):
+            seen.add(f"{section}.{key}")
+        lines.append(line)
+    known = {f"{s}.{k}" for s, keys in _SCHEMA.items() for k in keys}
+    assert seen == known, f"keys not in the example: {sorted(known - seen)}"
+    data = REPO / "supervisor" / "data"
+    (dest / "formations").mkdir()
+    shutil.copy(data / "formations" / "v_3.json", dest / "formations")
+    (dest / "missions").mkdir()
+    shutil.copy(data / "missions" / "field_box.toml", dest / "missions")
+    shutil.copytree(data / "rules", dest / "rules", ignore=shutil.ignore_patterns("tests"))
+    shutil.copy(data / "uav_formation.dbc", dest)
+    path = dest / "supervisor.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_example_config_with_every_key_set_checks(tmp_path: Path) -> None:
+    from supervisor.cli.cmd_check import check_all
+
+    assert check_all(str(example_with_every_key(tmp_path))) == []
+
+
+def test_example_config_with_every_key_set_runs(tmp_path: Path) -> None:
+    """``supervisor run`` starts on it (on a virtual bus), reports READY and stops cleanly."""
+    import contextlib
+    import socket
+    import sys
+    import time
+
+    path = example_with_every_key(tmp_path)
+    text = path.read_text().replace('interface = "socketcan"', 'interface = "virtual"')
+    path.write_text(text.replace("ready_grace_s = 10.0", "ready_grace_s = 0.5"))
+    notify = str(tmp_path / "notify.sock")
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(notify)
+    sock.settimeout(0.2)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("WATCHDOG_")}
+    env.update(NOTIFY_SOCKET=notify, PYTHONPATH=str(REPO))
+    proc = subprocess.Popen([sys.executable, "-m", "supervisor.cli.main", "run", "--config",
+                             str(path)], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        got, deadline = "", time.monotonic() + 20.0
+        while "READY=1" not in got:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            with contextlib.suppress(TimeoutError):
+                got = sock.recv(4096).decode()
+    finally:
+        sock.close()
+        proc.terminate()
+        _, err = proc.communicate(timeout=15)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err

@@ -35,35 +35,17 @@ def check_all(config_path: str) -> list[str]:
         Contract.load(cfg.dbc)
     except SupervisorError as exc:
         problems.append(str(exc))
-    formation = None
-    if cfg.formation_file is not None:
-        from supervisor.formation.spec import load_formation
+    from supervisor.assembly import assemble
 
-        try:
-            formation = load_formation(cfg.formation_file)
-        except SupervisorError as exc:
-            problems.extend(getattr(exc, "problems", None) or [str(exc)])
-    if formation is not None and formation.drone_by_id(cfg.aircraft_id) is None:
-        problems.append(f"{cfg.source}: aircraft.id {cfg.aircraft_id} is not a drone of "
-                            f"formation {cfg.formation_file}")
-    if cfg.mission_file is not None:
-        from supervisor.navigation.mission import load_mission
-
-        try:
-            load_mission(cfg.mission_file)
-        except SupervisorError as exc:
-            problems.extend(getattr(exc, "problems", None) or [str(exc)])
+    try:
+        assemble(cfg)  # the same checks Supervisor.__init__ runs
+    except ConfigProblems as exc:
+        problems.extend(exc.problems)
     from supervisor.app import rules_dir
     from supervisor.rules.authoring import check_rules
 
     for prob in check_rules(rules_dir(cfg)):
         problems.append(str(prob))
-    from supervisor.formation import make_controller
-
-    try:
-        make_controller(cfg.algorithm, cfg.limits, **cfg.params.get("formation", {}))
-    except SupervisorError as exc:
-        problems.append(f"{cfg.source}: formation.params: {exc}")
     return problems
 
 
