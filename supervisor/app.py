@@ -665,14 +665,25 @@ class Supervisor:
             "RuleFaults": min(self.engine.faults.fallbacks, 255),
         })
 
-    def release(self) -> None:
-        """Send a last command and heartbeat that hand control back to the autopilot."""
+    def release(self, now: float | None = None, state: SupState = SupState.AGENT_OFF) -> None:
+        """Hand control back to the autopilot: a release command, and a heartbeat with
+        ``state``: AGENT_OFF when the service stops, FAULT when a tick failed (the loop's
+        escalation). With ``now`` the heartbeat keeps its rate (a loop releasing every tick
+        does not send ten heartbeats a second); without it, it goes now."""
         self.io.send("SUP_Command", cmdlib.command_values(Command.release()))
-        if self.last is not None:
-            self.last.faults.add("agent_off")
-            self._send_status(TickReport(self.last.now, SupState.AGENT_OFF, None,
-                                         Command.release(), None, 0, Zone.FAR,
-                                         self.last.faults))
+        if state is SupState.AGENT_OFF and self.last is None:
+            return  # never ticked: nothing said yet that needs correcting
+        if now is not None:
+            if now < self._next_heartbeat:
+                return
+            self._next_heartbeat = now + 1.0 / self.config.heartbeat_hz
+        last = self.last
+        faults = set(last.faults) if last is not None else set()
+        if state is SupState.AGENT_OFF:
+            faults.add("agent_off")
+        t = now if now is not None else (last.now if last is not None else 0.0)
+        self._send_status(TickReport(t, state, None, Command.release(), None, 0, Zone.FAR,
+                                     faults))
 
     def status_text(self) -> str:
         """One line for systemd's STATUS= and the log."""
