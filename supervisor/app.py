@@ -169,12 +169,8 @@ class Supervisor:
         self._refresh_leading()
         self.last: TickReport | None = None
         self._closed = False
-        t = config.timeouts
-        self._rule_config = RuleConfig(
-            leader_stale_s=t.leader_stale_s, leader_lost_s=t.leader_lost_s,
-            hold_s=t.leader_hold_s, loiter_s=t.loiter_s, telemetry_stale_s=t.telemetry_stale_s,
-            low_battery_percent=config.low_battery_percent,
-            succession_grace_s=t.succession_grace_s, rejoin_confirm_s=t.rejoin_confirm_s)
+        self._rule_config = RuleConfig.from_timeouts(config.timeouts,
+                                                     config.low_battery_percent)
 
     # -- formation bookkeeping ---------------------------------------------------------
     def _me(self) -> DroneSpec | None:

@@ -18,6 +18,9 @@ from typing import Any
 from supervisor.errors import ConfigError
 from supervisor.io.bus import KNOWN_INTERFACES, BusConfig
 from supervisor.model import AircraftLimits
+from supervisor.timeouts import LOW_BATTERY_PERCENT, Timeouts
+
+__all__ = ["Config", "ConfigProblems", "Timeouts", "load_config", "parse_config"]
 
 FORMATION_ALGORITHMS = ("predictive", "thesis")
 
@@ -29,27 +32,6 @@ class ConfigProblems(ConfigError):
     def __init__(self, source: str | None, problems: list[str]) -> None:
         self.problems = [f"{source}: {p}" if source is not None else p for p in problems]
         super().__init__("\n".join(self.problems))
-
-
-@dataclass(frozen=True, slots=True)
-class Timeouts:
-    """Data ages (s) that trigger the failsafe stages; see rules/README.md.
-
-    Succession (``rules/succession.clp``): the k-th successor of a lost leader elects itself
-    after ``leader_lost_s + (k - 1) * succession_grace_s`` (the grace must exceed a radio
-    broadcast period plus the link latency, so the first successor is heard first); a
-    better-ranked aircraft heard with fresh data for ``rejoin_confirm_s`` takes the lead
-    back (against flapping on a lossy link).
-    """
-
-    telemetry_stale_s: float = 1.0
-    leader_stale_s: float = 5.0
-    leader_hold_s: float = 10.0
-    loiter_s: float = 60.0
-    leader_lost_s: float = 15.0
-    ready_grace_s: float = 10.0
-    succession_grace_s: float = 3.0
-    rejoin_confirm_s: float = 2.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -262,7 +244,8 @@ def parse_config(data: dict[str, Any], source: Path) -> Config:
         formation_file=formation_file, formation_drone=r.get("formation", "drone", name),
         algorithm=algorithm, rules_dir=rules_dir, mission_file=mission_file, loop_hz=loop_hz,
         heartbeat_hz=heartbeat_hz, own_state_hz=own_state_hz, limits=limits, timeouts=timeouts,
-        low_battery_percent=r.number("battery", "low_percent", 20.0, 0.0, 100.0), home=home,
+        low_battery_percent=r.number("battery", "low_percent", LOW_BATTERY_PERCENT, 0.0,
+                                     100.0), home=home,
         params={"formation": r.get("formation", "params", {}),
                 "avoidance": r.get("avoidance", "params", {})},
     )

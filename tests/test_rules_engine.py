@@ -358,3 +358,17 @@ def test_freeze_startup_objects_takes_them_out_of_collections() -> None:
     finally:
         gc.unfreeze()
     assert any(o is marker for o in gc.get_objects())
+
+
+def test_rule_defaults_are_the_config_defaults() -> None:
+    """One set of defaults: the rules' ``config`` fact as the rule tests see it is what a
+    config without ``[timeouts]`` flies with (they differed: stale 2 s / lost 5 s against
+    5 s / 15 s); under it the hold lasts until succession."""
+    from pathlib import Path
+
+    from supervisor.config import parse_config
+
+    cfg = parse_config({"aircraft": {"name": "a", "id": 1}}, Path("<defaults>"))
+    shipped = RuleConfig.from_timeouts(cfg.timeouts, cfg.low_battery_percent)
+    assert RuleConfig() == shipped
+    assert shipped.leader_stale_s + shipped.hold_s == shipped.leader_lost_s

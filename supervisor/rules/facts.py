@@ -29,6 +29,7 @@ import clips
 
 from supervisor.errors import RuleError
 from supervisor.model import Proposal, Zone
+from supervisor.timeouts import DEFAULTS, LOW_BATTERY_PERCENT, Timeouts
 
 #: Stands for "never" or "unknown and far": the value a non-finite age, time or distance
 #: becomes. Large enough to exceed every timeout, small enough for CLIPS to print and read.
@@ -196,21 +197,34 @@ PROPOSING_MODULES = ("formation", "collision_avoidance", "navigation")
 class RuleConfig:
     """Timeouts and thresholds the rules compare against (seconds, percent).
 
-    Defaults follow ArduPilot's plane follower (hold 10 s, then return home), with a loiter
-    stage in between so a short radio outage does not end the mission. Succession: the k-th
+    The defaults are the config's (``supervisor.timeouts``, one source): the rule tests run
+    under the values the supervisor flies with. Hold the leader's heading, then loiter (so a
+    short radio outage does not end the mission), then return home, unless succession
+    replaces the leader at ``leader_lost_s`` first. Succession: the k-th
     successor elects itself only after ``leader_lost_s + (k - 1) * succession_grace_s``, and a
     better-ranked aircraft heard fresh (age <= ``leader_stale_s``) for ``rejoin_confirm_s``
     takes the lead back (``rules/succession.clp``).
     """
 
-    leader_stale_s: float = 2.0
-    leader_lost_s: float = 5.0
-    hold_s: float = 10.0
-    loiter_s: float = 30.0
-    telemetry_stale_s: float = 0.5
-    low_battery_percent: float = 20.0
-    succession_grace_s: float = 3.0
-    rejoin_confirm_s: float = 2.0
+    leader_stale_s: float = DEFAULTS.leader_stale_s
+    leader_lost_s: float = DEFAULTS.leader_lost_s
+    hold_s: float = DEFAULTS.leader_hold_s
+    loiter_s: float = DEFAULTS.loiter_s
+    telemetry_stale_s: float = DEFAULTS.telemetry_stale_s
+    low_battery_percent: float = LOW_BATTERY_PERCENT
+    succession_grace_s: float = DEFAULTS.succession_grace_s
+    rejoin_confirm_s: float = DEFAULTS.rejoin_confirm_s
+
+    @classmethod
+    def from_timeouts(cls, t: Timeouts, low_battery_percent: float = LOW_BATTERY_PERCENT
+                      ) -> RuleConfig:
+        """The rules' view of a config's ``[timeouts]`` and ``[battery]``."""
+        return cls(leader_stale_s=t.leader_stale_s, leader_lost_s=t.leader_lost_s,
+                   hold_s=t.leader_hold_s, loiter_s=t.loiter_s,
+                   telemetry_stale_s=t.telemetry_stale_s,
+                   low_battery_percent=low_battery_percent,
+                   succession_grace_s=t.succession_grace_s,
+                   rejoin_confirm_s=t.rejoin_confirm_s)
 
     def __post_init__(self) -> None:
         for name in ("leader_stale_s", "leader_lost_s", "hold_s", "loiter_s",
