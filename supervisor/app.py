@@ -78,6 +78,9 @@ def rules_dir(config: Config) -> Path:
 
 NO_LEADER = 31
 
+#: ``SUP_Status.FaultBits``: each set where it happens (``tick``): ``rules_reload_failed``
+#: while the last reload was rejected (the old rules run), ``link_degraded`` while a
+#: formation member heard before is silent longer than ``timeouts.leader_stale_s``.
 FAULT_BITS = {
     "telemetry_stale": 0, "leader_stale": 1, "tx_failing": 2, "bus_down": 3,
     "rules_fallback": 4, "rules_reload_failed": 5, "geofence": 6, "low_battery": 7,
@@ -303,6 +306,10 @@ class Supervisor:
             faults.add("agent_off")
         if self.state.gps_time_ms(now) is None:
             faults.add("no_gps_time")
+        if self.engine.last_reload_error is not None:
+            faults.add("rules_reload_failed")  # until a reload succeeds
+        if self._silent_members(now):
+            faults.add("link_degraded")
         report = TickReport(now, state, decision, cmd, formation_out, len(threats), worst,
                             faults)
         if now >= self._next_heartbeat:
@@ -314,6 +321,18 @@ class Supervisor:
         self.last = report
         self._last_tick = now
         return report
+
+    def _silent_members(self, now: float) -> list[int]:
+        """Aircraft of the formation plan heard on the radio before and silent now for
+        longer than ``timeouts.leader_stale_s`` (the ``link_degraded`` fault: the picture
+        the formation flies on has a hole, whether or not that aircraft is the leader)."""
+        if self._plan is None:
+            return []
+        limit = self.config.timeouts.leader_stale_s
+        me = self.config.aircraft_id
+        return [d.aircraft_id for d in self._plan.drones
+                if d.aircraft_id != me and d.aircraft_id in self.state.peers
+                and now - self.state.peers[d.aircraft_id].local.t > limit]
 
     def _refresh_leading(self) -> None:
         """What leading the formation implies, recomputed whenever the formation or the

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -789,3 +790,42 @@ def test_leader_returns_to_its_route_at_the_formation_turn_rate_after_avoidance(
     steps = [abs(angle_diff(b.heading, a.heading)) for (_, a), (_, b)
              in itertools.pairwise(rows[last_ca + 5:]) if a.in_control and b.in_control]
     assert max(steps) <= limit + 0.05, (max(steps), limit)
+
+
+def test_link_degraded_while_a_formation_member_is_silent(
+        rig_factory: Any, v3: FormationSpec) -> None:
+    rig = rig_factory(formation=v3)
+    flight = in_formation_flight(rig)
+    flight.run(1.0)
+    assert not fault(flight.status(), "link_degraded")
+    flight.heard.discard(2)  # aircraft 2's broadcasts stop; the leader is still heard
+    stale = rig.config.timeouts.leader_stale_s
+    flight.run(stale - 1.0)
+    assert not fault(flight.status(), "link_degraded")
+    flight.run(2.0)
+    st = flight.status()
+    assert fault(st, "link_degraded") and not fault(st, "leader_stale")
+    flight.heard.add(2)
+    flight.run(1.0)
+    assert not fault(flight.status(), "link_degraded")
+
+
+def test_rules_reload_failed_while_the_last_reload_was_rejected(
+        rig_factory: Any, v3: FormationSpec, tmp_path: Path) -> None:
+    rules = tmp_path / "rules"
+    shutil.copytree(DATA / "rules", rules, ignore=shutil.ignore_patterns("tests"))
+    rig = rig_factory(formation=v3, rules_dir=rules)
+    flight = in_formation_flight(rig)
+    flight.run(1.0)
+    assert not fault(flight.status(), "rules_reload_failed")
+    good = (rules / "bookkeeping.clp").read_text()
+    (rules / "bookkeeping.clp").write_text(good + "\n(defrule broken\n")
+    assert rig.sup is not None and not rig.sup.engine.reload()
+    flight.run(1.0)
+    st = flight.status()
+    assert fault(st, "rules_reload_failed")
+    assert st["ActiveModule"] == MODULE_CODES[Module.FORMATION]  # the old rules still run
+    (rules / "bookkeeping.clp").write_text(good)
+    assert rig.sup.engine.reload()
+    flight.run(1.0)
+    assert not fault(flight.status(), "rules_reload_failed")
