@@ -32,6 +32,7 @@ from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.spec import DroneSpec, FormationSpec
 from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_turn_limit
 from supervisor.geodesy import LocalFrame
+from supervisor.home import HomeStore
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
 from supervisor.model import (
@@ -48,7 +49,7 @@ from supervisor.model import (
 from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.guidance import clamp_speed
-from supervisor.navigation.mission import Mission
+from supervisor.navigation.mission import LoiterSpec, Mission
 from supervisor.rules import (
     Decision,
     HeardFacts,
@@ -148,7 +149,8 @@ class Supervisor:
             frame = LocalFrame(*config.home)
         elif self.mission is not None:
             frame = self.mission.frame()
-        self.state = StateManager(io, config.aircraft_id, config.limits, frame)
+        store = HomeStore(config.state_dir) if config.state_dir and frame is None else None
+        self.state = StateManager(io, config.aircraft_id, config.limits, frame, store)
         self.engine = engine or RuleEngine(rules_dir(config))
         self.controller = setup.controller
         self.avoidance = CollisionAvoidance(config.aircraft_id, config.limits, setup.avoidance)
@@ -162,6 +164,8 @@ class Supervisor:
         self._next_own_state = 0.0
         self._last_tick: float | None = None
         self._loiter_center: tuple[float, float] | None = None
+        self._failsafe_alt: float | None = None
+        self._home_target: tuple[float, float, float | None] | None = None
         self._hold: Proposal | None = None
         self._lead_hold: Proposal | None = None
         self.wind = WindEstimator()
@@ -603,6 +607,8 @@ class Supervisor:
                  leader: LocalState | None) -> Command:
         if not d.in_control or d.action == "release":
             self._loiter_center = None
+            self._failsafe_alt = None
+            self._home_target = None
             self._hold = None
             return Command.release()
         lim = self.config.limits
@@ -621,15 +627,28 @@ class Supervisor:
             return cmdlib.from_proposal(self._hold)
         self._hold = None
         if d.action in ("loiter", "return_home") and own is not None:
-            alt = own.z
+            radius, direction = self._loiter_spec()
+            fs_alt = self.config.failsafe.altitude_m
+            if self._failsafe_alt is None:
+                self._failsafe_alt = own.z  # held, not re-read every tick
+            alt = fs_alt if fs_alt is not None else self._failsafe_alt
             if d.action == "loiter":
+                self._home_target = None
                 if self._loiter_center is None:
                     self._loiter_center = (own.x, own.y)
-                p = loiter(own, self._loiter_center, 80.0, 1, alt, lim.cruise_speed, lim)
+                p = loiter(own, self._loiter_center, radius, direction, alt, lim.cruise_speed,
+                           lim)
             else:
-                home = self.route.home_xy if self.route is not None else (0.0, 0.0)
-                p = return_home(own, home, alt, lim.cruise_speed, 80.0, 1, lim)
+                self._loiter_center = None
+                if self._home_target is None:
+                    self._home_target = self._nearest_home(own)
+                hx, hy, h_alt = self._home_target
+                if fs_alt is None and h_alt is not None:
+                    alt = h_alt
+                p = return_home(own, (hx, hy), alt, lim.cruise_speed, radius, direction, lim)
             return cmdlib.from_proposal(p)
+        self._failsafe_alt = None
+        self._home_target = None
         self._loiter_center = None
         if d.module == Module.BLEND:
             # Collision avoidance already chose the flyable command closest to the
@@ -640,6 +659,34 @@ class Supervisor:
                 return cmdlib.from_proposal(ca)
             return cmdlib.blend(proposals, d.weights)
         return cmdlib.from_proposal(proposals.get(d.module))
+
+    def _loiter_spec(self) -> tuple[float, int]:
+        """Failsafe loiter radius (m) and direction (+1 clockwise): ``[failsafe]`` of the
+        config, else the mission's ``[loiter]``, else its defaults."""
+        fs = self.config.failsafe
+        spec = self.mission.loiter if self.mission is not None else LoiterSpec()
+        radius = fs.loiter_radius_m if fs.loiter_radius_m is not None else spec.radius_m
+        direction = (fs.loiter_direction if fs.loiter_direction is not None
+                     else spec.direction)
+        return radius, direction
+
+    def _nearest_home(self, own: LocalState) -> tuple[float, float, float | None]:
+        """Where a return home goes (local x, y and the altitude to fly there, None: keep
+        the failsafe's): the mission's rally point nearest to ``own``, else home (the
+        mission's, else the local frame's origin: ``aircraft.home``, the stored or the
+        first fix)."""
+        frame = self.state.frame
+        if self.mission is not None and self.mission.rally_points and frame is not None:
+            best = None
+            for lat, lon, alt in self.mission.rally_points:
+                e, n, _ = frame.to_enu(lat, lon, alt)
+                d = math.hypot(float(e) - own.x, float(n) - own.y)
+                if best is None or d < best[0]:
+                    best = (d, float(e), float(n), alt)
+            if best is not None:
+                return best[1], best[2], best[3]
+        hx, hy = self.route.home_xy if self.route is not None else (0.0, 0.0)
+        return hx, hy, None
 
     def _sup_state(self, d: Decision, faults: set[str], own: object) -> SupState:
         if not self.agent_enabled:

@@ -7,6 +7,10 @@ checks all of that, collecting every problem, and is what both ``supervisor chec
 ``Supervisor.__init__`` run: a config that checks is a config that starts, and one that does
 not check never reaches the air with a traceback.
 
+Home: every supervisor can be sent home (geofence, battery, operator, leader chain), so
+one must come from ``aircraft.home``, the mission, or the first fix kept in the state
+directory (:mod:`supervisor.home`); without any of them the config is refused.
+
 Which formation entry is mine: the one named ``formation.drone`` (default ``aircraft.name``),
 and its ``id`` must be ``aircraft.id`` (the id this aircraft is heard by on the radio). A name
 that is not in the formation, or whose id differs, is a problem, not a guess.
@@ -121,6 +125,11 @@ def assemble(config: Config, *, formation: FormationSpec | None = None,
             mission = load_mission(config.mission_file)
         except SupervisorError as exc:
             problems.extend(_lines(exc))
+    if config.home is None and mission is None and config.state_dir is None:
+        problems.append(
+            f"{src}: aircraft.home: no home to return to: set aircraft.home, a mission (its "
+            "home), or a state directory ([state] dir; under systemd its StateDirectory=) so "
+            "that home, taken from the first GPS fix, survives a restart in the air")
     me = None
     if formation is not None:
         try:

@@ -35,6 +35,21 @@ class ConfigProblems(ConfigError):
 
 
 @dataclass(frozen=True, slots=True)
+class Failsafe:
+    """How this aircraft flies its failsafe loiter and return home (``[failsafe]``).
+
+    ``None`` leaves the value to the mission (``[loiter] radius``/``direction``), else the
+    defaults: radius ``DEFAULT_LOITER_RADIUS_M``, clockwise, and the altitude flown when the
+    failsafe began. ``altitude_m`` (AMSL) is per aircraft, so a fleet can loiter stacked.
+    ``loiter_direction`` is +1 clockwise, -1 counter-clockwise.
+    """
+
+    loiter_radius_m: float | None = None
+    loiter_direction: int | None = None
+    altitude_m: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
 class Config:
     """A validated supervisor configuration."""
 
@@ -56,6 +71,10 @@ class Config:
     low_battery_percent: float
     home: tuple[float, float, float] | None
     params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    failsafe: Failsafe = field(default_factory=Failsafe)
+    #: where the home taken from the first GPS fix is kept across restarts (``[state] dir``,
+    #: default: systemd's ``$STATE_DIRECTORY`` as passed to ``load_config``)
+    state_dir: Path | None = None
 
 
 _SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], bool]]] = {
@@ -77,6 +96,9 @@ _SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], bool]]] = {
     "timeouts": {k: ((int, float), False) for k in Timeouts.__dataclass_fields__},
     "battery": {"low_percent": ((int, float), False)},
     "avoidance": {"params": (dict, False)},
+    "failsafe": {"loiter_radius_m": ((int, float), False), "loiter_direction": (str, False),
+                 "altitude_m": ((int, float), False)},
+    "state": {"dir": (str, False)},
 }
 
 
@@ -150,8 +172,25 @@ class _Reader:
         return p
 
 
-def parse_config(data: dict[str, Any], source: Path) -> Config:
-    """Validate parsed TOML ``data`` read from ``source``."""
+def _failsafe(r: _Reader) -> Failsafe:
+    radius = alt = direction = None
+    if r.get("failsafe", "loiter_radius_m", None) is not None:
+        radius = r.number("failsafe", "loiter_radius_m", 80.0, 20.0, 5000.0)
+    raw = r.get("failsafe", "loiter_direction", None)
+    if raw is not None:
+        direction = {"cw": 1, "ccw": -1}.get(raw)
+        if direction is None:
+            r.problems.append(f'failsafe.loiter_direction: must be "cw" or "ccw", not {raw!r}')
+    if r.get("failsafe", "altitude_m", None) is not None:
+        alt = r.number("failsafe", "altitude_m", 0.0, -500.0, 12_000.0)
+    return Failsafe(radius, direction, alt)
+
+
+def parse_config(data: dict[str, Any], source: Path, *,
+                 state_directory: str | None = None) -> Config:
+    """Validate parsed TOML ``data`` read from ``source``. ``state_directory`` is the state
+    directory when the config names none (``supervisor run`` passes systemd's
+    ``$STATE_DIRECTORY``)."""
     r = _Reader(data, source.parent)
     r.check_shape()
     name = r.get("aircraft", "name", "")
@@ -237,6 +276,12 @@ def parse_config(data: dict[str, Any], source: Path) -> Config:
     rules_dir = r.path("rules", "dir", must_be_dir=True)
     mission_file = r.path("mission", "file")
     dbc = r.path("can", "dbc")
+    failsafe = _failsafe(r)
+    state_dir = r.path("state", "dir", must_be_dir=True)
+    if state_dir is None and state_directory:
+        state_dir = Path(state_directory)
+        if not state_dir.is_dir():
+            r.problems.append(f"state directory {state_dir} ($STATE_DIRECTORY) does not exist")
     if r.problems:
         raise ConfigProblems(str(source), r.problems)
     return Config(
@@ -248,11 +293,13 @@ def parse_config(data: dict[str, Any], source: Path) -> Config:
                                      100.0), home=home,
         params={"formation": r.get("formation", "params", {}),
                 "avoidance": r.get("avoidance", "params", {})},
+        failsafe=failsafe, state_dir=state_dir,
     )
 
 
-def load_config(path: str | Path) -> Config:
-    """Read and validate the config file at ``path``."""
+def load_config(path: str | Path, *, state_directory: str | None = None) -> Config:
+    """Read and validate the config file at ``path`` (``state_directory``: see
+    :func:`parse_config`)."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -264,4 +311,4 @@ def load_config(path: str | Path) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"TOML syntax error: {exc}", str(p)) from exc
-    return parse_config(data, p)
+    return parse_config(data, p, state_directory=state_directory)

@@ -14,6 +14,7 @@ from collections import Counter
 from dataclasses import dataclass
 
 from supervisor.geodesy import LocalFrame
+from supervisor.home import MAX_HOME_DISTANCE_M, HomeStore
 from supervisor.io.manager import IOManager, Received
 from supervisor.model import AircraftLimits, GeoState, LocalState, wrap_pi
 
@@ -41,6 +42,7 @@ class OwnTelemetry:
     gps_fix: int
     gps_tow_ms: int
     received_at: float
+    armed: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,16 +67,21 @@ def _local(frame: LocalFrame, geo: GeoState, turn_rate: float = 0.0) -> LocalSta
 class StateManager:
     """Keeps own and peer states from an ``IOManager``'s latest frames.
 
-    The local frame is ``frame`` if given (the configured home), else the first own fix.
-    Local states have x east and y north of the frame's origin, and z the altitude (m AMSL).
+    The local frame is ``frame`` if given (the configured home), else the first own fix,
+    kept in ``home_store`` when given (and taken back from it when the first fix is armed:
+    see :mod:`supervisor.home`). Local states have x east and y north of the frame's
+    origin, and z the altitude (m AMSL).
     """
 
     def __init__(self, io: IOManager, own_id: int, limits: AircraftLimits,
-                 frame: LocalFrame | None = None) -> None:
+                 frame: LocalFrame | None = None, home_store: HomeStore | None = None) -> None:
         self.io = io
         self.own_id = own_id
         self.limits = limits
         self.frame = frame
+        self.home_store = home_store
+        #: where the frame's origin came from: "given", "first fix" or "stored"
+        self.home_source = "given" if frame is not None else ""
         self.own: OwnTelemetry | None = None
         self.peers: dict[int, PeerTrack] = {}
         self.counters: Counter[str] = Counter()
@@ -128,7 +135,7 @@ class StateManager:
         geo = GeoState(pos["Latitude"], pos["Longitude"], kin["Altitude"], kin["GroundSpeed"],
                        math.radians(kin["Course"]), kin["VerticalSpeed"], status.t)
         if self.frame is None:
-            self.frame = LocalFrame(geo.lat_deg, geo.lon_deg, geo.alt_m)
+            self.frame = self._origin(geo, bool(int(s["Armed"])))
         prev = self.own
         turn_rate = 0.0
         if prev is not None:
@@ -151,8 +158,26 @@ class StateManager:
             pitch=math.radians(att["Pitch"]), heading=math.radians(att["TrueHeading"]),
             battery_percent=s["BatteryPercent"], battery_voltage=s["BatteryVoltage"],
             autopilot_mode=int(s["AutopilotMode"]), gps_fix=int(s["GpsFix"]), gps_tow_ms=tow,
-            received_at=status.t,
+            received_at=status.t, armed=bool(int(s["Armed"])),
         )
+
+    def _origin(self, fix: GeoState, armed: bool) -> LocalFrame:
+        """The local frame at the first fix: the stored home when the autopilot is armed
+        (a restart in flight) and it is near, else the fix itself, then stored."""
+        store = self.home_store
+        if store is not None and armed:
+            stored = store.load()
+            if stored is not None:
+                frame = LocalFrame(*stored)
+                e, n, _ = frame.to_enu(fix.lat_deg, fix.lon_deg, fix.alt_m)
+                if math.hypot(e, n) <= MAX_HOME_DISTANCE_M:
+                    self.home_source = "stored"
+                    return frame
+                self.counters["home_stored_too_far"] += 1
+        self.home_source = "first fix"
+        if store is not None:
+            store.save(fix.lat_deg, fix.lon_deg, fix.alt_m)
+        return LocalFrame(fix.lat_deg, fix.lon_deg, fix.alt_m)
 
     def _take_peer(self, peer_id: int, position: Received, motion: Received, now: float) -> None:
         m = motion.values

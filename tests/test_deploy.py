@@ -299,8 +299,10 @@ def example_with_every_key(dest: Path) -> Path:
     shutil.copy(data / "missions" / "field_box.toml", dest / "missions")
     shutil.copytree(data / "rules", dest / "rules", ignore=shutil.ignore_patterns("tests"))
     shutil.copy(data / "uav_formation.dbc", dest)
+    (dest / "state").mkdir()
     path = dest / "supervisor.toml"
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text("\n".join(lines).replace('dir = "/var/lib/uav-supervisor"',
+                                             'dir = "state"') + "\n")
     return path
 
 

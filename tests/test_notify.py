@@ -151,7 +151,7 @@ REPO = Path(__file__).resolve().parents[1]
 def _config(tmp_path: Path, channel: str) -> Path:
     cfg = tmp_path / "supervisor.toml"
     cfg.write_text(
-        '[aircraft]\nname = "uav1"\nid = 1\n'
+        '[aircraft]\nname = "uav1"\nid = 1\nhome = [45.27, 27.96, 300.0]\n'
         f'[can]\ninterface = "virtual"\nchannel = "{channel}"\n'
         "[timeouts]\nready_grace_s = 0.5\n"
     )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from supervisor.errors import SupervisorError
@@ -19,11 +20,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def check_all(config_path: str) -> list[str]:
-    """Every problem found, one line each (empty when all is well)."""
+    """Every problem found, one line each (empty when all is well). The state directory
+    defaults to systemd's ``$STATE_DIRECTORY`` (set for ExecStartPre= and ExecStart=)."""
     from supervisor.config import ConfigProblems, load_config
 
     try:
-        cfg = load_config(config_path)
+        cfg = load_config(config_path, state_directory=os.environ.get("STATE_DIRECTORY"))
     except ConfigProblems as exc:
         return exc.problems
     except SupervisorError as exc:

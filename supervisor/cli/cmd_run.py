@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 import threading
@@ -46,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from supervisor.notify import ServiceNotifier
     from supervisor.rules.engine import freeze_startup_objects
 
-    cfg = load_config(args.config)
+    cfg = load_config(args.config, state_directory=os.environ.get("STATE_DIRECTORY"))
     notifier = ServiceNotifier.from_env()
     io = IOManager(make_contract(cfg), cfg.can)
     if not io.start():
