@@ -227,7 +227,8 @@ def make_autopilot(sc: Scenario, ac: Any, io: IOManager, aircraft_id: int,
     return AutopilotNode(ac, io, gps_epoch_ms=GPS_EPOCH_MS, plan=plan, lat0=sc.lat,
                          command_timeout_s=ap.command_timeout_s,
                          on_timeout=ap.on_timeout_for(aircraft_id),
-                         loiter_radius_m=ap.loiter_radius_m, cruise_speed=sc.speed)
+                         loiter_radius_m=ap.loiter_radius_m, cruise_speed=sc.speed,
+                         noise_seed=f"gps-noise-{sc.seed}-{aircraft_id}")
 
 
 def apply_wind(aircraft: dict[int, Any], wind: WindField, t: float) -> None:
@@ -279,13 +280,19 @@ def make_aircraft(sc: Scenario, frame: LocalFrame, state: LocalState, aircraft_i
 
 
 def apply_gps_noise(autopilots: dict[int, AutopilotNode], sc: Scenario, t: float) -> None:
-    """The scenario's ``gps_noise`` faults due by ``t`` on the autopilots' GPS, and its
-    ``gps_error`` faults (installed once; each is active in its own interval)."""
-    for f in sc.faults:
-        if f.kind == "gps_noise" and t >= f.at_s:
-            for i, ap in autopilots.items():
-                if f.aircraft is None or f.aircraft == i:
-                    ap.gps_noise_m = f.value
+    """The scenario's faults on what the autopilots report, as they stand at ``t``: the
+    ``gps_noise`` sigma (the largest of those active, ``at_s <= t < until_s``; none: 0),
+    ``gps_fix_loss``, the ``battery_drain`` so far (``value`` %/s over the part of its
+    interval flown), and the ``gps_error`` models (installed once; each is active in its own
+    interval)."""
+    for i, ap in autopilots.items():
+        mine = [f for f in sc.faults if f.aircraft is None or f.aircraft == i]
+        ap.gps_noise_m = max((f.value for f in mine if f.kind == "gps_noise"
+                              and f.at_s <= t < f.until_s), default=0.0)
+        ap.gps_fix_lost = any(f.kind == "gps_fix_loss" and f.at_s <= t < f.until_s
+                              for f in mine)
+        ap.battery_drained = sum(f.value * (min(t, f.until_s) - f.at_s) for f in mine
+                                 if f.kind == "battery_drain" and t > f.at_s)
     for k, f in enumerate(sc.faults):
         if f.kind != "gps_error":
             continue

@@ -164,7 +164,7 @@ class AutopilotNode:
                  plan: OwnPlan | None = None, gps_noise: Callable[[], float] | None = None,
                  lat0: float = 45.0, command_timeout_s: float = COMMAND_TIMEOUT_S,
                  on_timeout: str = "own_plan", loiter_radius_m: float = 150.0,
-                 cruise_speed: float = 20.0) -> None:
+                 cruise_speed: float = 20.0, noise_seed: int | str = 0) -> None:
         if on_timeout not in ON_TIMEOUT:
             raise ValueError(f"on_timeout {on_timeout!r} is not one of {', '.join(ON_TIMEOUT)}")
         self.aircraft = aircraft
@@ -173,7 +173,12 @@ class AutopilotNode:
         self.plan = plan
         self.gps_noise_m = 0.0
         self.gps_errors: list[GpsError] = []
-        self.rng = random.Random(0)
+        #: the GPS noise's own generator: seed it per aircraft (the bench: from the
+        #: scenario's seed and the aircraft id), or every aircraft gets the same noise
+        self.rng = random.Random(noise_seed)
+        #: faults on what the autopilot reports (set by the bench from the scenario)
+        self.gps_fix_lost = False
+        self.battery_drained = 0.0  # percent below the flight model's
         self._cmd_seq = 0
         self._cmd_t = -math.inf
         self.in_control = False
@@ -287,8 +292,9 @@ class AutopilotNode:
         send("AP_Status", {
             "GpsTimeOfWeek": int(self.gps_epoch_ms + now * 1000.0) % GPS_WEEK_MS,
             "AutopilotMode": MODE_GUIDED if self.in_control else MODE_MISSION,
-            "GpsFix": 3, "Armed": 1,
-            "BatteryPercent": round(s.battery_percent), "BatteryVoltage": 16.0})
+            "GpsFix": 0 if self.gps_fix_lost else 3, "Armed": 1,
+            "BatteryPercent": round(max(0.0, s.battery_percent - self.battery_drained)),
+            "BatteryVoltage": 16.0})
 
 
 @dataclass(order=True)

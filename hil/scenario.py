@@ -74,10 +74,14 @@ class AutopilotSettings:
 class Fault:
     """A fault injected at ``at_s``: ``leader_lost`` (the leader's radio, or aircraft
     ``aircraft``'s, goes silent until ``until_s``), ``blackout`` (no radio until ``until_s``),
-    ``gps_noise`` (sigma ``value`` m from then on), ``kill_supervisor`` (aircraft ``aircraft``
-    stops its supervisor until ``until_s``), ``gps_error`` (until ``until_s``: a constant
-    offset ``bias_m`` in a direction drawn from the seed, or ``bias_north_m``/``bias_east_m``;
-    a random walk of ``random_walk`` m/sqrt(s); white noise of sigma ``noise`` m)."""
+    ``gps_noise`` (sigma ``value`` m until ``until_s``), ``kill_supervisor`` (aircraft
+    ``aircraft`` stops its supervisor until ``until_s``), ``gps_error`` (until ``until_s``: a
+    constant offset ``bias_m`` in a direction drawn from the seed, or
+    ``bias_north_m``/``bias_east_m``; a random walk of ``random_walk`` m/sqrt(s); white noise
+    of sigma ``noise`` m), ``battery_drain`` (the reported battery falls ``value`` percent per
+    second more than the flight model's until ``until_s``), ``gps_fix_loss`` (no GPS fix
+    reported until ``until_s``). ``aircraft`` None: every aircraft. Each kind honours the
+    keys of ``FAULT_KEYS`` and refuses the others."""
 
     kind: str
     at_s: float
@@ -154,7 +158,21 @@ ON_TIMEOUT = ("continue", "loiter", "own_plan")
 _FAULT = {"kind", "at_s", "until_s", "aircraft", "value", "bias_m", "bias_north_m",
           "bias_east_m", "random_walk", "noise"}
 _GPS_ERROR_KEYS = {"bias_m", "bias_north_m", "bias_east_m", "random_walk", "noise"}
-FAULT_KINDS = ("leader_lost", "blackout", "gps_noise", "kill_supervisor", "gps_error")
+#: Every fault kind and the keys it honours (beyond ``kind`` and ``at_s``); any other key is
+#: refused, so a fault never looks stronger than it is. ``REQUIRED`` keys must be given.
+FAULT_KEYS: dict[str, frozenset[str]] = {
+    "leader_lost": frozenset({"until_s", "aircraft"}),
+    "blackout": frozenset({"until_s"}),
+    "gps_noise": frozenset({"until_s", "aircraft", "value"}),
+    "kill_supervisor": frozenset({"until_s", "aircraft"}),
+    "gps_error": frozenset({"until_s", "aircraft"} | _GPS_ERROR_KEYS),
+    "battery_drain": frozenset({"until_s", "aircraft", "value"}),
+    "gps_fix_loss": frozenset({"until_s", "aircraft"}),
+}
+REQUIRED_FAULT_KEYS: dict[str, tuple[str, ...]] = {
+    "gps_noise": ("value",), "kill_supervisor": ("aircraft",), "battery_drain": ("value",),
+}
+FAULT_KINDS = tuple(FAULT_KEYS)
 TEMPLATES = ("line_astern", "v", "box", "finger_right", "finger_left", "echelon_right",
              "echelon_left")
 
@@ -302,9 +320,13 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         ac = t.get("aircraft")
         if ac is not None and (not isinstance(ac, int) or isinstance(ac, bool)):
             p.problems.append(f"{w}.aircraft: must be an integer aircraft id, got {ac!r}")
-        extra = sorted(x for x in _GPS_ERROR_KEYS if x in t)
-        if k != "gps_error" and extra:
-            p.problems.append(f"{w}.{extra[0]}: only for kind = \"gps_error\"")
+        if k in FAULT_KEYS:
+            for key in sorted(set(t) - FAULT_KEYS[k] - {"kind", "at_s"}):
+                p.problems.append(f"{w}.{key}: not a key of kind = \"{k}\" (its keys: "
+                                  f"{', '.join(sorted(FAULT_KEYS[k]))})")
+            for key in REQUIRED_FAULT_KEYS.get(k, ()):
+                if key not in t:
+                    p.problems.append(f"{w}.{key}: required for kind = \"{k}\"")
         at = p.num(t, "at_s", w, None, 0)
         until = p.num(t, "until_s", w, math.inf, 0) if "until_s" in t else math.inf
         if until <= at:
@@ -319,8 +341,11 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         if k == "gps_error" and not (bias or walk or noise or bias_n or bias_e):
             p.problems.append(f"{w}: a gps_error needs bias_m, bias_north_m/bias_east_m, "
                               "random_walk or noise")
+        value = p.num(t, "value", w, 0.0, 0)
+        if k in ("gps_noise", "battery_drain") and "value" in t and value <= 0.0:
+            p.problems.append(f"{w}.value: must be > 0")
         faults.append(Fault(str(k), at, until, int(ac) if isinstance(ac, int) else None,
-                            p.num(t, "value", w, 0.0, 0), bias, bias_n, bias_e, walk, noise))
+                            value, bias, bias_n, bias_e, walk, noise))
     north, east = p.wind(wind, "wind")
     changes = []
     raw_changes = wind.get("changes", [])

@@ -300,3 +300,45 @@ def test_jsbsim_wind_can_change_in_flight() -> None:
         ac.set_property = spy  # type: ignore[method-assign]
         ac.set_wind(-5.0, 0.0, 0.0)
         assert written == []
+
+
+# -- faults on what the autopilot reports ----------------------------------------------------
+
+def test_gps_noise_is_seeded_per_aircraft_from_the_scenario_seed() -> None:
+    from hil.bench import make_autopilot
+
+    sc = load_scenario("v3")
+
+    def draws(scenario: Any, aircraft_id: int) -> list[float]:
+        ap = make_autopilot(scenario, FakeAircraft(), FakeIO(), aircraft_id, None)  # type: ignore[arg-type]
+        return [ap.rng.gauss(0.0, 1.0) for _ in range(3)]
+
+    assert draws(sc, 1) != draws(sc, 2)  # every autopilot had Random(0): the same noise
+    assert draws(sc, 1) == draws(sc, 1)  # deterministic
+    assert draws(sc.with_(seed=sc.seed + 1), 1) != draws(sc, 1)  # the seed is not ignored
+
+
+def test_gps_noise_ends_at_its_until_s() -> None:
+    from hil.scenario import Fault
+
+    sc = load_scenario("v3").with_(faults=(Fault("gps_noise", 5.0, 20.0, 1, 3.0),))
+    aps = {i: SimpleNamespace(gps_errors=[], gps_noise_m=0.0) for i in (0, 1)}
+    sigma = []
+    for t in (4.0, 5.0, 19.9, 20.0, 30.0):
+        apply_gps_noise(aps, sc, t)  # type: ignore[arg-type]
+        sigma.append((aps[0].gps_noise_m, aps[1].gps_noise_m))
+    assert sigma == [(0, 0), (0, 3.0), (0, 3.0), (0, 0), (0, 0)]
+
+
+def test_battery_drain_and_gps_fix_loss_reach_the_autopilots() -> None:
+    from hil.scenario import Fault
+
+    sc = load_scenario("v3").with_(faults=(Fault("battery_drain", 10.0, 30.0, 1, 2.0),
+                                           Fault("gps_fix_loss", 5.0, 8.0, None, 0.0)))
+    aps = {i: SimpleNamespace(gps_errors=[], gps_noise_m=0.0) for i in (0, 1)}
+    seen = []
+    for t in (4.0, 6.0, 15.0, 60.0):
+        apply_gps_noise(aps, sc, t)  # type: ignore[arg-type]
+        seen.append([(a.gps_fix_lost, a.battery_drained) for a in aps.values()])
+    assert seen == [[(False, 0.0), (False, 0.0)], [(True, 0.0), (True, 0.0)],
+                    [(False, 0.0), (False, 10.0)], [(False, 0.0), (False, 40.0)]]
