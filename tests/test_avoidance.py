@@ -538,9 +538,10 @@ def fly(
     delay: float = 0.0,
     avoiding: set[int] | None = None,
     dt: float = 0.1,
+    params: AvoidanceParams = PARAMS,
 ) -> Run:
     """Fly everyone at 10 Hz; peers see each other's states ``delay`` seconds late."""
-    avoiders = {a.id: CollisionAvoidance(a.id, LIMITS, PARAMS) for a in aircraft}
+    avoiders = {a.id: CollisionAvoidance(a.id, LIMITS, params) for a in aircraft}
     avoiding = set(avoiders) if avoiding is None else avoiding
     history: list[dict[int, LocalState]] = []
     lag = round(delay / dt)
@@ -708,6 +709,22 @@ def test_slot_inside_a_peers_emergency_space(
     # It still flies formation as close as allowed: ends up near the edge of personal space.
     assert run.final_distance < 2.0 * (PARAMS.personal_space + 5.0 * delay)
     assert side_changes(run.labels[1]) <= 1
+
+
+@pytest.mark.xfail(strict=True, reason="known limitation (docs/collision-avoidance.md, Data "
+                   "age): both aircraft manoeuvring on 3 s old data with the supervisor's age "
+                   "margin of 1.5 m/s come to 4.7 m, inside emergency space")
+def test_slot_in_emergency_space_both_avoiding_on_old_data_with_the_supervisors_margin(
+) -> None:
+    from supervisor.formation.margins import AGE_MARGIN_PER_S
+
+    params = AvoidanceParams(personal_space=20.0, emergency_space=10.0,
+                             margin_per_second_of_age=AGE_MARGIN_PER_S)
+    peer = Aircraft(2, 0, 0, 100, 20, NORTH)
+    me = Aircraft(1, 30, -100, 100, 20, NORTH)
+    run = fly([me, peer], {1: slot_wish(peer, 5.0, 0.0), 2: straight(NORTH)}, seconds=90.0,
+              delay=3.0, avoiding={1, 2}, params=params)
+    assert run.min_distance > params.emergency_space
 
 
 def test_several_aircraft_converging_on_one_point() -> None:

@@ -154,17 +154,31 @@ def test_turn_phase_follows_the_leaders_course() -> None:
     assert 9.0 not in turning and 50.0 not in turning
 
 
-def test_metrics_split_straight_and_turn(pointmass_run: BenchResult) -> None:
-    m = compute_metrics(pointmass_run)
-    for a in m["aircraft"].values():
-        if a["role"] == "follower":
-            ph = a["phases"]
-            n = ph["straight"]["samples"] + ph["turn"]["samples"]
-            flown = [s for s in pointmass_run.samples if s.aircraft == a["aircraft_id"]
-                     and s.t >= pointmass_run.scenario.join_s]
-            assert n == len(flown)
-            assert ph["straight"]["rms"] <= a["slot_error_rms"]["total"] + 1e-9 or \
-                ph["turn"]["rms"] <= a["slot_error_rms"]["total"] + 1e-9
+def test_metrics_split_straight_and_turn() -> None:
+    """A leader turning from 10 s to 28 s and a follower 1 m off its slot in straight flight
+    and 5 m off in the leader's turns: each phase is the RMS of its own samples (the test
+    used to assert that one of the two is no larger than the total, which any two numbers
+    and their mean satisfy, on a run that had no turn after its join)."""
+    from hil.bench import Sample
+    from hil.metrics import turn_times
+
+    course = [0.0] * 100 + [math.radians(5.0 * k * 0.1) for k in range(1, 181)] + \
+        [math.radians(90.0)] * 400
+    leader = [Sample(0.1 * k, 0, 0.0, 0.0, 0.0, c, 20.0, "navigation", "navigation",
+                     leader_id=0, role="leader") for k, c in enumerate(course)]
+    turning = turn_times(leader, 0)
+    follower = [Sample(s.t, 1, 60.0, 0.0, 0.0, s.course, 20.0, "maintain", "formation",
+                       5.0 if s.t in turning else 1.0, 0.0, 0.0, leader_id=0,
+                       role="follower") for s in leader]
+    sc = load_scenario("v3").with_(join_s=5.0, duration_s=0.1 * (len(course) - 1), count=2)
+    res = BenchResult(sc, "predictive", leader + follower, {0: "1", 1: "2"}, 0, 1.0, {})
+    ph = compute_metrics(res)["aircraft"]["2"]["phases"]
+    flown = [s for s in follower if s.t >= sc.join_s]
+    n_turn = sum(s.t in turning for s in flown)
+    assert 0 < n_turn < len(flown)
+    assert ph["turn"] == {"rms": pytest.approx(5.0), "max": 5.0, "samples": n_turn}
+    assert ph["straight"] == {"rms": pytest.approx(1.0), "max": 1.0,
+                              "samples": len(flown) - n_turn}
 
 
 def test_leader_loss_reforms_around_the_successor() -> None:

@@ -67,7 +67,23 @@ def test_report(runs: Runs, capsys: pytest.CaptureFixture[str],
         print("\n\nV of 3, 90 deg turn at 20 deg bank, leader climbing 3 ft/s, 5 Hz link; "
               "slot errors (m) against the true leader, windows: turn = 40 s from the "
               "turn's start, after = straight flight after it, all = from 15 s\n" + text)
-    assert len(text.splitlines()) == 2 + len(runs) * len(FOLLOWERS) + 1 + len(DELAYS)
+    lines = text.splitlines()
+    assert len(lines) == 2 + len(runs) * len(FOLLOWERS) + 1 + len(DELAYS)
+    # every row says what the run measured (not only how many rows there are)
+    rows = {(r[0], float(r[1].removesuffix("s")), r[2]): [float(v) for v in r[3:]]
+            for r in (line.split() for line in lines[2:2 + len(runs) * len(FOLLOWERS)])}
+    assert len(rows) == len(runs) * len(FOLLOWERS)
+    for (alg, d), run in runs.items():
+        for f in FOLLOWERS:
+            t, a, s = run.metrics(f, "turn"), run.metrics(f, "all"), run.metrics(f, "after")
+            want = [t.rms_total, t.max_total, a.rms_total, s.rms_total, a.rms_along,
+                    a.rms_cross, a.rms_up]
+            assert rows[(alg, d, f)][:7] == pytest.approx(want, abs=0.006), (alg, d, f)
+            assert rows[(alg, d, f)][8] == pytest.approx(a.min_separation, abs=0.06)
+    for d, line in zip(DELAYS, lines[-len(DELAYS):], strict=True):
+        th, pr = runs[("thesis", d)], runs[("predictive", d)]
+        assert line.startswith(f"delay {d:.0f} s:")
+        assert f"(x{worst(pr, 'turn') / worst(th, 'turn'):.2f})" in line
 
 
 @pytest.mark.parametrize("delay", DELAYS)

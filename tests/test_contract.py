@@ -75,7 +75,18 @@ def test_bus_load_for_16_aircraft_is_under_40_percent() -> None:
     assert load < 0.40
 
 
+def _crc8_bitwise(data: bytes) -> int:
+    """CRC-8 SAE J1850 the slow way: polynomial 0x1D, initial 0xFF, final XOR 0xFF."""
+    crc = 0xFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc ^ 0xFF
+
+
 def test_crc8_check_value() -> None:
+    assert _crc8_bitwise(b"123456789") == 0x4B  # the reference meets the standard's check
     assert e2e.crc8_j1850(b"123456789") == 0x4B
 
 
@@ -161,8 +172,9 @@ def test_packaged_dbc_is_the_contract() -> None:
 @given(st.integers(0, 0x7FF), st.binary(min_size=1, max_size=12))
 def test_frame_crc_is_crc8_over_data_id_and_payload_after_byte_0(data_id: int,
                                                                  payload: bytes) -> None:
-    """The unrolled 8-byte path and the general loop both equal the plain CRC-8."""
-    expected = e2e.crc8_j1850(bytes([data_id & 0xFF, data_id >> 8]) + payload[1:])
+    """The unrolled 8-byte path and the general loop both equal CRC-8 SAE J1850, computed
+    bit by bit here (the reference is not the table-driven code under test)."""
+    expected = _crc8_bitwise(bytes([data_id & 0xFF, data_id >> 8]) + payload[1:])
     assert e2e.frame_crc(data_id, payload) == expected
     if len(payload) >= 2:
         r = e2e.E2EReceiver(data_id)

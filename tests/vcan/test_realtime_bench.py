@@ -87,7 +87,12 @@ def test_the_run_kept_real_time(flight: tuple[dict[str, Any], RealtimeResult, Pa
     assert rt["steps"] + rt["skipped_steps"] == steps
     assert rt["overruns"] <= 0.25 * steps
     assert rt["skipped_steps"] <= 0.05 * steps
-    assert 0.9 <= m["real_time_factor"] <= 1.1
+    # Kept real time, measured against the schedule: no step began more than 1 s (ten
+    # steps) after it was due. The real-time factor (duration / wall time) is close to 1
+    # by construction (the pacer skips steps rather than drift, tested in
+    # test_realtime_cli), so bounding it proved nothing and was at the mercy of a loaded
+    # host; a stalled bench shows in the lateness and the skipped steps instead.
+    assert rt["max_late_s"] < 1.0
 
 
 def test_the_buses_carried_the_contract_between_processes(
