@@ -55,13 +55,14 @@ from hil.nodes import AutopilotNode, RadioLink
 from hil.preflight import check_flyable
 from hil.scenario import Scenario
 from hil.weather import WindField
-from supervisor.app import MODE_CODES, MODULE_CODES, NO_LEADER
+from supervisor.app import NO_LEADER
 from supervisor.config import load_config
 from supervisor.errors import BusError, SupervisorError
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.spec import FormationSpec
 from supervisor.geodesy import LocalFrame
 from supervisor.io.bus import BusConfig
+from supervisor.io.codes import shipped_codes
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
 from supervisor.model import AircraftLimits, Mode, Module
@@ -70,8 +71,8 @@ from supervisor.model import AircraftLimits, Mode, Module
 STATUS_STALE_S = 1.5
 #: How long ``shutdown()`` waits after SIGTERM before it sends SIGKILL.
 TERM_TIMEOUT_S = 5.0
-_MODE_NAMES = {code: mode.value for mode, code in MODE_CODES.items()}
-_MODULE_NAMES = {code: module.value for module, code in MODULE_CODES.items()}
+_MODE_NAMES = shipped_codes().mode_names
+_MODULE_NAMES = shipped_codes().module_names
 _LOOP_LINE = re.compile(r"stopped after (\d+) ticks \((\d+) overruns, max tick ([\d.]+) ms\)")
 
 

@@ -33,6 +33,7 @@ from supervisor.formation.spec import DroneSpec, FormationSpec
 from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_turn_limit
 from supervisor.geodesy import LocalFrame
 from supervisor.home import HomeStore
+from supervisor.io.codes import status_codes
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
 from supervisor.model import (
@@ -87,13 +88,6 @@ FAULT_BITS = {
     "rules_fallback": 4, "rules_reload_failed": 5, "geofence": 6, "low_battery": 7,
     "collision_avoidance": 8, "link_degraded": 9, "agent_off": 10, "no_gps_time": 11,
 }
-MODULE_CODES = {Module.NONE: 0, Module.FORMATION: 1, Module.COLLISION_AVOIDANCE: 2,
-                Module.NAVIGATION: 3, Module.BLEND: 4, Module.FAILSAFE: 5}
-MODE_CODES = {Mode.UNATTENDED: 0, Mode.SYNCHRONIZATION: 1, Mode.MAINTAIN: 2,
-              Mode.COLLISION_AVOIDANCE: 3, Mode.NAVIGATION: 4, Mode.FAILSAFE: 5}
-OPERATOR_NAMES = {1: "agent-on", 2: "agent-off", 3: "return-home", 4: "change-formation",
-                  5: "change-leader", 6: "resume"}
-
 
 @dataclass
 class TickReport:
@@ -131,6 +125,8 @@ class Supervisor:
                  mission: Mission | None = None, engine: RuleEngine | None = None) -> None:
         self.config = config
         self.io = io
+        #: the heartbeat's and the operator's code tables, from the contract's DBC
+        self.codes = status_codes(io.contract)
         setup = assemble(config, formation=formation, mission=mission)
         # The flight plan's formation: the formation for any leader is derived from it
         # (``_formation_for``), so an old leader coming back gets its slots back.
@@ -404,7 +400,7 @@ class Supervisor:
             target = int(ev.values["TargetAircraft"])
             if target not in (255, self.config.aircraft_id):
                 continue
-            name = OPERATOR_NAMES.get(int(ev.values["Command"]))
+            name = self.codes.operator.get(int(ev.values["Command"]))
             if name is None:
                 self.counters["operator_unknown"] += 1
                 continue
@@ -711,11 +707,11 @@ class Supervisor:
         for f in r.faults:
             bits |= 1 << FAULT_BITS[f]
         self.io.send("SUP_Status", {
-            "SupState": int(r.state), "ActiveModule": MODULE_CODES[r.module],
-            "FormationMode": MODE_CODES[r.mode], "FaultBits": bits,
+            "SupState": self.codes.state[r.state], "ActiveModule": self.codes.module[r.module],
+            "FormationMode": self.codes.mode[r.mode], "FaultBits": bits,
             "LeaderId": self.leader_id if self.leader_id is not None else NO_LEADER,
             "AircraftId": self.config.aircraft_id,
-            "Role": {"none": 0, "leader": 1, "follower": 2}[self.role],
+            "Role": self.codes.role[self.role],
         })
 
     def _send_counters(self) -> None:

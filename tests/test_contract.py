@@ -182,3 +182,33 @@ def test_frame_crc_is_crc8_over_data_id_and_payload_after_byte_0(data_id: int,
         assert r.check(forged) is not e2e.Check.CRC
         assert e2e.E2EReceiver(data_id).check(bytes([expected ^ 1]) + payload[1:]) \
             is e2e.Check.CRC
+
+
+def test_status_codes_are_the_dbcs_value_tables() -> None:
+    from supervisor.io.codes import status_codes
+    from supervisor.model import Mode, Module, SupState
+
+    c = Contract.load(DBC)
+    codes = status_codes(c)
+    status = c.by_name["SUP_Status"]
+
+    def table(signal: str) -> dict[str, int]:
+        return {str(n): int(k) for k, n in status.get_signal_by_name(signal).choices.items()}
+
+    assert {m.value.upper(): k for m, k in codes.module.items()} == table("ActiveModule")
+    assert {m.value.upper(): k for m, k in codes.mode.items()} == table("FormationMode")
+    assert {s.name: k for s, k in codes.state.items()} == table("SupState")
+    assert {s.name: int(s) for s in SupState} == table("SupState")
+    assert {r.upper(): k for r, k in codes.role.items()} == table("Role")
+    assert codes.module[Module.BLEND] == 4 and codes.mode[Mode.MAINTAIN] == 2
+    assert codes.operator[2] == "agent-off"
+
+
+def test_a_dbc_without_a_code_the_supervisor_needs_is_refused(tmp_path: Path) -> None:
+    from supervisor.io.codes import status_codes
+
+    text = DBC.read_text().replace(' 4 "BLEND"', "")
+    assert text != DBC.read_text()
+    (tmp_path / "x.dbc").write_text(text)
+    with pytest.raises(ContractError, match=r"SUP_Status\.ActiveModule: .* no BLEND"):
+        status_codes(Contract.load(tmp_path / "x.dbc"))

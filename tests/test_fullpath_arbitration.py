@@ -28,19 +28,21 @@ from typing import Any
 import can
 import pytest
 
-from supervisor.app import FAULT_BITS, MODE_CODES, MODULE_CODES, Supervisor
+from supervisor.app import FAULT_BITS, Supervisor
 from supervisor.config import parse_config
 from supervisor.formation.spec import FormationSpec, load_formation
 from supervisor.formation.templates import KINDS
 from supervisor.formation.turns import formation_turn_rate
 from supervisor.geodesy import LocalFrame
 from supervisor.io.bus import BusConfig
+from supervisor.io.codes import shipped_codes
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
 from supervisor.model import AircraftLimits, Mode, Module, SupState
 from supervisor.navigation.mission import Mission, parse_mission
 
 DATA = Path(__file__).resolve().parents[1] / "supervisor" / "data"
+MODULE_CODES, MODE_CODES = shipped_codes().module, shipped_codes().mode
 RULES_DIR = Path(__file__).resolve().parents[1] / "rules"
 HOME = (45.0, 25.0, 300.0)  # lat, lon, alt (m AMSL): the local frame's origin
 GPS_EPOCH_MS = 345_600_000  # far from the GPS week rollover
@@ -50,7 +52,7 @@ SPEED = 20.0
 SLOT_ALONG = -35.35533905932738  # drone "2"'s slot behind the leader (v_3)
 SLOT_CROSS = 35.35533905932738  # and to its right
 
-# operator command codes of GND_OperatorCommand.Command (see supervisor.app.OPERATOR_NAMES)
+# operator command codes of GND_OperatorCommand.Command (see supervisor.io.codes)
 AGENT_ON, AGENT_OFF, RETURN_HOME, CHANGE_FORMATION, CHANGE_LEADER, RESUME = 1, 2, 3, 4, 5, 6
 # SUP_Status.Role
 ROLE_LEADER, ROLE_FOLLOWER = 1, 2

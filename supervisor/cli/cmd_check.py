@@ -31,10 +31,11 @@ def check_all(config_path: str) -> list[str]:
     except SupervisorError as exc:
         return [str(exc)]
     problems: list[str] = []
+    from supervisor.io.codes import status_codes
     from supervisor.io.contract import Contract
 
     try:
-        Contract.load(cfg.dbc)
+        status_codes(Contract.load(cfg.dbc))  # the frames and the heartbeat's code tables
     except SupervisorError as exc:
         problems.append(str(exc))
     from supervisor.assembly import assemble
