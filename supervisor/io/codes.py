@@ -49,7 +49,8 @@ class StatusCodes:
 
 def _table(contract: Contract, frame: str, signal: str) -> dict[str, int]:
     try:
-        choices = contract.by_name[frame].get_signal_by_name(signal).choices or {}
+        choices: Mapping[int, object] = (
+            contract.by_name[frame].get_signal_by_name(signal).choices or {})
     except KeyError as exc:
         raise ContractError(f"{frame}.{signal}: not in the DBC {contract.path}") from exc
     return {str(name): int(code) for code, name in choices.items()}
