@@ -50,7 +50,7 @@ from supervisor.model import (
 from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.guidance import clamp_speed
-from supervisor.navigation.mission import LoiterSpec, Mission
+from supervisor.navigation.plan import LoiterSpec, Mission
 from supervisor.rules import (
     Decision,
     HeardFacts,

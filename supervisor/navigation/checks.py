@@ -12,7 +12,7 @@ import math
 
 from supervisor.model import AircraftLimits
 from supervisor.navigation.geofence import Geofence
-from supervisor.navigation.mission import Mission
+from supervisor.navigation.plan import Mission
 
 
 def mission_problems(mission: Mission, limits: AircraftLimits | None = None) -> list[str]:

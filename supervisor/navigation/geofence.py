@@ -19,14 +19,11 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from supervisor.errors import MissionError
 from supervisor.geodesy import LocalFrame
 from supervisor.model import LocalState
-
-if TYPE_CHECKING:
-    from supervisor.navigation.mission import Mission
+from supervisor.navigation.plan import Mission
 
 EARTH_RADIUS_M = 6_371_000.0
 #: Points closer than this to an edge (m) are "on the boundary", hence inside.

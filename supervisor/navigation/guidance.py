@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 from supervisor.geodesy import LocalFrame
 from supervisor.model import AircraftLimits, G, LocalState, Mode, Module, Proposal, wrap_2pi
-from supervisor.navigation.mission import Mission
+from supervisor.navigation.plan import Mission
 
 
 @dataclass(frozen=True, slots=True)

@@ -4,7 +4,9 @@ A mission is home, an ordered list of waypoints (latitude, longitude, altitude A
 speed and acceptance radius), what to do at the end (loiter at the last waypoint, return
 home, or hand over for landing, or loop back to the first), loiter defaults and an optional
 geofence. The file format is TOML, documented in ``docs/mission-format.md``; QGroundControl
-``.plan`` files are imported by :mod:`supervisor.navigation.qgc`.
+``.plan`` files are imported by :mod:`supervisor.navigation.qgc`. The types live in
+:mod:`supervisor.navigation.plan` (re-exported here), the checks every loader shares in
+:mod:`supervisor.navigation.validation`.
 
 Loading is strict and collects every problem before failing, so a user fixes a file in one
 pass: each problem reads ``FILE: waypoints[3].lat: why`` and the raised
@@ -18,147 +20,42 @@ import math
 import re
 import tomllib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from supervisor.errors import MissionError
-from supervisor.geodesy import LocalFrame
-from supervisor.model import AircraftLimits
+from supervisor.navigation.plan import (
+    ALT_RANGE_M,
+    DEFAULT_ACCEPTANCE_RADIUS_M,
+    DEFAULT_LOITER_RADIUS_M,
+    DUPLICATE_DISTANCE_M,
+    END_ACTIONS,
+    MAX_RANGE_M,
+    GeofenceSpec,
+    Home,
+    LoiterSpec,
+    Mission,
+    MissionFileError,
+    Problems,
+    Waypoint,
+)
+from supervisor.navigation.qgc import load_qgc_plan
+from supervisor.navigation.validation import validate_mission
 
 FORMAT_VERSION = 1
-END_ACTIONS = ("loiter", "return_home", "land")
-#: Waypoints closer than this (m) to the previous one are duplicates.
-DUPLICATE_DISTANCE_M = 1.0
-#: Every waypoint must be within this distance of home (m): the local tangent frame and the
-#: radio link of a small UAV fleet are not meant for more.
-MAX_RANGE_M = 100_000.0
-ALT_RANGE_M = (-500.0, 12_000.0)
-DEFAULT_ACCEPTANCE_RADIUS_M = 30.0
-DEFAULT_LOITER_RADIUS_M = 80.0
 
-
-class MissionFileError(MissionError):
-    """A mission file has one or more problems; ``problems`` holds one line each.
-
-    ``str()`` is a single line (problems joined with ``"; "``) so the CLI's one-line error
-    rule holds; ``supervisor mission check`` prints ``problems`` one per line.
-    """
-
-    def __init__(self, problems: Sequence[str]) -> None:
-        self.problems = list(problems)
-        super().__init__("; ".join(self.problems))
-
-
-@dataclass(frozen=True, slots=True)
-class Home:
-    """The home (launch) point; also the origin of the mission's local frame."""
-
-    lat_deg: float
-    lon_deg: float
-    alt_m: float
-
-
-@dataclass(frozen=True, slots=True)
-class Waypoint:
-    """One route point. ``speed`` (m/s) is flown on the leg *towards* this waypoint."""
-
-    lat_deg: float
-    lon_deg: float
-    alt_m: float
-    speed: float | None = None
-    acceptance_radius: float | None = None
-    name: str = ""
-
-
-@dataclass(frozen=True, slots=True)
-class GeofenceSpec:
-    """An inclusion polygon ``[(lat_deg, lon_deg), ...]`` with optional floor/ceiling (m AMSL)."""
-
-    polygon: tuple[tuple[float, float], ...]
-    floor_m: float | None = None
-    ceiling_m: float | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class LoiterSpec:
-    """Loiter defaults: radius (m) and direction (+1 clockwise, -1 counter-clockwise)."""
-
-    radius_m: float = DEFAULT_LOITER_RADIUS_M
-    direction: int = 1
-
-
-@dataclass(frozen=True)
-class Mission:
-    """A validated mission. Build with :func:`load_mission` or :func:`parse_mission`."""
-
-    home: Home
-    waypoints: tuple[Waypoint, ...]
-    default_speed: float | None = None
-    acceptance_radius: float = DEFAULT_ACCEPTANCE_RADIUS_M
-    loop: bool = False
-    end: str = "loiter"
-    loiter: LoiterSpec = field(default_factory=LoiterSpec)
-    geofence: GeofenceSpec | None = None
-    name: str = ""
-    source: str = ""
-    #: Rally points ``(lat, lon, alt AMSL)`` (imported from QGroundControl), for failsafes.
-    rally_points: tuple[tuple[float, float, float], ...] = ()
-    #: What an importer changed or skipped, one line each (e.g. skipped DO_ commands).
-    notes: tuple[str, ...] = ()
-
-    def frame(self) -> LocalFrame:
-        """The local ENU frame at home, in which the route's geometry is computed."""
-        return LocalFrame(self.home.lat_deg, self.home.lon_deg, self.home.alt_m)
-
-    def speed_of(self, index: int, limits: AircraftLimits) -> float:
-        """Speed (m/s) on the leg towards waypoint ``index``, clamped to the limits."""
-        wp = self.waypoints[index]
-        v = wp.speed if wp.speed is not None else self.default_speed
-        if v is None:
-            v = limits.cruise_speed
-        return min(max(v, limits.min_speed), limits.max_speed)
-
-    def acceptance_of(self, index: int) -> float:
-        """Acceptance radius (m) of waypoint ``index``."""
-        r = self.waypoints[index].acceptance_radius
-        return self.acceptance_radius if r is None else r
-
-    def local_points(self, frame: LocalFrame | None = None) -> list[tuple[float, float, float]]:
-        """Waypoints as local ENU ``(x, y, z)`` in ``frame`` (default: the home frame)."""
-        fr = frame or self.frame()
-        out = []
-        for wp in self.waypoints:
-            e, n, u = fr.to_enu(wp.lat_deg, wp.lon_deg, wp.alt_m)
-            out.append((float(e), float(n), float(u)))
-        return out
-
-    def home_xy(self, frame: LocalFrame | None = None) -> tuple[float, float]:
-        """Home as local ``(x, y)`` in ``frame`` (default: the home frame, i.e. the origin)."""
-        fr = frame or self.frame()
-        e, n, _ = fr.to_enu(self.home.lat_deg, self.home.lon_deg, self.home.alt_m)
-        return float(e), float(n)
-
-
-# -- validation helpers ----------------------------------------------------------------
-class _Problems:
-    def __init__(self, source: str) -> None:
-        self.source = source
-        self.items: list[str] = []
-
-    def add(self, where: str, why: str) -> None:
-        self.items.append(f"{self.source}: {where}: {why}" if where else f"{self.source}: {why}")
-
-    def raise_if_any(self) -> None:
-        if self.items:
-            raise MissionFileError(self.items)
+__all__ = [
+    "ALT_RANGE_M", "DEFAULT_ACCEPTANCE_RADIUS_M", "DEFAULT_LOITER_RADIUS_M",
+    "DUPLICATE_DISTANCE_M", "END_ACTIONS", "FORMAT_VERSION", "MAX_RANGE_M", "GeofenceSpec",
+    "Home", "LoiterSpec", "Mission", "MissionFileError", "Waypoint", "load_mission",
+    "load_toml_mission", "parse_mission", "validate_mission",
+]
 
 
 def _is_number(v: object) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
 
 
-def _number(table: Mapping[str, Any], key: str, where: str, p: _Problems, *,
+def _number(table: Mapping[str, Any], key: str, where: str, p: Problems, *,
             required: bool = True, lo: float | None = None, hi: float | None = None,
             positive: bool = False) -> float | None:
     path = f"{where}.{key}" if where else key
@@ -184,14 +81,14 @@ def _number(table: Mapping[str, Any], key: str, where: str, p: _Problems, *,
 
 
 def _unknown_keys(table: Mapping[str, Any], allowed: Sequence[str], where: str,
-                  p: _Problems) -> None:
+                  p: Problems) -> None:
     for k in table:
         if k not in allowed:
             path = f"{where}.{k}" if where else k
             p.add(path, f"unknown key (allowed: {', '.join(allowed)})")
 
 
-def _latlon(table: Mapping[str, Any], where: str, p: _Problems
+def _latlon(table: Mapping[str, Any], where: str, p: Problems
             ) -> tuple[float | None, float | None]:
     return (_number(table, "lat", where, p, lo=-90.0, hi=90.0),
             _number(table, "lon", where, p, lo=-180.0, hi=180.0))
@@ -204,7 +101,7 @@ _WP_KEYS = ("lat", "lon", "alt", "speed", "acceptance_radius", "name")
 
 def parse_mission(data: Mapping[str, Any], source: str = "<mission>") -> Mission:
     """A :class:`Mission` from the parsed TOML tables ``data``; raises MissionFileError."""
-    p = _Problems(source)
+    p = Problems(source)
     _unknown_keys(data, _TOP_KEYS, "", p)
     if "version" in data and (data["version"] != FORMAT_VERSION
                               or isinstance(data["version"], bool)):
@@ -293,7 +190,7 @@ def parse_mission(data: Mapping[str, Any], source: str = "<mission>") -> Mission
     return mission
 
 
-def _parse_fence(gf: Any, p: _Problems) -> GeofenceSpec | None:
+def _parse_fence(gf: Any, p: Problems) -> GeofenceSpec | None:
     if not isinstance(gf, Mapping):
         p.add("geofence", "must be a table")
         return None
@@ -328,48 +225,6 @@ def _parse_fence(gf: Any, p: _Problems) -> GeofenceSpec | None:
     return GeofenceSpec(tuple(pts), floor, ceiling)
 
 
-def validate_mission(mission: Mission) -> None:
-    """Checks shared by every loader: duplicates, range from home, a usable fence.
-
-    Raises :class:`MissionFileError` listing every problem (``FILE: waypoints[3]: why``).
-    """
-    from supervisor.navigation.geofence import Geofence  # avoid an import cycle
-
-    p = _Problems(mission.source or "<mission>")
-    if not mission.waypoints:
-        p.add("waypoints", "needs at least 1 waypoint")
-        p.raise_if_any()
-    frame = mission.frame()
-    pts = mission.local_points(frame)
-    for i, (x, y, _) in enumerate(pts):
-        alt = mission.waypoints[i].alt_m
-        if not (math.isfinite(alt) and ALT_RANGE_M[0] <= alt <= ALT_RANGE_M[1]):
-            p.add(f"waypoints[{i}]", f"altitude {alt:g} m AMSL is out of range "
-                                     f"[{ALT_RANGE_M[0]:g}, {ALT_RANGE_M[1]:g}]")
-        rng = math.hypot(x, y)
-        if rng > MAX_RANGE_M:
-            p.add(f"waypoints[{i}]", f"is {rng / 1000:.0f} km from home (more than "
-                                     f"{MAX_RANGE_M / 1000:.0f} km)")
-        if i > 0:
-            d = math.hypot(x - pts[i - 1][0], y - pts[i - 1][1])
-            if d < DUPLICATE_DISTANCE_M:
-                p.add(f"waypoints[{i}]", f"same position as waypoints[{i - 1}] ({d:.2f} m apart)")
-    if mission.loop and len(pts) > 1:
-        d = math.hypot(pts[-1][0] - pts[0][0], pts[-1][1] - pts[0][1])
-        if d < DUPLICATE_DISTANCE_M:
-            p.add(f"waypoints[{len(pts) - 1}]", "same position as waypoints[0]; loop = true "
-                                                "closes the route by itself")
-    if mission.loop and len(pts) < 2:
-        p.add("loop", "a looped route needs at least 2 waypoints")
-    if mission.geofence is not None:
-        try:
-            Geofence.from_mission(mission, frame)
-        except MissionError as exc:
-            for why in str(exc).split("; "):
-                p.add("geofence", why.removeprefix("geofence "))
-    p.raise_if_any()
-
-
 _TOML_POS = re.compile(r"^(?P<msg>.*?)\s*\(at line (?P<line>\d+), column (?P<col>\d+)\)\s*$")
 
 
@@ -396,7 +251,5 @@ def load_toml_mission(path: str | Path) -> Mission:
 def load_mission(path: str | Path) -> Mission:
     """Load a mission file: ``.plan`` as QGroundControl, anything else as TOML."""
     if str(path).lower().endswith(".plan"):
-        from supervisor.navigation.qgc import load_qgc_plan
-
         return load_qgc_plan(path)
     return load_toml_mission(path)

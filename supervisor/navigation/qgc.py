@@ -34,16 +34,16 @@ from pathlib import Path
 from typing import Any
 
 from supervisor.geodesy import LocalFrame
-from supervisor.navigation.mission import (
+from supervisor.navigation.plan import (
     ALT_RANGE_M,
     GeofenceSpec,
     Home,
     Mission,
     MissionFileError,
+    Problems,
     Waypoint,
-    _Problems,
-    validate_mission,
 )
+from supervisor.navigation.validation import validate_mission
 
 NAV_WAYPOINT = 16
 NAV_RETURN_TO_LAUNCH = 20
@@ -90,7 +90,7 @@ def load_qgc_plan(path: str | Path) -> Mission:
 
 def parse_qgc_plan(doc: Any, source: str = "<plan>") -> Mission:
     """A :class:`Mission` from a parsed ``.plan`` document (see :func:`load_qgc_plan`)."""
-    p = _Problems(source)
+    p = Problems(source)
     if not isinstance(doc, Mapping):
         p.add("", "not a QGroundControl plan (top level is not a JSON object)")
         p.raise_if_any()
@@ -207,7 +207,7 @@ def parse_qgc_plan(doc: Any, source: str = "<plan>") -> Mission:
 
 
 def _nav_point(item: Mapping[str, Any], params: list[Any], cmd: int, home: Home | None,
-               speed: float | None, where: str, p: _Problems) -> Waypoint | None:
+               speed: float | None, where: str, p: Problems) -> Waypoint | None:
     frame = item.get("frame")
     lat, lon, alt = _num(params[4]), _num(params[5]), _num(params[6])
     if cmd == NAV_TAKEOFF and home is not None and (lat is None or lon is None
@@ -231,7 +231,7 @@ def _nav_point(item: Mapping[str, Any], params: list[Any], cmd: int, home: Home 
     return Waypoint(lat, lon, alt, speed, acc if acc and acc > 0 else None)
 
 
-def _fence(gf: Any, p: _Problems, notes: list[str]) -> GeofenceSpec | None:
+def _fence(gf: Any, p: Problems, notes: list[str]) -> GeofenceSpec | None:
     if gf is None:
         return None
     if not isinstance(gf, Mapping):

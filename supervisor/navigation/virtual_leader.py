@@ -36,7 +36,7 @@ import numpy as np
 from supervisor.geodesy import LocalFrame
 from supervisor.model import AircraftLimits, G, LocalState, wrap_2pi, wrap_pi
 from supervisor.navigation.guidance import clamp_speed
-from supervisor.navigation.mission import Mission
+from supervisor.navigation.plan import Mission
 
 TURN_RADIUS_MARGIN = 1.5
 
