@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from supervisor.app import Supervisor
 from supervisor.cli.main import main
 from supervisor.config import ConfigProblems, load_config
 from supervisor.errors import ConfigError
@@ -209,9 +210,8 @@ def test_check_reports_aircraft_not_in_formation(
 
 # -- one validation path: what check runs is what Supervisor.__init__ runs ------------------
 
-def _supervisor(cfg_path: Path):  # type: ignore[no-untyped-def]
+def _supervisor(cfg_path: Path) -> Supervisor:
     """A Supervisor built from the config file (the bus is never opened)."""
-    from supervisor.app import Supervisor
     from supervisor.io.contract import Contract
     from supervisor.io.manager import IOManager
 

@@ -193,7 +193,8 @@ def test_status_codes_are_the_dbcs_value_tables() -> None:
     status = c.by_name["SUP_Status"]
 
     def table(signal: str) -> dict[str, int]:
-        return {str(n): int(k) for k, n in status.get_signal_by_name(signal).choices.items()}
+        choices = status.get_signal_by_name(signal).choices or {}
+        return {str(n): int(k) for k, n in choices.items()}
 
     assert {m.value.upper(): k for m, k in codes.module.items()} == table("ActiveModule")
     assert {m.value.upper(): k for m, k in codes.mode.items()} == table("FormationMode")

@@ -25,3 +25,11 @@ def test_package_data_globs_cover_the_data_files() -> None:
     found = {g: list((ROOT / "supervisor").glob(g)) for g in globs}
     assert found["data/rules/*.clp"] and found["data/*.dbc"], found
     assert default_dbc_path().read_bytes() == (ROOT / "can_dbc" / "uav_formation.dbc").read_bytes()
+
+
+def test_tools_test_sh_runs_mypy_on_the_package() -> None:
+    """mypy was configured but never run; tools/test.sh runs it on pyproject's files."""
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert {"supervisor", "hil"} <= set(cfg["tool"]["mypy"]["files"])
+    script = (ROOT / "tools" / "test.sh").read_text()
+    assert '.venv/bin/python -m mypy || failed+=("mypy")' in script

@@ -372,3 +372,26 @@ def test_rule_defaults_are_the_config_defaults() -> None:
     shipped = RuleConfig.from_timeouts(cfg.timeouts, cfg.low_battery_percent)
     assert RuleConfig() == shipped
     assert shipped.leader_stale_s + shipped.hold_s == shipped.leader_lost_s
+
+
+def test_clipspy_is_the_pinned_version_with_the_private_names_the_engine_uses() -> None:
+    """The engine uses clipspy's private modules; pyproject pins the one version they are
+    known to work in, and this fails on any other (before a flight would)."""
+    import importlib
+    import importlib.metadata
+    import re
+    import tomllib
+    from pathlib import Path
+
+    pyproject = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml")
+                              .read_text(encoding="utf-8"))
+    (pin,) = [d for d in pyproject["project"]["dependencies"] if d.startswith("clipspy")]
+    m = re.fullmatch(r"clipspy==([\d.]+)", pin)
+    assert m, f"clipspy must be pinned exactly, got {pin!r}"
+    assert importlib.metadata.version("clipspy") == m.group(1)
+    for module, names in {"clips._clips": ("ffi", "lib"), "clips.common": ("CLIPSType",),
+                          "clips.facts": ("fact_pp_string",),
+                          "clips.values": ("CLIPS_VALUES", "clips_value", "python_value")
+                          }.items():
+        mod = importlib.import_module(module)
+        assert all(hasattr(mod, n) for n in names), (module, names)

@@ -2,7 +2,7 @@
 # Set up (system packages, venv, project; quick when already done) and run every check:
 # pytest (tests marked vcan run on real SocketCAN, under User-Mode Linux where the kernel has
 # no CAN: see tests/vcan_plugin.py), the CLIPS rule checks and rule test cases when rules/ has
-# .clp files, and ruff. Extra arguments go to pytest. Exit status is non-zero if any failed,
+# .clp files, ruff and mypy. Extra arguments go to pytest. Exit status is non-zero if any failed,
 # and pytest collecting no test (its exit 5) counts as a failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,6 +35,7 @@ if [[ -d rules ]] && [[ -n $(find rules -name '*.clp' -print -quit) ]]; then
 fi
 
 .venv/bin/ruff check supervisor hil tests benchmarks || failed+=("ruff")
+.venv/bin/python -m mypy || failed+=("mypy")  # files: pyproject.toml [tool.mypy]
 
 if ((${#failed[@]})); then
   echo "test.sh: FAILED: ${failed[*]}" >&2
