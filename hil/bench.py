@@ -16,9 +16,10 @@ import math
 import random
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import count
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import can
@@ -33,14 +34,18 @@ from hil.scenario import Scenario
 from hil.weather import WindField
 from supervisor.app import Supervisor
 from supervisor.config import Config, parse_config
-from supervisor.formation.spec import FormationSpec, load_formation
+from supervisor.errors import ScenarioError
+from supervisor.formation.spec import VIRTUAL, FormationSpec, load_formation
 from supervisor.formation.templates import make_formation
 from supervisor.formation.turns import leader_turn_limit
+from supervisor.formation.virtual import make_virtual_leader
 from supervisor.geodesy import LocalFrame
 from supervisor.io.bus import BusConfig
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
 from supervisor.model import AircraftLimits, LocalState, Mode
+from supervisor.navigation.plan import Home, Mission, Waypoint
+from supervisor.navigation.virtual_leader import VirtualLeader
 
 CONTROL_DT = 0.1
 GPS_EPOCH_MS = 345_600_000  # Thursday 00:00 of a GPS week: far from the week rollover
@@ -123,13 +128,53 @@ class PointMassAdapter:
 
 
 def build_formation(sc: Scenario) -> FormationSpec:
-    """The scenario's formation (a template, or a formation file)."""
+    """The scenario's formation (a template, or a formation file); with
+    ``virtual_leader``, the same formation around a virtual leader at the leader's place."""
     if sc.formation_file is not None:
-        return load_formation(sc.formation_file)
-    assert sc.formation_kind is not None
-    return make_formation(sc.formation_kind, sc.count, sc.spacing,
-                          altitude_step=sc.altitude_step, personal_space=sc.personal_space,
-                          emergency_space=sc.emergency_space)
+        f = load_formation(sc.formation_file)
+    else:
+        assert sc.formation_kind is not None
+        f = make_formation(sc.formation_kind, sc.count, sc.spacing,
+                           altitude_step=sc.altitude_step, personal_space=sc.personal_space,
+                           emergency_space=sc.emergency_space)
+    return f.with_virtual_leader() if sc.virtual_leader else f
+
+
+#: The aircraft id the bench records a virtual leader under (no aircraft has it: 0..15).
+VIRTUAL_ID = 255
+#: The virtual leader flies its last leg this much longer than the scenario (s), so it does
+#: not start its end-of-route loiter inside the flight (its arcs cut the corners short).
+VIRTUAL_OVERRUN_S = 120.0
+
+
+def leader_mission(sc: Scenario) -> Mission:
+    """The scenario's leader legs as the mission a virtual leader flies: home and the first
+    waypoint at the start, one waypoint at the end of each leg (its heading, speed, duration
+    and altitude), the last leg ``VIRTUAL_OVERRUN_S`` longer; it starts at the bench's time
+    zero (``GPS_EPOCH_MS``). A leg's ``turn`` the long way or a ``turn_deg`` of 180 deg or
+    more cannot be a waypoint's fly-by turn: ``ScenarioError``."""
+    frame = LocalFrame(sc.lat, sc.lon, sc.alt)
+    x = y = up = 0.0
+    heading = sc.heading_deg
+    points = [Waypoint(sc.lat, sc.lon, sc.alt, name="start")]
+    for i, leg in enumerate(sc.legs):
+        turn = leg.turn_deg if leg.turn_deg is not None else math.remainder(
+            leg.heading_deg - heading, 360.0)
+        if abs(turn) >= 180.0 or (leg.turn is not None and (turn > 0) != (leg.turn == "right")
+                                  and abs(turn) > 1e-9):
+            raise ScenarioError(f"leader.legs[{i}]: a virtual leader turns the short way "
+                                "(a fly-by arc at the waypoint)", sc.source)
+        heading = heading + turn
+        v = leg.speed or sc.speed
+        d = leg.duration_s + (VIRTUAL_OVERRUN_S if i == len(sc.legs) - 1 else 0.0)
+        x += v * d * math.sin(math.radians(heading))
+        y += v * d * math.cos(math.radians(heading))
+        up = leg.altitude if leg.altitude is not None else up + leg.climb_rate * d
+        lat, lon, _ = frame.to_lla(x, y, 0.0)
+        points.append(Waypoint(float(lat), float(lon), sc.alt + up, speed=v, name=f"leg {i}"))
+    return Mission(home=Home(sc.lat, sc.lon, sc.alt), waypoints=tuple(points),
+                   default_speed=sc.speed, name=f"{sc.name} virtual leader",
+                   source=f"<{sc.name} legs>", start_time_gps_s=GPS_EPOCH_MS / 1000.0)
 
 
 def leg_turn_limits(sc: Scenario, formation: FormationSpec,
@@ -345,17 +390,27 @@ class Bench:
         self._closers: list[Callable[[], None]] = []
         run = next(_run_ids)
         lead = self.formation.leader()
+        self.mission: Mission | None = None
+        #: the virtual leader the supervisors compute, in the bench's frame: what
+        #: their slot errors are measured against
+        self.reference: VirtualLeader | None = None
+        limits = AircraftLimits()
         if lead is None:
-            raise ValueError("the bench needs a formation with a leader")
-        self.leader_id = lead.aircraft_id
+            self.mission = leader_mission(scenario)
+            self.reference = make_virtual_leader(self.mission, self.formation, limits,
+                                                 self.frame)
+            self.leader_id = VIRTUAL_ID
+        else:
+            self.leader_id = lead.aircraft_id
         self.names = {d.aircraft_id: d.name for d in self.formation.drones}
+        if lead is None:
+            self.names[VIRTUAL_ID] = VIRTUAL
         self.aircraft: dict[int, Any] = {}
         self.autopilots: dict[int, AutopilotNode] = {}
         self.supervisors: dict[int, Supervisor] = {}
         self.sup_io: dict[int, IOManager] = {}
         radio_io: dict[int, IOManager] = {}
         self.recorders: dict[int, tuple[can.BusABC, Any]] = {}
-        limits = AircraftLimits()
         check_flyable(scenario, limits)
         self.wind = WindField(scenario)
         rates = leg_turn_limits(scenario, self.formation, limits)
@@ -375,7 +430,7 @@ class Bench:
                 sio = self._io(channel)
                 self.sup_io[i] = sio
                 cfg = supervisor_config(scenario, d.name, i, channel, self.algorithm)
-                sup = Supervisor(cfg, sio, formation=self.formation)
+                sup = Supervisor(cfg, sio, formation=self.formation, mission=self.mission)
                 self._closers.append(sup.shutdown)
                 self.supervisors[i] = sup
                 if log_dir is not None:
@@ -480,6 +535,9 @@ class Bench:
 
     def _record(self, t: float, truth: dict[int, Any], pos: dict[int, tuple[float, float, float]],
                 out: list[Sample]) -> None:
+        if self.reference is not None:
+            self._record_virtual(t, truth, pos, out)
+            return
         for i, s in truth.items():
             sup = self.supervisors[i]
             r = sup.last if self._alive(i, t) else None
@@ -499,6 +557,33 @@ class Bench:
                     if g is not None:
                         smp.err_along, smp.err_cross, smp.err_up = slot_error(
                             pos[i], pos[lead], truth[lead].course, g.along, g.cross, g.up)
+            out.append(smp)
+
+    def _record_virtual(self, t: float, truth: dict[int, Any],
+                        pos: dict[int, tuple[float, float, float]], out: list[Sample]) -> None:
+        """Samples of a virtual-leader flight: the virtual leader itself (``VIRTUAL_ID``, as
+        every supervisor computes it) and each aircraft with its slot error against it."""
+        assert self.reference is not None
+        vl = self.reference.state_at(GPS_EPOCH_MS / 1000.0 + t)
+        # its altitude AMSL, as the supervisors fly it, in the frame's up as the aircraft's
+        # positions are (a chord between waypoints would be off by the Earth's curvature)
+        lat, lon, _ = self.frame.to_lla(vl.x, vl.y, 0.0)
+        vl = replace(vl, z=self._enu(SimpleNamespace(lat_deg=lat, lon_deg=lon, alt_m=vl.z))[2])
+        out.append(Sample(t, VIRTUAL_ID, vl.x, vl.y, vl.z, vl.course, vl.ground_speed,
+                          Mode.NAVIGATION.value, "navigation", leader_id=VIRTUAL_ID,
+                          role="leader"))
+        for i, s in truth.items():
+            sup = self.supervisors[i]
+            r = sup.last if self._alive(i, t) else None
+            smp = Sample(t, i, *pos[i], s.course, s.ground_speed,
+                         r.mode.value if r is not None else Mode.UNATTENDED.value,
+                         r.module.value if r is not None else "none")
+            if r is not None:
+                smp.leader_id, smp.role = VIRTUAL_ID, sup.role
+            g = sup.formation.slot_geometry(self.names[i]) if sup.formation else None
+            if g is not None:
+                smp.err_along, smp.err_cross, smp.err_up = slot_error(
+                    pos[i], (vl.x, vl.y, vl.z), vl.course, g.along, g.cross, g.up)
             out.append(smp)
 
     def _drain_recorders(self, t: float) -> None:

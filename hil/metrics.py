@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hil.bench import BenchResult, Sample, build_formation, slot_error
+from hil.bench import VIRTUAL_ID, BenchResult, Sample, build_formation, slot_error
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.spec import FormationSpec
 
@@ -190,7 +190,7 @@ def _separation(by_t: dict[float, list[Sample]], names: dict[int, str], after: f
     for t, ss in by_t.items():
         if t < after:
             continue
-        for a, b in itertools.combinations(ss, 2):
+        for a, b in itertools.combinations([s for s in ss if s.aircraft != VIRTUAL_ID], 2):
             d = math.dist((a.x, a.y, a.z), (b.x, b.y, b.z))
             if d < min_sep:
                 min_sep, min_at = d, t
@@ -244,6 +244,8 @@ def compute_metrics(res: BenchResult) -> dict[str, Any]:
     slots = _Slots(res)
     out_aircraft: dict[str, Any] = {}
     for i, ss in sorted(by_ac.items()):
+        if i == VIRTUAL_ID:  # a virtual leader is the reference, not an aircraft
+            continue
         ss = sorted(ss, key=lambda s: s.t)
         name = res.names[i]
         modes: defaultdict[str, int] = defaultdict(int)

@@ -48,8 +48,9 @@ def check_formation(sc: Scenario, formation: FormationSpec) -> list[str]:
     refuses, the bench refuses too).
     """
     problems = []
-    if formation.leader() is None:
-        problems.append("formation: the bench needs a formation with a leader")
+    if formation.leader() is None and not sc.virtual_leader:
+        problems.append("formation: the bench needs a formation with a leader, or "
+                        "virtual_leader = true (its legs become the virtual leader's mission)")
         return problems
     key = "formation.file" if sc.formation_file is not None else "formation.spacing"
     report = check_margins(formation, flight_conditions(sc))
@@ -62,7 +63,7 @@ def check_formation(sc: Scenario, formation: FormationSpec) -> list[str]:
 
 def check_flyable(sc: Scenario, limits: AircraftLimits | None = None) -> None:
     """Raise :class:`ScenarioError` (one line per problem) if the bench cannot fly ``sc``."""
-    from hil.bench import build_formation, leg_turn_limits
+    from hil.bench import build_formation, leader_mission, leg_turn_limits
 
     limits = limits or AircraftLimits()
     key = "formation.file" if sc.formation_file is not None else "formation"
@@ -73,6 +74,11 @@ def check_flyable(sc: Scenario, limits: AircraftLimits | None = None) -> None:
         raise ScenarioError(f"{sc.source}: {key}: the formation does not validate: {why}") \
             from exc
     problems = check_formation(sc, formation)
+    if sc.virtual_leader:
+        try:
+            leader_mission(sc)
+        except ScenarioError as exc:
+            problems.append(str(exc).removeprefix(f"{sc.source}: "))
     if not problems and sc.leader_turn == "formation":
         rates = leg_turn_limits(sc, formation, limits)
         flyable = _turnable_speeds(formation, limits)

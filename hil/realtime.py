@@ -57,7 +57,7 @@ from hil.scenario import Scenario
 from hil.weather import WindField
 from supervisor.app import NO_LEADER
 from supervisor.config import load_config
-from supervisor.errors import BusError, SupervisorError
+from supervisor.errors import BusError, ScenarioError, SupervisorError
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.spec import FormationSpec
 from supervisor.geodesy import LocalFrame
@@ -444,6 +444,9 @@ class RealtimeBench:
         self.term_timeout_s = term_timeout_s
         self.restart_killed = restart_killed
         self.log_can = log_can
+        if scenario.virtual_leader:
+            raise ScenarioError(f"{scenario.source}: formation.virtual_leader: the real-time "
+                                "bench does not fly a virtual leader yet (fly it in-process)")
         self.formation = build_formation(scenario)
         lead = self.formation.leader()
         if lead is None:

@@ -133,6 +133,9 @@ class Scenario:
     gust_speed: float = 0.0
     gust_period_s: float = 0.0
     autopilot: AutopilotSettings = AutopilotSettings()
+    #: fly the formation around a virtual leader (``[formation] virtual_leader = true``):
+    #: the leader's legs become the shared mission, every aircraft a follower
+    virtual_leader: bool = False
 
     def with_(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (``compare`` swaps the algorithm)."""
@@ -144,7 +147,7 @@ class Scenario:
 _TOP = {"name", "duration_s", "seed", "algorithm", "fdm", "join_s", "formation", "start",
         "leader", "link", "wind", "faults", "autopilot"}
 _FORMATION = {"template", "file", "count", "spacing", "altitude_step", "personal_space",
-              "emergency_space"}
+              "emergency_space", "virtual_leader"}
 _START = {"lat", "lon", "alt", "heading_deg", "speed", "start_error_m"}
 _LEADER = {"legs", "turn_rate_deg_s"}
 _LEG = {"heading_deg", "duration_s", "climb_rate", "speed", "altitude", "turn", "turn_deg"}
@@ -398,6 +401,10 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
     if not isinstance(seed, int) or isinstance(seed, bool):
         p.problems.append("seed: must be an integer")
         seed = 1
+    virtual = f.get("virtual_leader", False)
+    if not isinstance(virtual, bool):
+        p.problems.append(f"formation.virtual_leader: must be true or false, got {virtual!r}")
+        virtual = False
     count = f.get("count", 3)
     if not isinstance(count, int) or not 2 <= count <= 16:
         p.problems.append(f"formation.count: {count!r} is not an integer in [2, 16]")
@@ -429,8 +436,13 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         join_s=p.num(data, "join_s", "", 60.0, 0.0, 3600.0),
         leader_turn=turn,
         wind_changes=tuple(changes), gust_speed=gust_speed, gust_period_s=gust_period,
-        autopilot=autopilot,
+        autopilot=autopilot, virtual_leader=virtual,
     )
+    if virtual:
+        for i, fl in enumerate(sc.faults):
+            if fl.kind == "leader_lost" and fl.aircraft is None:
+                p.problems.append(f"faults[{i}].aircraft: required with a virtual leader (it "
+                                  "has no radio to silence)")
     if p.problems:
         raise ScenarioError("\n".join(f"{source}: {x}" for x in p.problems))
     return sc

@@ -31,6 +31,7 @@ from supervisor.formation.base import FormationOutput
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.spec import DroneSpec, FormationSpec
 from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_turn_limit
+from supervisor.formation.virtual import make_virtual_leader
 from supervisor.geodesy import LocalFrame
 from supervisor.home import HomeStore
 from supervisor.io.codes import status_codes
@@ -51,6 +52,7 @@ from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.guidance import clamp_speed
 from supervisor.navigation.plan import LoiterSpec, Mission
+from supervisor.navigation.virtual_leader import VirtualLeader
 from supervisor.rules import (
     Decision,
     HeardFacts,
@@ -137,8 +139,13 @@ class Supervisor:
         self._derived: dict[int, FormationSpec] = {}
         # The succession list this aircraft uses (ids, best rank first): the plan's,
         # re-ranked only by the operator's change-leader.
+        #: a virtual-leader formation (``has_leader: false``): every aircraft follows the
+        #: point ``supervisor.formation.virtual`` computes; nobody leads, nobody succeeds
+        self.virtual = self._plan is not None and not self._plan.has_leader
+        self._virtual_leader: VirtualLeader | None = None
         self._order: list[int] = [self._plan.drone(n).aircraft_id
-                                  for n in self._plan.succession] if self._plan else []
+                                  for n in self._plan.succession] \
+            if self._plan and not self.virtual else []
         self.mission = setup.mission
         frame = None
         if config.home is not None:
@@ -194,8 +201,13 @@ class Supervisor:
 
     @property
     def role(self) -> str:
-        """``leader``, ``follower`` or ``none`` (no formation)."""
-        if self.formation is None or self.leader_id is None:
+        """``leader``, ``follower`` or ``none`` (no formation); in a virtual-leader
+        formation every aircraft is a follower."""
+        if self.formation is None:
+            return "none"
+        if self.virtual:
+            return "follower"
+        if self.leader_id is None:
             return "none"
         return "leader" if self.leader_id == self.config.aircraft_id else "follower"
 
@@ -204,7 +216,18 @@ class Supervisor:
         if frame is not None and self.mission is not None and self.route is None:
             self.route = RouteFollower(self.mission, frame, self.config.limits)
             self.geofence = Geofence.from_mission(self.mission, frame)
+            if self.virtual and self._plan is not None:
+                self._virtual_leader = make_virtual_leader(self.mission, self._plan,
+                                                           self.config.limits, frame)
         return frame
+
+    def _virtual_now(self, now: float) -> LocalState | None:
+        """The virtual leader at ``now`` (valid now: it is computed, not heard), from the
+        GPS time the autopilot's telemetry gives; None before that."""
+        gps_ms = self.state.gps_time_ms(now)
+        if self._virtual_leader is None or gps_ms is None:
+            return None
+        return self._virtual_leader.state_at(gps_ms / 1000.0, t=now)
 
     # -- the tick ----------------------------------------------------------------------
     def tick(self, now: float) -> TickReport:
@@ -226,7 +249,10 @@ class Supervisor:
 
         # the peers, projected to now
         peers = {pid: p.local for pid, p in self.state.peers.items()}
-        leader = peers.get(self.leader_id) if self.leader_id is not None else None
+        if self.virtual:
+            leader = self._virtual_now(now)
+        else:
+            leader = peers.get(self.leader_id) if self.leader_id is not None else None
         leader_age = (now - leader.t) if leader is not None else math.inf
 
         # 1. the modules
@@ -382,9 +408,11 @@ class Supervisor:
         leader_facts = None
         # A leader never heard of is not "lost": the follower waits, unattended (thesis §7.2:
         # "as long as the initial data is not present, the UAV flight is not influenced").
-        if self.leader_id is not None and self.role == "follower" and leader is not None:
+        if (self.leader_id is not None or self.virtual) and self.role == "follower" \
+                and leader is not None:
             leader_facts = LeaderFacts(
-                id=self.leader_id, age=leader_age,
+                id=self.leader_id if self.leader_id is not None else NO_LEADER,
+                age=leader_age,
                 heading=leader.course if leader else math.nan,
                 altitude=leader.z if leader else math.nan,
                 speed=leader.ground_speed if leader else math.nan)
@@ -460,9 +488,12 @@ class Supervisor:
         """Follow ``new_id`` (or lead, if it is this aircraft), in the formation derived for
         it. A leader that gives up the lead drops its leader hold and becomes a follower;
         either way the formation controller starts afresh on the new leader."""
-        formation = self._formation_for(new_id)
+        formation = None if self.virtual else self._formation_for(new_id)
         if formation is None:
             self.counters["leader_change_rejected"] += 1
+            if self.virtual:
+                log.warning("leader change to %s ignored: formation %s has a virtual leader",
+                            new_id, self._plan.name if self._plan else "?")
             return
         me = self.config.aircraft_id
         was_leading = self.role == "leader"

@@ -130,6 +130,15 @@ def assemble(config: Config, *, formation: FormationSpec | None = None,
             f"{src}: aircraft.home: no home to return to: set aircraft.home, a mission (its "
             "home), or a state directory ([state] dir; under systemd its StateDirectory=) so "
             "that home, taken from the first GPS fix, survives a restart in the air")
+    if formation is not None and not formation.has_leader:
+        if mission is None:
+            if config.mission_file is None:
+                problems.append(f"{src}: mission.file: formation {formation.name} has a "
+                                "virtual leader, which flies the mission: one is needed")
+        elif mission.start_time_gps_s is None:
+            problems.append(f"{mission.source or src}: start_time_gps_s: formation "
+                            f"{formation.name} has a virtual leader: the mission must say "
+                            "when it starts (GPS time of week, s)")
     me = None
     if formation is not None:
         try:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -29,6 +29,8 @@ from supervisor.formation.geometry import SlotGeometry
 
 #: Name a slot is relative to when the formation has a virtual leader (``has_leader: false``).
 VIRTUAL = "virtual"
+#: The accepted distance (m) of the slot at the virtual leader itself (``with_virtual_leader``).
+VIRTUAL_SLOT_TOLERANCE_M = 10.0
 #: Metres per unit for the top-level ``units`` key.
 UNITS: dict[str, float] = {"m": 1.0, "ft": 0.3048}
 #: Highest aircraft id (the CAN peer id is 4 bits).
@@ -263,6 +265,24 @@ class FormationSpec:
         doc.update(has_leader=True, drones=drones_out, geometry=slots_out,
                    succession=succession)
         return parse_formation(json.dumps(doc), f"{self.name} (leader {name})")
+
+    def with_virtual_leader(self) -> FormationSpec:
+        """The same formation flown around a virtual leader at the leader's place: the
+        leader becomes a follower whose slot is the virtual leader itself, slots relative to
+        it are relative to the virtual leader; drones, ids and positions unchanged. A
+        formation that already has a virtual leader is returned as is. Re-validated."""
+        if not self.has_leader:
+            return self
+        old = self.leader_name
+        doc = self.to_dict()
+        slots = [_slot_dict(replace(s, relative_to=VIRTUAL) if s.relative_to == old else s)
+                 for s in self.slots.values()]
+        slots.insert(0, {"drone_name": old, "relative_to": VIRTUAL,
+                         "offset": {"along": 0.0, "cross": 0.0, "up": 0.0},
+                         "distance_range": [0.0, VIRTUAL_SLOT_TOLERANCE_M]})
+        doc.update(name=f"{self.name}_virtual", has_leader=False, geometry=slots,
+                   drones=[dict(d, is_leader=False) for d in doc["drones"]])
+        return parse_formation(json.dumps(doc), f"{self.name} (virtual leader)")
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as a JSON-ready dict in the extended format (metres, explicit offsets)."""

@@ -95,7 +95,8 @@ def _latlon(table: Mapping[str, Any], where: str, p: Problems
 
 
 _TOP_KEYS = ("version", "name", "home", "default_speed", "acceptance_radius", "loop", "end",
-             "loiter", "geofence", "waypoints")
+             "loiter", "geofence", "waypoints", "start_time_gps_s")
+GPS_WEEK_S = 604_800.0
 _WP_KEYS = ("lat", "lon", "alt", "speed", "acceptance_radius", "name")
 
 
@@ -125,6 +126,7 @@ def parse_mission(data: Mapping[str, Any], source: str = "<mission>") -> Mission
             home = Home(lat, lon, alt)
 
     default_speed = _number(data, "default_speed", "", p, required=False, positive=True)
+    start = _number(data, "start_time_gps_s", "", p, required=False, lo=0.0, hi=GPS_WEEK_S)
     acc = _number(data, "acceptance_radius", "", p, required=False, positive=True)
     loop = data.get("loop", False)
     if not isinstance(loop, bool):
@@ -185,6 +187,7 @@ def parse_mission(data: Mapping[str, Any], source: str = "<mission>") -> Mission
         home=home, waypoints=tuple(waypoints), default_speed=default_speed,
         acceptance_radius=acc if acc is not None else DEFAULT_ACCEPTANCE_RADIUS_M,
         loop=loop, end=end, loiter=loiter, geofence=fence, name=name, source=source,
+        start_time_gps_s=start,
     )
     validate_mission(mission)
     return mission

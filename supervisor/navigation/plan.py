@@ -94,6 +94,9 @@ class Mission:
     rally_points: tuple[tuple[float, float, float], ...] = ()
     #: What an importer changed or skipped, one line each (e.g. skipped DO_ commands).
     notes: tuple[str, ...] = ()
+    #: GPS time of week (s) at which a virtual leader is at the first waypoint (the fleet's
+    #: shared start, ``supervisor.navigation.virtual_leader``); None: no virtual leader.
+    start_time_gps_s: float | None = None
 
     def frame(self) -> LocalFrame:
         """The local ENU frame at home, in which the route's geometry is computed."""

@@ -70,12 +70,15 @@ class VirtualLeader:
 
     ``frame`` is the local frame of the returned states (default: the mission's home frame);
     two aircraft with different frames get the same geodetic track. ``state_at`` is a pure
-    function: same mission, frame and start time give bit-identical states.
+    function: same mission, frame and start time give bit-identical states. ``z`` is the
+    frame's up (ENU), or with ``amsl`` the altitude AMSL interpolated between the waypoints'
+    own altitudes, as the supervisor's local states carry it (``supervisor.state``).
     """
 
     def __init__(self, mission: Mission, frame: LocalFrame | None = None,
                  start_gps_time_s: float = 0.0, speed: float | None = None,
-                 limits: AircraftLimits | None = None, turn_radius: float | None = None) -> None:
+                 limits: AircraftLimits | None = None, turn_radius: float | None = None,
+                 *, amsl: bool = False) -> None:
         if not math.isfinite(start_gps_time_s):
             raise ValueError(f"start time {start_gps_time_s!r} is not finite")
         self.mission = mission
@@ -100,7 +103,7 @@ class VirtualLeader:
         self.tight_turns: list[int] = []
         self.loop = bool(mission.loop and n >= 2)
         xy = [(p[0], p[1]) for p in pts]
-        z = [p[2] for p in pts]
+        z = [wp.alt_m for wp in mission.waypoints] if amsl else [p[2] for p in pts]
         self._segs: list[_Seg] = []
         self._station_s: list[float] = []
         self._station_z: list[float] = []
