@@ -253,17 +253,25 @@ def test_install_with_venv_runs_the_supervisor(tmp_path: Path) -> None:
     verify_root(root, "uav-supervisor.service")
 
 
-def test_installed_config_with_shipped_formation_checks(tmp_path: Path) -> None:
-    """What ExecStartPre= runs, on the installed config with a shipped formation enabled."""
+def test_installed_config_with_shipped_formation_checks(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """What ExecStartPre= runs (systemd sets $STATE_DIRECTORY), on the installed config with
+    a shipped formation enabled: aircraft "uav1" (id 1) must say which entry is its own (it
+    used to fly drone "2", id 1, without a word)."""
     import sys
 
     root = tmp_path / "root"
     install(root, "--no-venv")
+    (tmp_path / "state").mkdir()
+    monkeypatch.setenv("STATE_DIRECTORY", str(tmp_path / "state"))
     conf = root / "etc/uav-supervisor/supervisor.toml"
     text = conf.read_text()
     assert '# file = "formations/v_3.json"' in text
     conf.write_text(text.replace('# file = "formations/v_3.json"', 'file = "formations/v_3.json"'))
     exe = Path(sys.executable).with_name("supervisor")
+    proc = sh(exe, "check", "--config", conf, check=False)
+    assert proc.returncode == 2 and "formation.drone: 'uav1' is not a drone" in proc.stderr
+    conf.write_text(conf.read_text().replace('# drone = "2"', 'drone = "2"'))
     proc = sh(exe, "check", "--config", conf, check=False)
     assert proc.returncode == 0, proc.stderr
     conf.write_text(conf.read_text().replace("bitrate = 500000", "bitrate = 123"))
