@@ -137,12 +137,12 @@ class Supervisor:
         #: this aircraft's entry in the formation (``supervisor.assembly.my_entry``)
         self.my_name = setup.me.name if setup.me is not None else None
         self._derived: dict[int, FormationSpec] = {}
-        # The succession list this aircraft uses (ids, best rank first): the plan's,
-        # re-ranked only by the operator's change-leader.
         #: a virtual-leader formation (``has_leader: false``): every aircraft follows the
         #: point ``supervisor.formation.virtual`` computes; nobody leads, nobody succeeds
         self.virtual = self._plan is not None and not self._plan.has_leader
         self._virtual_leader: VirtualLeader | None = None
+        # The succession list this aircraft uses (ids, best rank first): the plan's,
+        # re-ranked only by the operator's change-leader (none with a virtual leader).
         self._order: list[int] = [self._plan.drone(n).aircraft_id
                                   for n in self._plan.succession] \
             if self._plan and not self.virtual else []
