@@ -74,10 +74,14 @@ class AutopilotSettings:
 class Fault:
     """A fault injected at ``at_s``: ``leader_lost`` (the leader's radio, or aircraft
     ``aircraft``'s, goes silent until ``until_s``), ``blackout`` (no radio until ``until_s``),
-    ``gps_noise`` (sigma ``value`` m from then on), ``kill_supervisor`` (aircraft ``aircraft``
-    stops its supervisor until ``until_s``), ``gps_error`` (until ``until_s``: a constant
-    offset ``bias_m`` in a direction drawn from the seed, or ``bias_north_m``/``bias_east_m``;
-    a random walk of ``random_walk`` m/sqrt(s); white noise of sigma ``noise`` m)."""
+    ``gps_noise`` (sigma ``value`` m until ``until_s``), ``kill_supervisor`` (aircraft
+    ``aircraft`` stops its supervisor until ``until_s``), ``gps_error`` (until ``until_s``: a
+    constant offset ``bias_m`` in a direction drawn from the seed, or
+    ``bias_north_m``/``bias_east_m``; a random walk of ``random_walk`` m/sqrt(s); white noise
+    of sigma ``noise`` m), ``battery_drain`` (the reported battery falls ``value`` percent per
+    second more than the flight model's until ``until_s``), ``gps_fix_loss`` (no GPS fix
+    reported until ``until_s``). ``aircraft`` None: every aircraft. Each kind honours the
+    keys of ``FAULT_KEYS`` and refuses the others."""
 
     kind: str
     at_s: float
@@ -129,6 +133,9 @@ class Scenario:
     gust_speed: float = 0.0
     gust_period_s: float = 0.0
     autopilot: AutopilotSettings = AutopilotSettings()
+    #: fly the formation around a virtual leader (``[formation] virtual_leader = true``):
+    #: the leader's legs become the shared mission, every aircraft a follower
+    virtual_leader: bool = False
 
     def with_(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (``compare`` swaps the algorithm)."""
@@ -140,7 +147,7 @@ class Scenario:
 _TOP = {"name", "duration_s", "seed", "algorithm", "fdm", "join_s", "formation", "start",
         "leader", "link", "wind", "faults", "autopilot"}
 _FORMATION = {"template", "file", "count", "spacing", "altitude_step", "personal_space",
-              "emergency_space"}
+              "emergency_space", "virtual_leader"}
 _START = {"lat", "lon", "alt", "heading_deg", "speed", "start_error_m"}
 _LEADER = {"legs", "turn_rate_deg_s"}
 _LEG = {"heading_deg", "duration_s", "climb_rate", "speed", "altitude", "turn", "turn_deg"}
@@ -154,7 +161,21 @@ ON_TIMEOUT = ("continue", "loiter", "own_plan")
 _FAULT = {"kind", "at_s", "until_s", "aircraft", "value", "bias_m", "bias_north_m",
           "bias_east_m", "random_walk", "noise"}
 _GPS_ERROR_KEYS = {"bias_m", "bias_north_m", "bias_east_m", "random_walk", "noise"}
-FAULT_KINDS = ("leader_lost", "blackout", "gps_noise", "kill_supervisor", "gps_error")
+#: Every fault kind and the keys it honours (beyond ``kind`` and ``at_s``); any other key is
+#: refused, so a fault never looks stronger than it is. ``REQUIRED`` keys must be given.
+FAULT_KEYS: dict[str, frozenset[str]] = {
+    "leader_lost": frozenset({"until_s", "aircraft"}),
+    "blackout": frozenset({"until_s"}),
+    "gps_noise": frozenset({"until_s", "aircraft", "value"}),
+    "kill_supervisor": frozenset({"until_s", "aircraft"}),
+    "gps_error": frozenset({"until_s", "aircraft"} | _GPS_ERROR_KEYS),
+    "battery_drain": frozenset({"until_s", "aircraft", "value"}),
+    "gps_fix_loss": frozenset({"until_s", "aircraft"}),
+}
+REQUIRED_FAULT_KEYS: dict[str, tuple[str, ...]] = {
+    "gps_noise": ("value",), "kill_supervisor": ("aircraft",), "battery_drain": ("value",),
+}
+FAULT_KINDS = tuple(FAULT_KEYS)
 TEMPLATES = ("line_astern", "v", "box", "finger_right", "finger_left", "echelon_right",
              "echelon_left")
 
@@ -302,9 +323,13 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         ac = t.get("aircraft")
         if ac is not None and (not isinstance(ac, int) or isinstance(ac, bool)):
             p.problems.append(f"{w}.aircraft: must be an integer aircraft id, got {ac!r}")
-        extra = sorted(x for x in _GPS_ERROR_KEYS if x in t)
-        if k != "gps_error" and extra:
-            p.problems.append(f"{w}.{extra[0]}: only for kind = \"gps_error\"")
+        if k in FAULT_KEYS:
+            for key in sorted(set(t) - FAULT_KEYS[k] - {"kind", "at_s"}):
+                p.problems.append(f"{w}.{key}: not a key of kind = \"{k}\" (its keys: "
+                                  f"{', '.join(sorted(FAULT_KEYS[k]))})")
+            for key in REQUIRED_FAULT_KEYS.get(k, ()):
+                if key not in t:
+                    p.problems.append(f"{w}.{key}: required for kind = \"{k}\"")
         at = p.num(t, "at_s", w, None, 0)
         until = p.num(t, "until_s", w, math.inf, 0) if "until_s" in t else math.inf
         if until <= at:
@@ -319,8 +344,11 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         if k == "gps_error" and not (bias or walk or noise or bias_n or bias_e):
             p.problems.append(f"{w}: a gps_error needs bias_m, bias_north_m/bias_east_m, "
                               "random_walk or noise")
+        value = p.num(t, "value", w, 0.0, 0)
+        if k in ("gps_noise", "battery_drain") and "value" in t and value <= 0.0:
+            p.problems.append(f"{w}.value: must be > 0")
         faults.append(Fault(str(k), at, until, int(ac) if isinstance(ac, int) else None,
-                            p.num(t, "value", w, 0.0, 0), bias, bias_n, bias_e, walk, noise))
+                            value, bias, bias_n, bias_e, walk, noise))
     north, east = p.wind(wind, "wind")
     changes = []
     raw_changes = wind.get("changes", [])
@@ -373,6 +401,10 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
     if not isinstance(seed, int) or isinstance(seed, bool):
         p.problems.append("seed: must be an integer")
         seed = 1
+    virtual = f.get("virtual_leader", False)
+    if not isinstance(virtual, bool):
+        p.problems.append(f"formation.virtual_leader: must be true or false, got {virtual!r}")
+        virtual = False
     count = f.get("count", 3)
     if not isinstance(count, int) or not 2 <= count <= 16:
         p.problems.append(f"formation.count: {count!r} is not an integer in [2, 16]")
@@ -404,8 +436,13 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         join_s=p.num(data, "join_s", "", 60.0, 0.0, 3600.0),
         leader_turn=turn,
         wind_changes=tuple(changes), gust_speed=gust_speed, gust_period_s=gust_period,
-        autopilot=autopilot,
+        autopilot=autopilot, virtual_leader=virtual,
     )
+    if virtual:
+        for i, fl in enumerate(sc.faults):
+            if fl.kind == "leader_lost" and fl.aircraft is None:
+                p.problems.append(f"faults[{i}].aircraft: required with a virtual leader (it "
+                                  "has no radio to silence)")
     if p.problems:
         raise ScenarioError("\n".join(f"{source}: {x}" for x in p.problems))
     return sc

@@ -22,17 +22,20 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from supervisor import command as cmdlib
-from supervisor.avoidance import AvoidanceParams, CollisionAvoidance, Threat
+from supervisor.assembly import assemble
+from supervisor.avoidance import CollisionAvoidance, Threat
 from supervisor.config import Config
 from supervisor.errors import FormationError
 from supervisor.faults import fault_signals, fault_values
-from supervisor.formation import make_controller, templates
+from supervisor.formation import templates
 from supervisor.formation.base import FormationOutput
 from supervisor.formation.geometry import SlotGeometry
-from supervisor.formation.margins import AGE_MARGIN_PER_S
-from supervisor.formation.spec import DroneSpec, FormationSpec, load_formation
+from supervisor.formation.spec import DroneSpec, FormationSpec
 from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_turn_limit
+from supervisor.formation.virtual import make_virtual_leader
 from supervisor.geodesy import LocalFrame
+from supervisor.home import HomeStore
+from supervisor.io.codes import status_codes
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
 from supervisor.logs import RateLimitedLogger, log_once
@@ -50,7 +53,8 @@ from supervisor.model import (
 from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.guidance import clamp_speed
-from supervisor.navigation.mission import Mission, load_mission
+from supervisor.navigation.plan import LoiterSpec, Mission
+from supervisor.navigation.virtual_leader import VirtualLeader
 from supervisor.periodic import Periodic
 from supervisor.rules import (
     Decision,
@@ -80,13 +84,6 @@ def rules_dir(config: Config) -> Path:
     return config.rules_dir or SHIPPED_RULES
 
 NO_LEADER = 31
-
-MODULE_CODES = {Module.NONE: 0, Module.FORMATION: 1, Module.COLLISION_AVOIDANCE: 2,
-                Module.NAVIGATION: 3, Module.BLEND: 4, Module.FAILSAFE: 5}
-MODE_CODES = {Mode.UNATTENDED: 0, Mode.SYNCHRONIZATION: 1, Mode.MAINTAIN: 2,
-              Mode.COLLISION_AVOIDANCE: 3, Mode.NAVIGATION: 4, Mode.FAILSAFE: 5}
-OPERATOR_NAMES = {1: "agent-on", 2: "agent-off", 3: "return-home", 4: "change-formation",
-                  5: "change-leader", 6: "resume"}
 
 
 @dataclass
@@ -125,44 +122,38 @@ class Supervisor:
                  mission: Mission | None = None, engine: RuleEngine | None = None) -> None:
         self.config = config
         self.io = io
+        #: the heartbeat's and the operator's code tables, from the contract's DBC
+        self.codes = status_codes(io.contract)
+        setup = assemble(config, formation=formation, mission=mission)
         # The flight plan's formation: the formation for any leader is derived from it
         # (``_formation_for``), so an old leader coming back gets its slots back.
-        self._plan = formation or (
-            load_formation(config.formation_file) if config.formation_file else None)
+        self._plan = setup.formation
         self.formation = self._plan
+        #: this aircraft's entry in the formation (``supervisor.assembly.my_entry``)
+        self.my_name = setup.me.name if setup.me is not None else None
         self._derived: dict[int, FormationSpec] = {}
+        #: a virtual-leader formation (``has_leader: false``): every aircraft follows the
+        #: point ``supervisor.formation.virtual`` computes; nobody leads, nobody succeeds
+        self.virtual = self._plan is not None and not self._plan.has_leader
+        self._virtual_leader: VirtualLeader | None = None
         # The succession list this aircraft uses (ids, best rank first): the plan's,
-        # re-ranked only by the operator's change-leader.
+        # re-ranked only by the operator's change-leader (none with a virtual leader).
         self._order: list[int] = [self._plan.drone(n).aircraft_id
-                                  for n in self._plan.succession] if self._plan else []
-        self.mission = mission or (load_mission(config.mission_file) if config.mission_file
-                                   else None)
+                                  for n in self._plan.succession] \
+            if self._plan and not self.virtual else []
+        self.mission = setup.mission
         frame = None
         if config.home is not None:
             frame = LocalFrame(*config.home)
         elif self.mission is not None:
             frame = self.mission.frame()
-        self.state = StateManager(io, config.aircraft_id, config.limits, frame)
+        store = HomeStore(config.state_dir) if config.state_dir and frame is None else None
+        self.state = StateManager(io, config.aircraft_id, config.limits, frame, home_store=store)
         # fault name -> its SUP_Status signal, from the DBC (supervisor.faults)
         self.fault_signals = fault_signals(io.contract.by_name["SUP_Status"])
         self.engine = engine or RuleEngine(rules_dir(config))
-        fparams = dict(config.params.get("formation", {}))
-        if config.algorithm == "predictive":
-            # one notion of "stale" and "lost" for the controller and the rules' failsafes
-            fparams.setdefault("stale_after_s", config.timeouts.leader_stale_s)
-            fparams.setdefault("lost_after_s", config.timeouts.leader_lost_s)
-        self.controller = make_controller(config.algorithm, config.limits, **fparams)
-        me = self._me()
-        ps = me.personal_space if me else 20.0
-        es = me.emergency_space if me else 10.0
-        aparams = dict(config.params.get("avoidance", {}))
-        # Peers are dead-reckoned from their time of validity with a turn-rate model; on the
-        # bench its error stays within a few metres at 3 s of age, so the age margin can be
-        # far below the module's stand-alone default without eating the slots' spacing.
-        aparams.setdefault("margin_per_second_of_age", AGE_MARGIN_PER_S)
-        self.avoidance = CollisionAvoidance(
-            config.aircraft_id, config.limits,
-            AvoidanceParams(personal_space=ps, emergency_space=es, **aparams))
+        self.controller = setup.controller
+        self.avoidance = CollisionAvoidance(config.aircraft_id, config.limits, setup.avoidance)
         self.route: RouteFollower | None = None
         self.geofence: Geofence | None = None
         self.leader_id: int | None = self._initial_leader()
@@ -174,6 +165,8 @@ class Supervisor:
         self._own_state_due = Periodic(1.0 / config.own_state_hz)
         self._last_tick: float | None = None
         self._loiter_center: tuple[float, float] | None = None
+        self._failsafe_alt: float | None = None
+        self._home_target: tuple[float, float, float | None] | None = None
         self._hold: Proposal | None = None
         self._lead_hold: Proposal | None = None
         self.wind = WindEstimator()
@@ -185,18 +178,19 @@ class Supervisor:
         self.last: TickReport | None = None
         self._changes = RateLimitedLogger(log, interval_s=10.0)
         self._closed = False
-        t = config.timeouts
-        self._rule_config = RuleConfig(
-            leader_stale_s=t.leader_stale_s, leader_lost_s=t.leader_lost_s,
-            hold_s=t.leader_hold_s, loiter_s=t.loiter_s, telemetry_stale_s=t.telemetry_stale_s,
-            low_battery_percent=config.low_battery_percent,
-            succession_grace_s=t.succession_grace_s, rejoin_confirm_s=t.rejoin_confirm_s)
+        self._rule_config = RuleConfig.from_timeouts(config.timeouts,
+                                                     config.low_battery_percent)
 
     # -- formation bookkeeping ---------------------------------------------------------
     def _me(self) -> DroneSpec | None:
-        if self.formation is None:
+        """This aircraft's entry in the formation flown now (found by the name chosen at
+        start-up: every derived or reshaped formation keeps the names)."""
+        if self.formation is None or self.my_name is None:
             return None
-        return self.formation.drone_by_id(self.config.aircraft_id)
+        try:
+            return self.formation.drone(self.my_name)
+        except KeyError:
+            return None
 
     def _initial_leader(self) -> int | None:
         if self.formation is None:
@@ -206,8 +200,13 @@ class Supervisor:
 
     @property
     def role(self) -> str:
-        """``leader``, ``follower`` or ``none`` (no formation)."""
-        if self.formation is None or self.leader_id is None:
+        """``leader``, ``follower`` or ``none`` (no formation); in a virtual-leader
+        formation every aircraft is a follower."""
+        if self.formation is None:
+            return "none"
+        if self.virtual:
+            return "follower"
+        if self.leader_id is None:
             return "none"
         return "leader" if self.leader_id == self.config.aircraft_id else "follower"
 
@@ -216,7 +215,18 @@ class Supervisor:
         if frame is not None and self.mission is not None and self.route is None:
             self.route = RouteFollower(self.mission, frame, self.config.limits)
             self.geofence = Geofence.from_mission(self.mission, frame)
+            if self.virtual and self._plan is not None:
+                self._virtual_leader = make_virtual_leader(self.mission, self._plan,
+                                                           self.config.limits, frame)
         return frame
+
+    def _virtual_now(self, now: float) -> LocalState | None:
+        """The virtual leader at ``now`` (valid now: it is computed, not heard), from the
+        GPS time the autopilot's telemetry gives; None before that."""
+        gps_ms = self.state.gps_time_ms(now)
+        if self._virtual_leader is None or gps_ms is None:
+            return None
+        return self._virtual_leader.state_at(gps_ms / 1000.0, t=now)
 
     # -- the tick ----------------------------------------------------------------------
     def tick(self, now: float) -> TickReport:
@@ -238,7 +248,10 @@ class Supervisor:
 
         # the peers, projected to now
         peers = {pid: p.local for pid, p in self.state.peers.items()}
-        leader = peers.get(self.leader_id) if self.leader_id is not None else None
+        if self.virtual:
+            leader = self._virtual_now(now)
+        else:
+            leader = peers.get(self.leader_id) if self.leader_id is not None else None
         leader_age = (now - leader.t) if leader is not None else math.inf
 
         # 1. the modules
@@ -319,6 +332,10 @@ class Supervisor:
             faults.add("no_gps_time")
         if self.state.failing_peers:
             faults.add("peer_implausible")
+        if self.engine.last_reload_error is not None:
+            faults.add("rules_reload_failed")  # until a reload succeeds
+        if self._silent_members(now):
+            faults.add("link_degraded")
         report = TickReport(now, state, decision, cmd, formation_out, len(threats), worst,
                             faults)
         if self._heartbeat.due(now):
@@ -347,6 +364,18 @@ class Supervisor:
                            self.config.aircraft_id, r.state.name.lower(), r.mode.value,
                            r.module.value, "in control" if r.command.in_control
                            else "control released", was, why, now=r.now)
+
+    def _silent_members(self, now: float) -> list[int]:
+        """Aircraft of the formation plan heard on the radio before and silent now for
+        longer than ``timeouts.leader_stale_s`` (the ``link_degraded`` fault: the picture
+        the formation flies on has a hole, whether or not that aircraft is the leader)."""
+        if self._plan is None:
+            return []
+        limit = self.config.timeouts.leader_stale_s
+        me = self.config.aircraft_id
+        return [d.aircraft_id for d in self._plan.drones
+                if d.aircraft_id != me and d.aircraft_id in self.state.peers
+                and now - self.state.peers[d.aircraft_id].local.t > limit]
 
     def _refresh_leading(self) -> None:
         """What leading the formation implies, recomputed whenever the formation or the
@@ -396,9 +425,11 @@ class Supervisor:
         leader_facts = None
         # A leader never heard of is not "lost": the follower waits, unattended (thesis §7.2:
         # "as long as the initial data is not present, the UAV flight is not influenced").
-        if self.leader_id is not None and self.role == "follower" and leader is not None:
+        if (self.leader_id is not None or self.virtual) and self.role == "follower" \
+                and leader is not None:
             leader_facts = LeaderFacts(
-                id=self.leader_id, age=leader_age,
+                id=self.leader_id if self.leader_id is not None else NO_LEADER,
+                age=leader_age,
                 heading=leader.course if leader else math.nan,
                 altitude=leader.z if leader else math.nan,
                 speed=leader.ground_speed if leader else math.nan)
@@ -414,7 +445,7 @@ class Supervisor:
             target = int(ev.values["TargetAircraft"])
             if target not in (255, self.config.aircraft_id):
                 continue
-            name = OPERATOR_NAMES.get(int(ev.values["Command"]))
+            name = self.codes.operator.get(int(ev.values["Command"]))
             if name is None:
                 self.counters["operator_unknown"] += 1
                 continue
@@ -474,9 +505,12 @@ class Supervisor:
         """Follow ``new_id`` (or lead, if it is this aircraft), in the formation derived for
         it. A leader that gives up the lead drops its leader hold and becomes a follower;
         either way the formation controller starts afresh on the new leader."""
-        formation = self._formation_for(new_id)
+        formation = None if self.virtual else self._formation_for(new_id)
         if formation is None:
             self.counters["leader_change_rejected"] += 1
+            if self.virtual:
+                log.warning("leader change to %s ignored: formation %s has a virtual leader",
+                            new_id, self._plan.name if self._plan else "?")
             return
         me = self.config.aircraft_id
         was_leading = self.role == "leader"
@@ -617,6 +651,8 @@ class Supervisor:
                  leader: LocalState | None) -> Command:
         if not d.in_control or d.action == "release":
             self._loiter_center = None
+            self._failsafe_alt = None
+            self._home_target = None
             self._hold = None
             return Command.release()
         lim = self.config.limits
@@ -635,15 +671,28 @@ class Supervisor:
             return cmdlib.from_proposal(self._hold)
         self._hold = None
         if d.action in ("loiter", "return_home") and own is not None:
-            alt = own.z
+            radius, direction = self._loiter_spec()
+            fs_alt = self.config.failsafe.altitude_m
+            if self._failsafe_alt is None:
+                self._failsafe_alt = own.z  # held, not re-read every tick
+            alt = fs_alt if fs_alt is not None else self._failsafe_alt
             if d.action == "loiter":
+                self._home_target = None
                 if self._loiter_center is None:
                     self._loiter_center = (own.x, own.y)
-                p = loiter(own, self._loiter_center, 80.0, 1, alt, lim.cruise_speed, lim)
+                p = loiter(own, self._loiter_center, radius, direction, alt, lim.cruise_speed,
+                           lim)
             else:
-                home = self.route.home_xy if self.route is not None else (0.0, 0.0)
-                p = return_home(own, home, alt, lim.cruise_speed, 80.0, 1, lim)
+                self._loiter_center = None
+                if self._home_target is None:
+                    self._home_target = self._nearest_home(own)
+                hx, hy, h_alt = self._home_target
+                if fs_alt is None and h_alt is not None:
+                    alt = h_alt
+                p = return_home(own, (hx, hy), alt, lim.cruise_speed, radius, direction, lim)
             return cmdlib.from_proposal(p)
+        self._failsafe_alt = None
+        self._home_target = None
         self._loiter_center = None
         if d.module == Module.BLEND:
             # Collision avoidance already chose the flyable command closest to the
@@ -654,6 +703,34 @@ class Supervisor:
                 return cmdlib.from_proposal(ca)
             return cmdlib.blend(proposals, d.weights)
         return cmdlib.from_proposal(proposals.get(d.module))
+
+    def _loiter_spec(self) -> tuple[float, int]:
+        """Failsafe loiter radius (m) and direction (+1 clockwise): ``[failsafe]`` of the
+        config, else the mission's ``[loiter]``, else its defaults."""
+        fs = self.config.failsafe
+        spec = self.mission.loiter if self.mission is not None else LoiterSpec()
+        radius = fs.loiter_radius_m if fs.loiter_radius_m is not None else spec.radius_m
+        direction = (fs.loiter_direction if fs.loiter_direction is not None
+                     else spec.direction)
+        return radius, direction
+
+    def _nearest_home(self, own: LocalState) -> tuple[float, float, float | None]:
+        """Where a return home goes (local x, y and the altitude to fly there, None: keep
+        the failsafe's): the mission's rally point nearest to ``own``, else home (the
+        mission's, else the local frame's origin: ``aircraft.home``, the stored or the
+        first fix)."""
+        frame = self.state.frame
+        if self.mission is not None and self.mission.rally_points and frame is not None:
+            best = None
+            for lat, lon, alt in self.mission.rally_points:
+                e, n, _ = frame.to_enu(lat, lon, alt)
+                d = math.hypot(float(e) - own.x, float(n) - own.y)
+                if best is None or d < best[0]:
+                    best = (d, float(e), float(n), alt)
+            if best is not None:
+                return best[1], best[2], best[3]
+        hx, hy = self.route.home_xy if self.route is not None else (0.0, 0.0)
+        return hx, hy, None
 
     def _sup_state(self, d: Decision, faults: set[str], own: object) -> SupState:
         if not self.agent_enabled:
@@ -681,12 +758,12 @@ class Supervisor:
                      "in SUP_Status of %s: not sent", ", ".join(sorted(unknown)),
                      self.io.contract.path)
         self.io.send("SUP_Status", {
-            "SupState": int(r.state), "ActiveModule": MODULE_CODES[r.module],
-            "FormationMode": MODE_CODES[r.mode],
+            "SupState": self.codes.state[r.state], "ActiveModule": self.codes.module[r.module],
+            "FormationMode": self.codes.mode[r.mode],
             **fault_values(self.fault_signals, r.faults),
             "LeaderId": self.leader_id if self.leader_id is not None else NO_LEADER,
             "AircraftId": self.config.aircraft_id,
-            "Role": {"none": 0, "leader": 1, "follower": 2}[self.role],
+            "Role": self.codes.role[self.role],
         })
 
     def _send_counters(self) -> None:
@@ -698,14 +775,23 @@ class Supervisor:
             "RuleFaults": min(self.engine.faults.fallbacks, 255),
         })
 
-    def release(self) -> None:
-        """Send a last command and heartbeat that hand control back to the autopilot."""
+    def release(self, now: float | None = None, state: SupState = SupState.AGENT_OFF) -> None:
+        """Hand control back to the autopilot: a release command, and a heartbeat with
+        ``state``: AGENT_OFF when the service stops, FAULT when a tick failed (the loop's
+        escalation). With ``now`` the heartbeat keeps its rate (a loop releasing every tick
+        does not send ten heartbeats a second); without it, it goes now."""
         self.io.send("SUP_Command", cmdlib.command_values(Command.release()))
-        if self.last is not None:
-            self.last.faults.add("agent_off")
-            self._send_status(TickReport(self.last.now, SupState.AGENT_OFF, None,
-                                         Command.release(), None, 0, Zone.FAR,
-                                         self.last.faults))
+        if state is SupState.AGENT_OFF and self.last is None:
+            return  # never ticked: nothing said yet that needs correcting
+        if now is not None and not self._heartbeat.due(now):
+            return
+        last = self.last
+        faults = set(last.faults) if last is not None else set()
+        if state is SupState.AGENT_OFF:
+            faults.add("agent_off")
+        t = now if now is not None else (last.now if last is not None else 0.0)
+        self._send_status(TickReport(t, state, None, Command.release(), None, 0, Zone.FAR,
+                                     faults))
 
     def status_text(self) -> str:
         """One line for systemd's STATUS= and the log."""

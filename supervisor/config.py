@@ -18,37 +18,35 @@ from typing import Any
 from supervisor.errors import ConfigError
 from supervisor.io.bus import KNOWN_INTERFACES, BusConfig
 from supervisor.model import AircraftLimits
+from supervisor.timeouts import LOW_BATTERY_PERCENT, Timeouts
+
+__all__ = ["Config", "ConfigProblems", "Timeouts", "load_config", "parse_config"]
 
 FORMATION_ALGORITHMS = ("predictive", "thesis")
 
 
 class ConfigProblems(ConfigError):
-    """Several problems in one config file; ``problems`` holds one line each."""
+    """Several problems in one config file (or the files it names); ``problems`` holds one
+    line each, prefixed with ``source`` when given (else each line names its own file)."""
 
-    def __init__(self, source: str, problems: list[str]) -> None:
-        self.problems = [f"{source}: {p}" for p in problems]
+    def __init__(self, source: str | None, problems: list[str]) -> None:
+        self.problems = [f"{source}: {p}" if source is not None else p for p in problems]
         super().__init__("\n".join(self.problems))
 
 
 @dataclass(frozen=True, slots=True)
-class Timeouts:
-    """Data ages (s) that trigger the failsafe stages; see rules/README.md.
+class Failsafe:
+    """How this aircraft flies its failsafe loiter and return home (``[failsafe]``).
 
-    Succession (``rules/succession.clp``): the k-th successor of a lost leader elects itself
-    after ``leader_lost_s + (k - 1) * succession_grace_s`` (the grace must exceed a radio
-    broadcast period plus the link latency, so the first successor is heard first); a
-    better-ranked aircraft heard with fresh data for ``rejoin_confirm_s`` takes the lead
-    back (against flapping on a lossy link).
+    ``None`` leaves the value to the mission (``[loiter] radius``/``direction``), else the
+    defaults: radius ``DEFAULT_LOITER_RADIUS_M``, clockwise, and the altitude flown when the
+    failsafe began. ``altitude_m`` (AMSL) is per aircraft, so a fleet can loiter stacked.
+    ``loiter_direction`` is +1 clockwise, -1 counter-clockwise.
     """
 
-    telemetry_stale_s: float = 1.0
-    leader_stale_s: float = 5.0
-    leader_hold_s: float = 10.0
-    loiter_s: float = 60.0
-    leader_lost_s: float = 15.0
-    ready_grace_s: float = 10.0
-    succession_grace_s: float = 3.0
-    rejoin_confirm_s: float = 2.0
+    loiter_radius_m: float | None = None
+    loiter_direction: int | None = None
+    altitude_m: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,6 +71,10 @@ class Config:
     low_battery_percent: float
     home: tuple[float, float, float] | None
     params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    failsafe: Failsafe = field(default_factory=Failsafe)
+    #: where the home taken from the first GPS fix is kept across restarts (``[state] dir``,
+    #: default: systemd's ``$STATE_DIRECTORY`` as passed to ``load_config``)
+    state_dir: Path | None = None
 
 
 _SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], bool]]] = {
@@ -94,6 +96,9 @@ _SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], bool]]] = {
     "timeouts": {k: ((int, float), False) for k in Timeouts.__dataclass_fields__},
     "battery": {"low_percent": ((int, float), False)},
     "avoidance": {"params": (dict, False)},
+    "failsafe": {"loiter_radius_m": ((int, float), False), "loiter_direction": (str, False),
+                 "altitude_m": ((int, float), False)},
+    "state": {"dir": (str, False)},
 }
 
 
@@ -167,8 +172,25 @@ class _Reader:
         return p
 
 
-def parse_config(data: dict[str, Any], source: Path) -> Config:
-    """Validate parsed TOML ``data`` read from ``source``."""
+def _failsafe(r: _Reader) -> Failsafe:
+    radius = alt = direction = None
+    if r.get("failsafe", "loiter_radius_m", None) is not None:
+        radius = r.number("failsafe", "loiter_radius_m", 80.0, 20.0, 5000.0)
+    raw = r.get("failsafe", "loiter_direction", None)
+    if raw is not None:
+        direction = {"cw": 1, "ccw": -1}.get(raw)
+        if direction is None:
+            r.problems.append(f'failsafe.loiter_direction: must be "cw" or "ccw", not {raw!r}')
+    if r.get("failsafe", "altitude_m", None) is not None:
+        alt = r.number("failsafe", "altitude_m", 0.0, -500.0, 12_000.0)
+    return Failsafe(radius, direction, alt)
+
+
+def parse_config(data: dict[str, Any], source: Path, *,
+                 state_directory: str | None = None) -> Config:
+    """Validate parsed TOML ``data`` read from ``source``. ``state_directory`` is the state
+    directory when the config names none (``supervisor run`` passes systemd's
+    ``$STATE_DIRECTORY``)."""
     r = _Reader(data, source.parent)
     r.check_shape()
     name = r.get("aircraft", "name", "")
@@ -254,6 +276,12 @@ def parse_config(data: dict[str, Any], source: Path) -> Config:
     rules_dir = r.path("rules", "dir", must_be_dir=True)
     mission_file = r.path("mission", "file")
     dbc = r.path("can", "dbc")
+    failsafe = _failsafe(r)
+    state_dir = r.path("state", "dir", must_be_dir=True)
+    if state_dir is None and state_directory:
+        state_dir = Path(state_directory)
+        if not state_dir.is_dir():
+            r.problems.append(f"state directory {state_dir} ($STATE_DIRECTORY) does not exist")
     if r.problems:
         raise ConfigProblems(str(source), r.problems)
     return Config(
@@ -261,14 +289,17 @@ def parse_config(data: dict[str, Any], source: Path) -> Config:
         formation_file=formation_file, formation_drone=r.get("formation", "drone", name),
         algorithm=algorithm, rules_dir=rules_dir, mission_file=mission_file, loop_hz=loop_hz,
         heartbeat_hz=heartbeat_hz, own_state_hz=own_state_hz, limits=limits, timeouts=timeouts,
-        low_battery_percent=r.number("battery", "low_percent", 20.0, 0.0, 100.0), home=home,
+        low_battery_percent=r.number("battery", "low_percent", LOW_BATTERY_PERCENT, 0.0,
+                                     100.0), home=home,
         params={"formation": r.get("formation", "params", {}),
                 "avoidance": r.get("avoidance", "params", {})},
+        failsafe=failsafe, state_dir=state_dir,
     )
 
 
-def load_config(path: str | Path) -> Config:
-    """Read and validate the config file at ``path``."""
+def load_config(path: str | Path, *, state_directory: str | None = None) -> Config:
+    """Read and validate the config file at ``path`` (``state_directory``: see
+    :func:`parse_config`)."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -280,4 +311,4 @@ def load_config(path: str | Path) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"TOML syntax error: {exc}", str(p)) from exc
-    return parse_config(data, p)
+    return parse_config(data, p, state_directory=state_directory)

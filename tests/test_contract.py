@@ -75,7 +75,18 @@ def test_bus_load_for_16_aircraft_is_under_40_percent() -> None:
     assert load < 0.40
 
 
+def _crc8_bitwise(data: bytes) -> int:
+    """CRC-8 SAE J1850 the slow way: polynomial 0x1D, initial 0xFF, final XOR 0xFF."""
+    crc = 0xFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc ^ 0xFF
+
+
 def test_crc8_check_value() -> None:
+    assert _crc8_bitwise(b"123456789") == 0x4B  # the reference meets the standard's check
     assert e2e.crc8_j1850(b"123456789") == 0x4B
 
 
@@ -161,8 +172,9 @@ def test_packaged_dbc_is_the_contract() -> None:
 @given(st.integers(0, 0x7FF), st.binary(min_size=1, max_size=12))
 def test_frame_crc_is_crc8_over_data_id_and_payload_after_byte_0(data_id: int,
                                                                  payload: bytes) -> None:
-    """The unrolled 8-byte path and the general loop both equal the plain CRC-8."""
-    expected = e2e.crc8_j1850(bytes([data_id & 0xFF, data_id >> 8]) + payload[1:])
+    """The unrolled 8-byte path and the general loop both equal CRC-8 SAE J1850, computed
+    bit by bit here (the reference is not the table-driven code under test)."""
+    expected = _crc8_bitwise(bytes([data_id & 0xFF, data_id >> 8]) + payload[1:])
     assert e2e.frame_crc(data_id, payload) == expected
     if len(payload) >= 2:
         r = e2e.E2EReceiver(data_id)
@@ -170,3 +182,34 @@ def test_frame_crc_is_crc8_over_data_id_and_payload_after_byte_0(data_id: int,
         assert r.check(forged) is not e2e.Check.CRC
         assert e2e.E2EReceiver(data_id).check(bytes([expected ^ 1]) + payload[1:]) \
             is e2e.Check.CRC
+
+
+def test_status_codes_are_the_dbcs_value_tables() -> None:
+    from supervisor.io.codes import status_codes
+    from supervisor.model import Mode, Module, SupState
+
+    c = Contract.load(DBC)
+    codes = status_codes(c)
+    status = c.by_name["SUP_Status"]
+
+    def table(signal: str) -> dict[str, int]:
+        choices = status.get_signal_by_name(signal).choices or {}
+        return {str(n): int(k) for k, n in choices.items()}
+
+    assert {m.value.upper(): k for m, k in codes.module.items()} == table("ActiveModule")
+    assert {m.value.upper(): k for m, k in codes.mode.items()} == table("FormationMode")
+    assert {s.name: k for s, k in codes.state.items()} == table("SupState")
+    assert {s.name: int(s) for s in SupState} == table("SupState")
+    assert {r.upper(): k for r, k in codes.role.items()} == table("Role")
+    assert codes.module[Module.BLEND] == 4 and codes.mode[Mode.MAINTAIN] == 2
+    assert codes.operator[2] == "agent-off"
+
+
+def test_a_dbc_without_a_code_the_supervisor_needs_is_refused(tmp_path: Path) -> None:
+    from supervisor.io.codes import status_codes
+
+    text = DBC.read_text().replace(' 4 "BLEND"', "")
+    assert text != DBC.read_text()
+    (tmp_path / "x.dbc").write_text(text)
+    with pytest.raises(ContractError, match=r"SUP_Status\.ActiveModule: .* no BLEND"):
+        status_codes(Contract.load(tmp_path / "x.dbc"))

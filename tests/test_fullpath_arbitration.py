@@ -20,6 +20,7 @@ from __future__ import annotations
 import itertools
 import logging
 import math
+import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +29,7 @@ from typing import Any
 import can
 import pytest
 
-from supervisor.app import MODE_CODES, MODULE_CODES, Supervisor
+from supervisor.app import Supervisor
 from supervisor.config import parse_config
 from supervisor.faults import fault_signals
 from supervisor.formation.spec import FormationSpec, load_formation
@@ -36,12 +37,14 @@ from supervisor.formation.templates import KINDS
 from supervisor.formation.turns import formation_turn_rate
 from supervisor.geodesy import LocalFrame
 from supervisor.io.bus import BusConfig
+from supervisor.io.codes import shipped_codes
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
 from supervisor.model import AircraftLimits, Mode, Module, SupState
 from supervisor.navigation.mission import Mission, parse_mission
 
 DATA = Path(__file__).resolve().parents[1] / "supervisor" / "data"
+MODULE_CODES, MODE_CODES = shipped_codes().module, shipped_codes().mode
 RULES_DIR = Path(__file__).resolve().parents[1] / "rules"
 HOME = (45.0, 25.0, 300.0)  # lat, lon, alt (m AMSL): the local frame's origin
 GPS_EPOCH_MS = 345_600_000  # far from the GPS week rollover
@@ -51,7 +54,7 @@ SPEED = 20.0
 SLOT_ALONG = -35.35533905932738  # drone "2"'s slot behind the leader (v_3)
 SLOT_CROSS = 35.35533905932738  # and to its right
 
-# operator command codes of GND_OperatorCommand.Command (see supervisor.app.OPERATOR_NAMES)
+# operator command codes of GND_OperatorCommand.Command (see supervisor.io.codes)
 AGENT_ON, AGENT_OFF, RETURN_HOME, CHANGE_FORMATION, CHANGE_LEADER, RESUME = 1, 2, 3, 4, 5, 6
 # SUP_Status.Role
 ROLE_LEADER, ROLE_FOLLOWER = 1, 2
@@ -850,3 +853,42 @@ def test_leader_returns_to_its_route_at_the_formation_turn_rate_after_avoidance(
     steps = [abs(angle_diff(b.heading, a.heading)) for (_, a), (_, b)
              in itertools.pairwise(rows[last_ca + 5:]) if a.in_control and b.in_control]
     assert max(steps) <= limit + 0.05, (max(steps), limit)
+
+
+def test_link_degraded_while_a_formation_member_is_silent(
+        rig_factory: Any, v3: FormationSpec) -> None:
+    rig = rig_factory(formation=v3)
+    flight = in_formation_flight(rig)
+    flight.run(1.0)
+    assert not fault(flight.status(), "link_degraded")
+    flight.heard.discard(2)  # aircraft 2's broadcasts stop; the leader is still heard
+    stale = rig.config.timeouts.leader_stale_s
+    flight.run(stale - 1.0)
+    assert not fault(flight.status(), "link_degraded")
+    flight.run(2.0)
+    st = flight.status()
+    assert fault(st, "link_degraded") and not fault(st, "leader_stale")
+    flight.heard.add(2)
+    flight.run(1.0)
+    assert not fault(flight.status(), "link_degraded")
+
+
+def test_rules_reload_failed_while_the_last_reload_was_rejected(
+        rig_factory: Any, v3: FormationSpec, tmp_path: Path) -> None:
+    rules = tmp_path / "rules"
+    shutil.copytree(DATA / "rules", rules, ignore=shutil.ignore_patterns("tests"))
+    rig = rig_factory(formation=v3, rules_dir=rules)
+    flight = in_formation_flight(rig)
+    flight.run(1.0)
+    assert not fault(flight.status(), "rules_reload_failed")
+    good = (rules / "bookkeeping.clp").read_text()
+    (rules / "bookkeeping.clp").write_text(good + "\n(defrule broken\n")
+    assert rig.sup is not None and not rig.sup.engine.reload()
+    flight.run(1.0)
+    st = flight.status()
+    assert fault(st, "rules_reload_failed")
+    assert st["ActiveModule"] == MODULE_CODES[Module.FORMATION]  # the old rules still run
+    (rules / "bookkeeping.clp").write_text(good)
+    assert rig.sup.engine.reload()
+    flight.run(1.0)
+    assert not fault(flight.status(), "rules_reload_failed")

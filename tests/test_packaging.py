@@ -44,3 +44,11 @@ def test_every_declared_dependency_is_used() -> None:
                        for p in (root / d).rglob("*.py"))
     for dist, module in imports.items():
         assert re.search(rf"^\s*(import|from) {module}\b", source, re.M), dist
+
+
+def test_tools_test_sh_runs_mypy_on_the_package() -> None:
+    """mypy was configured but never run; tools/test.sh runs it on pyproject's files."""
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert {"supervisor", "hil"} <= set(cfg["tool"]["mypy"]["files"])
+    script = (ROOT / "tools" / "test.sh").read_text()
+    assert '.venv/bin/python -m mypy || failed+=("mypy")' in script
