@@ -29,6 +29,7 @@ from hil.fdm import AircraftTruth
 from hil.gps import GpsError
 from hil.nodes import AutopilotNode, OwnPlan, PlanLeg, RadioLink
 from hil.preflight import check_flyable
+from hil.runconfig import write_configs
 from hil.scenario import Scenario
 from hil.weather import WindField
 from supervisor.app import Supervisor
@@ -162,15 +163,23 @@ def leg_turn_limits(sc: Scenario, formation: FormationSpec,
     return out
 
 
-def supervisor_config(sc: Scenario, name: str, aircraft_id: int, channel: str,
-                      algorithm: str) -> Config:
-    """The config a bench aircraft's supervisor runs with."""
-    return parse_config({
+def supervisor_config_data(sc: Scenario, name: str, aircraft_id: int, channel: str,
+                           algorithm: str) -> dict[str, dict[str, Any]]:
+    """The config a bench aircraft's supervisor runs with, as TOML sections (the bench
+    writes them next to its logs: ``hil.runconfig``)."""
+    return {
         "aircraft": {"name": name, "id": aircraft_id, "home": [sc.lat, sc.lon, sc.alt]},
         "can": {"interface": "virtual", "channel": channel},
         "formation": {"algorithm": algorithm},
         "loop": {"rate_hz": 1.0 / CONTROL_DT, "heartbeat_hz": 2.0, "own_state_hz": sc.radio_hz},
-    }, Path(f"<bench {name}>"))
+    }
+
+
+def supervisor_config(sc: Scenario, name: str, aircraft_id: int, channel: str,
+                      algorithm: str) -> Config:
+    """The config a bench aircraft's supervisor runs with."""
+    return parse_config(supervisor_config_data(sc, name, aircraft_id, channel, algorithm),
+                        Path(f"<bench {name}>"))
 
 
 def slot_error(own: tuple[float, float, float], leader: tuple[float, float, float],
@@ -379,6 +388,14 @@ class Bench:
                     self.recorders[i] = (rec, writer)
                     self._closers.append(rec.shutdown)
                     self._closers.append(writer.stop)
+            if log_dir is not None:
+                # what a replay of the logs needs: each supervisor's config and formation
+                write_configs(log_dir, self.formation, {
+                    d.name: supervisor_config_data(scenario, d.name, d.aircraft_id,
+                                                   f"vcan{d.aircraft_id}", self.algorithm)
+                    for d in self.formation.drones},
+                    comment=f"written by hil-bench for scenario {scenario.name}: the config "
+                            "this aircraft's supervisor flew with (for supervisor replay)")
             self.radio = RadioLink(radio_io, latency_s=scenario.latency_s,
                                    jitter_s=scenario.jitter_s, loss=scenario.loss,
                                    range_m=scenario.range_m, seed=scenario.seed)

@@ -87,6 +87,7 @@ MODULE_CODES = {Module.NONE: 0, Module.FORMATION: 1, Module.COLLISION_AVOIDANCE:
                 Module.NAVIGATION: 3, Module.BLEND: 4, Module.FAILSAFE: 5}
 MODE_CODES = {Mode.UNATTENDED: 0, Mode.SYNCHRONIZATION: 1, Mode.MAINTAIN: 2,
               Mode.COLLISION_AVOIDANCE: 3, Mode.NAVIGATION: 4, Mode.FAILSAFE: 5}
+ROLE_CODES = {"none": 0, "leader": 1, "follower": 2}
 OPERATOR_NAMES = {1: "agent-on", 2: "agent-off", 3: "return-home", 4: "change-formation",
                   5: "change-leader", 6: "resume"}
 
@@ -653,17 +654,22 @@ class Supervisor:
             "GroundSpeed": g.ground_speed, "TimeOfValidity": own.gps_tow_ms % 65536,
         }))
 
-    def _send_status(self, r: TickReport) -> None:
+    def status_values(self, r: TickReport) -> dict[str, float]:
+        """``SUP_Status`` signal values for tick report ``r`` and the current leader and
+        role (the heartbeat; ``supervisor replay`` compares them with a recorded one)."""
         bits = 0
         for f in r.faults:
             bits |= 1 << FAULT_BITS[f]
-        self.io.send("SUP_Status", {
+        return {
             "SupState": int(r.state), "ActiveModule": MODULE_CODES[r.module],
             "FormationMode": MODE_CODES[r.mode], "FaultBits": bits,
             "LeaderId": self.leader_id if self.leader_id is not None else NO_LEADER,
             "AircraftId": self.config.aircraft_id,
-            "Role": {"none": 0, "leader": 1, "follower": 2}[self.role],
-        })
+            "Role": ROLE_CODES[self.role],
+        }
+
+    def _send_status(self, r: TickReport) -> None:
+        self.io.send("SUP_Status", self.status_values(r))
 
     def _send_counters(self) -> None:
         c = self.io.counters

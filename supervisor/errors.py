@@ -64,3 +64,8 @@ class BusError(SupervisorError, OSError):
 
 class StaleDataError(SupervisorError, TimeoutError):
     """Data needed for a decision is older than its allowed age."""
+
+
+class LogError(SupervisorError, ValueError):
+    """A recorded CAN log cannot be replayed (unreadable, corrupt, cut off, or without the
+    frames a replay needs); the message names the file and the line or frame."""

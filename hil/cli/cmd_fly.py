@@ -33,8 +33,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "the bench paced by the wall clock; needs the interfaces (sudo ip link add "
                     "dev vcan0 type vcan; sudo ip link set up vcan0; one per aircraft) or "
                     "tools/uml/run-in-uml.sh. Writes metrics.json, trajectories.csv, one "
-                    "candump log per bus and PNG plots into --out (realtime also the "
-                    "supervisors' configs and logs), and prints a summary table.")
+                    "candump log per bus, each supervisor's config (for 'supervisor "
+                    "replay') and PNG plots into --out (realtime also the supervisors' "
+                    "logs), and prints a summary table.")
     p.add_argument("scenario", help="scenario file or shipped scenario name")
     p.add_argument("--out", "-o", default="out",
                    help="output directory (default: out/NAME, realtime out/NAME-realtime)")
@@ -127,9 +128,10 @@ def run(args: argparse.Namespace) -> int:
     print(summary_table(metrics))
     if "realtime" in metrics:
         print(realtime_summary(metrics["realtime"]))
-    print(f"outputs in {out}/: metrics.json, trajectories.csv, can-*.log"
+    print(f"outputs in {out}/: metrics.json, trajectories.csv, can-*.log, supervisor-*.toml, "
+          "formation.json"
           + ("" if args.no_plots else ", ground_tracks.png, slot_error.png, modes.png")
-          + (", supervisor-*.toml, supervisor-*.log" if args.mode == "realtime" else ""))
+          + (", supervisor-*.log" if args.mode == "realtime" else ""))
     return 0
 
 

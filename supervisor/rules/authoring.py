@@ -28,6 +28,7 @@ from __future__ import annotations
 import logging
 import math
 import tomllib
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -79,10 +80,24 @@ class CaseResult:
 
 @dataclass(slots=True)
 class TestReport:
-    """All case results, and the rules that no case fired."""
+    """All case results, and the rules that no case fired.
+
+    Coverage: ``rules`` are the loaded rules in load order, ``fire_counts`` how many times
+    each fired over all cases, ``case_counts`` in how many cases each fired at least once.
+    """
 
     results: list[CaseResult] = field(default_factory=list)
     unfired_rules: list[str] = field(default_factory=list)
+    rules: list[str] = field(default_factory=list)
+    fire_counts: Counter[str] = field(default_factory=Counter)
+    case_counts: Counter[str] = field(default_factory=Counter)
+
+    @property
+    def coverage(self) -> float:
+        """The share of the loaded rules some case fires (1.0 when there are none)."""
+        if not self.rules:
+            return 1.0
+        return sum(1 for r in self.rules if self.fire_counts[r]) / len(self.rules)
 
     @property
     def ok(self) -> bool:
@@ -117,18 +132,20 @@ def run_rule_test_report(rules: RulesPath, *, allow_override: bool = False,
                         + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
     files = list(cases) if cases is not None else case_files(rules)
     report = TestReport()
-    fired: set[str] = set()
     names: list[str] = []
     for path in files:
         for line, case in _read_cases(path):
             result, case_fired, rule_names = _run_case(rules, allow_override, path, line, case)
             report.results.append(result)
-            fired |= case_fired
-            names = rule_names
+            report.fire_counts.update(case_fired)
+            report.case_counts.update(case_fired.keys())
+            names = rule_names or names
+    fired = set(report.fire_counts)
     if not files:
         report.results.append(CaseResult(str(rules), 0, "test cases", False,
                                          ("no test case files (tests/*.toml) found",)))
     if names:
+        report.rules = names
         report.unfired_rules = [n for n in names if n not in fired]
     return report
 
@@ -152,9 +169,9 @@ def _read_cases(path: Path) -> list[tuple[int, dict[str, Any]]]:
 
 
 def _run_case(rules: RulesPath, allow_override: bool, path: Path, line: int,
-              case: dict[str, Any]) -> tuple[CaseResult, set[str], list[str]]:
+              case: dict[str, Any]) -> tuple[CaseResult, Counter[str], list[str]]:
     name = str(case.get("name", f"case at line {line}"))
-    fired: set[str] = set()
+    fired: Counter[str] = Counter()
     try:
         unknown = set(case) - {"name", "given", "expect", "step", "run_limit"}
         if unknown:
@@ -179,7 +196,7 @@ def _run_case(rules: RulesPath, allow_override: bool, path: Path, line: int,
                 now = float(step.get("at", given.get("now", now if k == 0 else now + 1.0)))
                 given["now"] = now
                 decision = engine.tick(tick_input(given))
-                fired |= watch()
+                fired.update(watch())
                 label = f"step {k + 1} (t={now:g}): " if len(steps) > 1 else ""
                 failures.extend(label + f for f in compare(decision, step.get("expect", {})))
         return CaseResult(str(path), line, name, not failures, tuple(failures)), fired, names

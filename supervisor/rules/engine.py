@@ -43,7 +43,7 @@ import logging
 import queue
 import re
 import threading
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -101,6 +101,19 @@ class RuleFaults:
     warnings: int = 0
     reload_failures: int = 0
     reloads: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class TickSnapshot:
+    """One tick as the rules saw it, for explaining the decision: ``facts`` (template,
+    slots as plain Python) after the run and before the host's clean-up (the input facts,
+    the rules' state, every claim, the decision), ``fired`` the rules fired in that run in
+    order, and the ``decision`` the host read."""
+
+    now: float
+    facts: tuple[tuple[str, dict[str, Any]], ...]
+    fired: tuple[str, ...]
+    decision: Decision
 
 
 @dataclass(frozen=True, slots=True)
@@ -235,7 +248,10 @@ class RuleEngine:
         self._tick_count = 0
         self._closed = False
         self._watching = False
-        self._fired: set[str] = set()
+        self._fired: Counter[str] = Counter()
+        self._fired_order: list[str] = []
+        self._capture = False
+        self.last_snapshot: TickSnapshot | None = None
         session, problems = _load(rules_dir, allow_override)
         if session is None:
             raise RuleError(f"rules do not check: {format_problems(problems)}")
@@ -396,6 +412,12 @@ class RuleEngine:
             fault = (f"rules did not settle: run limit of {self.run_limit} firings reached "
                      f"(a rule loop?)")
         decision = self._read(s, inp, fault)
+        if self._capture:
+            self._capture = False
+            self.last_snapshot = TickSnapshot(
+                now=float(inp.now), facts=_all_facts(s), fired=tuple(self._fired_order),
+                decision=decision)
+        self._fired_order.clear()
         self._cleanup(s)
         self._tick_count += 1
         return decision
@@ -544,29 +566,41 @@ class RuleEngine:
         log.log(level, "%s", message)
 
     # ------------------------------------------------------------------ authoring support
-    def watch_firings(self) -> Callable[[], set[str]]:
-        """Start recording which rules fire; the returned function drains the names.
+    def watch_firings(self) -> Callable[[], Counter[str]]:
+        """Start recording which rules fire; the returned function drains how many times
+        each fired since the last drain (CLIPS's own ``watch rules`` output, counted).
 
-        Used by ``supervisor rules test`` to show rules that no case exercises.
+        Used by ``supervisor rules test`` (coverage: rules that no case exercises) and by
+        ``supervisor replay``. A reload loads new rules unwatched: call again after one.
         """
         s = self._live()
         for rule in s.env.rules():
             rule.watch_firings = True
         self._watching = True
 
-        def drain() -> set[str]:
-            names = set(self._fired)
+        def drain() -> Counter[str]:
+            counts = Counter(self._fired)
             self._fired.clear()
-            return names
+            return counts
 
         return drain
+
+    def capture_next_tick(self) -> None:
+        """Keep a :class:`TickSnapshot` of the next tick (every fact after the run, the
+        rules fired in order) in :attr:`last_snapshot`, for ``supervisor rules explain``.
+        Rule firings are watched from now on, so the snapshot can list them."""
+        if not self._watching:
+            self.watch_firings()
+        self._capture = True
 
     def _take_firings(self, output: str) -> str:
         rest = []
         for line in output.splitlines(keepends=True):
             m = _FIRE_RE.match(line)
             if m:
-                self._fired.add(m.group(1))
+                self._fired[m.group(1)] += 1
+                if self._capture:
+                    self._fired_order.append(m.group(1))
             else:
                 rest.append(line)
         return "".join(rest)
@@ -595,6 +629,24 @@ class RuleEngine:
             out.append(" ".join(fact_pp_string(s.env._env, ptr).split()))
             ptr = lib.GetNextFact(s.env._env, ptr)
         return out
+
+
+def _plain(value: Any) -> Any:
+    """A CLIPS value as plain Python: symbols as strings, multifields as lists."""
+    if isinstance(value, clips.Symbol | str):
+        return str(value)
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _all_facts(s: _Session) -> tuple[tuple[str, dict[str, Any]], ...]:
+    """Every fact of every (non-implied) template, in template then fact order."""
+    out = []
+    for name in s.tpl:
+        for _, row in _rows(s, name):
+            out.append((name, {k: _plain(v) for k, v in row.items()}))
+    return tuple(out)
 
 
 def _assert(s: _Session, template: str, slots: dict[str, object]) -> Any:
