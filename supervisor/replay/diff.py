@@ -8,7 +8,8 @@ CRC. Consecutive differing ticks with the same pair of rules form one interval.
 
 The aircraft's frames carry no rule name. When the changed rules run beside the rules that
 flew (``supervisor replay --rules``), the recorded side is named by the flown rules' replay
-where it reproduces the record at that tick; otherwise it is ``?``.
+where it reproduces the record at that tick (and so are the recorded mode and module);
+otherwise the rule is ``?`` and mode and module are the last recorded heartbeat's.
 """
 
 from __future__ import annotations
@@ -83,8 +84,9 @@ class _Row:
     t: float
     fields: list[str]
     recorded_rule: str
+    recorded_mode: str
+    recorded_module: str
     recorded: Recorded
-    status: dict[str, float] | None
     replayed: Replayed
 
 
@@ -101,23 +103,26 @@ def diff(ticks: Sequence[TickPlan], replayed: Sequence[Replayed],
         fields = differing_fields(rec, rep)
         if fields:
             rec_rule = UNKNOWN_RULE
+            mode, module = status_text(last_status)
             if flown is not None and not differing_fields(rec, flown[k]):
-                rec_rule = flown[k].rule
-            rows.append(_Row(k, tp.t, fields, rec_rule, rec, last_status, rep))
+                # the flown rules reproduce this tick: their decision is the recorded one
+                rec_rule, mode, module = flown[k].rule, flown[k].mode, flown[k].module
+            rows.append(_Row(k, tp.t, fields, rec_rule, mode, module, rec, rep))
     out: list[DiffInterval] = []
     start = 0
     for i in range(1, len(rows) + 1):
         if i < len(rows) and rows[i].k == rows[i - 1].k + 1 and \
                 rows[i].recorded_rule == rows[start].recorded_rule and \
+                rows[i].recorded_mode == rows[start].recorded_mode and \
                 rows[i].replayed.rule == rows[start].replayed.rule:
             continue
         group = rows[start:i]
         first = group[0]
-        mode, module = status_text(first.status)
         out.append(DiffInterval(
             start=first.t, end=group[-1].t, ticks=len(group),
             fields=tuple(sorted({f for r in group for f in r.fields})),
-            recorded_mode=mode, recorded_module=module, recorded_rule=first.recorded_rule,
+            recorded_mode=first.recorded_mode, recorded_module=first.recorded_module,
+            recorded_rule=first.recorded_rule,
             replayed_mode=first.replayed.mode, replayed_module=first.replayed.module,
             replayed_rule=first.replayed.rule,
             recorded_command=dict(first.recorded.command or {}),
