@@ -7,6 +7,7 @@ the fixture (nothing large is committed)."""
 
 from __future__ import annotations
 
+import json
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
@@ -252,3 +253,21 @@ def test_replay_bus_hands_out_released_frames_on_the_logs_clock() -> None:
         assert bus.recv(0.0) is frames[2]
     finally:
         bus.shutdown()
+
+
+# -- explain an instant of a replay -----------------------------------------------------------
+
+def test_explain_an_instant_of_a_replay(flight: Path,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["rules", "explain", "--replay", str(_log(flight)), "--config", str(_cfg(flight)),
+               "--at", "20.04", "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert data["now"] == pytest.approx(20.0)
+    assert data["winner"] == "follower-formation"
+    assert {c["source"] for c in data["claims"]} >= {"follower-formation", "nothing-to-do"}
+    own = next(f["slots"] for f in data["inputs"] if f["template"] == "own")
+    assert own["id"] == 1 and own["role"] == "follower"
+    timeline = run_session(_log(flight), _cfg(flight)).candidate.ticks
+    at = next(r for r in timeline if abs(r.t - 20.0) < 1e-9)
+    assert data["decision"]["reason"] == at.reason

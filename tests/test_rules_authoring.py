@@ -33,6 +33,10 @@ def test_shipped_rule_cases_pass_and_cover_every_rule() -> None:
     assert failed == []
     assert report.unfired_rules == []
     assert len(report.results) >= 20
+    # coverage: every shipped rule is fired by its own cases
+    assert report.coverage == 1.0
+    assert report.rules and all(report.fire_counts[r] > 0 for r in report.rules)
+    assert all(1 <= report.case_counts[r] <= len(report.results) for r in report.rules)
 
 
 @pytest.mark.parametrize(("text", "line", "message"), [
@@ -144,9 +148,11 @@ def test_cli_check(rules_copy: Path, capsys: pytest.CaptureFixture[str]) -> None
 
 
 def test_cli_test(rules_copy: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["rules", "test", str(RULES)]) == 0
+    assert main(["rules", "test", "--coverage", str(RULES)]) == 0
     out = capsys.readouterr().out
     assert "PASS emergency space: collision avoidance alone" in out
+    assert "coverage: 35/35 rules (100 %) fired by the cases" in out
+    assert "no case reaches it" not in out
     (rules_copy / "tests" / "zz-wrong.toml").write_text(
         '[[case]]\nname = "wrong"\n[case.expect]\nin_control = true\n')
     assert main(["rules", "test", "-q", str(rules_copy)]) == 1
@@ -184,3 +190,18 @@ def test_readme_examples_check_and_their_case_passes(rules_copy: Path) -> None:
     (rules_copy / "tests" / "zz-example.toml").write_text(toml[0])
     results = run_rule_tests(rules_copy, cases=[rules_copy / "tests" / "zz-example.toml"])
     assert [r.passed for r in results] == [True]
+
+
+def test_cli_test_coverage_lists_the_rules_no_case_reaches(
+        rules_copy: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cases = rules_copy / "tests" / "only.toml"
+    cases.write_text('[[case]]\nname = "start-up"\nleader = false\n'
+                     '[case.expect]\nrule = "nothing-to-do"\n'.replace("leader = false\n", ""))
+    assert main(["rules", "test", "--coverage", str(rules_copy), "--cases", str(cases)]) == 1
+    out = capsys.readouterr().out
+    rows = {ln.split()[0]: ln.split()[1:] for ln in out.splitlines()
+            if ln and ln.split()[0] in ("nothing-to-do", "agent-off", "select-decision")}
+    assert rows["nothing-to-do"][:2] == ["1", "1"]
+    assert rows["agent-off"][:2] == ["0", "0"] and "reaches" in " ".join(rows["agent-off"])
+    assert "FAIL rule 'agent-off' is fired by no test case" in out
+    assert "coverage: " in out and "/35 rules" in out

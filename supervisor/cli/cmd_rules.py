@@ -4,7 +4,12 @@
   problem as ``FILE:LINE: message`` (CLIPS's own message for syntax errors and unknown
   slots); exit 2 when there is any.
 * ``supervisor rules test DIR...``: run the cases in ``DIR/tests/*.toml``, one line per case;
-  exit 1 when a case fails or a rule is fired by no case.
+  exit 1 when a case fails or a rule is fired by no case; ``--coverage`` adds, per rule, how
+  many times it fired and in how many cases, and lists the rules no case reaches.
+* ``supervisor rules explain``: one tick explained (input facts, every claim and the rule
+  that asserted it, why the winner won): a test case's step (``--case FILE --name NAME
+  [--step N]``) or an instant of a replay (``--replay LOG --config FILE --at T``);
+  ``--json`` for tools.
 * ``supervisor rules templates``: print the fact templates (the host's contract).
 """
 
@@ -14,7 +19,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from supervisor.rules.authoring import check_rules, run_rule_test_report
+from supervisor.errors import RuleError
+from supervisor.rules.authoring import TestReport, check_rules, run_rule_test_report
 from supervisor.rules.facts import HOST_TEMPLATES
 
 EXIT_OK = 0
@@ -50,7 +56,32 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     test.add_argument("--cases", nargs="+", type=Path, metavar="TOML",
                       help="case files to run instead of DIR/tests/*.toml")
     test.add_argument("-q", "--quiet", action="store_true", help="print only failures")
+    test.add_argument("--coverage", action="store_true",
+                      help="per rule: times fired and cases that fire it; rules no case "
+                           "reaches")
     test.set_defaults(func=run_test)
+
+    explain = sub.add_parser(
+        "explain", help="explain one decision: input facts, every claim, why the winner won",
+        description="Explain one tick: the input facts, every claim asserted and by which "
+                    "rule, and why the winner won (priority, then the tie-break of "
+                    "select-decision). The tick is a test case's step (--case, --name, "
+                    "--step) or an instant of a replay of a recorded log (--replay, --config, "
+                    "--at).")
+    explain.add_argument("dirs", nargs="*", type=Path, metavar="DIR",
+                         help="rule directories (default: the case file's rules, or the "
+                              "config's for a replay)")
+    explain.add_argument("--case", type=Path, metavar="TOML", help="a test case file")
+    explain.add_argument("--name", help="the case's name")
+    explain.add_argument("--step", type=int, help="the step (1-based; default: the last)")
+    explain.add_argument("--replay", type=Path, metavar="LOG", help="a recorded CAN log")
+    explain.add_argument("--config", type=Path, help="the config the aircraft flew with")
+    explain.add_argument("--at", type=float, metavar="T",
+                         help="the replay instant (s, log time: the tick at or before it)")
+    explain.add_argument("--json", action="store_true", help="JSON instead of text")
+    explain.add_argument("--allow-override", action="store_true",
+                         help="accept redefinitions across files without '; override: NAME'")
+    explain.set_defaults(func=run_explain)
 
     templates = sub.add_parser("templates", help="print the fact templates rules can use")
     templates.set_defaults(func=run_templates)
@@ -79,6 +110,8 @@ def run_test(args: argparse.Namespace) -> int:
     for r in report.results:
         if not (args.quiet and r.passed):
             print(r)
+    if args.coverage:
+        print(coverage_table(report))
     for name in report.unfired_rules:
         print(f"FAIL rule '{name}' is fired by no test case")
     passed = sum(r.passed for r in report.results)
@@ -86,6 +119,50 @@ def run_test(args: argparse.Namespace) -> int:
           + (f", {len(report.unfired_rules)} rule(s) without a case"
              if report.unfired_rules else ""))
     return EXIT_OK if report.ok else EXIT_FAILED
+
+
+def coverage_table(report: TestReport) -> str:
+    """Per rule: times fired, cases that fire it; then the share reached."""
+    width = max((len(r) for r in report.rules), default=4)
+    lines = [f"{'rule':<{width}}  fires  cases"]
+    for name in report.rules:
+        lines.append(f"{name:<{width}}  {report.fire_counts[name]:>5}  "
+                     f"{report.case_counts[name]:>5}"
+                     + ("  <- no case reaches it" if not report.fire_counts[name] else ""))
+    reached = sum(1 for r in report.rules if report.fire_counts[r])
+    lines.append(f"coverage: {reached}/{len(report.rules)} rules "
+                 f"({100.0 * report.coverage:.0f} %) fired by the cases")
+    return "\n".join(lines)
+
+
+def run_explain(args: argparse.Namespace) -> int:
+    """Print the explanation of one tick (exit 2 for bad arguments or input)."""
+    from supervisor.rules.explain import explain, explain_case
+
+    if (args.case is None) == (args.replay is None):
+        raise RuleError("explain: give either --case FILE --name NAME, or --replay LOG "
+                        "--config FILE --at T")
+    if args.case is not None:
+        if args.name is None:
+            raise RuleError("explain: --case needs --name (the case's name)")
+        rules = _rules_arg(args.dirs) if args.dirs else args.case.resolve().parent.parent
+        result = explain_case(rules, args.case, args.name, args.step,
+                              allow_override=args.allow_override)
+    else:
+        if args.config is None or args.at is None:
+            raise RuleError("explain: --replay needs --config FILE and --at T")
+        from supervisor.replay.runner import tick_index_at
+        from supervisor.replay.session import run_session
+
+        s = run_session(args.replay, args.config, args.dirs or None, capture_at=args.at,
+                        stop_after_capture=True)
+        snapshot = s.candidate.snapshot
+        tick = s.plan.ticks[tick_index_at(s.plan, args.at)]
+        if snapshot is None:
+            raise RuleError(f"{args.replay}: no tick at {args.at:g} s")
+        result = explain(snapshot, f"{args.replay}: tick at {tick.t:.3f} s of the replay")
+    print(result.to_json() if args.json else result.text())
+    return EXIT_OK
 
 
 def run_templates(args: argparse.Namespace) -> int:

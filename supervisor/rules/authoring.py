@@ -134,7 +134,7 @@ def run_rule_test_report(rules: RulesPath, *, allow_override: bool = False,
     report = TestReport()
     names: list[str] = []
     for path in files:
-        for line, case in _read_cases(path):
+        for line, case in read_cases(path):
             result, case_fired, rule_names = _run_case(rules, allow_override, path, line, case)
             report.results.append(result)
             report.fire_counts.update(case_fired)
@@ -150,7 +150,9 @@ def run_rule_test_report(rules: RulesPath, *, allow_override: bool = False,
     return report
 
 
-def _read_cases(path: Path) -> list[tuple[int, dict[str, Any]]]:
+def read_cases(path: Path) -> list[tuple[int, dict[str, Any]]]:
+    """The ``[[case]]`` tables of a case file, each with its line; ``RuleError`` naming the
+    file for one that does not read or parse."""
     try:
         text = path.read_text(encoding="utf-8")
         data = tomllib.loads(text)
@@ -168,37 +170,48 @@ def _read_cases(path: Path) -> list[tuple[int, dict[str, Any]]]:
     return [(lines[k] if k < len(lines) else 0, c) for k, c in enumerate(cases)]
 
 
+def case_steps(case: dict[str, Any]) -> list[tuple[dict[str, Any], TickInput]]:
+    """A case's ticks: each step's ``expect`` and its input (the step's ``given`` merged onto
+    the case's, ``now`` from its ``at``; see the module docstring). ``RuleError`` (or
+    ``ValueError``/``TypeError``/``KeyError``) for a case that does not make sense."""
+    unknown = set(case) - {"name", "given", "expect", "step", "run_limit"}
+    if unknown:
+        raise RuleError(f"unknown key(s) {', '.join(sorted(unknown))}")
+    base = case.get("given", {})
+    steps = case.get("step") or [{"given": {}, "expect": case.get("expect", {})}]
+    if "step" in case and "expect" in case:
+        steps = [*steps[:-1], {**steps[-1],
+                               "expect": {**case["expect"], **steps[-1].get("expect", {})}}]
+    out = []
+    now = float(base.get("now", 0.0))
+    for k, step in enumerate(steps):
+        unknown = set(step) - {"given", "expect", "at"}
+        if unknown:
+            raise RuleError(f"step {k + 1}: unknown key(s) {', '.join(sorted(unknown))}")
+        given = _merge(base, step.get("given", {}))
+        now = float(step.get("at", given.get("now", now if k == 0 else now + 1.0)))
+        given["now"] = now
+        out.append((dict(step.get("expect", {})), tick_input(given)))
+    return out
+
+
 def _run_case(rules: RulesPath, allow_override: bool, path: Path, line: int,
               case: dict[str, Any]) -> tuple[CaseResult, Counter[str], list[str]]:
     name = str(case.get("name", f"case at line {line}"))
     fired: Counter[str] = Counter()
     try:
-        unknown = set(case) - {"name", "given", "expect", "step", "run_limit"}
-        if unknown:
-            raise RuleError(f"unknown key(s) {', '.join(sorted(unknown))}")
-        base = case.get("given", {})
-        steps = case.get("step") or [{"given": {}, "expect": case.get("expect", {})}]
-        if "step" in case and "expect" in case:
-            steps = [*steps[:-1], {**steps[-1],
-                                   "expect": {**case["expect"], **steps[-1].get("expect", {})}}]
+        steps = case_steps(case)
         failures: list[str] = []
         quiet = _QuietEngineLog()
         with quiet, RuleEngine(rules, run_limit=int(case.get("run_limit", 1000)),
                         allow_override=allow_override) as engine:
             names = engine.rule_names
             watch = engine.watch_firings()
-            now = float(base.get("now", 0.0))
-            for k, step in enumerate(steps):
-                unknown = set(step) - {"given", "expect", "at"}
-                if unknown:
-                    raise RuleError(f"step {k + 1}: unknown key(s) {', '.join(sorted(unknown))}")
-                given = _merge(base, step.get("given", {}))
-                now = float(step.get("at", given.get("now", now if k == 0 else now + 1.0)))
-                given["now"] = now
-                decision = engine.tick(tick_input(given))
+            for k, (expect, inp) in enumerate(steps):
+                decision = engine.tick(inp)
                 fired.update(watch())
-                label = f"step {k + 1} (t={now:g}): " if len(steps) > 1 else ""
-                failures.extend(label + f for f in compare(decision, step.get("expect", {})))
+                label = f"step {k + 1} (t={inp.now:g}): " if len(steps) > 1 else ""
+                failures.extend(label + f for f in compare(decision, expect))
         return CaseResult(str(path), line, name, not failures, tuple(failures)), fired, names
     except (RuleError, ValueError, TypeError, KeyError) as exc:
         return CaseResult(str(path), line, name, False, (f"bad case: {exc}",)), fired, []
@@ -334,8 +347,10 @@ __all__ = [
     "CaseResult",
     "TestReport",
     "case_files",
+    "case_steps",
     "check_rules",
     "compare",
+    "read_cases",
     "rule_files",
     "run_rule_test_report",
     "run_rule_tests",
