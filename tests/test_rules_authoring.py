@@ -195,8 +195,7 @@ def test_readme_examples_check_and_their_case_passes(rules_copy: Path) -> None:
 def test_cli_test_coverage_lists_the_rules_no_case_reaches(
         rules_copy: Path, capsys: pytest.CaptureFixture[str]) -> None:
     cases = rules_copy / "tests" / "only.toml"
-    cases.write_text('[[case]]\nname = "start-up"\nleader = false\n'
-                     '[case.expect]\nrule = "nothing-to-do"\n'.replace("leader = false\n", ""))
+    cases.write_text('[[case]]\nname = "start-up"\n[case.expect]\nrule = "nothing-to-do"\n')
     assert main(["rules", "test", "--coverage", str(rules_copy), "--cases", str(cases)]) == 1
     out = capsys.readouterr().out
     rows = {ln.split()[0]: ln.split()[1:] for ln in out.splitlines()
@@ -205,3 +204,18 @@ def test_cli_test_coverage_lists_the_rules_no_case_reaches(
     assert rows["agent-off"][:2] == ["0", "0"] and "reaches" in " ".join(rows["agent-off"])
     assert "FAIL rule 'agent-off' is fired by no test case" in out
     assert "coverage: " in out and "/35 rules" in out
+
+
+def test_readme_walk_through_site_rule_checks_and_its_case_passes(tmp_path: Path) -> None:
+    """The "author a rule" walk-through: its rule checks beside the shipped rules, its case
+    passes, and the shipped cases still pass with it loaded."""
+    readme = (RULES / "README.md").read_text()
+    walk = readme.split("## Author a rule", 1)[1].split("\n## ", 1)[0]
+    site = tmp_path / "site"
+    (site / "tests").mkdir(parents=True)
+    (site / "lead.clp").write_text(re.findall(r"```clips\n(.*?)```", walk, re.S)[0])
+    (site / "tests" / "lead.toml").write_text(re.findall(r"```toml\n(.*?)```", walk, re.S)[0])
+    report = run_rule_test_report([RULES, site])
+    assert [str(r) for r in report.results if not r.passed] == []
+    assert report.unfired_rules == []
+    assert report.fire_counts["low-battery-hands-over-the-lead"] >= 1
