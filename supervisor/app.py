@@ -750,21 +750,26 @@ class Supervisor:
             "GroundSpeed": g.ground_speed, "TimeOfValidity": own.gps_tow_ms % 65536,
         }))
 
-    def _send_status(self, r: TickReport) -> None:
+    def status_values(self, r: TickReport) -> dict[str, float]:
+        """``SUP_Status`` signal values for tick report ``r`` and the current leader and
+        role (the heartbeat; ``supervisor replay`` compares them with a recorded one)."""
         unknown = r.faults - self.fault_signals.keys()
         if unknown:
             self.counters["faults_not_in_dbc"] += 1
             log_once(log, "faults_not_in_dbc", logging.ERROR, "faults %s have no Fault* signal "
                      "in SUP_Status of %s: not sent", ", ".join(sorted(unknown)),
                      self.io.contract.path)
-        self.io.send("SUP_Status", {
+        return {
             "SupState": self.codes.state[r.state], "ActiveModule": self.codes.module[r.module],
             "FormationMode": self.codes.mode[r.mode],
             **fault_values(self.fault_signals, r.faults),
             "LeaderId": self.leader_id if self.leader_id is not None else NO_LEADER,
             "AircraftId": self.config.aircraft_id,
             "Role": self.codes.role[self.role],
-        })
+        }
+
+    def _send_status(self, r: TickReport) -> None:
+        self.io.send("SUP_Status", self.status_values(r))
 
     def _send_counters(self) -> None:
         c = self.io.counters

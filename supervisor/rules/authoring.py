@@ -28,6 +28,7 @@ from __future__ import annotations
 import logging
 import math
 import tomllib
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -79,10 +80,24 @@ class CaseResult:
 
 @dataclass(slots=True)
 class TestReport:
-    """All case results, and the rules that no case fired."""
+    """All case results, and the rules that no case fired.
+
+    Coverage: ``rules`` are the loaded rules in load order, ``fire_counts`` how many times
+    each fired over all cases, ``case_counts`` in how many cases each fired at least once.
+    """
 
     results: list[CaseResult] = field(default_factory=list)
     unfired_rules: list[str] = field(default_factory=list)
+    rules: list[str] = field(default_factory=list)
+    fire_counts: Counter[str] = field(default_factory=Counter)
+    case_counts: Counter[str] = field(default_factory=Counter)
+
+    @property
+    def coverage(self) -> float:
+        """The share of the loaded rules some case fires (1.0 when there are none)."""
+        if not self.rules:
+            return 1.0
+        return sum(1 for r in self.rules if self.fire_counts[r]) / len(self.rules)
 
     @property
     def ok(self) -> bool:
@@ -117,23 +132,27 @@ def run_rule_test_report(rules: RulesPath, *, allow_override: bool = False,
                         + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
     files = list(cases) if cases is not None else case_files(rules)
     report = TestReport()
-    fired: set[str] = set()
     names: list[str] = []
     for path in files:
-        for line, case in _read_cases(path):
+        for line, case in read_cases(path):
             result, case_fired, rule_names = _run_case(rules, allow_override, path, line, case)
             report.results.append(result)
-            fired |= case_fired
-            names = rule_names
+            report.fire_counts.update(case_fired)
+            report.case_counts.update(case_fired.keys())
+            names = rule_names or names
+    fired = set(report.fire_counts)
     if not files:
         report.results.append(CaseResult(str(rules), 0, "test cases", False,
                                          ("no test case files (tests/*.toml) found",)))
     if names:
+        report.rules = names
         report.unfired_rules = [n for n in names if n not in fired]
     return report
 
 
-def _read_cases(path: Path) -> list[tuple[int, dict[str, Any]]]:
+def read_cases(path: Path) -> list[tuple[int, dict[str, Any]]]:
+    """The ``[[case]]`` tables of a case file, each with its line; ``RuleError`` naming the
+    file for one that does not read or parse."""
     try:
         text = path.read_text(encoding="utf-8")
         data = tomllib.loads(text)
@@ -151,37 +170,48 @@ def _read_cases(path: Path) -> list[tuple[int, dict[str, Any]]]:
     return [(lines[k] if k < len(lines) else 0, c) for k, c in enumerate(cases)]
 
 
-def _run_case(rules: RulesPath, allow_override: bool, path: Path, line: int,
-              case: dict[str, Any]) -> tuple[CaseResult, set[str], list[str]]:
-    name = str(case.get("name", f"case at line {line}"))
-    fired: set[str] = set()
-    try:
-        unknown = set(case) - {"name", "given", "expect", "step", "run_limit"}
+def case_steps(case: dict[str, Any]) -> list[tuple[dict[str, Any], TickInput]]:
+    """A case's ticks: each step's ``expect`` and its input (the step's ``given`` merged onto
+    the case's, ``now`` from its ``at``; see the module docstring). ``RuleError`` (or
+    ``ValueError``/``TypeError``/``KeyError``) for a case that does not make sense."""
+    unknown = set(case) - {"name", "given", "expect", "step", "run_limit"}
+    if unknown:
+        raise RuleError(f"unknown key(s) {', '.join(sorted(unknown))}")
+    base = case.get("given", {})
+    steps = case.get("step") or [{"given": {}, "expect": case.get("expect", {})}]
+    if "step" in case and "expect" in case:
+        steps = [*steps[:-1], {**steps[-1],
+                               "expect": {**case["expect"], **steps[-1].get("expect", {})}}]
+    out = []
+    now = float(base.get("now", 0.0))
+    for k, step in enumerate(steps):
+        unknown = set(step) - {"given", "expect", "at"}
         if unknown:
-            raise RuleError(f"unknown key(s) {', '.join(sorted(unknown))}")
-        base = case.get("given", {})
-        steps = case.get("step") or [{"given": {}, "expect": case.get("expect", {})}]
-        if "step" in case and "expect" in case:
-            steps = [*steps[:-1], {**steps[-1],
-                                   "expect": {**case["expect"], **steps[-1].get("expect", {})}}]
+            raise RuleError(f"step {k + 1}: unknown key(s) {', '.join(sorted(unknown))}")
+        given = _merge(base, step.get("given", {}))
+        now = float(step.get("at", given.get("now", now if k == 0 else now + 1.0)))
+        given["now"] = now
+        out.append((dict(step.get("expect", {})), tick_input(given)))
+    return out
+
+
+def _run_case(rules: RulesPath, allow_override: bool, path: Path, line: int,
+              case: dict[str, Any]) -> tuple[CaseResult, Counter[str], list[str]]:
+    name = str(case.get("name", f"case at line {line}"))
+    fired: Counter[str] = Counter()
+    try:
+        steps = case_steps(case)
         failures: list[str] = []
         quiet = _QuietEngineLog()
         with quiet, RuleEngine(rules, run_limit=int(case.get("run_limit", 1000)),
                         allow_override=allow_override) as engine:
             names = engine.rule_names
             watch = engine.watch_firings()
-            now = float(base.get("now", 0.0))
-            for k, step in enumerate(steps):
-                unknown = set(step) - {"given", "expect", "at"}
-                if unknown:
-                    raise RuleError(f"step {k + 1}: unknown key(s) {', '.join(sorted(unknown))}")
-                given = _merge(base, step.get("given", {}))
-                now = float(step.get("at", given.get("now", now if k == 0 else now + 1.0)))
-                given["now"] = now
-                decision = engine.tick(tick_input(given))
-                fired |= watch()
-                label = f"step {k + 1} (t={now:g}): " if len(steps) > 1 else ""
-                failures.extend(label + f for f in compare(decision, step.get("expect", {})))
+            for k, (expect, inp) in enumerate(steps):
+                decision = engine.tick(inp)
+                fired.update(watch())
+                label = f"step {k + 1} (t={inp.now:g}): " if len(steps) > 1 else ""
+                failures.extend(label + f for f in compare(decision, expect))
         return CaseResult(str(path), line, name, not failures, tuple(failures)), fired, names
     except (RuleError, ValueError, TypeError, KeyError) as exc:
         return CaseResult(str(path), line, name, False, (f"bad case: {exc}",)), fired, []
@@ -317,8 +347,10 @@ __all__ = [
     "CaseResult",
     "TestReport",
     "case_files",
+    "case_steps",
     "check_rules",
     "compare",
+    "read_cases",
     "rule_files",
     "run_rule_test_report",
     "run_rule_tests",
