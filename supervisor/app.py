@@ -10,6 +10,9 @@ under the real-time loop of ``supervisor run`` and lock-step on the bench:
 3. the CLIPS rule engine arbitrates (which module, or which blend, or which failsafe);
 4. the decision is encoded as ``SUP_Command``; own state goes to the radio and the heartbeat
    to the bus at their rates.
+
+With ``[gcs]`` enabled the ground link (:mod:`supervisor.gcs`) is read before the rules (its
+commands join the CAN operator commands) and sent the tick's telemetry after them.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from supervisor import command as cmdlib
 from supervisor.assembly import assemble
@@ -72,6 +76,10 @@ from supervisor.rules.facts import BIG
 from supervisor.state import OwnTelemetry, StateManager
 from supervisor.wind import Wind, WindEstimator, air_targets, ground_speed_bounds
 
+if TYPE_CHECKING:  # pymavlink is imported only when a ground link is configured
+    from supervisor.gcs.station import GroundStation
+    from supervisor.gcs.telemetry import Snapshot
+
 log = logging.getLogger("supervisor")
 
 #: The shipped rules: ``rules/`` of the repository, packaged as ``supervisor/data/rules``
@@ -115,11 +123,14 @@ class Supervisor:
 
     ``formation`` and ``mission`` may be given directly (bench, tests) instead of through the
     config's files. The rule engine is loaded from ``config.rules_dir`` (default: the shipped
-    ``rules/``) and must check, or construction raises ``RuleError``.
+    ``rules/``) and must check, or construction raises ``RuleError``. ``gcs`` is the ground
+    link (default: the one ``[gcs]`` configures when enabled, else none); it belongs to the
+    supervisor, which closes it in ``shutdown``.
     """
 
     def __init__(self, config: Config, io: IOManager, *, formation: FormationSpec | None = None,
-                 mission: Mission | None = None, engine: RuleEngine | None = None) -> None:
+                 mission: Mission | None = None, engine: RuleEngine | None = None,
+                 gcs: GroundStation | None = None) -> None:
         self.config = config
         self.io = io
         #: the heartbeat's and the operator's code tables, from the contract's DBC
@@ -180,6 +191,11 @@ class Supervisor:
         self._closed = False
         self._rule_config = RuleConfig.from_timeouts(config.timeouts,
                                                      config.low_battery_percent)
+        if gcs is None and config.gcs.enabled:
+            from supervisor.gcs.station import GroundStation
+
+            gcs = GroundStation(config.gcs, key=setup.gcs_key)
+        self.gcs = gcs
 
     # -- formation bookkeeping ---------------------------------------------------------
     def _me(self) -> DroneSpec | None:
@@ -232,6 +248,7 @@ class Supervisor:
     def tick(self, now: float) -> TickReport:
         """One control step at supervisor time ``now`` (seconds)."""
         self.io.service(now)
+        ground_ops = self.gcs.receive(now) if self.gcs is not None else []
         self.state.update(now)
         self._frame_ready()
         own = self.state.own
@@ -302,7 +319,7 @@ class Supervisor:
 
         # 2. the rules
         inp = self._tick_input(now, own_now, own_age, leader, leader_age, threats, proposals,
-                               breach is not None)
+                               breach is not None, ground_ops)
         decision = self.engine.tick(inp)
         if decision.fallback:
             faults.add("rules_fallback")
@@ -343,6 +360,8 @@ class Supervisor:
         if self._counters_due.due(now):
             self._send_counters()
         self._log_change(report)
+        if self.gcs is not None:
+            self.gcs.publish(self._gcs_snapshot(report))
         self.last = report
         self._last_tick = now
         return report
@@ -408,7 +427,8 @@ class Supervisor:
     def _tick_input(self, now: float, own: LocalState | None, own_age: float,
                     leader: LocalState | None, leader_age: float,
                     threats: Sequence[Threat],
-                    proposals: dict[Module, Proposal], breach: bool) -> TickInput:
+                    proposals: dict[Module, Proposal], breach: bool,
+                    ground_ops: Sequence[OperatorCommand] = ()) -> TickInput:
         telem = self.state.own
         own_facts = OwnFacts(
             aircraft_id=self.config.aircraft_id, role=self.role,
@@ -451,6 +471,7 @@ class Supervisor:
                 continue
             ops.append(OperatorCommand(seq=int(ev.values["Sequence"]), command=name,
                                        argument=int(ev.values["Argument"])))
+        ops.extend(ground_ops)  # the ground link's: the same path, the same rules
         return TickInput(
             now=now, own=own_facts, leader=leader_facts, peers=peer_facts, link=link,
             proposals=list(proposals.values()), operator=ops, succession=list(self._order),
@@ -798,6 +819,27 @@ class Supervisor:
         self._send_status(TickReport(t, state, None, Command.release(), None, 0, Zone.FAR,
                                      faults))
 
+    def _gcs_snapshot(self, r: TickReport) -> Snapshot:
+        """What the ground link sends for tick report ``r``: the aircraft's last telemetry
+        (altitude above home: the local frame's up) and the supervisor's state and mode."""
+        from supervisor.gcs.telemetry import Own, Snapshot
+
+        t = self.state.own
+        own = None
+        if t is not None:
+            g = t.geo
+            own = Own(g.lat_deg, g.lon_deg, g.alt_m, t.local.z, g.ground_speed, g.course,
+                      g.vertical_speed, t.airspeed, t.roll, t.pitch, t.heading,
+                      t.battery_percent, t.battery_voltage, t.armed)
+        assert self.gcs is not None
+        return Snapshot(
+            now=r.now, state=r.state, mode=r.mode.value, mode_code=self.codes.mode[r.mode],
+            module=r.module.value, reason=r.decision.reason if r.decision is not None else "",
+            own=own, faults=frozenset(r.faults),
+            refused_signature=self.gcs.refused_signature,
+            bad_messages=self.gcs.link.counters["bad_data"]
+            + self.gcs.link.counters["parse_errors"])
+
     def status_text(self) -> str:
         """One line for systemd's STATUS= and the log."""
         r = self.last
@@ -808,10 +850,12 @@ class Supervisor:
                 + (f", faults {','.join(sorted(r.faults))}" if r.faults else ""))
 
     def shutdown(self) -> None:
-        """Close the rule engine (the IO manager belongs to the caller)."""
+        """Close the rule engine and the ground link (the IO manager belongs to the caller)."""
         if not self._closed:
             self._closed = True
             self.engine.shutdown()
+            if self.gcs is not None:
+                self.gcs.close()
 
 
 def make_contract(config: Config) -> Contract:

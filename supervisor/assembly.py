@@ -28,6 +28,7 @@ from supervisor.errors import ConfigError, SupervisorError
 from supervisor.formation import FormationController, make_controller
 from supervisor.formation.margins import AGE_MARGIN_PER_S
 from supervisor.formation.spec import DroneSpec, FormationSpec, load_formation
+from supervisor.gcs import keys
 from supervisor.navigation.mission import Mission, load_mission
 
 #: Collision-avoidance spheres (m) of an aircraft that flies no formation (the formation file
@@ -42,7 +43,8 @@ FORMATION_OWNED = ("personal_space", "emergency_space")
 class Assembly:
     """A config's files and module parameters, all validated.
 
-    ``me`` is this aircraft's entry in ``formation`` (None without a formation).
+    ``me`` is this aircraft's entry in ``formation`` (None without a formation);
+    ``gcs_key`` the ground link's signing key (``gcs.key_file``; None without one).
     """
 
     formation: FormationSpec | None
@@ -50,6 +52,7 @@ class Assembly:
     mission: Mission | None
     controller: FormationController
     avoidance: AvoidanceParams
+    gcs_key: bytes | None = None
 
 
 def my_entry(formation: FormationSpec, config: Config) -> DroneSpec:
@@ -155,7 +158,13 @@ def assemble(config: Config, *, formation: FormationSpec | None = None,
         avoidance = avoidance_params(config.params.get("avoidance", {}), me)
     except SupervisorError as exc:
         problems.append(f"{src}: {exc}")
+    gcs_key = None
+    if config.gcs.key_file is not None:
+        try:
+            gcs_key = keys.load(config.gcs.key_file)
+        except SupervisorError as exc:
+            problems.append(f"{src}: {exc}")
     if problems:
         raise ConfigProblems(None, problems)
     assert controller is not None and avoidance is not None
-    return Assembly(formation, me, mission, controller, avoidance)
+    return Assembly(formation, me, mission, controller, avoidance, gcs_key)

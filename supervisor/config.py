@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from supervisor.errors import ConfigError
+from supervisor.gcs.settings import DEFAULT_RATES, GcsSettings, check_url
 from supervisor.io.bus import KNOWN_INTERFACES, BusConfig
 from supervisor.model import AircraftLimits
 from supervisor.timeouts import LOW_BATTERY_PERCENT, Timeouts
@@ -75,6 +76,8 @@ class Config:
     #: where the home taken from the first GPS fix is kept across restarts (``[state] dir``,
     #: default: systemd's ``$STATE_DIRECTORY`` as passed to ``load_config``)
     state_dir: Path | None = None
+    #: the MAVLink ground link (``[gcs]``, off by default)
+    gcs: GcsSettings = field(default_factory=GcsSettings)
 
 
 _SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], bool]]] = {
@@ -99,6 +102,10 @@ _SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], bool]]] = {
     "failsafe": {"loiter_radius_m": ((int, float), False), "loiter_direction": (str, False),
                  "altitude_m": ((int, float), False)},
     "state": {"dir": (str, False)},
+    "gcs": {"enabled": (bool, False), "url": (str, False), "system_id": (int, False),
+            "key_file": (str, False), "rates": (dict, False),
+            "max_messages_per_tick": (int, False), "max_commands_per_tick": (int, False),
+            "statustext_per_s": ((int, float), False)},
 }
 
 
@@ -184,6 +191,41 @@ def _failsafe(r: _Reader) -> Failsafe:
     if r.get("failsafe", "altitude_m", None) is not None:
         alt = r.number("failsafe", "altitude_m", 0.0, -500.0, 12_000.0)
     return Failsafe(radius, direction, alt)
+
+
+def _gcs(r: _Reader, aircraft_id: int, loop_hz: float) -> GcsSettings:
+    """``[gcs]``: the ground link's address, MAVLink system id, key file and rates."""
+    d = GcsSettings()
+    url = r.get("gcs", "url", d.url)
+    problem = check_url(url)
+    if problem is not None:
+        r.problems.append(f"gcs.url: {problem}")
+    system_id = r.get("gcs", "system_id", aircraft_id + 1)
+    if not 1 <= system_id <= 254:
+        r.problems.append(f"gcs.system_id: {system_id} is not in [1, 254] (0 is every system, "
+                          "255 the ground station's)")
+    rates = dict(DEFAULT_RATES)
+    for name, value in r.get("gcs", "rates", {}).items():
+        if name not in DEFAULT_RATES:
+            r.problems.append(f"gcs.rates.{name}: unknown message (known: "
+                              f"{', '.join(DEFAULT_RATES)})")
+        elif isinstance(value, bool) or not isinstance(value, int | float) \
+                or not (math.isfinite(value) and 0.0 <= value <= loop_hz):
+            r.problems.append(f"gcs.rates.{name}: {value!r} is not a rate in [0, {loop_hz:g}] "
+                              "Hz (loop.rate_hz; 0 switches it off)")
+        else:
+            rates[name] = float(value)
+    max_messages = r.get("gcs", "max_messages_per_tick", d.max_messages_per_tick)
+    if not 1 <= max_messages <= 1000:
+        r.problems.append(f"gcs.max_messages_per_tick: {max_messages} is not in [1, 1000]")
+    max_commands = r.get("gcs", "max_commands_per_tick", d.max_commands_per_tick)
+    if not 1 <= max_commands <= 100:
+        r.problems.append(f"gcs.max_commands_per_tick: {max_commands} is not in [1, 100]")
+    return GcsSettings(
+        enabled=r.get("gcs", "enabled", False), url=url, system_id=system_id,
+        key_file=r.path("gcs", "key_file"), rates=rates, max_messages_per_tick=max_messages,
+        max_commands_per_tick=max_commands,
+        statustext_per_s=r.number("gcs", "statustext_per_s", d.statustext_per_s, 0.1, 20.0))
 
 
 def parse_config(data: dict[str, Any], source: Path, *,
@@ -277,6 +319,7 @@ def parse_config(data: dict[str, Any], source: Path, *,
     mission_file = r.path("mission", "file")
     dbc = r.path("can", "dbc")
     failsafe = _failsafe(r)
+    gcs = _gcs(r, aircraft_id if isinstance(aircraft_id, int) else 0, loop_hz)
     state_dir = r.path("state", "dir", must_be_dir=True)
     if state_dir is None and state_directory:
         state_dir = Path(state_directory)
@@ -293,7 +336,7 @@ def parse_config(data: dict[str, Any], source: Path, *,
                                      100.0), home=home,
         params={"formation": r.get("formation", "params", {}),
                 "avoidance": r.get("avoidance", "params", {})},
-        failsafe=failsafe, state_dir=state_dir,
+        failsafe=failsafe, state_dir=state_dir, gcs=gcs,
     )
 
 

@@ -69,3 +69,7 @@ class StaleDataError(SupervisorError, TimeoutError):
 class LogError(SupervisorError, ValueError):
     """A recorded CAN log cannot be replayed (unreadable, corrupt, cut off, or without the
     frames a replay needs); the message names the file and the line or frame."""
+
+
+class GroundLinkError(SupervisorError, OSError):
+    """The MAVLink ground link cannot be opened, used or closed."""

@@ -114,7 +114,8 @@ class Rig:
 
     def __init__(self, *, aircraft_id: int = 1, formation: FormationSpec | None = None,
                  mission: Mission | None = None, timeouts: dict[str, float] | None = None,
-                 rules_dir: Path | None = None) -> None:
+                 rules_dir: Path | None = None,
+                 extra: dict[str, Any] | None = None) -> None:
         self.t = 0.0
         channel = f"fullpath-{next(_channels)}"
         raw: dict[str, Any] = {
@@ -126,6 +127,7 @@ class Rig:
             raw["timeouts"] = timeouts
         if rules_dir is not None:
             raw["rules"] = {"dir": str(rules_dir)}
+        raw.update(extra or {})  # more config sections ([gcs] in test_gcs.py)
         self.config = parse_config(raw, Path("<fullpath test>"))
         self.io = IOManager(Contract.load(), BusConfig("virtual", channel), clock=self.clock,
                             threaded=False)

@@ -37,8 +37,10 @@ def test_every_declared_dependency_is_used() -> None:
     deps = tomllib.loads((root / "pyproject.toml").read_text())["project"]["dependencies"]
     names = {re.split(r"[<>=!~ \[]", d, maxsplit=1)[0].lower() for d in deps}
     imports = {"python-can": "can", "cantools": "cantools", "clipspy": "clips",
-               "numpy": "numpy", "pymap3d": "pymap3d"}
-    without_import = {"pyserial": "python-can's slcan interface (USB-serial adapters)"}
+               "numpy": "numpy", "pymap3d": "pymap3d",
+               "pymavlink": "pymavlink"}
+    without_import = {"pyserial": "python-can's slcan interface (USB-serial adapters) and "
+                      "pymavlink's serial telemetry radios"}
     assert names == set(imports) | set(without_import), names
     source = "\n".join(p.read_text() for d in ("supervisor", "hil")
                        for p in (root / d).rglob("*.py"))

@@ -20,15 +20,18 @@ from supervisor.logs import RateLimitedLogger
 
 
 class Reconnect:
-    """Back-off and log lines for one bus called ``name`` (``socketcan:can0``)."""
+    """Back-off and log lines for one bus called ``name`` (``socketcan:can0``); ``label`` is
+    what the lines call it (the ground link reuses this class)."""
 
     def __init__(self, name: str, logger: logging.Logger, *, backoff_min: float = 0.2,
                  backoff_max: float = 5.0, reminder_s: float = 30.0,
-                 stable_s: float = 60.0) -> None:
+                 stable_s: float = 60.0, label: str = "CAN bus") -> None:
         if not 0.0 < backoff_min <= backoff_max:
             raise ValueError(f"back-off must be 0 < min <= max, not {backoff_min}, "
                              f"{backoff_max}")
         self.name = name
+        #: what the log lines call it: "CAN bus", "ground link"
+        self.label = label
         self.backoff_min, self.backoff_max = backoff_min, backoff_max
         self.reminder_s = reminder_s
         self.stable_s = stable_s
@@ -57,8 +60,9 @@ class Reconnect:
             if self._back_at is None or now - self._back_at >= self.stable_s:
                 self._backoff = self.backoff_min
             self._next_reminder = now + self.reminder_s
-            self._limited.warning("lost", "CAN bus %s down: %s (reopening with back-off up "
-                                  "to %g s)", self.name, reason, self.backoff_max, now=now)
+            self._limited.warning("lost", "%s %s down: %s (reopening with back-off up "
+                                  "to %g s)", self.label, self.name, reason, self.backoff_max,
+                                  now=now)
         self.next_open = now + self._backoff
         self._backoff = min(self._backoff * 2.0, self.backoff_max)
 
@@ -68,8 +72,9 @@ class Reconnect:
             return False
         if now >= self._next_reminder:
             self._next_reminder = now + self.reminder_s
-            self._log.warning("CAN bus %s still down after %.0f s (%d reopen attempts): %s",
-                              self.name, now - self.down_since, self.attempts, self.last_error)
+            self._log.warning("%s %s still down after %.0f s (%d reopen attempts): %s",
+                              self.label, self.name, now - self.down_since, self.attempts,
+                              self.last_error)
         return now >= self.next_open
 
     def attempted(self) -> None:
@@ -80,8 +85,9 @@ class Reconnect:
         """The bus sent or received a frame at ``now``: the outage, if any, is over."""
         if self.down_since is None:
             return
-        self._limited.warning("back", "CAN bus %s back after %.1f s (%d reopen attempts)",
-                              self.name, now - self.down_since, self.attempts, now=now)
+        self._limited.warning("back", "%s %s back after %.1f s (%d reopen attempts)",
+                              self.label, self.name, now - self.down_since, self.attempts,
+                              now=now)
         self.down_since = None
         self._back_at = now
         self._next_reminder = math.inf

@@ -1,0 +1,87 @@
+"""COMMAND_LONG from the ground station mapped to the supervisor's operator commands.
+
+The mapping (``docs/ground-station.md``); anything else is answered ``UNSUPPORTED``:
+
+=================================  ===========================================
+MAV_CMD_NAV_RETURN_TO_LAUNCH (20)  ``return-home``
+MAV_CMD_USER_1 (31010)             param1 = 1: ``agent-on``; 0: ``agent-off``
+MAV_CMD_USER_2 (31011)             ``resume`` (clear a latched return home)
+MAV_CMD_USER_3 (31012)             ``change-formation``, param1 = template index
+MAV_CMD_USER_4 (31013)             ``change-leader``, param1 = aircraft id
+=================================  ===========================================
+
+A mapped command enters the rules exactly as a CAN ``GND_OperatorCommand`` does (one
+operator-command path, one set of rules). Parameters that are not finite whole numbers in
+range are answered ``DENIED`` with the reason. Pure functions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mav
+
+CMD_AGENT = mav.MAV_CMD_USER_1
+CMD_RESUME = mav.MAV_CMD_USER_2
+CMD_FORMATION = mav.MAV_CMD_USER_3
+CMD_LEADER = mav.MAV_CMD_USER_4
+#: Aircraft ids the CAN contract carries (``aircraft.id`` in [0, 15]).
+MAX_AIRCRAFT_ID = 15
+#: Formation templates an index may name at most (the rules check the real count).
+MAX_FORMATION_INDEX = 255
+
+
+@dataclass(frozen=True, slots=True)
+class Mapped:
+    """A COMMAND_LONG's meaning: the operator command and its argument, or (``command`` None)
+    the MAV_RESULT to answer with and why."""
+
+    command: str | None
+    argument: int
+    result: int
+    reason: str = ""
+
+
+def _whole(value: float, lo: int, hi: int) -> int | None:
+    """``value`` as a whole number in ``[lo, hi]``, else None."""
+    if not math.isfinite(value) or value != math.floor(value) or not lo <= value <= hi:
+        return None
+    return int(value)
+
+
+def _denied(reason: str) -> Mapped:
+    return Mapped(None, 0, mav.MAV_RESULT_DENIED, reason)
+
+
+def map_command(command: int, param1: float) -> Mapped:
+    """What COMMAND_LONG ``command`` with first parameter ``param1`` asks of the supervisor."""
+    if command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+        return Mapped("return-home", 0, mav.MAV_RESULT_ACCEPTED)
+    if command == CMD_AGENT:
+        on = _whole(param1, 0, 1)
+        if on is None:
+            return _denied(f"agent: param1 {param1!r} is not 0 (off) or 1 (on)")
+        return Mapped("agent-on" if on else "agent-off", 0, mav.MAV_RESULT_ACCEPTED)
+    if command == CMD_RESUME:
+        return Mapped("resume", 0, mav.MAV_RESULT_ACCEPTED)
+    if command == CMD_FORMATION:
+        index = _whole(param1, 0, MAX_FORMATION_INDEX)
+        if index is None:
+            return _denied(f"formation: param1 {param1!r} is not an index in "
+                           f"[0, {MAX_FORMATION_INDEX}]")
+        return Mapped("change-formation", index, mav.MAV_RESULT_ACCEPTED)
+    if command == CMD_LEADER:
+        leader = _whole(param1, 0, MAX_AIRCRAFT_ID)
+        if leader is None:
+            return _denied(f"leader: param1 {param1!r} is not an aircraft id in "
+                           f"[0, {MAX_AIRCRAFT_ID}]")
+        return Mapped("change-leader", leader, mav.MAV_RESULT_ACCEPTED)
+    return Mapped(None, 0, mav.MAV_RESULT_UNSUPPORTED, f"command {command} not supported")
+
+
+def command_ack(command: int, result: int, target_system: int,
+                target_component: int) -> mav.MAVLink_command_ack_message:
+    """COMMAND_ACK for ``command`` to the station that sent it."""
+    return mav.MAVLink_command_ack_message(command & 0xFFFF, result, 0, 0,
+                                           target_system & 0xFF, target_component & 0xFF)
