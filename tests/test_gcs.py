@@ -389,3 +389,62 @@ def test_a_dead_ground_endpoint_does_not_stop_the_tick(v3: FormationSpec) -> Non
         assert elapsed < 5.0, elapsed
     finally:
         rig.close()
+
+
+def test_supervisor_gcs_keygen_writes_a_key_once(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    from supervisor.cli.main import main
+
+    path = tmp_path / "fleet.key"
+    assert main(["gcs", "keygen", str(path)]) == 0
+    assert len(keys.load(path)) == 32
+    assert main(["gcs", "keygen", str(path)]) == 2
+    assert "not overwriting" in capsys.readouterr().err
+
+
+def test_the_serial_radio_through_a_pty_unplugged_and_plugged_back(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """A telemetry radio is a serial port: a pseudo-terminal pair stands in for it (pyserial
+    opens the slave through a stable symlink, as udev names a radio /dev/serial/by-id/...)."""
+    caplog.set_level(logging.WARNING, logger="supervisor.gcs")
+    radio = tmp_path / "radio"
+    ground = mav.MAVLink(None, srcSystem=255, srcComponent=190)
+    hb = ground.heartbeat_encode(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def plug() -> int:
+        master, slave = os.openpty()
+        if radio.is_symlink():
+            radio.unlink()
+        radio.symlink_to(os.ttyname(slave))
+        os.close(slave)
+        return master
+
+    master = plug()
+    link = GcsLink(GcsSettings(url=f"serial:{radio}:57600", backoff_min_s=0.5))
+    try:
+        assert link.poll(0.0) == [] and link.up
+        os.write(master, hb.pack(ground))
+        got = link.poll(0.1)
+        assert [m.get_type() for m in got] == ["HEARTBEAT"]
+        assert got[0].get_srcSystem() == 255
+        assert link.send(tm.heartbeat(snapshot()), 0.1)
+        out = mav.MAVLink(None).parse_buffer(os.read(master, 1024))
+        assert out is not None and out[0].get_type() == "HEARTBEAT"
+        # unplugged: the next read fails, one fault, one line, no exception
+        os.close(master)
+        assert link.poll(0.2) == [] and not link.up
+        assert link.counters["link_faults"] == 1
+        assert link.poll(0.3) == []  # within the back-off: not even tried
+        assert link.reconnect.attempts == 0
+        # plugged back: reopened when the back-off is over, and heard
+        master = plug()
+        assert link.poll(0.8) == [] and link.up
+        os.write(master, hb.pack(ground))
+        assert [m.get_type() for m in link.poll(0.9)] == ["HEARTBEAT"]
+        assert not link.reconnect.in_outage
+        lines = [r.getMessage() for r in caplog.records]
+        assert sum("down" in line for line in lines) == 1, lines
+        assert sum("back after" in line for line in lines) == 1, lines
+    finally:
+        link.close()
+        os.close(master)
