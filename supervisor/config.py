@@ -225,7 +225,8 @@ def _gcs(r: _Reader, aircraft_id: int, loop_hz: float) -> GcsSettings:
         enabled=r.get("gcs", "enabled", False), url=url, system_id=system_id,
         key_file=r.path("gcs", "key_file"), rates=rates, max_messages_per_tick=max_messages,
         max_commands_per_tick=max_commands,
-        statustext_per_s=r.number("gcs", "statustext_per_s", d.statustext_per_s, 0.1, 20.0))
+        statustext_per_s=r.number("gcs", "statustext_per_s", d.statustext_per_s, 0.1, 20.0),
+        max_rate_hz=loop_hz)
 
 
 def parse_config(data: dict[str, Any], source: Path, *,

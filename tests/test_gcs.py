@@ -448,3 +448,62 @@ def test_the_serial_radio_through_a_pty_unplugged_and_plugged_back(
     finally:
         link.close()
         os.close(master)
+
+
+def test_parameters_list_and_set_with_range_checks_and_autopilot_version(
+        v3: FormationSpec, fleet_key: tuple[Path, bytes]) -> None:
+    key_file, key = fleet_key
+    g = Ground(key)
+    watcher = Ground(system=254)  # no key: may read, may not set
+    rig = make_rig(v3, g.port, key_file)
+    sysid = AIRCRAFT + 1
+    try:
+        assert rig.sup is not None and rig.sup.gcs is not None
+        flight = in_formation_flight(rig)
+        flight.run(0.6)
+        g.drain()
+        g.conn.mav.param_request_list_send(sysid, 1)
+        g.command(sysid, mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        flight.run(0.2)
+        got = g.drain()
+        values = {m.param_id: m for m in got if m.get_type() == "PARAM_VALUE"}
+        assert len(values) == values["GCS_RATE_POS"].param_count == 8
+        assert values["GCS_RATE_POS"].param_value == 10.0
+        assert values["GCS_SIGNING"].param_value == 1.0
+        (version,) = [m for m in got if m.get_type() == "AUTOPILOT_VERSION"]
+        assert version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        assert not version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        assert version.uid == sysid
+
+        def set_(station: Ground, name: str, value: float) -> list[Any]:
+            station.conn.mav.param_set_send(sysid, 1, name.encode(), value,
+                                            mav.MAV_PARAM_TYPE_REAL32)
+            flight.run(0.2)
+            return [m for m in station.drain() if m.get_type() == "PARAM_VALUE"]
+
+        # in range and signed: set, answered with the new value, and in force
+        (answer,) = set_(g, "GCS_RATE_POS", 2.0)
+        assert (answer.param_id, answer.param_value) == ("GCS_RATE_POS", 2.0)
+        flight.run(2.0)
+        n = sum(m.get_type() == "GLOBAL_POSITION_INT" for m in g.drain())
+        assert 3 <= n <= 5, n  # 2 Hz over 2 s, not 10 Hz
+        # out of range, not finite, read-only: refused, answered with the value that stays
+        for name, value, stays in (("GCS_RATE_POS", 500.0, 2.0),
+                                   ("GCS_RATE_POS", math.nan, 2.0),
+                                   ("GCS_SYSID", 7.0, float(sysid))):
+            (answer,) = set_(g, name, value)
+            assert answer.param_value == stays, (name, value)
+        assert rig.sup.gcs.counters["param_refused"] == 3
+        # unsigned, from another station on the link: refused and counted, the value stays
+        (addr,) = g.conn.clients  # the aircraft's address, as the first station heard it
+        watcher.conn.port.sendto(
+            watcher.conn.mav.param_set_encode(sysid, 1, b"GCS_RATE_POS", 10.0,
+                                              mav.MAV_PARAM_TYPE_REAL32).pack(watcher.conn.mav),
+            addr)
+        flight.run(0.2)
+        assert rig.sup.gcs.counters["unsigned"] == 1
+        assert rig.sup.gcs.params.get("GCS_RATE_POS").value == 2.0  # type: ignore[union-attr]
+    finally:
+        rig.close()
+        g.close()
+        watcher.close()

@@ -46,6 +46,8 @@ class GcsSettings:
     statustext_per_s: float = 2.0
     backoff_min_s: float = 0.5
     backoff_max_s: float = 10.0
+    #: the highest telemetry rate (``loop.rate_hz``: one message of a kind per tick)
+    max_rate_hz: float = 10.0
 
 
 def check_url(url: str) -> str | None:

@@ -8,9 +8,12 @@ Security: with a signing key, a command (COMMAND_LONG, COMMAND_INT) that is unsi
 signed or replayed (a signature timestamp not after the last one of its stream: pymavlink
 checks it) is refused: ``COMMAND_ACK`` DENIED, a rate-limited STATUSTEXT and log line, and
 the ``unsigned`` / ``bad_signature`` counters, whose sum goes out in SYS_STATUS.
-Telemetry and the station's heartbeats may come unsigned. Without a key commands are
-accepted unsigned (a warning at start). Hostile input (malformed bytes, unknown messages, a
-flood of commands) is counted and logged at most once per 10 s per kind.
+Telemetry, the station's heartbeats and what only reads (PARAM_REQUEST_LIST,
+PARAM_REQUEST_READ, MAV_CMD_REQUEST_MESSAGE for AUTOPILOT_VERSION) may come unsigned, so a
+ground station without the key can watch; PARAM_SET needs the signature as commands do.
+Without a key commands are accepted unsigned (a warning at start). Hostile input (malformed
+bytes, unknown messages, a flood of commands) is counted and logged at most once per 10 s
+per kind.
 """
 
 from __future__ import annotations
@@ -22,9 +25,11 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
+from supervisor import __version__
 from supervisor.gcs import telemetry as tm
 from supervisor.gcs.commands import command_ack, map_command
 from supervisor.gcs.link import GcsLink
+from supervisor.gcs.params import RATE_PARAMS, Param, ParamTable, param_name
 from supervisor.gcs.settings import GcsSettings
 from supervisor.logs import RateLimitedLogger
 from supervisor.periodic import Periodic
@@ -36,6 +41,12 @@ log = logging.getLogger("supervisor.gcs")
 PROTECTED = frozenset({"COMMAND_LONG", "COMMAND_INT", "PARAM_SET", "SET_MODE",
                        "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
                        "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT"})
+#: What only reads: answered without a signature.
+READ_ONLY = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ"})
+READ_ONLY_COMMANDS = frozenset({mav.MAV_CMD_REQUEST_MESSAGE,
+                                mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES})
+#: What AUTOPILOT_VERSION says the supervisor speaks (no mission protocol, no COMMAND_INT).
+CAPABILITIES = mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
 #: Telemetry builders by rate key (``GcsSettings.rates``), sent in this order.
 BUILDERS: dict[str, Callable[[tm.Snapshot], Any]] = {
     "heartbeat": tm.heartbeat,
@@ -55,8 +66,15 @@ class GroundStation:
         self.settings = settings
         self.key = key
         self.link = link or GcsLink(settings, key=key)
-        self._due = {name: Periodic(1.0 / rate) for name, rate in settings.rates.items()
+        self.rates = dict(settings.rates)
+        self._due = {name: Periodic(1.0 / rate) for name, rate in self.rates.items()
                      if rate > 0 and name in BUILDERS}
+        self.params = ParamTable(
+            [Param(p, self.rates.get(k, 0.0), 0.0, settings.max_rate_hz, True)
+             for p, k in RATE_PARAMS.items()]
+            + [Param("GCS_SYSID", settings.system_id, 1, 254, False, integer=True),
+               Param("GCS_SIGNING", 1.0 if key is not None else 0.0, 0, 1, False,
+                     integer=True)])
         self._texts = tm.TextLimiter(settings.statustext_per_s)
         self._pending: list[tuple[int, str]] = []
         self._prev: tm.Snapshot | None = None
@@ -84,11 +102,17 @@ class GroundStation:
             if kind == "HEARTBEAT":
                 self.gcs_heard = now
                 continue
-            if kind not in PROTECTED:
+            if kind not in PROTECTED and kind not in READ_ONLY:
                 self.counters["ignored"] += 1
                 continue
             if not self._for_me(msg):
                 self.counters["not_for_me"] += 1
+                continue
+            if kind in READ_ONLY:
+                self._read_params(msg, kind, now)
+                continue
+            if kind == "COMMAND_LONG" and int(msg.command) in READ_ONLY_COMMANDS:
+                self._request(msg, now)
                 continue
             if self.key is not None and not getattr(msg, "_signed", False):
                 self._refuse_signature(msg, kind, now)
@@ -97,6 +121,8 @@ class GroundStation:
                 op = self._command(msg, len(ops), now)
                 if op is not None:
                     ops.append(op)
+            elif kind == "PARAM_SET":
+                self._set_param(msg, now)
             else:
                 self.counters["unsupported"] += 1
                 if kind == "COMMAND_INT":
@@ -144,6 +170,66 @@ class GroundStation:
         log.info("ground link: %s (%d) from system %d", m.command, m.argument,
                  msg.get_srcSystem())
         return OperatorCommand(seq=self._seq, command=m.command, argument=m.argument)
+
+    def _read_params(self, msg: Any, kind: str, now: float) -> None:
+        """PARAM_REQUEST_LIST: every PARAM_VALUE; PARAM_REQUEST_READ: the one asked for."""
+        if kind == "PARAM_REQUEST_LIST":
+            for name in self.params.names():
+                self.link.send(self.params.value_msg(name), now)
+            return
+        index = int(msg.param_index)
+        p = self.params.by_index(index) if index >= 0 else self.params.get(
+            param_name(msg.param_id))
+        if p is None:
+            self.counters["unknown_param"] += 1
+            return
+        self.link.send(self.params.value_msg(p.name), now)
+
+    def _set_param(self, msg: Any, now: float) -> None:
+        """PARAM_SET: set and apply, or refuse with the reason; PARAM_VALUE either way
+        (of the value that now holds) when the parameter exists."""
+        name = param_name(msg.param_id)
+        value = float(msg.param_value)
+        why = self.params.set(name, value)
+        if why is not None:
+            self.counters["param_refused"] += 1
+            self._limited.info(("param", name), "ground link: parameter set refused: %s", why,
+                               now=now)
+            self._text(mav.MAV_SEVERITY_WARNING, f"refused: {why}")
+        else:
+            self.counters["param_set"] += 1
+            self._apply_rate(RATE_PARAMS[name], value)
+            log.info("ground link: %s set to %g from system %d", name, value,
+                     msg.get_srcSystem())
+        if self.params.get(name) is not None:
+            self.link.send(self.params.value_msg(name), now)
+
+    def _apply_rate(self, key: str, rate: float) -> None:
+        self.rates[key] = rate
+        if rate > 0:
+            self._due[key] = Periodic(1.0 / rate)
+        else:
+            self._due.pop(key, None)
+
+    def _request(self, msg: Any, now: float) -> None:
+        """MAV_CMD_REQUEST_MESSAGE (AUTOPILOT_VERSION only) and
+        MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES."""
+        cmd = int(msg.command)
+        if cmd == mav.MAV_CMD_REQUEST_MESSAGE and \
+                float(msg.param1) != mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            self.counters["unsupported"] += 1
+            self._ack(msg, cmd, mav.MAV_RESULT_UNSUPPORTED, now)
+            return
+        self._ack(msg, cmd, mav.MAV_RESULT_ACCEPTED, now)
+        self.link.send(self.autopilot_version(), now)
+
+    def autopilot_version(self) -> mav.MAVLink_autopilot_version_message:
+        """AUTOPILOT_VERSION: the capability bits and the supervisor's version."""
+        parts = ([int(x) for x in __version__.split(".")[:3] if x.isdigit()] + [0, 0, 0])[:3]
+        sw = (parts[0] << 24) | (parts[1] << 16) | (parts[2] << 8) | 0xFF  # 0xFF: release
+        return mav.MAVLink_autopilot_version_message(
+            CAPABILITIES, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
+            self.settings.system_id, [0] * 18)
 
     def _ack(self, msg: Any, command: int, result: int, now: float) -> None:
         self.link.send(command_ack(command, result, msg.get_srcSystem(),
