@@ -356,8 +356,11 @@ def example_with_every_key(dest: Path) -> Path:
     shutil.copy(data / "uav_formation.dbc", dest)
     (dest / "state").mkdir()
     path = dest / "supervisor.toml"
-    path.write_text("\n".join(lines).replace('dir = "/var/lib/uav-supervisor"',
-                                             'dir = "state"') + "\n")
+    from supervisor.gcs import keys
+
+    keys.generate(dest / "fleet.key")
+    path.write_text("\n".join(lines).replace('dir = "/var/lib/uav-supervisor"', 'dir = "state"')
+                    .replace('"/etc/uav-supervisor/fleet.key"', '"fleet.key"') + "\n")
     return path
 
 
