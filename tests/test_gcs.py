@@ -35,6 +35,7 @@ from supervisor.gcs import telemetry as tm
 from supervisor.gcs.commands import CMD_AGENT, CMD_LEADER, map_command
 from supervisor.gcs.link import GcsLink
 from supervisor.gcs.settings import GcsSettings
+from supervisor.gcs.station import GroundStation
 from supervisor.model import Mode, Module, SupState
 
 DATA = Path(__file__).resolve().parents[1] / "supervisor" / "data"
@@ -507,3 +508,45 @@ def test_parameters_list_and_set_with_range_checks_and_autopilot_version(
         rig.close()
         g.close()
         watcher.close()
+
+
+def test_one_tick_forwards_at_most_max_commands_and_counts_hostile_frames() -> None:
+    """Ten commands in one tick: four reach the rules, six are told to wait; a message id
+    no dialect knows and a truncated frame are counted, not raised."""
+    g = Ground()
+    station = GroundStation(GcsSettings(enabled=True, url=f"udpout:127.0.0.1:{g.port}",
+                                        system_id=AIRCRAFT + 1))
+    try:
+        station.publish(snapshot())
+        station.receive(0.0)  # opens the link
+        station.publish(snapshot())
+        time.sleep(0.05)
+        g.drain()
+        (addr,) = g.conn.clients
+        unknown = bytearray(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(g.conn.mav))
+        unknown[7:10] = (60000).to_bytes(3, "little")  # a message id nobody defined
+        g.conn.port.sendto(bytes(unknown), addr)
+        for _ in range(10):
+            g.command(AIRCRAFT + 1, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+        g.conn.port.sendto(bytes(unknown[:6]), addr)  # cut off
+        time.sleep(0.05)
+        ops = station.receive(0.1)
+        assert [op.command for op in ops] == ["return-home"] * 4
+        assert len({op.seq for op in ops}) == 4  # each its own sequence number
+        assert station.counters["flood"] == 6
+        time.sleep(0.05)
+        results = [r for _, r in acks(g.drain())]
+        assert results == [mav.MAV_RESULT_ACCEPTED] * 4 + [
+            mav.MAV_RESULT_TEMPORARILY_REJECTED] * 6
+        assert station.counters["ignored"] == 1  # the unknown id, parsed as UNKNOWN_60000
+        station.receive(0.2)
+        bad_crc = bytearray(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(g.conn.mav))
+        bad_crc[-1] ^= 0xFF
+        g.conn.port.sendto(bytes(bad_crc), addr)  # completes the cut frame: garbage
+        time.sleep(0.05)
+        station.receive(0.3)
+        c = station.link.counters
+        assert c["bad_data"] + c["parse_errors"] >= 1, c
+    finally:
+        station.close()
+        g.close()

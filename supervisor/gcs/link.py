@@ -110,6 +110,7 @@ class GcsLink:
             if self._conn is None:
                 return []
         out: list[Any] = []
+        idle = 0
         for _ in range(self.settings.max_messages_per_tick):
             try:
                 msg = self._conn.recv_msg()
@@ -121,7 +122,13 @@ class GcsLink:
                 log.debug("ground link: unparsable input: %s", exc)
                 continue
             if msg is None:
-                break
+                # nothing, or (UDP) a datagram without a whole message: once more, so a
+                # cut-off datagram does not hold back the ones behind it until next tick
+                idle += 1
+                if idle >= 2:
+                    break
+                continue
+            idle = 0
             if msg.get_type() == "BAD_DATA":
                 self.counters["bad_data"] += 1
                 continue
