@@ -35,7 +35,7 @@ from hil.scenario import Scenario
 from hil.weather import WindField
 from supervisor.app import Supervisor
 from supervisor.config import Config, parse_config
-from supervisor.errors import ScenarioError
+from supervisor.errors import ConfigError, ScenarioError
 from supervisor.formation.spec import VIRTUAL, FormationSpec, load_formation
 from supervisor.formation.templates import make_formation
 from supervisor.formation.turns import leader_turn_limit
@@ -384,12 +384,18 @@ class Bench:
     """One scenario flown in-process, lock-step.
 
     ``algorithm`` overrides the scenario's formation algorithm (``compare`` flies both).
-    ``log_dir`` receives one candump-format CAN log per bus.
+    ``log_dir`` receives one candump-format CAN log per bus. ``gcs`` is a ground-link URL
+    (``udpout:127.0.0.1:14550``): every supervisor streams to it as its own MAVLink system
+    (``aircraft id + 1``) and takes its commands, and ``run`` is paced to real time so a
+    ground station watches the flight live (``pace`` False: as fast as it goes, for tests).
     """
 
     def __init__(self, scenario: Scenario, *, algorithm: str | None = None,
-                 log_dir: Path | None = None) -> None:
+                 log_dir: Path | None = None, gcs: str | None = None,
+                 pace: bool | None = None) -> None:
         self.sc = scenario
+        self.gcs_url = gcs
+        self.pace = gcs is not None if pace is None else pace
         self.algorithm = algorithm or scenario.algorithm
         self.log_dir = log_dir
         self.formation = build_formation(scenario)
@@ -440,7 +446,8 @@ class Bench:
                 sio = self._io(channel)
                 self.sup_io[i] = sio
                 cfg = supervisor_config(scenario, d.name, i, channel, self.algorithm)
-                sup = Supervisor(cfg, sio, formation=self.formation, mission=self.mission)
+                sup = Supervisor(cfg, sio, formation=self.formation, mission=self.mission,
+                                 gcs=self._ground_station(i, cfg.loop_hz))
                 self._closers.append(sup.shutdown)
                 self.supervisors[i] = sup
                 if log_dir is not None:
@@ -494,12 +501,30 @@ class Bench:
         return not any(f.kind == "kill_supervisor" and f.aircraft == i and f.at_s <= t < f.until_s
                        for f in self.sc.faults)
 
+    def _ground_station(self, aircraft_id: int, loop_hz: float) -> Any:
+        """The ground link of aircraft ``aircraft_id`` when the bench has one (else None)."""
+        if self.gcs_url is None:
+            return None
+        from supervisor.gcs.settings import GcsSettings, check_url
+        from supervisor.gcs.station import GroundStation
+
+        problem = check_url(self.gcs_url)
+        if problem is not None:
+            raise ConfigError(problem, "--gcs")
+        return GroundStation(GcsSettings(enabled=True, url=self.gcs_url,
+                                         system_id=aircraft_id + 1, max_rate_hz=loop_hz))
+
     def run(self, progress: Callable[[float], None] | None = None) -> BenchResult:
-        """Fly the scenario to its end; returns the recorded samples."""
+        """Fly the scenario to its end; returns the recorded samples. Paced to real time
+        (the wall clock, in the bench runner only) when ``pace``."""
         samples: list[Sample] = []
         steps = self.steps
         wall0 = time.perf_counter()
         for k in range(steps + 1):
+            if self.pace:
+                ahead = wall0 + k * CONTROL_DT - time.perf_counter()
+                if ahead > 0:
+                    time.sleep(ahead)
             self.step(k, samples)
             if progress is not None and k % 50 == 0:
                 progress(k / steps)

@@ -345,8 +345,11 @@ def test_a_flood_of_commands_and_garbage_never_reaches_the_rules_whole(
         flight.run(0.6)
         ground.drain()
         (addr,) = ground.conn.clients
+        # noise without a MAVLink start byte (a frame that starts and is cut off eats what
+        # follows it on a stream: test_one_tick_forwards... has one)
+        noise = bytes(b for b in range(256) if b not in (0xFD, 0xFE))
         for i in range(200):
-            ground.conn.port.sendto(bytes([0xFD, 9, 0, 0, i % 256]) + os.urandom(20), addr)
+            ground.conn.port.sendto(noise[i % 200:i % 200 + 25], addr)
         for _ in range(10):
             ground.command(AIRCRAFT + 1, mav.MAV_CMD_USER_3, 99.0)  # unknown formation
         t0 = time.perf_counter()
@@ -550,3 +553,31 @@ def test_one_tick_forwards_at_most_max_commands_and_counts_hostile_frames() -> N
     finally:
         station.close()
         g.close()
+
+
+def test_the_bench_streams_every_aircraft_to_one_ground_station(ground: Ground) -> None:
+    """``hil-bench fly --gcs``: one system id per bench aircraft, at its position; a
+    return-to-launch sent to one of them is accepted and only that one goes home."""
+    from hil.bench import Bench
+    from hil.scenario import load_scenario
+
+    sc = load_scenario("v3").with_(fdm="pointmass", duration_s=8.0)
+    with Bench(sc, gcs=f"udpout:127.0.0.1:{ground.port}", pace=False) as bench:
+        samples: list[Any] = []
+        for k in range(40):  # 4 s
+            bench.step(k, samples)
+        ground.drain()
+        target = min(bench.supervisors) + 1  # the first aircraft's system id
+        ground.command(target, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+        for k in range(40, 60):
+            bench.step(k, samples)
+        got = ground.drain()
+        modules = {i: s.last.module for i, s in bench.supervisors.items() if s.last}
+    systems = {m.get_srcSystem() for m in ground.got if m.get_type() == "HEARTBEAT"}
+    assert systems == {i + 1 for i in bench.supervisors}
+    for m in ground.got:
+        if m.get_type() == "GLOBAL_POSITION_INT":
+            assert abs(m.lat / 1e7 - sc.lat) < 0.05 and abs(m.lon / 1e7 - sc.lon) < 0.05
+    assert acks(got) == [(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_RESULT_ACCEPTED)]
+    assert modules[target - 1] is Module.FAILSAFE, modules
+    assert all(m is not Module.FAILSAFE for i, m in modules.items() if i != target - 1)

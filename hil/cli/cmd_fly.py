@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hil.metrics import compute_metrics, summary_table, write_outputs
+from supervisor.errors import ConfigError
 
 if TYPE_CHECKING:
     from hil.scenario import Scenario
@@ -51,6 +52,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="realtime: the buses are PREFIX0, PREFIX1, ... (default: vcan)")
     p.add_argument("--channel-offset", type=int, default=0, metavar="N",
                    help="realtime: number of the first aircraft's bus (default: 0)")
+    p.add_argument("--gcs", metavar="URL",
+                   help="inprocess: stream every aircraft to a MAVLink ground station "
+                        "(udpout:127.0.0.1:14550 for QGroundControl; system id = aircraft "
+                        "id + 1), paced to real time (docs/ground-station.md)")
     p.set_defaults(func=run)
 
 
@@ -67,8 +72,8 @@ def progress_bar(label: str) -> object:
 
 def fly(scenario: str, out: Path, *, algorithm: str | None = None, fdm: str | None = None,
         duration: float | None = None, plots: bool = True, quiet: bool = False,
-        mode: str = "inprocess", channel_prefix: str = "vcan", channel_offset: int = 0
-        ) -> dict[str, Any]:
+        mode: str = "inprocess", channel_prefix: str = "vcan", channel_offset: int = 0,
+        gcs: str | None = None) -> dict[str, Any]:
     """Fly and write everything; returns the metrics (``realtime`` mode adds a ``realtime``
     section: late and skipped steps, supervisor process health)."""
     from hil.scenario import load_scenario
@@ -82,17 +87,21 @@ def fly(scenario: str, out: Path, *, algorithm: str | None = None, fdm: str | No
     if changes:
         sc = sc.with_(**changes)
     return fly_scenario(sc, out, algorithm=algorithm, plots=plots, quiet=quiet, mode=mode,
-                        channel_prefix=channel_prefix, channel_offset=channel_offset)
+                        channel_prefix=channel_prefix, channel_offset=channel_offset, gcs=gcs)
 
 
 def fly_scenario(sc: Scenario, out: Path, *, algorithm: str | None = None,
                  plots: bool = True, quiet: bool = False, mode: str = "inprocess",
-                 channel_prefix: str = "vcan", channel_offset: int = 0) -> dict[str, Any]:
+                 channel_prefix: str = "vcan", channel_offset: int = 0,
+                 gcs: str | None = None) -> dict[str, Any]:
     """:func:`fly` for a scenario already loaded (and perhaps changed: ``hil.sweep``)."""
     from hil.bench import Bench, BenchResult
 
     if mode not in MODES:
         raise ValueError(f"mode {mode!r} is not one of {', '.join(MODES)}")
+    if gcs is not None and mode != "inprocess":
+        raise ConfigError("the bench's ground link is in-process only for now (realtime: "
+                          "set [gcs] in each supervisor's config)", "--gcs")
     algo = algorithm or sc.algorithm
     show = None if quiet else progress_bar(f"{sc.name} ({algo}, {mode})")
     res: BenchResult
@@ -104,7 +113,7 @@ def fly_scenario(sc: Scenario, out: Path, *, algorithm: str | None = None,
             res = rt.run(show)  # type: ignore[arg-type]
         metrics = realtime_metrics(res)
     else:
-        with Bench(sc, algorithm=algo, log_dir=out) as bench:
+        with Bench(sc, algorithm=algo, log_dir=out, gcs=gcs) as bench:
             res = bench.run(show)  # type: ignore[arg-type]
         metrics = compute_metrics(res)
     write_outputs(res, metrics, out)
@@ -124,7 +133,8 @@ def run(args: argparse.Namespace) -> int:
                      + ("-realtime" if args.mode == "realtime" else ""))
     metrics = fly(args.scenario, out, algorithm=args.algorithm, fdm=args.fdm,
                   duration=args.duration, plots=not args.no_plots, mode=args.mode,
-                  channel_prefix=args.channel_prefix, channel_offset=args.channel_offset)
+                  channel_prefix=args.channel_prefix, channel_offset=args.channel_offset,
+                  gcs=args.gcs)
     print(summary_table(metrics))
     if "realtime" in metrics:
         print(realtime_summary(metrics["realtime"]))
