@@ -581,3 +581,19 @@ def test_the_bench_streams_every_aircraft_to_one_ground_station(ground: Ground) 
     assert acks(got) == [(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_RESULT_ACCEPTED)]
     assert modules[target - 1] is Module.FAILSAFE, modules
     assert all(m is not Module.FAILSAFE for i, m in modules.items() if i != target - 1)
+
+
+def test_a_message_the_handlers_choke_on_is_counted_not_raised(
+        monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture) -> None:
+    settings = GcsSettings(enabled=True, url="udpout:127.0.0.1:9", system_id=2)
+    link = GcsLink(settings)
+    odd = mav.MAVLink_command_long_message(2, 1, 20, 0, 0, 0, 0, 0, 0, 0, 0)
+    odd.command = "twenty"  # no field of a parsed message is this, but a bug could make it
+    good = mav.MAVLink_command_long_message(2, 1, 20, 0, 0, 0, 0, 0, 0, 0, 0)
+    monkeypatch.setattr(link, "poll", lambda now: [odd, odd, good])
+    station = GroundStation(settings, link=link)
+    caplog.set_level(logging.ERROR, logger="supervisor.gcs")
+    ops = station.receive(1.0)
+    assert [op.command for op in ops] == ["return-home"]  # the good one behind still counts
+    assert station.counters["handler_errors"] == 2
+    assert len([r for r in caplog.records if "not handled" in r.getMessage()]) == 1

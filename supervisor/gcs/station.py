@@ -98,36 +98,47 @@ class GroundStation:
         ``max_commands_per_tick``), answering each command with a COMMAND_ACK."""
         ops: list[OperatorCommand] = []
         for msg in self.link.poll(now):
-            kind = msg.get_type()
-            if kind == "HEARTBEAT":
-                self.gcs_heard = now
+            try:
+                op = self._handle(msg, len(ops), now)
+            except Exception as exc:  # a message this code did not foresee: not the tick's end
+                self.counters["handler_errors"] += 1
+                self._limited.error("handler", "ground link: %s from system %d not handled: "
+                                    "%r", msg.get_type(), msg.get_srcSystem(), exc, now=now)
                 continue
-            if kind not in PROTECTED and kind not in READ_ONLY:
-                self.counters["ignored"] += 1
-                continue
-            if not self._for_me(msg):
-                self.counters["not_for_me"] += 1
-                continue
-            if kind in READ_ONLY:
-                self._read_params(msg, kind, now)
-                continue
-            if kind == "COMMAND_LONG" and int(msg.command) in READ_ONLY_COMMANDS:
-                self._request(msg, now)
-                continue
-            if self.key is not None and not getattr(msg, "_signed", False):
-                self._refuse_signature(msg, kind, now)
-                continue
-            if kind == "COMMAND_LONG":
-                op = self._command(msg, len(ops), now)
-                if op is not None:
-                    ops.append(op)
-            elif kind == "PARAM_SET":
-                self._set_param(msg, now)
-            else:
-                self.counters["unsupported"] += 1
-                if kind == "COMMAND_INT":
-                    self._ack(msg, int(msg.command), mav.MAV_RESULT_COMMAND_LONG_ONLY, now)
+            if op is not None:
+                ops.append(op)
         return ops
+
+    def _handle(self, msg: Any, forwarded: int, now: float) -> OperatorCommand | None:
+        """Answer one message; the operator command it carries, if any."""
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            self.gcs_heard = now
+            return None
+        if kind not in PROTECTED and kind not in READ_ONLY:
+            self.counters["ignored"] += 1
+            return None
+        if not self._for_me(msg):
+            self.counters["not_for_me"] += 1
+            return None
+        if kind in READ_ONLY:
+            self._read_params(msg, kind, now)
+            return None
+        if kind == "COMMAND_LONG" and int(msg.command) in READ_ONLY_COMMANDS:
+            self._request(msg, now)
+            return None
+        if self.key is not None and not getattr(msg, "_signed", False):
+            self._refuse_signature(msg, kind, now)
+            return None
+        if kind == "COMMAND_LONG":
+            return self._command(msg, forwarded, now)
+        if kind == "PARAM_SET":
+            self._set_param(msg, now)
+            return None
+        self.counters["unsupported"] += 1
+        if kind == "COMMAND_INT":
+            self._ack(msg, int(msg.command), mav.MAV_RESULT_COMMAND_LONG_ONLY, now)
+        return None
 
     def _for_me(self, msg: Any) -> bool:
         """Whether ``msg`` is addressed to this aircraft (or to every system)."""
