@@ -7,7 +7,7 @@ for callers who do not know the project's classes.
 
 from __future__ import annotations
 
-from supervisor.errors import SupervisorError
+from supervisor.errors import ConfigError, SupervisorError
 
 
 class SimulationError(SupervisorError, RuntimeError):
@@ -24,3 +24,12 @@ class PropertyError(SimulationError, LookupError):
 
 class SimulationInputError(SupervisorError, ValueError):
     """An argument given to the simulator is invalid (not finite, out of range)."""
+
+
+class CampaignError(ConfigError):
+    """A campaign spec is invalid (unknown factor, impossible distribution), or its output
+    directory holds a different campaign; the message names the file and the key."""
+
+
+class ExecutorError(SupervisorError, RuntimeError):
+    """A campaign executor cannot start: Ray is not installed or its cluster unreachable."""

@@ -26,7 +26,8 @@ def config_name(aircraft_name: str) -> str:
     return f"supervisor-{aircraft_name}.toml"
 
 
-def _value(v: Any) -> str:
+def toml_value(v: Any) -> str:
+    """One TOML value (number, string, list or inline table) as text."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -38,9 +39,9 @@ def _value(v: Any) -> str:
     if isinstance(v, str):
         return json.dumps(v)  # a JSON string literal is a valid TOML basic string
     if isinstance(v, list | tuple):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, Mapping):
-        return "{ " + ", ".join(f"{k} = {_value(x)}" for k, x in v.items()) + " }"
+        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
@@ -49,7 +50,7 @@ def to_toml(data: Mapping[str, Mapping[str, Any]], comment: str = "") -> str:
     lines = [f"# {comment}"] if comment else []
     for section, body in data.items():
         lines.append(f"[{section}]")
-        lines.extend(f"{k} = {_value(v)}" for k, v in body.items())
+        lines.extend(f"{k} = {toml_value(v)}" for k, v in body.items())
         lines.append("")
     return "\n".join(lines)
 

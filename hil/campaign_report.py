@@ -1,0 +1,131 @@
+"""A campaign's summary: how often the formation failed over the runs, and the worst runs.
+
+A run fails when a formation was lost, when two aircraft came closer than emergency space
+after the join, or when the fleet split. Rates carry a 95 % Wilson interval (honest with
+few runs and with zero failures); each algorithm flown gets its own line; the worst runs
+(closest approach first) are listed with the command that flies each again. Pure functions
+over the rows of ``results.jsonl``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from hil.campaign_run import reproduce_command
+
+#: failure kinds: name, test on a results row
+FAILURES: dict[str, Any] = {
+    "formation loss": lambda r, es: r["losses"] > 0,
+    "below emergency space": lambda r, es: _num(r["min_sep_after_join"]) < es,
+    "split": lambda r, es: r["splits"] > 0,
+}
+
+
+def _num(v: Any) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The 95 % Wilson score interval of a rate of ``k`` in ``n``."""
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def failures(row: dict[str, Any]) -> list[str]:
+    """The failure kinds of one finished run."""
+    es = float(row.get("emergency_space", 10.0))
+    return [name for name, test in FAILURES.items() if test(row["row"], es)]
+
+
+def _pct(values: list[float], q: float) -> float:
+    v = sorted(x for x in values if math.isfinite(x))
+    if not v:
+        return math.nan
+    return v[min(len(v) - 1, max(0, math.ceil(q * len(v)) - 1))]
+
+
+def summarise(rows: list[dict[str, Any]], out: Path, worst: int = 5) -> dict[str, Any]:
+    """The summary as data: counts, failure rates with intervals per algorithm, percentiles
+    of the worst follower's RMS and of the closest approach, the worst and the errored
+    runs with their reproducer commands."""
+    ok = [r for r in rows if r.get("status") == "ok"]
+    errors = [r for r in rows if r.get("status") != "ok"]
+    groups: dict[str, list[dict[str, Any]]] = {"all": ok}
+    algos = sorted({r["row"]["algorithm"] for r in ok})
+    if len(algos) > 1:
+        for a in algos:
+            groups[a] = [r for r in ok if r["row"]["algorithm"] == a]
+    rates: dict[str, dict[str, Any]] = {}
+    for g, rs in groups.items():
+        n = len(rs)
+        entry: dict[str, Any] = {"runs": n}
+        for kind in [*FAILURES, "any"]:
+            k = sum(1 for r in rs if (failures(r) if kind == "any" else kind in failures(r)))
+            entry[kind] = {"count": k, "rate": k / n if n else math.nan,
+                           "ci95": list(wilson(k, n))}
+        rates[g] = entry
+    dist = {}
+    for key in ("straight_rms", "turn_rms", "min_sep_after_join"):
+        vals = [_num(r["row"][key]) for r in ok]
+        dist[key] = {"p50": _pct(vals, 0.5), "p95": _pct(vals, 0.95), "p99": _pct(vals, 0.99),
+                     "max": _pct(vals, 1.0), "min": min((v for v in vals if math.isfinite(v)),
+                                                        default=math.nan)}
+    ranked = sorted(ok, key=lambda r: (-len(failures(r)), _num(r["row"]["min_sep_after_join"])))
+
+    def brief(r: dict[str, Any]) -> dict[str, Any]:
+        return {"run": r["run"], "name": r["name"], "values": r.get("values", {}),
+                "reproduce": reproduce_command(r["scenario"],
+                                               out / "runs" / r["name"] / "repro")}
+
+    return {
+        "runs": len(rows), "ok": len(ok), "errors": len(errors), "rates": rates,
+        "distributions": dist,
+        "worst": [{**brief(r), "failures": failures(r),
+                   "min_sep_after_join": r["row"]["min_sep_after_join"],
+                   "losses": r["row"]["losses"], "splits": r["row"]["splits"]}
+                  for r in ranked[:worst]],
+        "errored": [{**brief(r), "error": r.get("error", "")} for r in errors[:worst]],
+    }
+
+
+def text(summary: dict[str, Any], name: str) -> str:
+    """The summary as the lines ``hil-bench campaign`` prints and writes."""
+    lines = [f"campaign {name}: {summary['runs']} runs, {summary['ok']} flown, "
+             f"{summary['errors']} raised"]
+    for g, e in summary["rates"].items():
+        parts = []
+        for kind in [*FAILURES, "any"]:
+            f = e[kind]
+            lo, hi = f["ci95"]
+            parts.append(f"{kind} {f['count']}/{e['runs']} ({100 * f['rate']:.1f} %, 95 % CI "
+                         f"{100 * lo:.1f}-{100 * hi:.1f})" if e["runs"] else f"{kind} -")
+        lines.append(f"  {g}: " + "; ".join(parts))
+    for key, d in summary["distributions"].items():
+        lines.append(f"  {key} (m): p50 {d['p50']:.1f}, p95 {d['p95']:.1f}, p99 {d['p99']:.1f}, "
+                     f"max {d['max']:.1f}, min {d['min']:.1f}")
+    if summary["worst"]:
+        lines.append("worst runs (failures first, then closest approach after the join):")
+        for w in summary["worst"]:
+            lines.append(f"  {w['name']}: {', '.join(w['failures']) or 'no failure'}; min sep "
+                         f"{_num(w['min_sep_after_join']):.1f} m, losses {w['losses']}, "
+                         f"splits {w['splits']}")
+            lines.append(f"    {w['reproduce']}")
+    if summary["errored"]:
+        lines.append("runs that raised (traceback in results.jsonl):")
+        for w in summary["errored"]:
+            lines.append(f"  {w['name']}: {w['error']}")
+            lines.append(f"    {w['reproduce']}")
+    return "\n".join(lines)
+
+
+__all__ = ["FAILURES", "failures", "summarise", "text", "wilson"]

@@ -1,0 +1,88 @@
+"""``hil-bench campaign``: fly a campaign of randomised scenarios and summarise its failures.
+
+The spec format is in ``hil.campaign`` and ``docs/bench-scenarios.md``; running, resuming
+and the results log in ``hil.campaign_run``; executors in ``hil.executors``; the summary in
+``hil.campaign_report``. This module only wires them to the command line and shows progress
+(the one place the wall clock is read).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "campaign", help="fly N randomised variants of a scenario and report failure rates",
+        description="Draw runs = N scenarios from SPEC (a base scenario and distributions "
+                    "over its keys, reproducible from the campaign's seed), fly them on a "
+                    "local process pool (default) or a Ray cluster, append one row per run "
+                    "to DIR/results.jsonl as it finishes (rerun the same command to resume: "
+                    "finished runs are skipped), and print and write a summary (DIR/"
+                    "summary.txt, summary.json) with failure rates and the worst runs, each "
+                    "with the hil-bench fly command that flies it again.")
+    p.add_argument("spec", help="campaign spec (TOML)")
+    p.add_argument("--out", "-o", help="campaign directory (default: out/campaign-NAME)")
+    p.add_argument("--workers", "-j", type=int, help="local pool: processes (default: cores)")
+    p.add_argument("--ray", metavar="auto|ADDRESS",
+                   help="fly on a Ray cluster (needs the 'ray' extra)")
+    p.add_argument("--batch", type=int, default=0,
+                   help="Ray: runs per Ray task (default: chosen from runs and CPUs)")
+    p.add_argument("--serial", action="store_true", help="fly in this process, one by one")
+    p.add_argument("--keep-logs", action="store_true",
+                   help="keep each run's CAN logs and trajectories (default: metrics only)")
+    p.add_argument("--worst", type=int, default=5, help="worst runs listed (default: 5)")
+    p.set_defaults(func=run)
+
+
+def progress_line(done: int, total: int, new: int, errors: int, elapsed_s: float) -> str:
+    """``done/total`` with the rate of the runs flown in this session and the time left."""
+    rate = new / elapsed_s if elapsed_s > 0 and new else 0.0
+    left = (total - done) / rate if rate else float("nan")
+    eta = "-" if left != left else f"{int(left // 60)}m{int(left % 60):02d}s"
+    return (f"{done}/{total} runs ({errors} raised) {3600 * rate:.0f} runs/h, ETA {eta}")
+
+
+def run(args: argparse.Namespace) -> int:
+    from hil.campaign import load_spec
+    from hil.campaign_report import summarise, text
+    from hil.campaign_run import run_campaign
+    from hil.errors import CampaignError
+    from hil.executors import make_executor
+
+    spec = load_spec(args.spec)
+    out = Path(args.out) if args.out else Path("out") / f"campaign-{spec.name}"
+    if args.ray and args.serial:
+        raise CampaignError("--ray and --serial: give one", args.spec)
+    backend = "ray" if args.ray else "serial" if args.serial else "local"
+    t0 = time.monotonic()
+    state = {"new": 0, "errors": 0}
+
+    def on_row(row: dict[str, Any], done: int, total: int) -> None:
+        state["new"] += 1
+        state["errors"] += row.get("status") != "ok"
+        line = progress_line(done, total, state["new"], state["errors"], time.monotonic() - t0)
+        sys.stderr.write(f"\r{spec.name}: {line}   ")
+        sys.stderr.flush()
+
+    with make_executor(backend, workers=args.workers, ray_address=args.ray,
+                       batch=args.batch) as ex:
+        print(f"campaign {spec.name}: {spec.runs} runs of {spec.scenario_path.name} on "
+              f"{ex.name} ({ex.workers} workers) into {out}/", file=sys.stderr)
+        rows = run_campaign(spec, out, ex, keep_logs=args.keep_logs, on_row=on_row)
+    elapsed = time.monotonic() - t0
+    if state["new"]:
+        sys.stderr.write(f"\n{state['new']} runs flown in {elapsed:.1f} s "
+                         f"({3600 * state['new'] / elapsed:.0f} runs/h)\n")
+    summary = summarise(rows, out, args.worst)
+    report = text(summary, spec.name)
+    (out / "summary.txt").write_text(report + "\n", encoding="utf-8")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n",
+                                      encoding="utf-8")
+    print(report)
+    return 0

@@ -1,0 +1,191 @@
+"""Where a campaign's runs fly: one small interface, named backends.
+
+An :class:`Executor` maps a picklable module-level function over tasks and yields the results
+**as they finish** (not in order), holding only a bounded number in flight, so a campaign of
+thousands of runs never keeps them all in memory and its results reach the disk as they
+arrive. Backends: ``serial`` (in this process; tests, debugging), ``local`` (a process pool on
+every core; the default, no extra dependency) and ``ray`` (a Ray cluster by address or
+``auto``; ``pip install 'uav-formation-supervisor[ray]'``; ray is imported only here, only
+when asked). Every run is a deterministic lock-step flight from its own scenario file, so the
+same seeds give the same results on every backend.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from types import ModuleType, TracebackType
+from typing import Any, TypeVar
+
+from hil.errors import ExecutorError
+
+T = TypeVar("T")
+R = TypeVar("R")
+#: called with a task and the exception when the backend itself failed it (a worker died)
+OnError = Callable[[Any, BaseException], Any]
+BACKENDS = ("serial", "local", "ray")
+
+
+class Executor(ABC):
+    """Runs ``fn`` over tasks; ``fn`` should catch its own errors and return a record."""
+
+    name = "?"
+    workers = 1
+
+    @abstractmethod
+    def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T],
+                      on_error: Callable[[T, BaseException], R]) -> Iterator[R]:
+        """``fn(task)`` for every task, yielded as each finishes; a task the backend could
+        not run yields ``on_error(task, exc)`` instead."""
+
+    def close(self) -> None:  # noqa: B027 - most backends hold nothing to release
+        """Release workers or the cluster connection."""
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, et: type[BaseException] | None, ev: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+
+class SerialExecutor(Executor):
+    """Every task in this process, one after the other."""
+
+    name = "serial"
+
+    def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T],
+                      on_error: Callable[[T, BaseException], R]) -> Iterator[R]:
+        for t in tasks:
+            try:
+                yield fn(t)
+            except Exception as exc:  # recorded, the campaign goes on
+                yield on_error(t, exc)
+
+
+class LocalPoolExecutor(Executor):
+    """A process per core (or ``workers``), at most two tasks per worker in flight."""
+
+    name = "local"
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = max(1, workers or os.cpu_count() or 1)
+        self._pool = ProcessPoolExecutor(max_workers=self.workers)
+
+    def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T],
+                      on_error: Callable[[T, BaseException], R]) -> Iterator[R]:
+        todo = iter(tasks)
+        running: dict[Future[R], T] = {}
+
+        def fill() -> None:
+            while len(running) < 2 * self.workers:
+                t = next(todo, None)
+                if t is None:
+                    return
+                running[self._pool.submit(fn, t)] = t
+
+        fill()
+        while running:
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for fut in done:
+                t = running.pop(fut)
+                exc = fut.exception()
+                yield on_error(t, exc) if exc is not None else fut.result()
+            fill()
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_batch(fn: Callable[[Any], Any], tasks: list[Any]) -> list[Any]:
+    """A Ray task: several runs, so a worker's start-up is paid once per batch."""
+    return [fn(t) for t in tasks]
+
+
+def import_ray() -> ModuleType:
+    """The ``ray`` module, or a one-line :class:`ExecutorError` saying how to get it."""
+    try:
+        import ray
+    except ImportError:
+        raise ExecutorError("--ray: ray is not installed (pip install "
+                            "'uav-formation-supervisor[ray]', or use the local pool)") from None
+    return ray
+
+
+class RayExecutor(Executor):
+    """Batches of tasks as Ray tasks on a cluster, collected with ``ray.wait`` as they finish.
+
+    ``address``: ``auto`` (the cluster ``ray start`` runs on this machine) or ``HOST:PORT``.
+    ``batch``: tasks per Ray task (0: enough batches for four per cluster CPU, at most 16
+    runs each). At most two batches per CPU are in flight. ``ray_module`` replaces the real
+    module (tests)."""
+
+    name = "ray"
+
+    def __init__(self, address: str, batch: int = 0, ray_module: Any = None) -> None:
+        self._ray = ray_module if ray_module is not None else import_ray()
+        try:
+            self._ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+        except Exception as exc:  # ray raises ConnectionError and others
+            first = (str(exc).splitlines() or [type(exc).__name__])[0]
+            raise ExecutorError(f"--ray {address}: cannot connect to a Ray cluster "
+                                f"({first})") from None
+        cpus = self._ray.cluster_resources().get("CPU", 1)
+        self.workers = max(1, int(cpus))
+        self.batch = batch
+        self._remote = self._ray.remote(_run_batch)
+
+    def batch_size(self, n: int) -> int:
+        """Tasks per Ray task for ``n`` tasks."""
+        if self.batch > 0:
+            return self.batch
+        return max(1, min(16, math.ceil(n / (4 * self.workers))))
+
+    def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T],
+                      on_error: Callable[[T, BaseException], R]) -> Iterator[R]:
+        size = self.batch_size(len(tasks))
+        batches = (list(tasks[i:i + size]) for i in range(0, len(tasks), size))
+        running: dict[Any, list[T]] = {}
+
+        def fill() -> None:
+            while len(running) < 2 * self.workers:
+                b = next(batches, None)
+                if b is None:
+                    return
+                running[self._remote.remote(fn, b)] = b
+
+        fill()
+        while running:
+            ready, _ = self._ray.wait(list(running), num_returns=1)
+            for ref in ready:
+                b = running.pop(ref)
+                try:
+                    results = self._ray.get(ref)
+                except Exception as exc:  # the batch's worker failed
+                    results = [on_error(t, exc) for t in b]
+                yield from results
+            fill()
+
+    def close(self) -> None:
+        self._ray.shutdown()
+
+
+def make_executor(backend: str = "local", *, workers: int | None = None,
+                  ray_address: str | None = None, batch: int = 0) -> Executor:
+    """The named backend (``ray`` needs ``ray_address``)."""
+    if backend == "serial":
+        return SerialExecutor()
+    if backend == "local":
+        return LocalPoolExecutor(workers)
+    if backend == "ray":
+        if not ray_address:
+            raise ExecutorError("--ray: give auto or a cluster ADDRESS")
+        return RayExecutor(ray_address, batch)
+    raise ExecutorError(f"executor {backend!r} is not one of {', '.join(BACKENDS)}")
+
+
+__all__ = ["BACKENDS", "Executor", "LocalPoolExecutor", "RayExecutor", "SerialExecutor",
+           "import_ray", "make_executor"]
