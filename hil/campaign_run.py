@@ -134,7 +134,11 @@ def run_campaign(spec: CampaignSpec, out: Path, executor: Executor, *,
     finished = {r["run"] for r in rows}
     todo = [t for t in tasks if t.index not in finished]
     done = len(tasks) - len(todo)
-    with (out / RESULTS_FILE).open("a", encoding="utf-8") as log:
+    path = out / RESULTS_FILE
+    cut = path.is_file() and path.stat().st_size > 0 and not path.read_bytes().endswith(b"\n")
+    with path.open("a", encoding="utf-8") as log:
+        if cut:  # an interrupted write: end its line so the next row stands alone
+            log.write("\n")
         for rec in executor.map_unordered(fly_task, todo, failed_to_run):
             log.write(json.dumps(rec, default=str) + "\n")
             log.flush()

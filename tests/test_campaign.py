@@ -1,0 +1,307 @@
+"""Campaigns (issue 14): reproducible sampling, bad specs, resume, raising runs, reproducers,
+and the executors (local pool, serial, and Ray's batching and collection on a fake module:
+ray is an optional extra and is not installed on the bench machine)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import shlex
+import shutil
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any, TypeVar
+
+import pytest
+
+from hil import campaign_run
+from hil.campaign import load_spec, sample_run
+from hil.campaign_report import summarise, text, wilson
+from hil.campaign_run import RESULTS_FILE, read_results, run_campaign
+from hil.cli.main import main
+from hil.errors import CampaignError, ExecutorError
+from hil.executors import Executor, LocalPoolExecutor, RayExecutor, SerialExecutor
+from hil.scenario import load_scenario
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+FACTORS = """
+fdm = "pointmass"
+duration_s = 20
+join_s = 8
+"formation.count" = 3
+"wind.speed" = { uniform = [0, 8] }
+"wind.from_deg" = { uniform = [0, 360] }
+"link.latency_s" = { normal = [0.3, 0.2], min = 0, max = 1.5 }
+"link.loss" = { uniform = [0, 0.3] }
+algorithm = { choice = ["thesis", "predictive"] }
+"faults[1].at_s" = { uniform = [10, 14] }
+"faults[1].duration_s" = { uniform = [1, 4] }
+"""
+
+
+def write_spec(d: Path, runs: int = 3, seed: int = 7, factors: str = FACTORS,
+               extra: str = "", name: str = "t") -> Path:
+    d.mkdir(parents=True, exist_ok=True)
+    p = d / f"{name}.toml"
+    p.write_text(f'[campaign]\nname = "{name}"\nscenario = "v3_weather_faults"\nruns = {runs}\n'
+                 f"seed = {seed}\n{extra}\n[factors]\n{factors}", encoding="utf-8")
+    return p
+
+
+def test_sampling_is_reproducible_per_run_and_each_run_file_is_its_scenario(
+        tmp_path: Path) -> None:
+    spec = load_spec(write_spec(tmp_path, runs=5))
+    first = [sample_run(spec, i).values for i in range(5)]
+    assert first == [sample_run(spec, i).values for i in range(5)]
+    # a run does not depend on how many runs there are
+    longer = load_spec(write_spec(tmp_path / "b", runs=50))
+    assert [sample_run(longer, i).values for i in range(5)] == first
+    other = load_spec(write_spec(tmp_path / "c", runs=5, seed=8))
+    assert [sample_run(other, i).values for i in range(5)] != first
+    for v in first:
+        assert 0 <= v["wind.speed"] <= 8 and 0 <= v["link.latency_s"] <= 1.5
+        assert v["algorithm"] in ("thesis", "predictive") and isinstance(v["seed"], int)
+    assert len({v["seed"] for v in first}) == 5 and len({v["wind.speed"] for v in first}) == 5
+    tasks = campaign_run.prepare(spec, tmp_path / "out")
+    for t, v in zip(tasks, first, strict=True):
+        sc = load_scenario(t.scenario_file)
+        assert sc.seed == v["seed"] and sc.algorithm == v["algorithm"] and sc.fdm == "pointmass"
+        assert sc.latency_s == v["link.latency_s"] and sc.loss == v["link.loss"]
+        n, e, _ = sc.wind_ned
+        assert math.hypot(n, e) == pytest.approx(v["wind.speed"])
+        assert math.degrees(math.atan2(-e, -n)) % 360 == pytest.approx(v["wind.from_deg"])
+        blackout = sc.faults[1]
+        assert blackout.at_s == v["faults[1].at_s"]
+        assert blackout.until_s == pytest.approx(v["faults[1].at_s"] + v["faults[1].duration_s"])
+
+
+@pytest.mark.parametrize(("factors", "extra", "key"), [
+    ('"wind.sped" = { uniform = [0, 8] }', "", "factors.wind.sped"),
+    ('"link.latency_s" = { uniform = [-1, 1] }', "", "factors.link.latency_s"),
+    ('"link.loss" = { uniform = [0, 1.5] }', "", "factors.link.loss"),
+    ('"link.latency_s" = { normal = [0.1, 0.5] }', "", "factors.link.latency_s"),
+    ('"link.jitter_s" = { uniform = [0.5, 0.1] }', "", "factors.link.jitter_s"),
+    ('"faults[9].at_s" = { uniform = [1, 2] }', "", "factors.faults[9].at_s"),
+    ('"formation.count" = { choice = [] }', "", "factors.formation.count"),
+    ('"link.loss" = { uniform = [0, 0.1], max = 3 }', "", "factors.link.loss.max"),
+    ('algorithm = { choice = ["thesis", "mpc"] }', "", "factors.algorithm"),
+    ("", "workers = 3", "campaign.workers"),
+])
+def test_a_bad_spec_is_one_line_naming_file_and_key_exit_2_nothing_started(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], factors: str, extra: str,
+        key: str) -> None:
+    spec = write_spec(tmp_path, factors=factors, extra=extra)
+    out = tmp_path / "out"
+    assert main(["campaign", str(spec), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(spec) in err and key in err, err
+    assert not out.exists()
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is not None, reason="ray is installed")
+def test_ray_not_installed_is_one_line_exit_2(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    assert main(["campaign", str(write_spec(tmp_path)), "--out", str(out), "--ray",
+                 "auto"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "ray is not installed" in err
+    assert not out.exists()
+
+
+class FakeRay:
+    """Just enough of ``ray`` to drive :class:`RayExecutor`: remote tasks run when got,
+    ``wait`` returns the newest first (so collection is out of order)."""
+
+    def __init__(self, cpus: int = 1, refuse: bool = False) -> None:
+        self.cpus, self.refuse = cpus, refuse
+        self.pending: dict[object, tuple[Callable[..., Any], tuple[Any, ...]]] = {}
+        self.batches: list[list[Any]] = []
+        self.most_in_flight = 0
+        self.shut = False
+
+    def init(self, address: str, **_: Any) -> None:
+        if self.refuse:
+            raise ConnectionError(f"Could not find any running Ray instance at {address}.\n"
+                                  "more text")
+
+    def cluster_resources(self) -> dict[str, float]:
+        return {"CPU": float(self.cpus)}
+
+    def remote(self, fn: Callable[..., Any]) -> Any:
+        fake = self
+
+        class Remote:
+            def remote(self, *args: Any) -> object:
+                ref = object()
+                fake.pending[ref] = (fn, args)
+                fake.batches.append(list(args[1]))
+                fake.most_in_flight = max(fake.most_in_flight, len(fake.pending))
+                return ref
+        return Remote()
+
+    def wait(self, refs: list[object], num_returns: int) -> tuple[list[object], list[object]]:
+        assert num_returns == 1
+        return [refs[-1]], refs[:-1]
+
+    def get(self, ref: object) -> Any:
+        fn, args = self.pending.pop(ref)
+        return fn(*args)
+
+    def shutdown(self) -> None:
+        self.shut = True
+
+
+def test_ray_backend_batches_bounds_in_flight_and_collects_everything() -> None:
+    fake = FakeRay(cpus=1)
+    with RayExecutor("auto", batch=2, ray_module=fake) as ex:
+        got = list(ex.map_unordered(lambda x: x * 10, list(range(7)), lambda t, e: -1))
+    assert sorted(got) == [x * 10 for x in range(7)] and got != sorted(got)
+    assert [len(b) for b in fake.batches] == [2, 2, 2, 1] and fake.most_in_flight <= 2
+    assert fake.shut
+    auto = RayExecutor("auto", ray_module=FakeRay(cpus=4))
+    assert auto.batch_size(10) == 1 and auto.batch_size(1000) == 16
+    with pytest.raises(ExecutorError, match=r"--ray 10\.0\.0\.9:6379: cannot connect") as e:
+        RayExecutor("10.0.0.9:6379", ray_module=FakeRay(refuse=True))
+    assert "\n" not in str(e.value)
+
+
+def test_ray_backend_records_a_failed_batch_for_each_of_its_runs() -> None:
+    def boom(x: int) -> int:
+        raise OSError("node lost")
+    with RayExecutor("auto", batch=3, ray_module=FakeRay()) as ex:
+        got = list(ex.map_unordered(boom, [1, 2, 3, 4], lambda t, e: (t, str(e))))
+    assert sorted(got) == [(1, "node lost"), (2, "node lost"), (3, "node lost"),
+                           (4, "node lost")]
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A three-run campaign flown on the local pool (its spec, its directory)."""
+    d = tmp_path_factory.mktemp("campaign")
+    spec = write_spec(d)
+    out = d / "out"
+    with LocalPoolExecutor(2) as ex:
+        run_campaign(load_spec(spec), out, ex)
+    return spec, out
+
+
+def test_a_campaign_writes_a_row_and_metrics_per_run(flown: tuple[Path, Path]) -> None:
+    _, out = flown
+    rows = read_results(out)
+    assert sorted(r["run"] for r in rows) == [0, 1, 2]
+    assert all(r["status"] == "ok" for r in rows), [r.get("error") for r in rows]
+    for r in rows:
+        d = out / "runs" / r["name"]
+        assert (d / "metrics.json").is_file() and (d / "scenario.toml").is_file()
+        assert not list(d.glob("can-*.log")) and not (d / "trajectories.csv").exists()
+        assert r["row"]["seed"] == r["values"]["seed"]
+
+
+def test_the_printed_command_reproduces_a_runs_metrics(
+        flown: tuple[Path, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    _, out = flown
+    rows = read_results(out)
+    summary = summarise(rows, out)
+    worst = summary["worst"][0]
+    assert worst["reproduce"] in text(summary, "t")
+    argv = shlex.split(worst["reproduce"])
+    assert argv[:2] == ["hil-bench", "fly"]
+    assert main(argv[1:]) == 0
+    capsys.readouterr()
+    repro = Path(argv[argv.index("--out") + 1])
+    mine = json.loads((out / "runs" / worst["name"] / "metrics.json").read_text())
+    again = json.loads((repro / "metrics.json").read_text())
+    for m in (mine, again):  # how long the flight took on the wall clock differs, nothing else
+        del m["wall_s"], m["real_time_factor"]
+    assert again == mine
+    shutil.rmtree(repro)
+
+
+def test_ray_backend_gives_the_local_pools_results_for_the_same_seeds(
+        flown: tuple[Path, Path], tmp_path: Path) -> None:
+    spec, out = flown
+    with RayExecutor("auto", batch=2, ray_module=FakeRay(cpus=1)) as ex:
+        rows = run_campaign(load_spec(spec), tmp_path / "ray", ex)
+    def by_run(rs: list[dict[str, Any]]) -> str:  # as JSON: NaN equals NaN there
+        return json.dumps({r["run"]: r["row"] for r in rs}, sort_keys=True)
+    assert by_run(rows) == by_run(read_results(out))
+    assert all(r["status"] == "ok" for r in rows)
+
+
+class Recording(Executor):
+    """Hands back rows made up from the task, and records which tasks it was given."""
+
+    def __init__(self) -> None:
+        self.given: list[int] = []
+
+    def map_unordered(self, fn: Callable[[T], R], tasks: Sequence[T],
+                      on_error: Callable[[T, BaseException], R]) -> Iterator[R]:
+        for t in tasks:
+            self.given.append(t.index)  # type: ignore[attr-defined]
+            yield on_error(t, RuntimeError("not flown"))
+
+
+def test_an_interrupted_campaign_resumes_and_skips_finished_runs(
+        flown: tuple[Path, Path], tmp_path: Path) -> None:
+    spec, out = flown
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    lines = (copy / RESULTS_FILE).read_text().splitlines()
+    keep = json.loads(lines[1])
+    (copy / RESULTS_FILE).write_text(lines[1] + "\n" + lines[0][:40])  # cut mid-write
+    ex = Recording()
+    rows = run_campaign(load_spec(spec), copy, ex)
+    assert sorted(ex.given) == sorted({0, 1, 2} - {keep["run"]})
+    assert sorted(r["run"] for r in rows) == [0, 1, 2]
+    assert [r for r in rows if r["run"] == keep["run"]] == [keep]
+    again = Recording()
+    run_campaign(load_spec(spec), copy, again)
+    assert again.given == []
+    other = write_spec(tmp_path / "other", seed=99)
+    with pytest.raises(CampaignError, match="holds another campaign"):
+        run_campaign(load_spec(other), copy, Recording())
+
+
+def test_a_raising_run_is_recorded_with_its_traceback_and_the_campaign_goes_on(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import hil.cli.cmd_fly as cmd_fly
+
+    real = cmd_fly.fly_scenario
+
+    def flaky(sc: Any, out: Path, **kw: Any) -> Any:
+        if sc.name.endswith("-00001"):
+            raise RuntimeError("the flight model diverged (injected)")
+        return real(sc, out, **kw)
+
+    monkeypatch.setattr(cmd_fly, "fly_scenario", flaky)
+    spec = write_spec(tmp_path, factors=FACTORS.replace("duration_s = 20", "duration_s = 12"))
+    rows = run_campaign(load_spec(spec), tmp_path / "out", SerialExecutor())
+    assert [r["status"] for r in rows] == ["ok", "error", "ok"]
+    bad = rows[1]
+    assert bad["error"] == "RuntimeError: the flight model diverged (injected)"
+    assert "Traceback" in bad["traceback"] and "flaky" in bad["traceback"]
+    summary = summarise(rows, tmp_path / "out")
+    assert summary["errors"] == 1 and summary["errored"][0]["name"] == bad["name"]
+    assert "runs that raised" in text(summary, "t")
+
+
+def test_the_summary_counts_failures_with_intervals_and_lists_the_worst_first() -> None:
+    def r(i: int, algo: str, losses: int, sep: float, splits: int) -> dict[str, Any]:
+        return {"run": i, "name": f"t-{i:05d}", "status": "ok", "scenario": f"s{i}.toml",
+                "emergency_space": 10.0, "values": {},
+                "row": {"algorithm": algo, "losses": losses, "min_sep_after_join": sep,
+                        "splits": splits, "straight_rms": 1.0 + i, "turn_rms": 2.0}}
+    rows = [r(0, "thesis", 1, 30.0, 0), r(1, "thesis", 0, 8.0, 1), r(2, "predictive", 0, 25.0, 0),
+            r(3, "predictive", 0, math.inf, 0)]
+    s = summarise(rows, Path("d"), worst=2)
+    assert s["rates"]["all"]["formation loss"]["count"] == 1
+    assert s["rates"]["all"]["below emergency space"]["count"] == 1
+    assert s["rates"]["all"]["any"]["count"] == 2 and s["rates"]["predictive"]["any"]["count"] == 0
+    assert [w["name"] for w in s["worst"]] == ["t-00001", "t-00000"]
+    lo, hi = wilson(0, 30)
+    assert lo == 0.0 and 0.10 < hi < 0.12
+    assert s["distributions"]["straight_rms"]["max"] == 4.0
