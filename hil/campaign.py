@@ -41,6 +41,7 @@ from hil import scenario as scn
 from hil.errors import CampaignError
 from supervisor.errors import ScenarioError
 
+CAMPAIGN_DIR = Path(__file__).resolve().parent / "campaigns"
 KINDS = ("uniform", "normal", "choice", "fixed")
 _CAMPAIGN = {"name", "scenario", "runs", "seed"}
 _TOP_FACTORS = {"duration_s", "seed", "algorithm", "fdm", "join_s"}
@@ -99,6 +100,16 @@ class Distribution:
         mu, sigma = self.args
         vals = [max(self.lo, mu - _SIGMAS * sigma), min(self.hi, mu + _SIGMAS * sigma)]
         return [round(v) for v in vals] if self.integer else vals
+
+    def middle(self) -> Any:
+        """A typical value (the others' value while one factor's extremes are checked)."""
+        if self.kind in ("fixed", "choice"):
+            return self.args[0]
+        if self.kind == "uniform":
+            m = (self.args[0] + self.args[1]) / 2
+        else:
+            m = min(self.hi, max(self.lo, self.args[0]))
+        return round(m) if self.integer else m
 
     def describe(self) -> str:
         """As the spec wrote it, for messages."""
@@ -298,8 +309,9 @@ def _check_scenario(data: dict[str, Any], source: str) -> None:
 
 
 def load_spec(path: str | Path) -> CampaignSpec:
-    """Read and check a campaign spec: every key known, every distribution possible (its
-    extremes accepted by the scenario's own checks), before any run is drawn."""
+    """Read and check a campaign spec: every key known, every distribution possible (each
+    extreme accepted by the scenario's own checks, the other factors at their middle),
+    before any run is drawn."""
     src = str(path)
     try:
         raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
@@ -350,21 +362,31 @@ def load_spec(path: str | Path) -> CampaignSpec:
     factors = []
     for key, v in sorted(_flatten(table)):
         _split(key, base, src)
-        dist = parse_distribution(v, key, src)
+        factors.append((key, parse_distribution(v, key, src)))
+    middle = {k: d.middle() for k, d in factors}
+    for key, dist in factors:
         for x in dist.extremes():
             try:
-                _check_scenario(apply(base, {key: x}), src)
+                _check_scenario(apply(base, {**middle, key: x}), src)
             except ScenarioError as exc:
                 hint = "; clamp it with min/max" if dist.kind == "normal" else ""
                 raise CampaignError(f"factors.{key}: {dist.describe()} reaches {x!r}, which "
                                     f"the scenario refuses ({_first_problem(exc, src)}){hint}",
                                     src) from None
-        factors.append((key, dist))
     name = camp.get("name", Path(path).stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
         raise CampaignError(f"campaign.name: {name!r} is not a name of letters, digits, "
                             "'_', '-' or '.'", src)
     return CampaignSpec(name, src, spath, base, runs, seed, tuple(factors))
+
+
+def resolve_campaign(name_or_path: str | Path) -> Path:
+    """A spec path, or the name of a shipped campaign (``weather_faults`` →
+    hil/campaigns/weather_faults.toml); a missing one is left for :func:`load_spec` to
+    report."""
+    p = Path(name_or_path)
+    shipped = CAMPAIGN_DIR / f"{name_or_path}.toml"
+    return shipped if not p.is_file() and shipped.is_file() else p
 
 
 def run_name(spec: CampaignSpec, index: int) -> str:
@@ -394,4 +416,4 @@ def sample_run(spec: CampaignSpec, index: int) -> RunPlan:
 
 
 __all__ = ["FACTOR_KEYS", "KINDS", "CampaignSpec", "Distribution", "RunPlan", "apply",
-           "load_spec", "parse_distribution", "run_name", "sample_run"]
+           "load_spec", "parse_distribution", "resolve_campaign", "run_name", "sample_run"]

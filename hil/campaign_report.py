@@ -80,6 +80,7 @@ def summarise(rows: list[dict[str, Any]], out: Path, worst: int = 5) -> dict[str
         dist[key] = {"p50": _pct(vals, 0.5), "p95": _pct(vals, 0.95), "p99": _pct(vals, 0.99),
                      "max": _pct(vals, 1.0), "min": min((v for v in vals if math.isfinite(v)),
                                                         default=math.nan)}
+    by_factor = {key: breakdown(ok, key) for key in _varied(ok)}
     ranked = sorted(ok, key=lambda r: (-len(failures(r)), _num(r["row"]["min_sep_after_join"])))
 
     def brief(r: dict[str, Any]) -> dict[str, Any]:
@@ -89,13 +90,49 @@ def summarise(rows: list[dict[str, Any]], out: Path, worst: int = 5) -> dict[str
 
     return {
         "runs": len(rows), "ok": len(ok), "errors": len(errors), "rates": rates,
-        "distributions": dist,
+        "distributions": dist, "by_factor": by_factor,
         "worst": [{**brief(r), "failures": failures(r),
                    "min_sep_after_join": r["row"]["min_sep_after_join"],
                    "losses": r["row"]["losses"], "splits": r["row"]["splits"]}
                   for r in ranked[:worst]],
         "errored": [{**brief(r), "error": r.get("error", "")} for r in errors[:worst]],
     }
+
+
+def _varied(rows: list[dict[str, Any]]) -> list[str]:
+    """The factors that took more than one value over the runs (the flight seed aside)."""
+    keys: dict[str, set[str]] = {}
+    for r in rows:
+        for k, v in r.get("values", {}).items():
+            keys.setdefault(k, set()).add(repr(v))
+    return sorted(k for k, vs in keys.items() if len(vs) > 1 and k != "seed")
+
+
+def breakdown(rows: list[dict[str, Any]], key: str, bands: int = 4) -> list[dict[str, Any]]:
+    """The any-failure rate by the value of one factor: numbers in ``bands`` bands of equal
+    width over the drawn range, other values one group each."""
+    vals = [r["values"].get(key) for r in rows]
+    numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in vals)
+    groups: dict[str, list[dict[str, Any]]] = {}
+    if numeric and len({float(v) for v in vals}) > bands:
+        lo, hi = min(vals), max(vals)
+        width = (hi - lo) / bands or 1.0
+        labels = [f"{lo + width * i:.3g} to {lo + width * (i + 1):.3g}" for i in range(bands)]
+        for label in labels:  # bands in order, empty ones too
+            groups[label] = []
+        for r, v in zip(rows, vals, strict=True):
+            groups[labels[min(bands - 1, int((v - lo) / width))]].append(r)
+    else:
+        for r, v in sorted(zip(rows, vals, strict=True), key=lambda rv: str(rv[1])):
+            groups.setdefault(str(v), []).append(r)
+    order = [g for g in groups if groups[g]]
+    out = []
+    for g in order:
+        rs = groups[g]
+        k = sum(1 for r in rs if failures(r))
+        out.append({"band": g, "runs": len(rs), "failed": k, "rate": k / len(rs),
+                    "ci95": list(wilson(k, len(rs)))})
+    return out
 
 
 def text(summary: dict[str, Any], name: str) -> str:
@@ -113,6 +150,9 @@ def text(summary: dict[str, Any], name: str) -> str:
     for key, d in summary["distributions"].items():
         lines.append(f"  {key} (m): p50 {d['p50']:.1f}, p95 {d['p95']:.1f}, p99 {d['p99']:.1f}, "
                      f"max {d['max']:.1f}, min {d['min']:.1f}")
+    for key, groups in summary.get("by_factor", {}).items():
+        lines.append(f"  failed by {key}: " + "; ".join(
+            f"{g['band']} {g['failed']}/{g['runs']}" for g in groups))
     if summary["worst"]:
         lines.append("worst runs (failures first, then closest approach after the join):")
         for w in summary["worst"]:
@@ -128,4 +168,4 @@ def text(summary: dict[str, Any], name: str) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["FAILURES", "failures", "summarise", "text", "wilson"]
+__all__ = ["FAILURES", "breakdown", "failures", "summarise", "text", "wilson"]

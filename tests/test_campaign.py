@@ -305,3 +305,52 @@ def test_the_summary_counts_failures_with_intervals_and_lists_the_worst_first() 
     lo, hi = wilson(0, 30)
     assert lo == 0.0 and 0.10 < hi < 0.12
     assert s["distributions"]["straight_rms"]["max"] == 4.0
+
+
+@pytest.mark.parametrize("name", ["thesis_widened", "weather_faults"])
+def test_shipped_campaigns_load_and_every_run_is_flyable(name: str) -> None:
+    from hil.campaign import resolve_campaign
+
+    spec = load_spec(resolve_campaign(name))
+    assert spec.runs == 1000 and spec.factors
+    for i in range(0, spec.runs, 50):
+        data = sample_run(spec, i).data
+        assert data["name"] == f"{name}-{i:05d}"
+
+
+def test_a_fault_moved_and_lengthened_together_is_checked_together(tmp_path: Path) -> None:
+    # base blackout 95-101 s: at_s up to 130 is fine only because duration_s moves until_s
+    both = '"faults[1].at_s" = { uniform = [70, 130] }\n"faults[1].duration_s" = 5\n'
+    spec = load_spec(write_spec(tmp_path, factors=both))
+    assert sample_run(spec, 0).data["faults"][1]["until_s"] > 70
+    with pytest.raises(CampaignError, match=r"factors\.faults\[1\]\.at_s: .*reaches 130"):
+        load_spec(write_spec(tmp_path / "alone",
+                             factors='"faults[1].at_s" = { uniform = [70, 130] }\n'))
+
+
+def test_report_summarises_a_directory_again_and_breaks_failures_down_by_factor(
+        flown: tuple[Path, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    _, out = flown
+    assert main(["campaign", "report", str(out)]) == 0
+    shown = capsys.readouterr().out
+    assert shown.startswith("campaign t: 3 runs, 3 flown, 0 raised")
+    assert "failed by algorithm:" in shown and "failed by wind.speed:" in shown
+    assert (out / "summary.txt").read_text().strip() == shown.strip()
+    assert main(["campaign", "report", str(tmp_path)]) == 2
+    assert "not a campaign directory" in capsys.readouterr().err
+
+
+def test_breakdown_bands_numbers_and_groups_choices() -> None:
+    from hil.campaign_report import breakdown
+
+    def r(speed: float, algo: str, losses: int) -> dict[str, Any]:
+        return {"status": "ok", "emergency_space": 10.0,
+                "values": {"wind.speed": speed, "algorithm": algo},
+                "row": {"losses": losses, "min_sep_after_join": 30.0, "splits": 0}}
+    rows = [r(float(s), "thesis" if s % 2 else "predictive", int(s >= 8)) for s in range(10)]
+    bands = breakdown(rows, "wind.speed")
+    assert [g["runs"] for g in bands] == [3, 2, 2, 3]
+    assert [g["failed"] for g in bands] == [0, 0, 0, 2] and bands[0]["band"] == "0 to 2.25"
+    algos = breakdown(rows, "algorithm")
+    assert [(g["band"], g["runs"], g["failed"]) for g in algos] == [
+        ("predictive", 5, 1), ("thesis", 5, 1)]

@@ -26,7 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "finished runs are skipped), and print and write a summary (DIR/"
                     "summary.txt, summary.json) with failure rates and the worst runs, each "
                     "with the hil-bench fly command that flies it again.")
-    p.add_argument("spec", help="campaign spec (TOML)")
+    p.add_argument("spec", help="campaign spec (TOML, or a shipped campaign's name), or "
+                                "'report' to summarise the campaign directory DIR again")
+    p.add_argument("dir", nargs="?", metavar="DIR", help="with 'report': the campaign directory")
     p.add_argument("--out", "-o", help="campaign directory (default: out/campaign-NAME)")
     p.add_argument("--workers", "-j", type=int, help="local pool: processes (default: cores)")
     p.add_argument("--ray", metavar="auto|ADDRESS",
@@ -48,14 +50,46 @@ def progress_line(done: int, total: int, new: int, errors: int, elapsed_s: float
     return (f"{done}/{total} runs ({errors} raised) {3600 * rate:.0f} runs/h, ETA {eta}")
 
 
-def run(args: argparse.Namespace) -> int:
-    from hil.campaign import load_spec
+def write_report(rows: list[dict[str, Any]], out: Path, name: str, worst: int) -> str:
+    """Summarise ``rows`` into ``out``/summary.txt and summary.json; returns the text."""
     from hil.campaign_report import summarise, text
+
+    summary = summarise(rows, out, worst)
+    report = text(summary, name)
+    (out / "summary.txt").write_text(report + "\n", encoding="utf-8")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n",
+                                      encoding="utf-8")
+    return report
+
+
+def report(args: argparse.Namespace) -> int:
+    """``hil-bench campaign report DIR``: the summary of what DIR holds, flying nothing."""
+    from hil.campaign_run import STATE_FILE, read_results
+    from hil.errors import CampaignError
+
+    if not args.dir:
+        raise CampaignError("campaign report: give the campaign directory DIR")
+    out = Path(args.dir)
+    state = out / STATE_FILE
+    if not state.is_file():
+        raise CampaignError(f"{out}: not a campaign directory (no {STATE_FILE})")
+    name = json.loads(state.read_text(encoding="utf-8")).get("name", out.name)
+    print(write_report(read_results(out), out, name, args.worst))
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    from hil.campaign import load_spec, resolve_campaign
     from hil.campaign_run import run_campaign
     from hil.errors import CampaignError
     from hil.executors import make_executor
 
-    spec = load_spec(args.spec)
+    if args.spec == "report":
+        return report(args)
+    if args.dir:
+        raise CampaignError(f"{args.dir}: unexpected argument (the directory is --out DIR)",
+                            args.spec)
+    spec = load_spec(resolve_campaign(args.spec))
     out = Path(args.out) if args.out else Path("out") / f"campaign-{spec.name}"
     if args.ray and args.serial:
         raise CampaignError("--ray and --serial: give one", args.spec)
@@ -79,10 +113,5 @@ def run(args: argparse.Namespace) -> int:
     if state["new"]:
         sys.stderr.write(f"\n{state['new']} runs flown in {elapsed:.1f} s "
                          f"({3600 * state['new'] / elapsed:.0f} runs/h)\n")
-    summary = summarise(rows, out, args.worst)
-    report = text(summary, spec.name)
-    (out / "summary.txt").write_text(report + "\n", encoding="utf-8")
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n",
-                                      encoding="utf-8")
-    print(report)
+    print(write_report(rows, out, spec.name, args.worst))
     return 0
