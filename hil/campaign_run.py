@@ -5,7 +5,8 @@ different spec is refused), ``results.jsonl`` (one JSON object per finished run,
 flushed as each arrives, so an interrupted campaign loses at most the runs in flight) and
 ``runs/NAME/`` per run: ``scenario.toml`` (the run's whole scenario, flyable alone with
 ``hil-bench fly``) and ``metrics.json``. A run that raises is a row with its traceback; the
-campaign goes on. A resume skips every run that has a row.
+campaign goes on. A resume skips every run that has a row (with ``retry_errors``, only those
+that flew; the last row of a run is the one that counts).
 """
 
 from __future__ import annotations
@@ -81,17 +82,19 @@ def failed_to_run(task: RunTask, exc: BaseException) -> dict[str, Any]:
 
 
 def read_results(out: Path) -> list[dict[str, Any]]:
-    """The rows of ``results.jsonl``; a last line cut short by an interruption is ignored."""
+    """The rows of ``results.jsonl``, the last of each run (a retried run has two); a line
+    cut short by an interruption is ignored."""
     path = out / RESULTS_FILE
     if not path.is_file():
         return []
-    rows = []
+    rows: dict[int, dict[str, Any]] = {}
     for line in path.read_text(encoding="utf-8").splitlines():
         try:
-            rows.append(json.loads(line))
+            row = json.loads(line)
         except json.JSONDecodeError:
             continue
-    return rows
+        rows[int(row["run"])] = row
+    return list(rows.values())
 
 
 def prepare(spec: CampaignSpec, out: Path, *, keep_logs: bool = False) -> list[RunTask]:
@@ -124,13 +127,16 @@ def prepare(spec: CampaignSpec, out: Path, *, keep_logs: bool = False) -> list[R
 
 
 def run_campaign(spec: CampaignSpec, out: Path, executor: Executor, *,
-                 keep_logs: bool = False,
+                 keep_logs: bool = False, retry_errors: bool = False,
                  on_row: Callable[[dict[str, Any], int, int], None] | None = None
                  ) -> list[dict[str, Any]]:
-    """Fly every run of ``spec`` without a row in ``out`` yet, appending each row as it
-    arrives; ``on_row(row, done, total)`` after each. Returns all rows, old and new."""
+    """Fly every run of ``spec`` without a row in ``out`` yet (``retry_errors``: nor an ok
+    row), appending each row as it arrives; ``on_row(row, done, total)`` after each.
+    Returns the rows, old and new (a retried run's new row replaces its old one)."""
     tasks = prepare(spec, out, keep_logs=keep_logs)
     rows = read_results(out)
+    if retry_errors:
+        rows = [r for r in rows if r.get("status") == "ok"]
     finished = {r["run"] for r in rows}
     todo = [t for t in tasks if t.index not in finished]
     done = len(tasks) - len(todo)

@@ -17,6 +17,7 @@ import os
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from types import ModuleType, TracebackType
 from typing import Any, TypeVar
 
@@ -67,7 +68,9 @@ class SerialExecutor(Executor):
 
 
 class LocalPoolExecutor(Executor):
-    """A process per core (or ``workers``), at most two tasks per worker in flight."""
+    """A process per core (or ``workers``), at most two tasks per worker in flight. A worker
+    that dies (a crash in the flight model) fails the runs then in flight, which are
+    recorded as such; the pool is replaced and the campaign goes on."""
 
     name = "local"
 
@@ -85,7 +88,13 @@ class LocalPoolExecutor(Executor):
                 t = next(todo, None)
                 if t is None:
                     return
-                running[self._pool.submit(fn, t)] = t
+                try:
+                    fut = self._pool.submit(fn, t)
+                except BrokenProcessPool:  # a worker died: the next runs get a new pool
+                    self._pool.shutdown(wait=False, cancel_futures=True)
+                    self._pool = ProcessPoolExecutor(max_workers=self.workers)
+                    fut = self._pool.submit(fn, t)
+                running[fut] = t
 
         fill()
         while running:

@@ -354,3 +354,41 @@ def test_breakdown_bands_numbers_and_groups_choices() -> None:
     algos = breakdown(rows, "algorithm")
     assert [(g["band"], g["runs"], g["failed"]) for g in algos] == [
         ("predictive", 5, 1), ("thesis", 5, 1)]
+
+
+def test_the_local_pool_records_runs_whose_worker_died_and_goes_on() -> None:
+    import os
+
+    with LocalPoolExecutor(1) as ex:  # os._exit kills the worker running it
+        got = list(ex.map_unordered(os._exit, [3], lambda t, e: (t, type(e).__name__)))
+        assert got == [(3, "BrokenProcessPool")]
+        assert sorted(ex.map_unordered(abs, [-1, -2], lambda t, e: None)) == [1, 2]
+
+
+def test_retry_errors_flies_the_runs_that_raised_again_and_their_new_row_counts(
+        flown: tuple[Path, Path], tmp_path: Path) -> None:
+    spec, out = flown
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    rows = read_results(copy)
+    bad = {**rows[0], "status": "error", "error": "RuntimeError: x", "row": None}
+    with (copy / RESULTS_FILE).open("a") as f:
+        f.write(json.dumps(bad) + "\n")
+    assert [r["status"] for r in read_results(copy) if r["run"] == bad["run"]] == ["error"]
+    plain = Recording()
+    run_campaign(load_spec(spec), copy, plain)
+    assert plain.given == []
+    retry = Recording()
+    again = run_campaign(load_spec(spec), copy, retry, retry_errors=True)
+    assert retry.given == [bad["run"]] and len(again) == 3
+    latest = {r["run"]: r for r in read_results(copy)}
+    assert latest[bad["run"]]["error"] == "RuntimeError: not flown"
+
+
+def test_the_progress_line_has_a_bar_the_rate_and_the_time_left() -> None:
+    from hil.cli.cmd_campaign import progress_line
+
+    line = progress_line(10, 40, 5, 1, 60.0)  # 5 new runs in a minute, 30 to go: 6 min
+    assert line.startswith("[" + "#" * 7 + "." * 23 + "] 10/40 runs (1 raised)")
+    assert "300 runs/h" in line and line.endswith("ETA 0h06m00s")
+    assert progress_line(0, 40, 0, 0, 0.0).endswith("ETA -")

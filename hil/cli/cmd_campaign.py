@@ -38,16 +38,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--serial", action="store_true", help="fly in this process, one by one")
     p.add_argument("--keep-logs", action="store_true",
                    help="keep each run's CAN logs and trajectories (default: metrics only)")
+    p.add_argument("--retry-errors", action="store_true",
+                   help="on a resume, fly again the runs that raised")
     p.add_argument("--worst", type=int, default=5, help="worst runs listed (default: 5)")
     p.set_defaults(func=run)
 
 
 def progress_line(done: int, total: int, new: int, errors: int, elapsed_s: float) -> str:
-    """``done/total`` with the rate of the runs flown in this session and the time left."""
+    """A bar of ``done/total`` with the rate of the runs flown in this session (a resume's
+    skipped runs do not count) and the time left at that rate."""
     rate = new / elapsed_s if elapsed_s > 0 and new else 0.0
-    left = (total - done) / rate if rate else float("nan")
-    eta = "-" if left != left else f"{int(left // 60)}m{int(left % 60):02d}s"
-    return (f"{done}/{total} runs ({errors} raised) {3600 * rate:.0f} runs/h, ETA {eta}")
+    eta = "-"
+    if rate:
+        left = (total - done) / rate
+        eta = f"{int(left // 3600)}h{int(left % 3600 // 60):02d}m{int(left % 60):02d}s"
+    n = int(30 * done / total) if total else 30
+    return (f"[{'#' * n}{'.' * (30 - n)}] {done}/{total} runs ({errors} raised) "
+            f"{3600 * rate:.0f} runs/h, ETA {eta}")
 
 
 def write_report(rows: list[dict[str, Any]], out: Path, name: str, worst: int) -> str:
@@ -108,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
                        batch=args.batch) as ex:
         print(f"campaign {spec.name}: {spec.runs} runs of {spec.scenario_path.name} on "
               f"{ex.name} ({ex.workers} workers) into {out}/", file=sys.stderr)
-        rows = run_campaign(spec, out, ex, keep_logs=args.keep_logs, on_row=on_row)
+        rows = run_campaign(spec, out, ex, keep_logs=args.keep_logs,
+                            retry_errors=args.retry_errors, on_row=on_row)
     elapsed = time.monotonic() - t0
     if state["new"]:
         sys.stderr.write(f"\n{state['new']} runs flown in {elapsed:.1f} s "
