@@ -168,4 +168,34 @@ def text(summary: dict[str, Any], name: str) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["FAILURES", "breakdown", "failures", "summarise", "text", "wilson"]
+def compare_text(named: list[tuple[str, dict[str, Any]]]) -> str:
+    """Campaigns side by side (say thesis against predictive, or two versions): per group
+    (all runs, each algorithm) the failure rates with their intervals, then the
+    distributions."""
+    width = max(24, *(len(n) + 2 for n, _ in named))
+    lines = [f"{'':<34}" + "".join(f"{n:>{width}}" for n, _ in named)]
+    groups = list(dict.fromkeys(g for _, s in named for g in s["rates"]))
+    for g in groups:
+        lines.append(f"{g}:")
+        lines.append(f"  {'runs flown':<32}" + "".join(
+            f"{s['rates'].get(g, {}).get('runs', 0):>{width}}" for _, s in named))
+        for kind in [*FAILURES, "any"]:
+            cells = []
+            for _, s in named:
+                e = s["rates"].get(g)
+                if not e or not e["runs"]:
+                    cells.append(f"{'-':>{width}}")
+                    continue
+                f = e[kind]
+                lo, hi = f["ci95"]
+                cell = f"{100 * f['rate']:.1f} % ({100 * lo:.1f}-{100 * hi:.1f})"
+                cells.append(f"{cell:>{width}}")
+            lines.append(f"  {kind:<32}" + "".join(cells))
+    for key in ("straight_rms", "turn_rms", "min_sep_after_join"):
+        for q in ("p50", "p95", "max") if key != "min_sep_after_join" else ("min", "p50"):
+            lines.append(f"{key + ' ' + q + ' (m)':<34}" + "".join(
+                f"{s['distributions'][key][q]:>{width}.1f}" for _, s in named))
+    return "\n".join(lines)
+
+
+__all__ = ["FAILURES", "breakdown", "compare_text", "failures", "summarise", "text", "wilson"]

@@ -392,3 +392,20 @@ def test_the_progress_line_has_a_bar_the_rate_and_the_time_left() -> None:
     assert line.startswith("[" + "#" * 7 + "." * 23 + "] 10/40 runs (1 raised)")
     assert "300 runs/h" in line and line.endswith("ETA 0h06m00s")
     assert progress_line(0, 40, 0, 0, 0.0).endswith("ETA -")
+
+
+def test_compare_puts_campaigns_side_by_side(
+        flown: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    _, out = flown
+    other = tmp_path / "other"
+    shutil.copytree(out, other)
+    rows = read_results(other)
+    broken = {**rows[0], "row": {**rows[0]["row"], "losses": 2}}
+    with (other / RESULTS_FILE).open("a") as f:
+        f.write(json.dumps(broken) + "\n")
+    assert main(["campaign", "compare", str(out), str(other)]) == 0
+    shown = capsys.readouterr().out.splitlines()
+    loss = next(line for line in shown if line.strip().startswith("formation loss"))
+    assert loss.split()[2] == "0.0" and loss.split()[5] == "33.3", loss
+    assert main(["campaign", "compare", str(out)]) == 2
+    assert "two or more" in capsys.readouterr().err

@@ -26,9 +26,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "finished runs are skipped), and print and write a summary (DIR/"
                     "summary.txt, summary.json) with failure rates and the worst runs, each "
                     "with the hil-bench fly command that flies it again.")
-    p.add_argument("spec", help="campaign spec (TOML, or a shipped campaign's name), or "
-                                "'report' to summarise the campaign directory DIR again")
-    p.add_argument("dir", nargs="?", metavar="DIR", help="with 'report': the campaign directory")
+    p.add_argument("spec", help="campaign spec (TOML, or a shipped campaign's name); "
+                                "'report DIR': summarise a campaign directory again; "
+                                "'compare DIR DIR...': campaigns side by side")
+    p.add_argument("dirs", nargs="*", metavar="DIR",
+                   help="with report or compare: campaign directories")
     p.add_argument("--out", "-o", help="campaign directory (default: out/campaign-NAME)")
     p.add_argument("--workers", "-j", type=int, help="local pool: processes (default: cores)")
     p.add_argument("--ray", metavar="auto|ADDRESS",
@@ -69,19 +71,42 @@ def write_report(rows: list[dict[str, Any]], out: Path, name: str, worst: int) -
     return report
 
 
-def report(args: argparse.Namespace) -> int:
-    """``hil-bench campaign report DIR``: the summary of what DIR holds, flying nothing."""
+def _load_dir(d: str) -> tuple[str, list[dict[str, Any]], Path]:
     from hil.campaign_run import STATE_FILE, read_results
     from hil.errors import CampaignError
 
-    if not args.dir:
-        raise CampaignError("campaign report: give the campaign directory DIR")
-    out = Path(args.dir)
+    out = Path(d)
     state = out / STATE_FILE
     if not state.is_file():
         raise CampaignError(f"{out}: not a campaign directory (no {STATE_FILE})")
     name = json.loads(state.read_text(encoding="utf-8")).get("name", out.name)
-    print(write_report(read_results(out), out, name, args.worst))
+    return str(name), read_results(out), out
+
+
+def report(args: argparse.Namespace) -> int:
+    """``hil-bench campaign report DIR``: the summary of what DIR holds, flying nothing."""
+    from hil.errors import CampaignError
+
+    if len(args.dirs) != 1:
+        raise CampaignError("campaign report: give one campaign directory DIR")
+    name, rows, out = _load_dir(args.dirs[0])
+    print(write_report(rows, out, name, args.worst))
+    return 0
+
+
+def compare(args: argparse.Namespace) -> int:
+    """``hil-bench campaign compare A B``: two or more campaigns side by side."""
+    from hil.campaign_report import compare_text, summarise
+    from hil.errors import CampaignError
+
+    if len(args.dirs) < 2:
+        raise CampaignError("campaign compare: give two or more campaign directories")
+    named: list[tuple[str, dict[str, Any]]] = []
+    for d in args.dirs:
+        name, rows, out = _load_dir(d)
+        named.append((name if name not in (n for n, _ in named) else str(out),
+                      summarise(rows, out, args.worst)))
+    print(compare_text(named))
     return 0
 
 
@@ -93,9 +118,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.spec == "report":
         return report(args)
-    if args.dir:
-        raise CampaignError(f"{args.dir}: unexpected argument (the directory is --out DIR)",
-                            args.spec)
+    if args.spec == "compare":
+        return compare(args)
+    if args.dirs:
+        raise CampaignError(f"{args.dirs[0]}: unexpected argument (the directory is --out "
+                            "DIR)", args.spec)
     spec = load_spec(resolve_campaign(args.spec))
     out = Path(args.out) if args.out else Path("out") / f"campaign-{spec.name}"
     if args.ray and args.serial:
