@@ -336,6 +336,8 @@ def test_report_summarises_a_directory_again_and_breaks_failures_down_by_factor(
     assert shown.startswith("campaign t: 3 runs, 3 flown, 0 raised")
     assert "failed by algorithm:" in shown and "failed by wind.speed:" in shown
     assert (out / "summary.txt").read_text().strip() == shown.strip()
+    assert (out / "min_separation.png").stat().st_size > 1000
+    assert (out / "separation_vs_wind_speed.png").is_file() and "plots: " in shown
     assert main(["campaign", "report", str(tmp_path)]) == 2
     assert "not a campaign directory" in capsys.readouterr().err
 

@@ -42,6 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="keep each run's CAN logs and trajectories (default: metrics only)")
     p.add_argument("--retry-errors", action="store_true",
                    help="on a resume, fly again the runs that raised")
+    p.add_argument("--no-plots", action="store_true", help="skip the summary's PNG plots")
     p.add_argument("--worst", type=int, default=5, help="worst runs listed (default: 5)")
     p.set_defaults(func=run)
 
@@ -59,12 +60,20 @@ def progress_line(done: int, total: int, new: int, errors: int, elapsed_s: float
             f"{3600 * rate:.0f} runs/h, ETA {eta}")
 
 
-def write_report(rows: list[dict[str, Any]], out: Path, name: str, worst: int) -> str:
-    """Summarise ``rows`` into ``out``/summary.txt and summary.json; returns the text."""
+def write_report(rows: list[dict[str, Any]], out: Path, name: str, worst: int,
+                 plots: bool = True) -> str:
+    """Summarise ``rows`` into ``out``/summary.txt and summary.json (and the plots of
+    ``hil.campaign_plots``); returns the text."""
     from hil.campaign_report import summarise, text
 
     summary = summarise(rows, out, worst)
     report = text(summary, name)
+    if plots:
+        from hil.campaign_plots import write_campaign_plots
+
+        written = write_campaign_plots(rows, out)
+        if written:
+            report += "\nplots: " + ", ".join(p.name for p in written)
     (out / "summary.txt").write_text(report + "\n", encoding="utf-8")
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n",
                                       encoding="utf-8")
@@ -90,7 +99,7 @@ def report(args: argparse.Namespace) -> int:
     if len(args.dirs) != 1:
         raise CampaignError("campaign report: give one campaign directory DIR")
     name, rows, out = _load_dir(args.dirs[0])
-    print(write_report(rows, out, name, args.worst))
+    print(write_report(rows, out, name, args.worst, not args.no_plots))
     return 0
 
 
@@ -148,5 +157,5 @@ def run(args: argparse.Namespace) -> int:
     if state["new"]:
         sys.stderr.write(f"\n{state['new']} runs flown in {elapsed:.1f} s "
                          f"({3600 * state['new'] / elapsed:.0f} runs/h)\n")
-    print(write_report(rows, out, spec.name, args.worst))
+    print(write_report(rows, out, spec.name, args.worst, not args.no_plots))
     return 0
