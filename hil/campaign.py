@@ -60,6 +60,9 @@ FACTOR_KEYS: dict[str, frozenset[str]] = {
 _INT_KEYS = {"seed", "formation.count"}
 _PATH = re.compile(r"^(?:(faults)\[(\d+)\]|(leader)\.(legs)\[(\d+)\]|(wind)\.(changes)\[(\d+)\]"
                    r"|([a-z_]+))(?:\.([a-z_]+))?$")
+#: flight seeds are drawn below this: the bench seeds aircraft ``i``'s JSBSim with
+#: ``seed * 100 + i``, which JSBSim takes only below 2**31 - 2
+MAX_SEED = 20_000_000
 #: a normal without clamps is checked this many sigmas out
 _SIGMAS = 6.0
 
@@ -363,6 +366,11 @@ def load_spec(path: str | Path) -> CampaignSpec:
     for key, v in sorted(_flatten(table)):
         _split(key, base, src)
         factors.append((key, parse_distribution(v, key, src)))
+    for key, dist in factors:
+        if key == "seed" and not all(isinstance(x, int) and 0 <= x < MAX_SEED
+                                     for x in dist.extremes()):
+            raise CampaignError(f"factors.seed: {dist.describe()} leaves [0, {MAX_SEED}) "
+                                "(JSBSim's seed range, with an aircraft's id)", src)
     middle = {k: d.middle() for k, d in factors}
     for key, dist in factors:
         for x in dist.extremes():
@@ -402,7 +410,7 @@ def sample_run(spec: CampaignSpec, index: int) -> RunPlan:
     for key, dist in spec.factors:
         values[key] = dist.draw(random.Random(f"{spec.seed}/{index}/{key}"))
     if "seed" not in values:
-        values["seed"] = random.Random(f"{spec.seed}/{index}/seed").randrange(1, 2 ** 31)
+        values["seed"] = random.Random(f"{spec.seed}/{index}/seed").randrange(1, MAX_SEED)
     data = apply(spec.base, values)
     name = run_name(spec, index)
     data = {"name": name, **data}

@@ -65,6 +65,7 @@ def test_sampling_is_reproducible_per_run_and_each_run_file_is_its_scenario(
         assert 0 <= v["wind.speed"] <= 8 and 0 <= v["link.latency_s"] <= 1.5
         assert v["algorithm"] in ("thesis", "predictive") and isinstance(v["seed"], int)
     assert len({v["seed"] for v in first}) == 5 and len({v["wind.speed"] for v in first}) == 5
+    assert all(0 < v["seed"] < 20_000_000 for v in first)  # JSBSim takes seed * 100 + id
     tasks = campaign_run.prepare(spec, tmp_path / "out")
     for t, v in zip(tasks, first, strict=True):
         sc = load_scenario(t.scenario_file)
@@ -89,6 +90,7 @@ def test_sampling_is_reproducible_per_run_and_each_run_file_is_its_scenario(
     ('"link.loss" = { uniform = [0, 0.1], max = 3 }', "", "factors.link.loss.max"),
     ('algorithm = { choice = ["thesis", "mpc"] }', "", "factors.algorithm"),
     ("", "workers = 3", "campaign.workers"),
+    ("seed = { uniform = [1, 30000000] }", "", "factors.seed"),
 ])
 def test_a_bad_spec_is_one_line_naming_file_and_key_exit_2_nothing_started(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], factors: str, extra: str,
