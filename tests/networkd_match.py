@@ -15,9 +15,10 @@ from pathlib import Path
 NETWORK = Path(__file__).resolve().parents[1] / "deploy" / "network"
 
 
-def sections(path: Path) -> dict[str, dict[str, str]]:
-    """A .network file's sections (last value of a key wins, as for these keys in networkd)."""
-    out: dict[str, dict[str, str]] = {}
+def unit_items(path: Path) -> dict[str, list[tuple[str, str]]]:
+    """Sections of a systemd unit or .network file as (key, value) lists (keys may
+    repeat)."""
+    out: dict[str, list[tuple[str, str]]] = {}
     current = ""
     for raw in path.read_text().splitlines():
         line = raw.strip()
@@ -25,11 +26,16 @@ def sections(path: Path) -> dict[str, dict[str, str]]:
             continue
         if line.startswith("["):
             current = line.strip("[]")
-            out.setdefault(current, {})
+            out.setdefault(current, [])
             continue
         key, _, value = line.partition("=")
-        out[current][key.strip()] = value.strip()
+        out[current].append((key.strip(), value.strip()))
     return out
+
+
+def sections(path: Path) -> dict[str, dict[str, str]]:
+    """A .network file's sections (last value of a key wins, as for these keys in networkd)."""
+    return {name: dict(items) for name, items in unit_items(path).items()}
 
 
 def matches(match: dict[str, str], name: str, driver: str) -> bool:

@@ -9,6 +9,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from networkd_match import unit_items
 
 from supervisor.config import load_config
 
@@ -26,23 +27,6 @@ def sh(*argv: str | Path, check: bool = True) -> subprocess.CompletedProcess[str
     if check and proc.returncode != 0:
         raise AssertionError(f"{argv} exited {proc.returncode}:\n{proc.stdout}\n{proc.stderr}")
     return proc
-
-
-def unit_items(path: Path) -> dict[str, list[tuple[str, str]]]:
-    """Sections of a unit file as (key, value) lists (keys may repeat)."""
-    sections: dict[str, list[tuple[str, str]]] = {}
-    current = ""
-    for raw in path.read_text().splitlines():
-        line = raw.strip()
-        if not line or line.startswith(("#", ";")):
-            continue
-        if line.startswith("["):
-            current = line.strip("[]")
-            sections.setdefault(current, [])
-            continue
-        key, _, value = line.partition("=")
-        sections[current].append((key.strip(), value.strip()))
-    return sections
 
 
 def values(sections: dict[str, list[tuple[str, str]]], section: str, key: str) -> list[str]:
