@@ -67,26 +67,31 @@ def run(args: argparse.Namespace) -> int:
     if not io.start():
         log.warning("CAN bus not open yet (%s); retrying with back-off", io.health.last_error)
     sup = None
+    # A stop asked for while the supervisor is still starting (rules loading, a slow
+    # board) is honoured like one asked for later: the loop returns at once and the
+    # service exits cleanly, instead of dying of the signal's default action.
+    stop = threading.Event()
+    reload_requested = threading.Event()
+
+    def on_stop(signum: int, frame: FrameType | None) -> None:
+        log.info("signal %d: stopping", signum)
+        stop.set()
+
+    def on_hup(signum: int, frame: FrameType | None) -> None:
+        reload_requested.set()
+
+    signal.signal(signal.SIGTERM, on_stop)
+    signal.signal(signal.SIGINT, on_stop)
+    signal.signal(signal.SIGHUP, on_hup)
     try:
         try:
             sup = Supervisor(cfg, io)
         except SupervisorError as exc:
             print_problem(f"supervisor: error: {exc}")
             return 2
-        stop = threading.Event()
         loop = ControlLoop(sup, notifier, rate_hz=cfg.loop_hz,
                            ready_grace_s=cfg.timeouts.ready_grace_s, stop=stop)
-
-        def on_stop(signum: int, frame: FrameType | None) -> None:
-            log.info("signal %d: stopping", signum)
-            stop.set()
-
-        def on_hup(signum: int, frame: FrameType | None) -> None:
-            loop.reload_requested.set()
-
-        signal.signal(signal.SIGTERM, on_stop)
-        signal.signal(signal.SIGINT, on_stop)
-        signal.signal(signal.SIGHUP, on_hup)
+        loop.reload_requested = reload_requested
         # start-up objects (DBC, rules, modules) live until exit: keep them out of the
         # full collections that would otherwise cost the loop 10-20 ms now and then
         frozen = freeze_startup_objects()
