@@ -60,6 +60,7 @@ from supervisor import lifecycle
 from supervisor.command_filter import CommandFilter
 from supervisor.errors import RuleError
 from supervisor.model import Mode, Module
+from supervisor.rules import image_cache
 from supervisor.rules.decision import Decision, safe_default
 from supervisor.rules.facts import (
     PROPOSING_MODULES,
@@ -208,11 +209,17 @@ class _Session:
 
 
 def _load(rules: RulesPath, allow_override: bool) -> tuple[_Session | None, list[RuleProblem]]:
+    # Rules already parsed and checked in this process come back from their binary image.
+    key = image_cache.cache_key(rules, allow_override)
+    cached = image_cache.load_image(key)
+    if cached is not None:
+        return _Session(*cached), []
     env, router = new_environment()
     loaded = load_rules(env, router, rules, allow_override=allow_override)
     if loaded.problems:
         del env
         return None, loaded.problems
+    image_cache.store_image(key, env, router, loaded)
     return _Session(env, router, loaded), []
 
 
