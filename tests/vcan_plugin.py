@@ -31,6 +31,7 @@ import pytest
 
 MARK = "vcan"
 SYNTHETIC_NAME = "vcan-under-uml"
+COUNTS_PROPERTY = "vcan_counts"
 RUNNER = Path(__file__).resolve().parent.parent / "tools" / "uml" / "run-in-uml.sh"
 _TRUE = {"1", "true", "yes", "on"}
 
@@ -144,6 +145,13 @@ class UmlVcanItem(pytest.Item):
     def runtest(self) -> None:
         counts = VcanCounts(where="User-Mode Linux")
         self.config.stash[_counts_key] = counts
+        try:
+            self._run_in_uml(counts)
+        finally:
+            # the report carries the counts to pytest-xdist's controller, which prints them
+            self.user_properties.append((COUNTS_PROPERTY, asdict(counts)))
+
+    def _run_in_uml(self, counts: VcanCounts) -> None:
         reason = uml_unusable_reason()
         if reason is not None:
             counts.note = f"not run: {reason}"
@@ -212,12 +220,20 @@ def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config
                                         nodeids=[i.nodeid for i in vcan_items])
     if config.pluginmanager.hasplugin("timeout"):
         synthetic.add_marker(pytest.mark.timeout(uml_timeout_s() + 120))
-    items[:] = [*keep, synthetic]
+    # First: under pytest-xdist one worker boots UML while the other runs the rest.
+    items[:] = [synthetic, *keep]
 
 
 def pytest_runtest_logreport(report: pytest.TestReport) -> None:
-    """Count outcomes of vcan tests that run in this process."""
-    if MARK not in report.keywords or report.nodeid == SYNTHETIC_NAME:
+    """Count outcomes of vcan tests that run in this process (or, under pytest-xdist, take
+    the synthetic test's counts from its report)."""
+    global _reported_counts
+    if report.nodeid == SYNTHETIC_NAME:
+        for name, value in report.user_properties:
+            if name == COUNTS_PROPERTY and isinstance(value, dict):
+                _reported_counts = VcanCounts(**value)
+        return
+    if MARK not in report.keywords:
         return
     counts = _session_counts
     if counts is None:
@@ -237,6 +253,7 @@ def pytest_runtest_logreport(report: pytest.TestReport) -> None:
 
 
 _session_counts: VcanCounts | None = None
+_reported_counts: VcanCounts | None = None
 
 
 def pytest_collection_finish(session: pytest.Session) -> None:
@@ -246,7 +263,7 @@ def pytest_collection_finish(session: pytest.Session) -> None:
 
 def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: pytest.Config) -> None:
     """Print the vcan counts (inner UML run or this run) and write them for CI."""
-    counts = config.stash.get(_counts_key, None)
+    counts = config.stash.get(_counts_key, None) or _reported_counts
     if counts is None:
         return
     terminalreporter.write_line(counts.line)

@@ -126,12 +126,19 @@ def store_image(key: str | None, env: clips.Environment, router: CaptureRouter,
         oldest = next(iter(cache.images))
         cache.images.pop(oldest).path.unlink(missing_ok=True)
     path = directory / f"{key[:32]}.bin"
+    # Slot constraints go into the image only with dynamic constraint checking on (CLIPS
+    # warns otherwise); it is switched back at once, so this environment runs as parsed.
+    checking = env.eval("(get-dynamic-constraint-checking)")
     try:
+        env.eval("(set-dynamic-constraint-checking TRUE)")
         env.save(str(path), binary=True)
         saved = path.is_file() and not router.take_errors().strip()
     except (clips.CLIPSError, OSError):
         saved = False
+    finally:
+        env.eval(f"(set-dynamic-constraint-checking {checking})")
     router.take_errors()
+    router.warnings.clear()
     if saved:
         cache.images[key] = _Image(path, loaded)
 
