@@ -22,7 +22,9 @@ fi
 
 failed=()
 status=0
-.venv/bin/python -m pytest -q -p no:cacheprovider "$@" || status=$?
+# On every core (pytest-xdist; PYTEST_WORKERS=0 runs in this process): the vcan tests' UML
+# boot is one test and goes first, so it runs on one core while the rest share the others.
+.venv/bin/python -m pytest -q -p no:cacheprovider -n "${PYTEST_WORKERS:-auto}" "$@" || status=$?
 case $status in
   0) ;;
   5) echo "test.sh: pytest collected no tests" >&2; failed+=("pytest (no tests)") ;;

@@ -60,7 +60,6 @@ from supervisor import lifecycle
 from supervisor.command_filter import CommandFilter
 from supervisor.errors import RuleError
 from supervisor.model import Mode, Module
-from supervisor.rules import image_cache
 from supervisor.rules.decision import Decision, safe_default
 from supervisor.rules.facts import (
     PROPOSING_MODULES,
@@ -69,6 +68,7 @@ from supervisor.rules.facts import (
     Sanitiser,
     TickInput,
 )
+from supervisor.rules.image_cache import cache_key, load_image, store_image
 from supervisor.rules.source import (
     CaptureRouter,
     LoadResult,
@@ -210,8 +210,8 @@ class _Session:
 
 def _load(rules: RulesPath, allow_override: bool) -> tuple[_Session | None, list[RuleProblem]]:
     # Rules already parsed and checked in this process come back from their binary image.
-    key = image_cache.cache_key(rules, allow_override)
-    cached = image_cache.load_image(key)
+    key = cache_key(rules, allow_override)
+    cached = load_image(key)
     if cached is not None:
         return _Session(*cached), []
     env, router = new_environment()
@@ -219,7 +219,7 @@ def _load(rules: RulesPath, allow_override: bool) -> tuple[_Session | None, list
     if loaded.problems:
         del env
         return None, loaded.problems
-    image_cache.store_image(key, env, router, loaded)
+    store_image(key, env, router, loaded)
     return _Session(env, router, loaded), []
 
 
