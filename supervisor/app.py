@@ -57,7 +57,7 @@ from supervisor.model import (
 from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.guidance import clamp_speed
-from supervisor.navigation.plan import LoiterSpec, Mission
+from supervisor.navigation.plan import Home, LoiterSpec, Mission
 from supervisor.navigation.virtual_leader import VirtualLeader
 from supervisor.periodic import Periodic
 from supervisor.rules import (
@@ -196,6 +196,8 @@ class Supervisor:
 
             gcs = GroundStation(config.gcs, key=setup.gcs_key)
         self.gcs = gcs
+        if gcs is not None:
+            gcs.attach_route(self)
 
     # -- formation bookkeeping ---------------------------------------------------------
     def _me(self) -> DroneSpec | None:
@@ -839,6 +841,46 @@ class Supervisor:
             refused_signature=self.gcs.refused_signature,
             bad_messages=self.gcs.link.counters["bad_data"]
             + self.gcs.link.counters["parse_errors"])
+
+    # -- the route, as the ground link's mission protocol sees it (gcs.mission_protocol) --
+    def route_mission(self) -> Mission | None:
+        """The mission whose route is flown (None: none)."""
+        return self.mission
+
+    def route_home(self) -> Home | None:
+        """Home of a route uploaded from the ground: the mission's, else the local frame's
+        origin (None: not known yet)."""
+        if self.mission is not None:
+            return self.mission.home
+        frame = self.state.frame
+        return Home(frame.lat0_deg, frame.lon0_deg, frame.alt0_m) if frame else None
+
+    def upload_refused(self) -> str | None:
+        """Why no route may come from the ground now (None: it may)."""
+        if self.virtual:
+            return "a virtual leader flies the fleet's mission file"
+        return None
+
+    def replace_route(self, mission: Mission) -> None:
+        """Fly ``mission`` (validated) from the next tick, from waypoint 0."""
+        self.mission = mission
+        self.route = None
+        self.geofence = None
+        self._frame_ready()
+
+    def route_index(self) -> int | None:
+        """The waypoint flown towards (None: no route yet)."""
+        return self.route.active_index if self.route is not None else None
+
+    def set_route_index(self, index: int) -> str | None:
+        """Fly towards waypoint ``index``; why not, or None."""
+        if self.route is None:
+            return "no route yet"
+        try:
+            self.route.reset(index)
+        except ValueError as exc:
+            return str(exc)
+        return None
 
     def status_text(self) -> str:
         """One line for systemd's STATUS= and the log."""

@@ -476,7 +476,8 @@ def test_parameters_list_and_set_with_range_checks_and_autopilot_version(
         assert values["GCS_SIGNING"].param_value == 1.0
         (version,) = [m for m in got if m.get_type() == "AUTOPILOT_VERSION"]
         assert version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-        assert not version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        assert version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # QGC: use _INT
+        assert not version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
         assert version.uid == sysid
 
         def set_(station: Ground, name: str, value: float) -> list[Any]:

@@ -11,6 +11,9 @@ the ``unsigned`` / ``bad_signature`` counters, whose sum goes out in SYS_STATUS.
 Telemetry, the station's heartbeats and what only reads (PARAM_REQUEST_LIST,
 PARAM_REQUEST_READ, MAV_CMD_REQUEST_MESSAGE for AUTOPILOT_VERSION) may come unsigned, so a
 ground station without the key can watch; PARAM_SET needs the signature as commands do.
+The mission protocol (:mod:`supervisor.gcs.mission_protocol`) likewise: downloads may come
+unsigned, an upload (MISSION_COUNT, the items), MISSION_CLEAR_ALL and MISSION_SET_CURRENT
+need the signature (an unsigned MISSION_COUNT is answered MISSION_ACK DENIED).
 Without a key commands are accepted unsigned (a warning at start). Hostile input (malformed
 bytes, unknown messages, a flood of commands) is counted and logged at most once per 10 s
 per kind.
@@ -29,6 +32,9 @@ from supervisor import __version__
 from supervisor.gcs import telemetry as tm
 from supervisor.gcs.commands import command_ack, map_command
 from supervisor.gcs.link import GcsLink
+from supervisor.gcs.mission_protocol import READS as MISSION_READS
+from supervisor.gcs.mission_protocol import WRITES as MISSION_WRITES
+from supervisor.gcs.mission_protocol import MissionProtocol, RouteHost
 from supervisor.gcs.params import RATE_PARAMS, Param, ParamTable, param_name
 from supervisor.gcs.settings import GcsSettings
 from supervisor.logs import RateLimitedLogger
@@ -42,11 +48,13 @@ PROTECTED = frozenset({"COMMAND_LONG", "COMMAND_INT", "PARAM_SET", "SET_MODE",
                        "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
                        "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT"})
 #: What only reads: answered without a signature.
-READ_ONLY = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ"})
+READ_ONLY = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ"}) | MISSION_READS
 READ_ONLY_COMMANDS = frozenset({mav.MAV_CMD_REQUEST_MESSAGE,
                                 mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES})
-#: What AUTOPILOT_VERSION says the supervisor speaks (no mission protocol, no COMMAND_INT).
-CAPABILITIES = mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+#: What AUTOPILOT_VERSION says the supervisor speaks: MISSION_INT makes QGroundControl use
+#: MISSION_ITEM_INT; no fence or rally protocol (the fence is the mission's).
+CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
 #: Telemetry builders by rate key (``GcsSettings.rates``), sent in this order.
 BUILDERS: dict[str, Callable[[tm.Snapshot], Any]] = {
     "heartbeat": tm.heartbeat,
@@ -62,7 +70,7 @@ class GroundStation:
     """The ground link of one aircraft (MAVLink system ``settings.system_id``)."""
 
     def __init__(self, settings: GcsSettings, *, key: bytes | None = None,
-                 link: GcsLink | None = None) -> None:
+                 link: GcsLink | None = None, route: RouteHost | None = None) -> None:
         self.settings = settings
         self.key = key
         self.link = link or GcsLink(settings, key=key)
@@ -83,9 +91,17 @@ class GroundStation:
         self.counters: Counter[str] = Counter()
         #: when the last HEARTBEAT from a ground station was heard (None: never)
         self.gcs_heard: float | None = None
+        self._now = 0.0
+        #: the mission protocol for the route of ``route`` (:meth:`attach_route`)
+        self.missions = MissionProtocol(route, lambda m: self.link.send(m, self._now),
+                                        self._text)
         if key is None:
             log.warning("ground link %s: no gcs.key_file: commands are accepted unsigned",
                         settings.url)
+
+    def attach_route(self, route: RouteHost) -> None:
+        """Serve the mission protocol for ``route`` (the supervisor, once built)."""
+        self.missions.host = route
 
     @property
     def refused_signature(self) -> int:
@@ -97,6 +113,7 @@ class GroundStation:
         """Read the link and return the operator commands it brought (at most
         ``max_commands_per_tick``), answering each command with a COMMAND_ACK."""
         ops: list[OperatorCommand] = []
+        self._now = now
         for msg in self.link.poll(now):
             try:
                 op = self._handle(msg, len(ops), now)
@@ -107,6 +124,8 @@ class GroundStation:
                 continue
             if op is not None:
                 ops.append(op)
+        if self.link.up:
+            self.missions.update(now)
         return ops
 
     def _handle(self, msg: Any, forwarded: int, now: float) -> OperatorCommand | None:
@@ -121,6 +140,9 @@ class GroundStation:
         if not self._for_me(msg):
             self.counters["not_for_me"] += 1
             return None
+        if kind in MISSION_READS:
+            self.missions.handle(msg, now)
+            return None
         if kind in READ_ONLY:
             self._read_params(msg, kind, now)
             return None
@@ -134,6 +156,9 @@ class GroundStation:
             return self._command(msg, forwarded, now)
         if kind == "PARAM_SET":
             self._set_param(msg, now)
+            return None
+        if kind in MISSION_WRITES:
+            self.missions.handle(msg, now)
             return None
         self.counters["unsupported"] += 1
         if kind == "COMMAND_INT":
@@ -156,6 +181,10 @@ class GroundStation:
                               self.refused_signature, now=now)
         if kind == "COMMAND_LONG":
             self._ack(msg, int(msg.command), mav.MAV_RESULT_DENIED, now)
+        elif kind in ("MISSION_COUNT", "MISSION_CLEAR_ALL"):
+            self.link.send(mav.MAVLink_mission_ack_message(
+                msg.get_srcSystem(), msg.get_srcComponent(), mav.MAV_MISSION_DENIED,
+                int(msg.mission_type)), now)
         self._text(mav.MAV_SEVERITY_WARNING, f"refused {why} {kind}")
 
     def _command(self, msg: Any, forwarded: int, now: float) -> OperatorCommand | None:
@@ -263,6 +292,10 @@ class GroundStation:
                 msg = BUILDERS[name](snap)
                 if msg is not None:
                     self.link.send(msg, now)
+                if name == "heartbeat":
+                    current = self.missions.current_message()
+                    if current is not None:
+                        self.link.send(current, now)
         lines = tm.changes(self._prev, snap) + self._pending
         self._pending = []
         self._prev = snap

@@ -1,0 +1,285 @@
+"""The MAVLink mission protocol for the leader's route, as QGroundControl and MAVProxy speak it.
+
+Download: MISSION_REQUEST_LIST is answered with MISSION_COUNT, each MISSION_REQUEST_INT (or
+the older MISSION_REQUEST) with that MISSION_ITEM_INT (MISSION_ITEM); the items are those of
+the route flown now (:func:`supervisor.gcs.mission_items.items_of`), fixed at the request
+list so a download is consistent even if the route changes meanwhile.
+
+Upload, timed as ArduPilot's ``MissionItemProtocol``: MISSION_COUNT starts it (more than
+``MAX_ITEMS``: MISSION_ACK NO_SPACE at once), the aircraft asks for each item with
+MISSION_REQUEST_INT, asks again after ``RESEND_S`` without it, and gives up after
+``UPLOAD_TIMEOUT_S`` without any item (MISSION_ACK OPERATION_CANCELLED). An item out of
+sequence is ignored (the request is resent); a MISSION_COUNT from another station during an
+upload is DENIED, from the same station it starts again. An item that is wrong on its own
+(frame, coordinates) stops the upload at once with the matching MISSION_ACK error; after the
+last item the whole route is checked (:func:`supervisor.gcs.mission_items.route_from_items`:
+the mission loader's checks and the geofence) and only then replaces the route. A refused
+upload is a MISSION_ACK error, a STATUSTEXT and a log line; the old route stays.
+
+MISSION_CLEAR_ALL of the route is DENIED (a leader without a route has nothing to fly: upload
+another); fence and rally lists are not kept separately (the fence is the mission's): their
+uploads are UNSUPPORTED, their downloads empty. MISSION_SET_CURRENT makes the route fly
+towards that item's waypoint and is answered with MISSION_CURRENT, which also goes out with
+every heartbeat. Which messages need a signature is the station's business. Time is passed in.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from pymavlink.dialects.v20 import common as mav
+
+from supervisor.gcs import mission_items as mi
+from supervisor.logs import RateLimitedLogger
+from supervisor.navigation.plan import Home, Mission, MissionFileError
+
+log = logging.getLogger("supervisor.gcs")
+
+#: Without the item asked for, ask again after this long (s); ArduPilot: 1 s.
+RESEND_S = 1.0
+#: Without any item for this long (s), the upload is cancelled; ArduPilot: 8 s.
+UPLOAD_TIMEOUT_S = 8.0
+
+READS = frozenset({"MISSION_REQUEST_LIST", "MISSION_REQUEST_INT", "MISSION_REQUEST",
+                   "MISSION_ACK"})
+WRITES = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_CLEAR_ALL",
+                    "MISSION_SET_CURRENT"})
+
+
+class RouteHost(Protocol):
+    """What the protocol needs of the supervisor: its route, to read and to replace."""
+
+    def route_mission(self) -> Mission | None:
+        """The mission whose route is flown (None: no route)."""
+
+    def route_home(self) -> Home | None:
+        """Home for a new route's relative altitudes (None: not known yet)."""
+
+    def upload_refused(self) -> str | None:
+        """Why no route may be uploaded now (None: it may)."""
+
+    def replace_route(self, mission: Mission) -> None:
+        """Fly ``mission`` from now on (already validated)."""
+
+    def route_index(self) -> int | None:
+        """The waypoint flown towards (None: no route yet)."""
+
+    def set_route_index(self, index: int) -> str | None:
+        """Fly towards waypoint ``index`` now; why not, or None once done."""
+
+
+@dataclass
+class _Upload:
+    """An upload under way."""
+
+    station: tuple[int, int]
+    count: int
+    started: float
+    last_rx: float
+    last_request: float
+    items: list[mi.Item] = field(default_factory=list)
+
+
+class MissionProtocol:
+    """The mission protocol of one aircraft. ``send`` puts a message on the link, ``text``
+    queues a STATUSTEXT (severity, text)."""
+
+    def __init__(self, host: RouteHost | None, send: Callable[[Any], object],
+                 text: Callable[[int, str], None]) -> None:
+        self.host = host
+        self._send = send
+        self._text = text
+        self.counters: Counter[str] = Counter()
+        self._upload: _Upload | None = None
+        self._download: list[mi.Item] = []
+        self._cache: tuple[Mission | None, list[mi.Item]] = (None, [])
+        self._limited = RateLimitedLogger(log, interval_s=10.0)
+
+    @property
+    def uploading(self) -> bool:
+        """Whether an upload is under way."""
+        return self._upload is not None
+
+    def _items(self) -> list[mi.Item]:
+        mission = self.host.route_mission() if self.host is not None else None
+        if mission is not self._cache[0] or mission is None:
+            self._cache = (mission, mi.items_of(mission))
+        return self._cache[1]
+
+    # -- in --------------------------------------------------------------------------
+    def handle(self, msg: Any, now: float) -> None:
+        """Answer one mission message (one of ``READS`` or ``WRITES``)."""
+        kind = msg.get_type()
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        mtype = int(getattr(msg, "mission_type", mav.MAV_MISSION_TYPE_MISSION))
+        if kind == "MISSION_REQUEST_LIST":
+            self._download = self._items() if mtype == mav.MAV_MISSION_TYPE_MISSION else []
+            self.counters["mission_downloads"] += 1
+            self._send(mav.MAVLink_mission_count_message(*src, len(self._download), mtype))
+        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            self._request(msg, src, mtype, kind == "MISSION_REQUEST_INT")
+        elif kind == "MISSION_ACK":
+            return  # the end of a download: nothing to do
+        elif kind == "MISSION_COUNT":
+            self._count(msg, src, mtype, now)
+        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            self._item(msg, src, mtype, now)
+        elif kind == "MISSION_CLEAR_ALL":
+            if mtype in (mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_TYPE_ALL):
+                self._refuse(src, mtype, mav.MAV_MISSION_DENIED,
+                             "route clear refused: upload a new route", now)
+            else:
+                self._ack(src, mtype, mav.MAV_MISSION_UNSUPPORTED)
+        elif kind == "MISSION_SET_CURRENT":
+            self._set_current(int(msg.seq), now)
+
+    def _request(self, msg: Any, src: tuple[int, int], mtype: int, as_int: bool) -> None:
+        seq = int(msg.seq)
+        items = self._download if self._download else self._items()
+        if mtype != mav.MAV_MISSION_TYPE_MISSION or not 0 <= seq < len(items):
+            self.counters["mission_bad_request"] += 1
+            self._ack(src, mtype, mav.MAV_MISSION_INVALID_SEQUENCE)
+            return
+        self._send(mi.item_message(items[seq], *src, as_int=as_int))
+
+    def _count(self, msg: Any, src: tuple[int, int], mtype: int, now: float) -> None:
+        count = int(msg.count)
+        up = self._upload
+        if up is not None and up.station != src:
+            self._refuse(src, mtype, mav.MAV_MISSION_DENIED,
+                         f"route upload from {src[0]} refused: another under way", now)
+            return
+        self._upload = None  # the same station starting again
+        if mtype != mav.MAV_MISSION_TYPE_MISSION:
+            self._ack(src, mtype, mav.MAV_MISSION_UNSUPPORTED)
+            return
+        refused = "no route here" if self.host is None else self.host.upload_refused()
+        home = self.host.route_home() if self.host is not None else None
+        if refused is None and home is None:
+            refused = "no home known yet"
+        if refused is not None:
+            self._refuse(src, mtype, mav.MAV_MISSION_DENIED, f"route upload refused: {refused}",
+                         now)
+        elif count > mi.MAX_ITEMS:
+            self._refuse(src, mtype, mav.MAV_MISSION_NO_SPACE,
+                         f"route of {count} items refused: at most {mi.MAX_ITEMS}", now)
+        elif count == 0:
+            self._refuse(src, mtype, mav.MAV_MISSION_DENIED,
+                         "empty route refused: the route stays", now)
+        else:
+            self._upload = _Upload(src, count, now, now, now)
+            self.counters["mission_uploads"] += 1
+            log.info("ground link: route upload of %d items from system %d", count, src[0])
+            self._ask(0, now)
+
+    def _item(self, msg: Any, src: tuple[int, int], mtype: int, now: float) -> None:
+        up = self._upload
+        if up is None or up.station != src or mtype != mav.MAV_MISSION_TYPE_MISSION:
+            self.counters["mission_item_unexpected"] += 1
+            return
+        item = mi.item_from_message(msg)
+        if item.seq != len(up.items):
+            self.counters["mission_out_of_sequence"] += 1
+            return  # a duplicate or a gap: the request is sent again
+        up.last_rx = now
+        problem = mi.item_problem(item)
+        if problem is not None:
+            self._upload = None
+            self._refuse(src, mtype, problem[0], f"route refused: {problem[1]}", now)
+            return
+        up.items.append(item)
+        if len(up.items) < up.count:
+            self._ask(len(up.items), now)
+            return
+        self._upload = None
+        self._finish(up, now)
+
+    def _finish(self, up: _Upload, now: float) -> None:
+        assert self.host is not None  # an upload starts only with a host
+        home = self.host.route_home()
+        try:
+            if home is None:
+                raise MissionFileError([f"{mi.SOURCE}: no home known"])
+            route = mi.route_from_items(up.items, self.host.route_mission(), home)
+        except MissionFileError as exc:
+            self.counters["mission_refused"] += 1
+            log.warning("ground link: route upload from system %d refused, the route stays: "
+                        "%s", up.station[0], "; ".join(exc.problems))
+            first = exc.problems[0].removeprefix(f"{mi.SOURCE}: ")
+            self._ack(up.station, mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_INVALID)
+            self._text(mav.MAV_SEVERITY_WARNING, f"route refused: {first}")
+            return
+        self.host.replace_route(route)
+        self.counters["mission_accepted"] += 1
+        log.info("ground link: new route of %d waypoints from system %d (end %s)",
+                 len(route.waypoints), up.station[0], route.end)
+        self._ack(up.station, mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_ACCEPTED)
+        self._text(mav.MAV_SEVERITY_INFO, f"new route: {len(route.waypoints)} waypoints")
+
+    def _set_current(self, seq: int, now: float) -> None:
+        items = self._items()
+        nav = mi.waypoint_seqs(items)
+        index = next((k for k, s in enumerate(nav) if s >= seq), None) if seq >= 0 else None
+        why = ("no route" if self.host is None or not nav else
+               f"item {seq} is not in the route" if index is None else
+               self.host.set_route_index(index))
+        if why is not None:
+            self.counters["mission_set_current_refused"] += 1
+            self._limited.info("set_current", "ground link: set current item %d refused: %s",
+                               seq, why, now=now)
+            self._text(mav.MAV_SEVERITY_WARNING, f"set current refused: {why}")
+        else:
+            log.info("ground link: flying to waypoint %d (item %d)", index, nav[index or 0])
+        msg = self.current_message()
+        if msg is not None:
+            self._send(msg)
+
+    # -- timers and out ----------------------------------------------------------------
+    def update(self, now: float) -> None:
+        """Ask again for the item an upload waits for, or give the upload up."""
+        up = self._upload
+        if up is None:
+            return
+        if now - up.last_rx > UPLOAD_TIMEOUT_S:
+            self._upload = None
+            self.counters["mission_timeouts"] += 1
+            self._refuse(up.station, mav.MAV_MISSION_TYPE_MISSION,
+                         mav.MAV_MISSION_OPERATION_CANCELLED,
+                         f"route upload timed out at item {len(up.items)} of {up.count}: "
+                         "the route stays", now)
+        elif now - up.last_request >= RESEND_S:
+            self.counters["mission_resends"] += 1
+            self._ask(len(up.items), now)
+
+    def current_message(self) -> mav.MAVLink_mission_current_message | None:
+        """MISSION_CURRENT: the item the route flies towards (None: no route yet)."""
+        index = self.host.route_index() if self.host is not None else None
+        items = self._items()
+        nav = mi.waypoint_seqs(items)
+        if index is None or not nav:
+            return None
+        seq = nav[min(index, len(nav) - 1)]
+        return mav.MAVLink_mission_current_message(seq, len(items),
+                                                   mav.MISSION_STATE_ACTIVE)
+
+    def _ask(self, seq: int, now: float) -> None:
+        up = self._upload
+        assert up is not None
+        up.last_request = now
+        self._send(mav.MAVLink_mission_request_int_message(*up.station, seq,
+                                                           mav.MAV_MISSION_TYPE_MISSION))
+
+    def _ack(self, station: tuple[int, int], mtype: int, result: int) -> None:
+        self._send(mav.MAVLink_mission_ack_message(*station, result, mtype))
+
+    def _refuse(self, station: tuple[int, int], mtype: int, result: int, why: str,
+                now: float) -> None:
+        self.counters["mission_refused"] += 1
+        self._limited.warning(("mission", result), "ground link: %s (system %d)", why,
+                              station[0], now=now)
+        self._ack(station, mtype, result)
+        self._text(mav.MAV_SEVERITY_WARNING, why)
