@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from supervisor import command as cmdlib
+from supervisor import inflight
 from supervisor.assembly import assemble
 from supervisor.avoidance import CollisionAvoidance, Threat
 from supervisor.config import Config
@@ -39,6 +40,7 @@ from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_
 from supervisor.formation.virtual import make_virtual_leader
 from supervisor.geodesy import LocalFrame
 from supervisor.home import HomeStore
+from supervisor.inflight import Setting
 from supervisor.io.codes import status_codes
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
@@ -198,6 +200,7 @@ class Supervisor:
         self.gcs = gcs
         if gcs is not None:
             gcs.attach_route(self)
+            gcs.attach_settings(self)
 
     # -- formation bookkeeping ---------------------------------------------------------
     def _me(self) -> DroneSpec | None:
@@ -880,6 +883,32 @@ class Supervisor:
             self.route.reset(index)
         except ValueError as exc:
             return str(exc)
+        return None
+
+    # -- the settings the ground link reads and sets (supervisor.inflight) -------------
+    def settings(self) -> list[tuple[Setting, float]]:
+        """Every setting the ground may see, with its value now."""
+        gains = getattr(self.controller, "params", None)
+        return [(s, inflight.value_of(s, self.config, gains))
+                for s in inflight.settings_for(self.config)]
+
+    def set_setting(self, name: str, value: float) -> str | None:
+        """Set parameter ``name`` to ``value`` from the next tick on, checked as the config
+        file is; why it is refused, or None once set."""
+        setting = next((s for s in inflight.settings_for(self.config) if s.name == name), None)
+        if setting is None:
+            return f"no parameter {name!r}"
+        result = inflight.with_value(setting, value, self.config,
+                                     getattr(self.controller, "params", None))
+        if isinstance(result, str):
+            return result
+        self.config, gains = result
+        if gains is not None:
+            self.controller.params = gains  # type: ignore[attr-defined]
+        self._rule_config = RuleConfig.from_timeouts(self.config.timeouts,
+                                                     self.config.low_battery_percent)
+        log.info("aircraft %d: %s (%s) set to %g in flight", self.config.aircraft_id, name,
+                 setting.key, value)
         return None
 
     def status_text(self) -> str:

@@ -24,6 +24,12 @@ from supervisor.timeouts import LOW_BATTERY_PERCENT, Timeouts
 __all__ = ["Config", "ConfigProblems", "Timeouts", "load_config", "parse_config"]
 
 FORMATION_ALGORITHMS = ("predictive", "thesis")
+#: Every ``[timeouts]`` value is in this range (s).
+TIMEOUT_RANGE_S = (0.05, 3600.0)
+#: ``[battery] low_percent``.
+LOW_BATTERY_RANGE = (0.0, 100.0)
+#: ``[failsafe] loiter_radius_m``.
+LOITER_RADIUS_RANGE_M = (20.0, 5000.0)
 
 
 class ConfigProblems(ConfigError):
@@ -179,10 +185,26 @@ class _Reader:
         return p
 
 
+def timeout_problems(t: Timeouts, own_state_hz: float) -> list[str]:
+    """What is wrong with ``[timeouts]`` as a whole (each value is in ``TIMEOUT_RANGE_S``
+    already): the config file's checks, and those of a timeout set in flight."""
+    out = []
+    if not t.leader_stale_s < t.leader_lost_s:
+        out.append("timeouts: leader_stale_s must be below leader_lost_s")
+    if not t.succession_grace_s > 2.0 / own_state_hz:
+        out.append(f"timeouts.succession_grace_s: {t.succession_grace_s:g} must "
+                   f"exceed two radio broadcast periods ({2.0 / own_state_hz:g} s at "
+                   f"loop.own_state_hz {own_state_hz:g}): the first successor must be "
+                   "heard before the second acts")
+    if not t.rejoin_confirm_s < t.leader_lost_s:
+        out.append("timeouts: rejoin_confirm_s must be below leader_lost_s")
+    return out
+
+
 def _failsafe(r: _Reader) -> Failsafe:
     radius = alt = direction = None
     if r.get("failsafe", "loiter_radius_m", None) is not None:
-        radius = r.number("failsafe", "loiter_radius_m", 80.0, 20.0, 5000.0)
+        radius = r.number("failsafe", "loiter_radius_m", 80.0, *LOITER_RADIUS_RANGE_M)
     raw = r.get("failsafe", "loiter_direction", None)
     if raw is not None:
         direction = {"cw": 1, "ccw": -1}.get(raw)
@@ -303,18 +325,10 @@ def parse_config(data: dict[str, Any], source: Path, *,
                           f"{limits.min_speed:g}, {limits.cruise_speed:g}, {limits.max_speed:g}")
     t = Timeouts()
     timeouts = Timeouts(**{
-        k: r.number("timeouts", k, getattr(t, k), 0.05, 3600.0)
+        k: r.number("timeouts", k, getattr(t, k), *TIMEOUT_RANGE_S)
         for k in Timeouts.__dataclass_fields__
     })
-    if not timeouts.leader_stale_s < timeouts.leader_lost_s:
-        r.problems.append("timeouts: leader_stale_s must be below leader_lost_s")
-    if not timeouts.succession_grace_s > 2.0 / own_state_hz:
-        r.problems.append(f"timeouts.succession_grace_s: {timeouts.succession_grace_s:g} must "
-                          f"exceed two radio broadcast periods ({2.0 / own_state_hz:g} s at "
-                          f"loop.own_state_hz {own_state_hz:g}): the first successor must be "
-                          "heard before the second acts")
-    if not timeouts.rejoin_confirm_s < timeouts.leader_lost_s:
-        r.problems.append("timeouts: rejoin_confirm_s must be below leader_lost_s")
+    r.problems.extend(timeout_problems(timeouts, own_state_hz))
     formation_file = r.path("formation", "file")
     rules_dir = r.path("rules", "dir", must_be_dir=True)
     mission_file = r.path("mission", "file")
@@ -333,8 +347,8 @@ def parse_config(data: dict[str, Any], source: Path, *,
         formation_file=formation_file, formation_drone=r.get("formation", "drone", name),
         algorithm=algorithm, rules_dir=rules_dir, mission_file=mission_file, loop_hz=loop_hz,
         heartbeat_hz=heartbeat_hz, own_state_hz=own_state_hz, limits=limits, timeouts=timeouts,
-        low_battery_percent=r.number("battery", "low_percent", LOW_BATTERY_PERCENT, 0.0,
-                                     100.0), home=home,
+        low_battery_percent=r.number("battery", "low_percent", LOW_BATTERY_PERCENT,
+                                     *LOW_BATTERY_RANGE), home=home,
         params={"formation": r.get("formation", "params", {}),
                 "avoidance": r.get("avoidance", "params", {})},
         failsafe=failsafe, state_dir=state_dir, gcs=gcs,

@@ -471,7 +471,7 @@ def test_parameters_list_and_set_with_range_checks_and_autopilot_version(
         flight.run(0.2)
         got = g.drain()
         values = {m.param_id: m for m in got if m.get_type() == "PARAM_VALUE"}
-        assert len(values) == values["GCS_RATE_POS"].param_count == 8
+        assert len(values) == values["GCS_RATE_POS"].param_count > 8  # and the settings
         assert values["GCS_RATE_POS"].param_value == 10.0
         assert values["GCS_SIGNING"].param_value == 1.0
         (version,) = [m for m in got if m.get_type() == "AUTOPILOT_VERSION"]

@@ -1,5 +1,7 @@
-"""MAVLink parameters of the ground link: the telemetry rates (settable in flight, each in
-``[0, loop.rate_hz]`` like ``[gcs] rates``) and read-only identities.
+"""MAVLink parameters: the ground link's telemetry rates (settable in flight, each in
+``[0, loop.rate_hz]`` like ``[gcs] rates``) and read-only identities, and the supervisor's
+settings (:mod:`supervisor.inflight`, through :class:`SettingsHost`: a value in range is
+then checked and applied by the supervisor, which may still refuse it).
 
 A parameter set that is out of range, not finite, unknown or read-only is refused with the
 reason, and answered (as the parameter protocol says) with PARAM_VALUE of the value that
@@ -10,8 +12,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 from pymavlink.dialects.v20 import common as mav
+
+from supervisor.inflight import Setting
 
 #: Parameter name -> telemetry rate key (``GcsSettings.rates``).
 RATE_PARAMS = {
@@ -36,6 +41,21 @@ class Param:
     integer: bool = False
 
 
+class SettingsHost(Protocol):
+    """The supervisor's settings, to read and to set (:mod:`supervisor.inflight`)."""
+
+    def settings(self) -> list[tuple[Setting, float]]:
+        """Every setting with its value now."""
+
+    def set_setting(self, name: str, value: float) -> str | None:
+        """Set ``name`` to ``value``; why not, or None once set."""
+
+
+def host_params(host: SettingsHost) -> list[Param]:
+    """The parameters of ``host``'s settings."""
+    return [Param(s.name, v, s.lo, s.hi, s.writable, s.integer) for s, v in host.settings()]
+
+
 class ParamTable:
     """The parameters in a fixed order (their MAVLink index)."""
 
@@ -45,6 +65,19 @@ class ParamTable:
                 raise ValueError(f"parameter name {p.name!r} is longer than 16 characters")
         self._params = {p.name: p for p in params}
         self._order = [p.name for p in params]
+
+    def extend(self, params: list[Param]) -> None:
+        """Add ``params`` at the end (their indexes follow the ones there)."""
+        for p in params:
+            if len(p.name) > 16 or p.name in self._params:
+                raise ValueError(f"parameter name {p.name!r} is too long or taken")
+            self._params[p.name] = p
+            self._order.append(p.name)
+
+    def restore(self, param: Param) -> None:
+        """Put ``param`` back as it was (a set the supervisor refused after the range
+        check)."""
+        self._params[param.name] = param
 
     def __len__(self) -> int:
         return len(self._order)

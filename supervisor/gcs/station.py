@@ -35,7 +35,14 @@ from supervisor.gcs.link import GcsLink
 from supervisor.gcs.mission_protocol import READS as MISSION_READS
 from supervisor.gcs.mission_protocol import WRITES as MISSION_WRITES
 from supervisor.gcs.mission_protocol import MissionProtocol, RouteHost
-from supervisor.gcs.params import RATE_PARAMS, Param, ParamTable, param_name
+from supervisor.gcs.params import (
+    RATE_PARAMS,
+    Param,
+    ParamTable,
+    SettingsHost,
+    host_params,
+    param_name,
+)
 from supervisor.gcs.settings import GcsSettings
 from supervisor.logs import RateLimitedLogger
 from supervisor.periodic import Periodic
@@ -92,6 +99,7 @@ class GroundStation:
         #: when the last HEARTBEAT from a ground station was heard (None: never)
         self.gcs_heard: float | None = None
         self._now = 0.0
+        self._settings: SettingsHost | None = None
         #: the mission protocol for the route of ``route`` (:meth:`attach_route`)
         self.missions = MissionProtocol(route, lambda m: self.link.send(m, self._now),
                                         self._text)
@@ -102,6 +110,11 @@ class GroundStation:
     def attach_route(self, route: RouteHost) -> None:
         """Serve the mission protocol for ``route`` (the supervisor, once built)."""
         self.missions.host = route
+
+    def attach_settings(self, host: SettingsHost) -> None:
+        """Serve ``host``'s settings as parameters after the ground link's own."""
+        self._settings = host
+        self.params.extend(host_params(host))
 
     @property
     def refused_signature(self) -> int:
@@ -230,7 +243,14 @@ class GroundStation:
         (of the value that now holds) when the parameter exists."""
         name = param_name(msg.param_id)
         value = float(msg.param_value)
+        old = self.params.get(name)
         why = self.params.set(name, value)
+        if why is None and name not in RATE_PARAMS and old is not None:
+            # in range: the supervisor checks it as the config file would, and applies it
+            why = (self._settings.set_setting(name, value) if self._settings is not None
+                   else f"{name}: no supervisor attached")
+            if why is not None:
+                self.params.restore(old)
         if why is not None:
             self.counters["param_refused"] += 1
             self._limited.info(("param", name), "ground link: parameter set refused: %s", why,
@@ -238,7 +258,8 @@ class GroundStation:
             self._text(mav.MAV_SEVERITY_WARNING, f"refused: {why}")
         else:
             self.counters["param_set"] += 1
-            self._apply_rate(RATE_PARAMS[name], value)
+            if name in RATE_PARAMS:
+                self._apply_rate(RATE_PARAMS[name], value)
             log.info("ground link: %s set to %g from system %d", name, value,
                      msg.get_srcSystem())
         if self.params.get(name) is not None:
