@@ -1,4 +1,5 @@
-"""COMMAND_LONG from the ground station mapped to the supervisor's operator commands.
+"""COMMAND_LONG, COMMAND_INT and SET_MODE from the ground station mapped to the supervisor's
+operator commands.
 
 The mapping (``docs/ground-station.md``); anything else is answered ``UNSUPPORTED``:
 
@@ -8,7 +9,13 @@ MAV_CMD_USER_1 (31010)             param1 = 1: ``agent-on``; 0: ``agent-off``
 MAV_CMD_USER_2 (31011)             ``resume`` (clear a latched return home)
 MAV_CMD_USER_3 (31012)             ``change-formation``, param1 = template index
 MAV_CMD_USER_4 (31013)             ``change-leader``, param1 = aircraft id
+MAV_CMD_DO_SET_MODE (176)          param1 = base mode, param2 = custom mode, as SET_MODE
 =================================  ===========================================
+
+SET_MODE (and DO_SET_MODE) with ``MAV_MODE_FLAG_CUSTOM_MODE_ENABLED`` in the base mode asks
+for a custom mode: ``MODE_AGENT_OFF`` (100: the autopilot alone), ``MODE_AGENT_ON`` (101),
+``MODE_RESUME`` (102). These are requests, not the modes HEARTBEAT reports (its custom mode
+is the formation mode, 0-5, which the rules choose: a ground station cannot set it).
 
 A mapped command enters the rules exactly as a CAN ``GND_OperatorCommand`` does (one
 operator-command path, one set of rules). Parameters that are not finite whole numbers in
@@ -26,6 +33,11 @@ CMD_AGENT = mav.MAV_CMD_USER_1
 CMD_RESUME = mav.MAV_CMD_USER_2
 CMD_FORMATION = mav.MAV_CMD_USER_3
 CMD_LEADER = mav.MAV_CMD_USER_4
+#: SET_MODE custom modes (requests; see the module's docstring).
+MODE_AGENT_OFF = 100
+MODE_AGENT_ON = 101
+MODE_RESUME = 102
+SET_MODES = {MODE_AGENT_OFF: "agent-off", MODE_AGENT_ON: "agent-on", MODE_RESUME: "resume"}
 #: Aircraft ids the CAN contract carries (``aircraft.id`` in [0, 15]).
 MAX_AIRCRAFT_ID = 15
 #: Formation templates an index may name at most (the rules check the real count).
@@ -54,8 +66,24 @@ def _denied(reason: str) -> Mapped:
     return Mapped(None, 0, mav.MAV_RESULT_DENIED, reason)
 
 
-def map_command(command: int, param1: float) -> Mapped:
-    """What COMMAND_LONG ``command`` with first parameter ``param1`` asks of the supervisor."""
+def map_mode(base_mode: float, custom_mode: float) -> Mapped:
+    """What SET_MODE (or DO_SET_MODE) with ``base_mode`` and ``custom_mode`` asks."""
+    base = _whole(base_mode, 0, 255)
+    if base is None or not base & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        return _denied(f"set mode: base mode {base_mode!r} lacks CUSTOM_MODE_ENABLED")
+    mode = _whole(custom_mode, 0, 0xFFFFFFFF)
+    command = SET_MODES.get(mode) if mode is not None else None
+    if command is None:
+        return _denied(f"set mode: custom mode {custom_mode!r} is not 100 (agent off), "
+                       "101 (agent on) or 102 (resume)")
+    return Mapped(command, 0, mav.MAV_RESULT_ACCEPTED)
+
+
+def map_command(command: int, param1: float, param2: float = 0.0) -> Mapped:
+    """What COMMAND_LONG or COMMAND_INT ``command`` with parameters ``param1``, ``param2``
+    asks of the supervisor."""
+    if command == mav.MAV_CMD_DO_SET_MODE:
+        return map_mode(param1, param2)
     if command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
         return Mapped("return-home", 0, mav.MAV_RESULT_ACCEPTED)
     if command == CMD_AGENT:

@@ -30,7 +30,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from supervisor import __version__
 from supervisor.gcs import telemetry as tm
-from supervisor.gcs.commands import command_ack, map_command
+from supervisor.gcs.commands import Mapped, command_ack, map_command, map_mode
 from supervisor.gcs.link import GcsLink
 from supervisor.gcs.mission_protocol import READS as MISSION_READS
 from supervisor.gcs.mission_protocol import WRITES as MISSION_WRITES
@@ -59,9 +59,10 @@ READ_ONLY = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ"}) | MISSION_RE
 READ_ONLY_COMMANDS = frozenset({mav.MAV_CMD_REQUEST_MESSAGE,
                                 mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES})
 #: What AUTOPILOT_VERSION says the supervisor speaks: MISSION_INT makes QGroundControl use
-#: MISSION_ITEM_INT; no fence or rally protocol (the fence is the mission's).
+#: MISSION_ITEM_INT; COMMAND_INT; no fence or rally protocol (the fence is the mission's).
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-                | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
+                | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
 #: Telemetry builders by rate key (``GcsSettings.rates``), sent in this order.
 BUILDERS: dict[str, Callable[[tm.Snapshot], Any]] = {
     "heartbeat": tm.heartbeat,
@@ -159,14 +160,20 @@ class GroundStation:
         if kind in READ_ONLY:
             self._read_params(msg, kind, now)
             return None
-        if kind == "COMMAND_LONG" and int(msg.command) in READ_ONLY_COMMANDS:
+        if kind in ("COMMAND_LONG", "COMMAND_INT") and int(msg.command) in READ_ONLY_COMMANDS:
             self._request(msg, now)
             return None
         if self.key is not None and not getattr(msg, "_signed", False):
             self._refuse_signature(msg, kind, now)
             return None
-        if kind == "COMMAND_LONG":
-            return self._command(msg, forwarded, now)
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            cmd = int(msg.command)
+            return self._command(msg, cmd, map_command(cmd, float(msg.param1),
+                                                       float(msg.param2)), forwarded, now)
+        if kind == "SET_MODE":
+            return self._command(msg, mav.MAVLINK_MSG_ID_SET_MODE,
+                                 map_mode(float(msg.base_mode), float(msg.custom_mode)),
+                                 forwarded, now)
         if kind == "PARAM_SET":
             self._set_param(msg, now)
             return None
@@ -174,8 +181,6 @@ class GroundStation:
             self.missions.handle(msg, now)
             return None
         self.counters["unsupported"] += 1
-        if kind == "COMMAND_INT":
-            self._ack(msg, int(msg.command), mav.MAV_RESULT_COMMAND_LONG_ONLY, now)
         return None
 
     def _for_me(self, msg: Any) -> bool:
@@ -192,16 +197,20 @@ class GroundStation:
         self._limited.warning(("refused", why), "ground link: %s %s from system %d refused "
                               "(%d refused so far)", why, kind, msg.get_srcSystem(),
                               self.refused_signature, now=now)
-        if kind == "COMMAND_LONG":
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._ack(msg, int(msg.command), mav.MAV_RESULT_DENIED, now)
+        elif kind == "SET_MODE":
+            self._ack(msg, mav.MAVLINK_MSG_ID_SET_MODE, mav.MAV_RESULT_DENIED, now)
         elif kind in ("MISSION_COUNT", "MISSION_CLEAR_ALL"):
             self.link.send(mav.MAVLink_mission_ack_message(
                 msg.get_srcSystem(), msg.get_srcComponent(), mav.MAV_MISSION_DENIED,
                 int(msg.mission_type)), now)
         self._text(mav.MAV_SEVERITY_WARNING, f"refused {why} {kind}")
 
-    def _command(self, msg: Any, forwarded: int, now: float) -> OperatorCommand | None:
-        cmd = int(msg.command)
+    def _command(self, msg: Any, cmd: int, m: Mapped, forwarded: int,
+                 now: float) -> OperatorCommand | None:
+        """Answer command ``cmd`` (a MAV_CMD, or SET_MODE's message id) meaning ``m``; the
+        operator command for the rules when it is one and there is room this tick."""
         if forwarded >= self.settings.max_commands_per_tick:
             self.counters["flood"] += 1
             self._limited.warning("flood", "ground link: more than %d commands in one tick: "
@@ -209,7 +218,6 @@ class GroundStation:
                                   self.settings.max_commands_per_tick, now=now)
             self._ack(msg, cmd, mav.MAV_RESULT_TEMPORARILY_REJECTED, now)
             return None
-        m = map_command(cmd, float(msg.param1))
         self._ack(msg, cmd, m.result, now)
         if m.command is None:
             self.counters["denied" if m.result == mav.MAV_RESULT_DENIED
