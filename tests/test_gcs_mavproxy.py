@@ -3,8 +3,8 @@
 MAVProxy runs as its own process on ``udpin``; the bench streams its three aircraft to it
 (``hil-bench fly --gcs``). Commands go in on MAVProxy's standard input once it has detected
 the aircraft: a ``--cmd`` runs at start-up, before a ``udpin`` link has heard anyone, so
-there would be no address to send it to. MAVProxy is otherwise unchanged: its own ``long``
-and ``mode`` commands, its own vehicle detection.
+there would be no address to send it to. MAVProxy is otherwise unchanged: its own ``long``,
+``mode`` and ``wp load``/``wp list`` commands, its own vehicle detection.
 """
 
 from __future__ import annotations
@@ -119,5 +119,30 @@ def test_mavproxy_sees_every_bench_aircraft_and_its_commands_take_effect(
             assert fly_until(lambda: not bench.supervisors[other - 1].agent_enabled, 15.0), \
                 mp.out[-2000:]
             assert bench.supervisors[target - 1].agent_enabled
+            # the leader's route through MAVProxy's "wp load" (a QGC WPL 110 file, altitudes
+            # relative to home) and back with "wp list", which saves what it downloaded
+            leader = bench.leader_id
+            lat, lon = sc.lat, sc.lon
+            points = [(lat + 0.004, lon + 0.004, 100.0), (lat + 0.008, lon + 0.002, 110.0),
+                      (lat + 0.006, lon - 0.003, 120.0)]
+            wpl = tmp_path / "route.txt"
+            wpl.write_text("QGC WPL 110\n" + "".join(
+                f"{i}\t0\t3\t16\t0\t0\t0\t0\t{a:.7f}\t{o:.7f}\t{z:.1f}\t1\n"
+                for i, (a, o, z) in enumerate(points)))
+            mp.send("module load wp")
+            mp.send(f"vehicle {leader + 1}")
+            mp.send(f"wp load {wpl}")
+            assert fly_until(lambda: "TYPE_MISSION: ACCEPTED" in mp.out, 15.0), mp.out[-2000:]
+            route = bench.supervisors[leader].mission
+            assert route is not None
+            assert [(round(w.lat_deg, 7), round(w.lon_deg, 7), round(w.alt_m - sc.alt, 3))
+                    for w in route.waypoints] == [(round(a, 7), round(o, 7), z)
+                                                  for a, o, z in points]
+            mp.send("wp list")
+            assert fly_until(lambda: "Saved 3 waypoints" in mp.out, 15.0), mp.out[-2000:]
+            saved = (tmp_path / "way.txt").read_text().splitlines()[1:]
+            back = [float(x) for line in saved for x in line.split("\t")[8:11]]
+            want = [v for a, o, z in points for v in (a, o, z + sc.alt)]
+            assert back == pytest.approx(want, abs=1e-6)
     finally:
         mp.close()

@@ -177,6 +177,15 @@ def test_route_upload_and_download_round_trip_and_a_bad_upload_keeps_the_route(
         target = leader + 1
         sup = bench.supervisors[leader]
         assert download(ground, target, step) == []  # the bench's leader has no route yet
+        # home, as QGroundControl asks for it at connection
+        ground.conn.mav.command_long_send(target, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0,
+                                          mav.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)
+        for _ in range(2):
+            step()
+        (home,) = [m for m in ground.drain() if m.get_type() == "HOME_POSITION"
+                   and m.get_srcSystem() == target]
+        assert (home.latitude, home.longitude, home.altitude) == (
+            round(sc.lat * 1e7), round(sc.lon * 1e7), round(sc.alt * 1000))
         lat, lon = sc.lat, sc.lon
         route = [item(0, lat + 0.004, lon + 0.004, 100.0, p2=25.0),
                  item(1, 0, 0, 0, command=178, frame=mav.MAV_FRAME_MISSION, p1=1, p2=19.0),

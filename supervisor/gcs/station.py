@@ -57,7 +57,8 @@ PROTECTED = frozenset({"COMMAND_LONG", "COMMAND_INT", "PARAM_SET", "SET_MODE",
 #: What only reads: answered without a signature.
 READ_ONLY = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ"}) | MISSION_READS
 READ_ONLY_COMMANDS = frozenset({mav.MAV_CMD_REQUEST_MESSAGE,
-                                mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES})
+                                mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+                                mav.MAV_CMD_GET_HOME_POSITION})
 #: What AUTOPILOT_VERSION says the supervisor speaks: MISSION_INT makes QGroundControl use
 #: MISSION_ITEM_INT; COMMAND_INT; no fence or rally protocol (the fence is the mission's).
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
@@ -281,16 +282,34 @@ class GroundStation:
             self._due.pop(key, None)
 
     def _request(self, msg: Any, now: float) -> None:
-        """MAV_CMD_REQUEST_MESSAGE (AUTOPILOT_VERSION only) and
-        MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES."""
+        """MAV_CMD_REQUEST_MESSAGE (AUTOPILOT_VERSION, HOME_POSITION),
+        MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES and MAV_CMD_GET_HOME_POSITION."""
         cmd = int(msg.command)
-        if cmd == mav.MAV_CMD_REQUEST_MESSAGE and \
-                float(msg.param1) != mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+        wanted = float(msg.param1) if cmd == mav.MAV_CMD_REQUEST_MESSAGE else None
+        if cmd == mav.MAV_CMD_GET_HOME_POSITION or wanted == mav.MAVLINK_MSG_ID_HOME_POSITION:
+            home = self.home_position()
+            self._ack(msg, cmd, mav.MAV_RESULT_ACCEPTED if home is not None
+                      else mav.MAV_RESULT_TEMPORARILY_REJECTED, now)
+            if home is not None:
+                self.link.send(home, now)
+            return
+        if wanted is not None and wanted != mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             self.counters["unsupported"] += 1
             self._ack(msg, cmd, mav.MAV_RESULT_UNSUPPORTED, now)
             return
         self._ack(msg, cmd, mav.MAV_RESULT_ACCEPTED, now)
         self.link.send(self.autopilot_version(), now)
+
+    def home_position(self) -> mav.MAVLink_home_position_message | None:
+        """HOME_POSITION: where the route's relative altitudes and return home start from
+        (None: not known yet)."""
+        host = self.missions.host
+        home = host.route_home() if host is not None else None
+        if home is None:
+            return None
+        return mav.MAVLink_home_position_message(
+            round(home.lat_deg * 1e7), round(home.lon_deg * 1e7), round(home.alt_m * 1000.0),
+            0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
 
     def autopilot_version(self) -> mav.MAVLink_autopilot_version_message:
         """AUTOPILOT_VERSION: the capability bits and the supervisor's version."""
