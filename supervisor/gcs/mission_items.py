@@ -19,14 +19,16 @@ again, a route without a loop comes back the same. Pure functions.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
+from supervisor.geodesy import LocalFrame
 from supervisor.navigation.geofence import Geofence
-from supervisor.navigation.plan import Home, Mission, MissionFileError
+from supervisor.navigation.plan import GeofenceSpec, Home, Mission, MissionFileError
 from supervisor.navigation.qgc import (
     DO_CHANGE_SPEED,
     NAV_LAND,
@@ -36,7 +38,9 @@ from supervisor.navigation.qgc import (
 )
 
 #: Items one upload may have at most (a small UAV's route; 10^4 is refused at MISSION_COUNT).
-MAX_ITEMS = 500
+#: The whole route is checked in the tick that takes its last item: 200 waypoints against a
+#: 72-vertex fence take about 50 ms here (benchmarks/bench_gcs_mission.py).
+MAX_ITEMS = 200
 #: Frames the loader takes (``MAV_FRAME_GLOBAL*``, AMSL or relative to home).
 FRAMES = frozenset({mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT,
                     mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
@@ -96,12 +100,20 @@ def route_from_items(items: list[Item], current: Mission | None, home: Home) -> 
         return parsed
     route = replace(current, waypoints=parsed.waypoints, end=parsed.end, loop=False,
                     notes=parsed.notes, source=SOURCE, start_time_gps_s=None)
-    fence = Geofence.from_mission(route)
+    fence = _fence(route.geofence, route.home) if route.geofence is not None else None
     if fence is not None:
         problems = fence.check_route(route)
         if problems:
             raise MissionFileError([f"{SOURCE}: {p}" for p in problems])
     return route
+
+
+@functools.lru_cache(maxsize=4)
+def _fence(spec: GeofenceSpec, home: Home) -> Geofence:
+    """The fence ``spec`` in the frame at ``home``, built (and its polygon checked: O(n^2),
+    most of the cost of checking a short route) once for all uploads to one mission."""
+    frame = LocalFrame(home.lat_deg, home.lon_deg, home.alt_m)
+    return Geofence.from_latlon(spec.polygon, frame, spec.floor_m, spec.ceiling_m)
 
 
 def items_of(mission: Mission | None) -> list[Item]:

@@ -145,18 +145,28 @@ def _signed_area(pts: Sequence[Point]) -> float:
 
 
 def point_in_polygon(x: float, y: float, pts: Sequence[Point]) -> bool:
-    """Even-odd test; points on the boundary (within 1 micrometre) count as inside."""
-    n = len(pts)
+    """Even-odd test; points on the boundary (within 1 micrometre) count as inside.
+
+    The distance to an edge is computed only for the edges whose bounding box, grown by the
+    boundary tolerance, holds the point (the others are farther than it): the same answer
+    as testing every edge, several times faster (a route check makes thousands of calls).
+    """
+    if not pts:
+        return False
+    eps = BOUNDARY_EPS_M
+    lo_x, hi_x, lo_y, hi_y = x - eps, x + eps, y - eps, y + eps
     inside = False
-    for i in range(n):
-        a, b = pts[i - 1], pts[i]
-        if _on_segment(x, y, a, b):
+    xa, ya = pts[-1]
+    for xb, yb in pts:
+        if ((xa <= hi_x or xb <= hi_x) and (xa >= lo_x or xb >= lo_x)
+                and (ya <= hi_y or yb <= hi_y) and (ya >= lo_y or yb >= lo_y)
+                and point_segment_distance(x, y, (xa, ya), (xb, yb)) <= eps):
             return True
-        (xa, ya), (xb, yb) = a, b
         if (ya > y) != (yb > y):  # half-open: each vertex counted once
             xi = xa + (y - ya) * (xb - xa) / (yb - ya)
             if xi > x:
                 inside = not inside
+        xa, ya = xb, yb
     return inside
 
 
@@ -268,11 +278,7 @@ class Geofence:
         Splits the segment where it meets the boundary and tests the middle of each piece,
         so concave corners and legs grazing a vertex are judged correctly.
         """
-        ts = {0.0, 1.0}
-        n = len(self.polygon)
-        for i in range(n):
-            ts.update(_segment_params(a, b, self.polygon[i - 1], self.polygon[i]))
-        cuts = sorted(ts)
+        cuts = self.cuts(a, b)
         for t in cuts:
             px, py = a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])
             if not self.contains_xy(px, py):
@@ -285,6 +291,25 @@ class Geofence:
             if not self.contains_xy(px, py):
                 return True
         return False
+
+    def cuts(self, a: Point, b: Point) -> list[float]:
+        """Where segment ``a-b`` meets the boundary: parameters in [0, 1], sorted, with both
+        ends."""
+        ts = {0.0, 1.0}
+        n = len(self.polygon)
+        # Only an edge whose bounding box comes within a millimetre of the leg's can meet it
+        # (the tolerances of ``_segment_params`` are far below that for legs of 100 km):
+        # the same cuts as trying every edge, without the cost for a long route.
+        m = 1e-3
+        lo_x, hi_x = min(a[0], b[0]) - m, max(a[0], b[0]) + m
+        lo_y, hi_y = min(a[1], b[1]) - m, max(a[1], b[1]) + m
+        for i in range(n):
+            c, d = self.polygon[i - 1], self.polygon[i]
+            if ((c[0] < lo_x and d[0] < lo_x) or (c[0] > hi_x and d[0] > hi_x)
+                    or (c[1] < lo_y and d[1] < lo_y) or (c[1] > hi_y and d[1] > hi_y)):
+                continue
+            ts.update(_segment_params(a, b, c, d))
+        return sorted(ts)
 
     def check_route(self, mission: Mission, frame: LocalFrame | None = None) -> list[str]:
         """Problems with ``mission`` against this fence, one message per waypoint or leg.
