@@ -233,6 +233,37 @@ def make_rig(v3: FormationSpec, port: int, key_file: Path | None) -> Rig:
     return Rig(formation=v3, extra={"gcs": gcs})
 
 
+def statustexts(msgs: list[Any]) -> list[str]:
+    """The STATUSTEXT lines in ``msgs``, MAVLink 2 chunks (same ``id``) put back together."""
+    out: list[str] = []
+    pending: dict[tuple[int, int], int] = {}  # (system, id) -> index in out
+    for m in msgs:
+        if m.get_type() != "STATUSTEXT":
+            continue
+        key = (m.get_srcSystem(), m.id)
+        if m.id == 0 or m.chunk_seq == 0 or key not in pending:
+            out.append(m.text)
+            if m.id != 0:
+                pending[key] = len(out) - 1
+        else:
+            out[pending[key]] += m.text
+    return out
+
+
+def test_a_long_statustext_goes_in_chunks_that_join_up_again() -> None:
+    packer = mav.MAVLink(None, srcSystem=2, srcComponent=1)
+    for n in (49, 50, 51, 100, 150, 400):
+        text = "".join(chr(ord("a") + i % 26) for i in range(n))
+        chunks = tm.statustext_chunks(mav.MAV_SEVERITY_INFO, text, 7)
+        parsed = [mav.MAVLink(None).parse_char(c.pack(packer)) for c in chunks]
+        assert len(chunks) == (1 if n <= 50 else min(4, n // 50 + 1)), n
+        assert all(p.id == (0 if n <= 50 else 7) for p in parsed)
+        assert [p.chunk_seq for p in parsed] == list(range(len(parsed)))
+        joined = statustexts(parsed)
+        assert len(joined) == 1
+        assert joined[0] == (text if n < 200 else text[:198] + "~"), n
+
+
 def acks(msgs: list[Any]) -> list[tuple[int, int]]:
     return [(m.command, m.result) for m in msgs if m.get_type() == "COMMAND_ACK"]
 

@@ -16,7 +16,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mav
 from test_fullpath_arbitration import HOME, in_formation_flight
-from test_gcs import DATA, Ground, make_rig
+from test_gcs import DATA, Ground, make_rig, statustexts
 
 from supervisor.formation.spec import FormationSpec, load_formation
 from supervisor.gcs import keys
@@ -85,7 +85,7 @@ def download(g: Ground, target: int, step: Step, steps: int = 40) -> list[Any]:
 
 
 def texts(g: Ground) -> list[str]:
-    return [m.text for m in g.got if m.get_type() == "STATUSTEXT"]
+    return statustexts(g.got)
 
 
 # ======================================================================== pure conversion
@@ -231,7 +231,8 @@ def test_route_upload_and_download_round_trip_and_a_bad_upload_keeps_the_route(
         assert sup.mission is flown and sup.route.active_index == 2
         lines = texts(ground)
         assert any(t.startswith("route refused: item 1: latitude 95") for t in lines), lines
-        assert any(t.startswith("route refused: waypoints[1]: altitude") for t in lines), lines
+        assert "route refused: waypoints[1]: altitude 20300 m AMSL is out of range " \
+               "[-500, 12000]" in lines, lines  # in chunks, whole again
         assert any("10000 items refused" in t for t in lines), lines
         assert any("route clear refused" in t for t in lines), lines
         assert [m.seq for m in download(ground, target, step)] == [0, 1, 2, 3]

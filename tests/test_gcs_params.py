@@ -12,7 +12,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mav
 from test_fullpath_arbitration import in_formation_flight
-from test_gcs import AIRCRAFT, DATA, Ground, make_rig
+from test_gcs import AIRCRAFT, DATA, Ground, make_rig, statustexts
 
 from supervisor import inflight
 from supervisor.config import parse_config
@@ -69,7 +69,7 @@ def test_settings_are_set_in_flight_checked_as_the_config_file_and_refusals_answ
             got = g.drain()
             (answer,) = [m for m in got if m.get_type() == "PARAM_VALUE"]
             assert answer.param_id == name
-            return answer.param_value, [m.text for m in got if m.get_type() == "STATUSTEXT"]
+            return answer.param_value, statustexts(got)
 
         # accepted: answered with the new value, in force in the config, rules and controller
         assert set_("TO_LOITER", 30.0) == (30.0, [])
@@ -81,17 +81,17 @@ def test_settings_are_set_in_flight_checked_as_the_config_file_and_refusals_answ
         assert sup._loiter_spec()[0] == 120.0
         # refused: the old value back and the reason in a STATUSTEXT, the config untouched
         for name, value, old, why in (
-                ("TO_REJOIN", 20.0, 2.0, "rejoin_confirm_s must be below"),
+                ("TO_REJOIN", 20.0, 2.0, "rejoin_confirm_s must be below leader_lost_s"),
                 ("TO_LDR_STALE", 3.0, 5.0, "read-only"),
                 ("TO_LOITER", 1e6, 30.0, "TO_LOITER 1e+06 not in [0.05, 3600]"),
-                ("FM_XTRACK_K", 0.0, 0.03, "xtrack_gain 0.0 must b"),
-                ("FS_LOIT_RAD", 10.0, 120.0, "loiter_radius_m: 10 is not in"),
+                ("FM_XTRACK_K", 0.0, 0.03, "formation.params: xtrack_gain 0.0 must be > 0"),
+                ("FS_LOIT_RAD", 10.0, 120.0, "loiter_radius_m: 10 is not in [20, 5000] (0: the"),
                 ("BATT_LOW_PCT", math.nan, 20.0, "not in [0, 100]"),
                 ("LIM_MAX_SPD", 80.0, sup.config.limits.max_speed, "read-only")):
             answer, lines = set_(name, value)
             assert answer == pytest.approx(old), name
             assert len(lines) == 1 and lines[0].startswith("refused: "), (name, lines)
-            assert why in lines[0], (name, lines)  # (cut to 50 characters: the log has all)
+            assert why in lines[0], (name, lines)
         assert sup.config.timeouts.rejoin_confirm_s == 2.0
         assert sup.controller.params.xtrack_gain == 0.03  # type: ignore[attr-defined]
         assert sup.gcs.counters["param_refused"] == 7

@@ -101,6 +101,7 @@ class GroundStation:
         #: when the last HEARTBEAT from a ground station was heard (None: never)
         self.gcs_heard: float | None = None
         self._now = 0.0
+        self._text_id = 0  # the id of the last chunked STATUSTEXT
         self._settings: SettingsHost | None = None
         #: the mission protocol for the route of ``route`` (:meth:`attach_route`)
         self.missions = MissionProtocol(route, lambda m: self.link.send(m, self._now),
@@ -349,7 +350,9 @@ class GroundStation:
         self._prev = snap
         for severity, text in lines:
             if self._texts.allow(now):
-                self.link.send(tm.statustext(severity, text), now)
+                self._text_id += 1
+                for chunk in tm.statustext_chunks(severity, text, self._text_id):
+                    self.link.send(chunk, now)
             else:
                 self.counters["statustext_dropped"] += 1
 

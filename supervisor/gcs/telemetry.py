@@ -172,6 +172,30 @@ def statustext(severity: int, text: str) -> mav.MAVLink_statustext_message:
     return mav.MAVLink_statustext_message(severity, data)
 
 
+#: Chunks one long STATUSTEXT may take at most (MAVLink 2 ``id``/``chunk_seq``: 200
+#: characters; more is cut, marked with ``~``).
+MAX_CHUNKS = 4
+
+
+def statustext_chunks(severity: int, text: str,
+                      text_id: int) -> list[mav.MAVLink_statustext_message]:
+    """``text`` as one STATUSTEXT when it fits in 50 characters, else as MAVLink 2 chunks
+    of one ``text_id`` (1-65535) that QGroundControl and MAVProxy put back together: each
+    full, the last shorter (an empty one after a text of a multiple of 50 characters)."""
+    data = text.encode("ascii", "replace")
+    if len(data) <= STATUSTEXT_LEN:
+        return [mav.MAVLink_statustext_message(severity, data)]
+    limit = STATUSTEXT_LEN * MAX_CHUNKS - 1  # the last chunk must be short: it ends the text
+    if len(data) > limit:
+        data = data[:limit - 1] + b"~"
+    parts = [data[i:i + STATUSTEXT_LEN] for i in range(0, len(data), STATUSTEXT_LEN)]
+    if len(parts[-1]) == STATUSTEXT_LEN:
+        parts.append(b"")
+    tid = (text_id - 1) % 0xFFFF + 1
+    return [mav.MAVLink_statustext_message(severity, part, tid, seq)
+            for seq, part in enumerate(parts)]
+
+
 def changes(prev: Snapshot | None, cur: Snapshot) -> list[tuple[int, str]]:
     """STATUSTEXT lines (severity, text) for what changed since ``prev``: the state or mode,
     faults raised or cleared. Nothing on the first snapshot but the state it starts in."""
