@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -342,3 +343,48 @@ def test_a_second_station_cannot_cut_into_an_upload() -> None:
     assert p.counters["mission_item_unexpected"] == 1
     assert p.counters["mission_out_of_sequence"] == 1
     assert any("another under way" in t for t in said)
+
+
+def test_a_flood_of_hostile_mission_messages_is_answered_or_counted_and_flies_on(
+        v3: FormationSpec) -> None:
+    """Requests out of range, items nobody asked for, counts of 65535, clears and request
+    lists, 400 of them over 3 s: each answered or counted, the formation flown throughout,
+    the ticks on time."""
+    from supervisor.model import Module
+
+    g = Ground()
+    rig = make_rig(v3, g.port, None)
+    target = 2
+    try:
+        sup = rig.sup
+        assert sup is not None and sup.gcs is not None
+        flight = in_formation_flight(rig)
+        flight.run(0.6)
+        g.drain()
+        lat, lon, _ = HOME
+        m = g.conn.mav
+        t0 = time.perf_counter()
+        for k in range(30):
+            for _ in range(3):
+                m.mission_request_int_send(target, 1, 60000, 0)
+                m.send(item(7, lat, lon, 100.0))  # no upload under way
+                m.mission_count_send(target, 1, 65535, 0)
+                m.mission_request_list_send(target, 1, 255)  # a mission type nobody has
+            m.mission_clear_all_send(target, 1, 0)
+            flight.run(0.1)
+            g.drain()  # (small datagrams fill a socket's buffer fast: read them as they come)
+            assert sup.last is not None and sup.last.module is Module.FORMATION, k
+        flight.run(0.5)
+        elapsed = time.perf_counter() - t0
+        c = sup.gcs.missions.counters
+        assert c["mission_bad_request"] == 90 and c["mission_item_unexpected"] == 90
+        assert c["mission_refused"] == 90 + 30  # the counts and the clears
+        assert sup.mission is None and sup.gcs.link.counters["rx"] >= 390
+        g.drain()
+        results = [x.type for x in g.got if x.get_type() == "MISSION_ACK"]
+        assert results.count(mav.MAV_MISSION_NO_SPACE) == 90
+        assert results.count(mav.MAV_MISSION_INVALID_SEQUENCE) == 90
+        assert elapsed < 4.0, elapsed  # 3.5 s of ticks, lock-step
+    finally:
+        rig.close()
+        g.close()
