@@ -116,6 +116,13 @@ def _fence(spec: GeofenceSpec, home: Home) -> Geofence:
     return Geofence.from_latlon(spec.polygon, frame, spec.floor_m, spec.ceiling_m)
 
 
+def prepare(mission: Mission | None) -> None:
+    """Build the fence a route replacing ``mission``'s is checked against (at the start of
+    an upload, so that the tick of its last item has only the route to check)."""
+    if mission is not None and mission.geofence is not None:
+        _fence(mission.geofence, mission.home)
+
+
 def items_of(mission: Mission | None) -> list[Item]:
     """The route of ``mission`` as mission items (see the module's docstring)."""
     if mission is None:

@@ -171,6 +171,8 @@ class MissionProtocol:
             self._refuse(src, mtype, mav.MAV_MISSION_DENIED,
                          "empty route refused: the route stays", now)
         else:
+            current = self.host.route_mission() if self.host is not None else None
+            mi.prepare(current)  # the fence's cost now, not with the whole route's check
             self._upload = _Upload(src, count, now, now, now)
             self.counters["mission_uploads"] += 1
             log.info("ground link: route upload of %d items from system %d", count, src[0])
