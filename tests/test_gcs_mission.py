@@ -17,7 +17,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mav
 from test_fullpath_arbitration import HOME, in_formation_flight
-from test_gcs import DATA, Ground, make_rig, statustexts
+from test_gcs import DATA, Ground, acks, make_rig, statustexts
 
 from supervisor.formation.spec import FormationSpec, load_formation
 from supervisor.gcs import keys
@@ -217,6 +217,16 @@ def test_route_upload_and_download_round_trip_and_a_bad_upload_keeps_the_route(
             step()
         assert sup.route.active_index == 2
         assert next(m.seq for m in ground.drain() if m.get_type() == "MISSION_CURRENT") == 3
+        # the newer command form, and an item that is not there
+        for seq, result, index in ((0, mav.MAV_RESULT_ACCEPTED, 0),
+                                   (99, mav.MAV_RESULT_DENIED, 0),
+                                   (3, mav.MAV_RESULT_ACCEPTED, 2)):
+            ground.conn.mav.command_long_send(target, 1, mav.MAV_CMD_DO_SET_MISSION_CURRENT,
+                                              0, seq, 0, 0, 0, 0, 0, 0)
+            for _ in range(2):
+                step()
+            assert acks(ground.drain()) == [(mav.MAV_CMD_DO_SET_MISSION_CURRENT, result)]
+            assert sup.route.active_index == index
 
         # bad uploads: refused, the route stays the same object
         bad_lat = [item(0, lat + 0.004, lon, 100.0), item(1, 95.0, lon, 100.0)]

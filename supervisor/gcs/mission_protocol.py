@@ -135,7 +135,7 @@ class MissionProtocol:
             else:
                 self._ack(src, mtype, mav.MAV_MISSION_UNSUPPORTED)
         elif kind == "MISSION_SET_CURRENT":
-            self._set_current(int(msg.seq), now)
+            self.set_current(int(msg.seq), now)
 
     def _request(self, msg: Any, src: tuple[int, int], mtype: int, as_int: bool) -> None:
         seq = int(msg.seq)
@@ -216,13 +216,16 @@ class MissionProtocol:
             self._text(mav.MAV_SEVERITY_WARNING, f"route refused: {first}")
             return
         self.host.replace_route(route)
+        self._download = []  # a download from now on is of the new route
         self.counters["mission_accepted"] += 1
         log.info("ground link: new route of %d waypoints from system %d (end %s)",
                  len(route.waypoints), up.station[0], route.end)
         self._ack(up.station, mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_ACCEPTED)
         self._text(mav.MAV_SEVERITY_INFO, f"new route: {len(route.waypoints)} waypoints")
 
-    def _set_current(self, seq: int, now: float) -> None:
+    def set_current(self, seq: int, now: float) -> str | None:
+        """Fly towards item ``seq``'s waypoint (MISSION_SET_CURRENT, or the command
+        MAV_CMD_DO_SET_MISSION_CURRENT); answered with MISSION_CURRENT. Why not, or None."""
         items = self._items()
         nav = mi.waypoint_seqs(items)
         index = next((k for k, s in enumerate(nav) if s >= seq), None) if seq >= 0 else None
@@ -239,6 +242,7 @@ class MissionProtocol:
         msg = self.current_message()
         if msg is not None:
             self._send(msg)
+        return why
 
     # -- timers and out ----------------------------------------------------------------
     def update(self, now: float) -> None:

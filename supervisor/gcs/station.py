@@ -22,6 +22,7 @@ per kind.
 from __future__ import annotations
 
 import logging
+import math
 from collections import Counter
 from collections.abc import Callable
 from typing import Any
@@ -73,6 +74,13 @@ BUILDERS: dict[str, Callable[[tm.Snapshot], Any]] = {
     "sys_status": tm.sys_status,
     "battery_status": tm.battery_status,
 }
+
+
+def _whole_or(value: float, default: int) -> int:
+    """``value`` as a whole number in [0, 65535], else ``default``."""
+    if not math.isfinite(value) or value != math.floor(value) or not 0 <= value <= 65535:
+        return default
+    return int(value)
 
 
 class GroundStation:
@@ -167,6 +175,12 @@ class GroundStation:
             return None
         if self.key is not None and not getattr(msg, "_signed", False):
             self._refuse_signature(msg, kind, now)
+            return None
+        if kind in ("COMMAND_LONG", "COMMAND_INT") and \
+                int(msg.command) == mav.MAV_CMD_DO_SET_MISSION_CURRENT:
+            why = self.missions.set_current(_whole_or(float(msg.param1), -1), now)
+            self._ack(msg, mav.MAV_CMD_DO_SET_MISSION_CURRENT,
+                      mav.MAV_RESULT_ACCEPTED if why is None else mav.MAV_RESULT_DENIED, now)
             return None
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             cmd = int(msg.command)
