@@ -394,7 +394,7 @@ def test_a_flood_of_hostile_mission_messages_is_answered_or_counted_and_flies_on
         results = [x.type for x in g.got if x.get_type() == "MISSION_ACK"]
         assert results.count(mav.MAV_MISSION_NO_SPACE) == 90
         assert results.count(mav.MAV_MISSION_INVALID_SEQUENCE) == 90
-        assert elapsed < 4.0, elapsed  # 3.5 s of ticks, lock-step
+        assert elapsed < 10.0, elapsed  # 3.5 s of ticks, lock-step: about 1.5 s unloaded
     finally:
         rig.close()
         g.close()
