@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from supervisor import command as cmdlib
+from supervisor import inflight
 from supervisor.assembly import assemble
 from supervisor.avoidance import CollisionAvoidance, Threat
 from supervisor.config import Config
@@ -39,6 +40,7 @@ from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_
 from supervisor.formation.virtual import make_virtual_leader
 from supervisor.geodesy import LocalFrame
 from supervisor.home import HomeStore
+from supervisor.inflight import Setting
 from supervisor.io.codes import status_codes
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
@@ -57,7 +59,7 @@ from supervisor.model import (
 from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.guidance import clamp_speed
-from supervisor.navigation.plan import LoiterSpec, Mission
+from supervisor.navigation.plan import Home, LoiterSpec, Mission
 from supervisor.navigation.virtual_leader import VirtualLeader
 from supervisor.periodic import Periodic
 from supervisor.rules import (
@@ -196,6 +198,9 @@ class Supervisor:
 
             gcs = GroundStation(config.gcs, key=setup.gcs_key)
         self.gcs = gcs
+        if gcs is not None:
+            gcs.attach_route(self)
+            gcs.attach_settings(self)
 
     # -- formation bookkeeping ---------------------------------------------------------
     def _me(self) -> DroneSpec | None:
@@ -839,6 +844,72 @@ class Supervisor:
             refused_signature=self.gcs.refused_signature,
             bad_messages=self.gcs.link.counters["bad_data"]
             + self.gcs.link.counters["parse_errors"])
+
+    # -- the route, as the ground link's mission protocol sees it (gcs.mission_protocol) --
+    def route_mission(self) -> Mission | None:
+        """The mission whose route is flown (None: none)."""
+        return self.mission
+
+    def route_home(self) -> Home | None:
+        """Home of a route uploaded from the ground: the mission's, else the local frame's
+        origin (None: not known yet)."""
+        if self.mission is not None:
+            return self.mission.home
+        frame = self.state.frame
+        return Home(frame.lat0_deg, frame.lon0_deg, frame.alt0_m) if frame else None
+
+    def upload_refused(self) -> str | None:
+        """Why no route may come from the ground now (None: it may)."""
+        if self.virtual:
+            return "a virtual leader flies the fleet's mission file"
+        return None
+
+    def replace_route(self, mission: Mission) -> None:
+        """Fly ``mission`` (validated) from the next tick, from waypoint 0."""
+        self.mission = mission
+        self.route = None
+        self.geofence = None
+        self._frame_ready()
+
+    def route_index(self) -> int | None:
+        """The waypoint flown towards (None: no route yet)."""
+        return self.route.active_index if self.route is not None else None
+
+    def set_route_index(self, index: int) -> str | None:
+        """Fly towards waypoint ``index``; why not, or None."""
+        if self.route is None:
+            return "no route yet"
+        try:
+            self.route.reset(index)
+        except ValueError as exc:
+            return str(exc)
+        return None
+
+    # -- the settings the ground link reads and sets (supervisor.inflight) -------------
+    def settings(self) -> list[tuple[Setting, float]]:
+        """Every setting the ground may see, with its value now."""
+        gains = getattr(self.controller, "params", None)
+        return [(s, inflight.value_of(s, self.config, gains))
+                for s in inflight.settings_for(self.config)]
+
+    def set_setting(self, name: str, value: float) -> str | None:
+        """Set parameter ``name`` to ``value`` from the next tick on, checked as the config
+        file is; why it is refused, or None once set."""
+        setting = next((s for s in inflight.settings_for(self.config) if s.name == name), None)
+        if setting is None:
+            return f"no parameter {name!r}"
+        result = inflight.with_value(setting, value, self.config,
+                                     getattr(self.controller, "params", None))
+        if isinstance(result, str):
+            return result
+        self.config, gains = result
+        if gains is not None:
+            self.controller.params = gains  # type: ignore[attr-defined]
+        self._rule_config = RuleConfig.from_timeouts(self.config.timeouts,
+                                                     self.config.low_battery_percent)
+        log.info("aircraft %d: %s (%s) set to %g in flight", self.config.aircraft_id, name,
+                 setting.key, value)
+        return None
 
     def status_text(self) -> str:
         """One line for systemd's STATUS= and the log."""

@@ -11,6 +11,9 @@ the ``unsigned`` / ``bad_signature`` counters, whose sum goes out in SYS_STATUS.
 Telemetry, the station's heartbeats and what only reads (PARAM_REQUEST_LIST,
 PARAM_REQUEST_READ, MAV_CMD_REQUEST_MESSAGE for AUTOPILOT_VERSION) may come unsigned, so a
 ground station without the key can watch; PARAM_SET needs the signature as commands do.
+The mission protocol (:mod:`supervisor.gcs.mission_protocol`) likewise: downloads may come
+unsigned, an upload (MISSION_COUNT, the items), MISSION_CLEAR_ALL and MISSION_SET_CURRENT
+need the signature (an unsigned MISSION_COUNT is answered MISSION_ACK DENIED).
 Without a key commands are accepted unsigned (a warning at start). Hostile input (malformed
 bytes, unknown messages, a flood of commands) is counted and logged at most once per 10 s
 per kind.
@@ -19,6 +22,7 @@ per kind.
 from __future__ import annotations
 
 import logging
+import math
 from collections import Counter
 from collections.abc import Callable
 from typing import Any
@@ -27,9 +31,19 @@ from pymavlink.dialects.v20 import common as mav
 
 from supervisor import __version__
 from supervisor.gcs import telemetry as tm
-from supervisor.gcs.commands import command_ack, map_command
+from supervisor.gcs.commands import Mapped, command_ack, map_command, map_mode
 from supervisor.gcs.link import GcsLink
-from supervisor.gcs.params import RATE_PARAMS, Param, ParamTable, param_name
+from supervisor.gcs.mission_protocol import READS as MISSION_READS
+from supervisor.gcs.mission_protocol import WRITES as MISSION_WRITES
+from supervisor.gcs.mission_protocol import MissionProtocol, RouteHost
+from supervisor.gcs.params import (
+    RATE_PARAMS,
+    Param,
+    ParamTable,
+    SettingsHost,
+    host_params,
+    param_name,
+)
 from supervisor.gcs.settings import GcsSettings
 from supervisor.logs import RateLimitedLogger
 from supervisor.periodic import Periodic
@@ -42,11 +56,15 @@ PROTECTED = frozenset({"COMMAND_LONG", "COMMAND_INT", "PARAM_SET", "SET_MODE",
                        "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
                        "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT"})
 #: What only reads: answered without a signature.
-READ_ONLY = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ"})
+READ_ONLY = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ"}) | MISSION_READS
 READ_ONLY_COMMANDS = frozenset({mav.MAV_CMD_REQUEST_MESSAGE,
-                                mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES})
-#: What AUTOPILOT_VERSION says the supervisor speaks (no mission protocol, no COMMAND_INT).
-CAPABILITIES = mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                                mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+                                mav.MAV_CMD_GET_HOME_POSITION})
+#: What AUTOPILOT_VERSION says the supervisor speaks: MISSION_INT makes QGroundControl use
+#: MISSION_ITEM_INT; COMMAND_INT; no fence or rally protocol (the fence is the mission's).
+CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
 #: Telemetry builders by rate key (``GcsSettings.rates``), sent in this order.
 BUILDERS: dict[str, Callable[[tm.Snapshot], Any]] = {
     "heartbeat": tm.heartbeat,
@@ -58,11 +76,18 @@ BUILDERS: dict[str, Callable[[tm.Snapshot], Any]] = {
 }
 
 
+def _whole_or(value: float, default: int) -> int:
+    """``value`` as a whole number in [0, 65535], else ``default``."""
+    if not math.isfinite(value) or value != math.floor(value) or not 0 <= value <= 65535:
+        return default
+    return int(value)
+
+
 class GroundStation:
     """The ground link of one aircraft (MAVLink system ``settings.system_id``)."""
 
     def __init__(self, settings: GcsSettings, *, key: bytes | None = None,
-                 link: GcsLink | None = None) -> None:
+                 link: GcsLink | None = None, route: RouteHost | None = None) -> None:
         self.settings = settings
         self.key = key
         self.link = link or GcsLink(settings, key=key)
@@ -83,9 +108,24 @@ class GroundStation:
         self.counters: Counter[str] = Counter()
         #: when the last HEARTBEAT from a ground station was heard (None: never)
         self.gcs_heard: float | None = None
+        self._now = 0.0
+        self._text_id = 0  # the id of the last chunked STATUSTEXT
+        self._settings: SettingsHost | None = None
+        #: the mission protocol for the route of ``route`` (:meth:`attach_route`)
+        self.missions = MissionProtocol(route, lambda m: self.link.send(m, self._now),
+                                        self._text)
         if key is None:
             log.warning("ground link %s: no gcs.key_file: commands are accepted unsigned",
                         settings.url)
+
+    def attach_route(self, route: RouteHost) -> None:
+        """Serve the mission protocol for ``route`` (the supervisor, once built)."""
+        self.missions.host = route
+
+    def attach_settings(self, host: SettingsHost) -> None:
+        """Serve ``host``'s settings as parameters after the ground link's own."""
+        self._settings = host
+        self.params.extend(host_params(host))
 
     @property
     def refused_signature(self) -> int:
@@ -97,6 +137,7 @@ class GroundStation:
         """Read the link and return the operator commands it brought (at most
         ``max_commands_per_tick``), answering each command with a COMMAND_ACK."""
         ops: list[OperatorCommand] = []
+        self._now = now
         for msg in self.link.poll(now):
             try:
                 op = self._handle(msg, len(ops), now)
@@ -107,6 +148,8 @@ class GroundStation:
                 continue
             if op is not None:
                 ops.append(op)
+        if self.link.up:
+            self.missions.update(now)
         return ops
 
     def _handle(self, msg: Any, forwarded: int, now: float) -> OperatorCommand | None:
@@ -121,23 +164,39 @@ class GroundStation:
         if not self._for_me(msg):
             self.counters["not_for_me"] += 1
             return None
+        if kind in MISSION_READS:
+            self.missions.handle(msg, now)
+            return None
         if kind in READ_ONLY:
             self._read_params(msg, kind, now)
             return None
-        if kind == "COMMAND_LONG" and int(msg.command) in READ_ONLY_COMMANDS:
+        if kind in ("COMMAND_LONG", "COMMAND_INT") and int(msg.command) in READ_ONLY_COMMANDS:
             self._request(msg, now)
             return None
         if self.key is not None and not getattr(msg, "_signed", False):
             self._refuse_signature(msg, kind, now)
             return None
-        if kind == "COMMAND_LONG":
-            return self._command(msg, forwarded, now)
+        if kind in ("COMMAND_LONG", "COMMAND_INT") and \
+                int(msg.command) == mav.MAV_CMD_DO_SET_MISSION_CURRENT:
+            why = self.missions.set_current(_whole_or(float(msg.param1), -1), now)
+            self._ack(msg, mav.MAV_CMD_DO_SET_MISSION_CURRENT,
+                      mav.MAV_RESULT_ACCEPTED if why is None else mav.MAV_RESULT_DENIED, now)
+            return None
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            cmd = int(msg.command)
+            return self._command(msg, cmd, map_command(cmd, float(msg.param1),
+                                                       float(msg.param2)), forwarded, now)
+        if kind == "SET_MODE":
+            return self._command(msg, mav.MAVLINK_MSG_ID_SET_MODE,
+                                 map_mode(float(msg.base_mode), float(msg.custom_mode)),
+                                 forwarded, now)
         if kind == "PARAM_SET":
             self._set_param(msg, now)
             return None
+        if kind in MISSION_WRITES:
+            self.missions.handle(msg, now)
+            return None
         self.counters["unsupported"] += 1
-        if kind == "COMMAND_INT":
-            self._ack(msg, int(msg.command), mav.MAV_RESULT_COMMAND_LONG_ONLY, now)
         return None
 
     def _for_me(self, msg: Any) -> bool:
@@ -154,12 +213,20 @@ class GroundStation:
         self._limited.warning(("refused", why), "ground link: %s %s from system %d refused "
                               "(%d refused so far)", why, kind, msg.get_srcSystem(),
                               self.refused_signature, now=now)
-        if kind == "COMMAND_LONG":
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._ack(msg, int(msg.command), mav.MAV_RESULT_DENIED, now)
+        elif kind == "SET_MODE":
+            self._ack(msg, mav.MAVLINK_MSG_ID_SET_MODE, mav.MAV_RESULT_DENIED, now)
+        elif kind in ("MISSION_COUNT", "MISSION_CLEAR_ALL"):
+            self.link.send(mav.MAVLink_mission_ack_message(
+                msg.get_srcSystem(), msg.get_srcComponent(), mav.MAV_MISSION_DENIED,
+                int(msg.mission_type)), now)
         self._text(mav.MAV_SEVERITY_WARNING, f"refused {why} {kind}")
 
-    def _command(self, msg: Any, forwarded: int, now: float) -> OperatorCommand | None:
-        cmd = int(msg.command)
+    def _command(self, msg: Any, cmd: int, m: Mapped, forwarded: int,
+                 now: float) -> OperatorCommand | None:
+        """Answer command ``cmd`` (a MAV_CMD, or SET_MODE's message id) meaning ``m``; the
+        operator command for the rules when it is one and there is room this tick."""
         if forwarded >= self.settings.max_commands_per_tick:
             self.counters["flood"] += 1
             self._limited.warning("flood", "ground link: more than %d commands in one tick: "
@@ -167,7 +234,6 @@ class GroundStation:
                                   self.settings.max_commands_per_tick, now=now)
             self._ack(msg, cmd, mav.MAV_RESULT_TEMPORARILY_REJECTED, now)
             return None
-        m = map_command(cmd, float(msg.param1))
         self._ack(msg, cmd, m.result, now)
         if m.command is None:
             self.counters["denied" if m.result == mav.MAV_RESULT_DENIED
@@ -201,7 +267,14 @@ class GroundStation:
         (of the value that now holds) when the parameter exists."""
         name = param_name(msg.param_id)
         value = float(msg.param_value)
+        old = self.params.get(name)
         why = self.params.set(name, value)
+        if why is None and name not in RATE_PARAMS and old is not None:
+            # in range: the supervisor checks it as the config file would, and applies it
+            why = (self._settings.set_setting(name, value) if self._settings is not None
+                   else f"{name}: no supervisor attached")
+            if why is not None:
+                self.params.restore(old)
         if why is not None:
             self.counters["param_refused"] += 1
             self._limited.info(("param", name), "ground link: parameter set refused: %s", why,
@@ -209,7 +282,8 @@ class GroundStation:
             self._text(mav.MAV_SEVERITY_WARNING, f"refused: {why}")
         else:
             self.counters["param_set"] += 1
-            self._apply_rate(RATE_PARAMS[name], value)
+            if name in RATE_PARAMS:
+                self._apply_rate(RATE_PARAMS[name], value)
             log.info("ground link: %s set to %g from system %d", name, value,
                      msg.get_srcSystem())
         if self.params.get(name) is not None:
@@ -223,16 +297,34 @@ class GroundStation:
             self._due.pop(key, None)
 
     def _request(self, msg: Any, now: float) -> None:
-        """MAV_CMD_REQUEST_MESSAGE (AUTOPILOT_VERSION only) and
-        MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES."""
+        """MAV_CMD_REQUEST_MESSAGE (AUTOPILOT_VERSION, HOME_POSITION),
+        MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES and MAV_CMD_GET_HOME_POSITION."""
         cmd = int(msg.command)
-        if cmd == mav.MAV_CMD_REQUEST_MESSAGE and \
-                float(msg.param1) != mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+        wanted = float(msg.param1) if cmd == mav.MAV_CMD_REQUEST_MESSAGE else None
+        if cmd == mav.MAV_CMD_GET_HOME_POSITION or wanted == mav.MAVLINK_MSG_ID_HOME_POSITION:
+            home = self.home_position()
+            self._ack(msg, cmd, mav.MAV_RESULT_ACCEPTED if home is not None
+                      else mav.MAV_RESULT_TEMPORARILY_REJECTED, now)
+            if home is not None:
+                self.link.send(home, now)
+            return
+        if wanted is not None and wanted != mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             self.counters["unsupported"] += 1
             self._ack(msg, cmd, mav.MAV_RESULT_UNSUPPORTED, now)
             return
         self._ack(msg, cmd, mav.MAV_RESULT_ACCEPTED, now)
         self.link.send(self.autopilot_version(), now)
+
+    def home_position(self) -> mav.MAVLink_home_position_message | None:
+        """HOME_POSITION: where the route's relative altitudes and return home start from
+        (None: not known yet)."""
+        host = self.missions.host
+        home = host.route_home() if host is not None else None
+        if home is None:
+            return None
+        return mav.MAVLink_home_position_message(
+            round(home.lat_deg * 1e7), round(home.lon_deg * 1e7), round(home.alt_m * 1000.0),
+            0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
 
     def autopilot_version(self) -> mav.MAVLink_autopilot_version_message:
         """AUTOPILOT_VERSION: the capability bits and the supervisor's version."""
@@ -263,12 +355,18 @@ class GroundStation:
                 msg = BUILDERS[name](snap)
                 if msg is not None:
                     self.link.send(msg, now)
+                if name == "heartbeat":
+                    current = self.missions.current_message()
+                    if current is not None:
+                        self.link.send(current, now)
         lines = tm.changes(self._prev, snap) + self._pending
         self._pending = []
         self._prev = snap
         for severity, text in lines:
             if self._texts.allow(now):
-                self.link.send(tm.statustext(severity, text), now)
+                self._text_id += 1
+                for chunk in tm.statustext_chunks(severity, text, self._text_id):
+                    self.link.send(chunk, now)
             else:
                 self.counters["statustext_dropped"] += 1
 
