@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from supervisor.errors import ConfigError
+from supervisor.errors import ConfigError, os_error_text
 from supervisor.gcs.settings import DEFAULT_RATES, GcsSettings, check_url
 from supervisor.io.bus import KNOWN_INTERFACES, BusConfig
 from supervisor.model import AircraftLimits
@@ -363,7 +363,9 @@ def load_config(path: str | Path, *, state_directory: str | None = None) -> Conf
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError as exc:
         raise ConfigError("config file not found", str(p)) from exc
-    except (OSError, UnicodeDecodeError) as exc:
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file: {os_error_text(exc)}", str(p)) from exc
+    except UnicodeDecodeError as exc:
         raise ConfigError(f"cannot read config file: {exc}", str(p)) from exc
     try:
         data = tomllib.loads(text)

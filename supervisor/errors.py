@@ -8,6 +8,8 @@ field or frame) so a user can act on them; causes are chained with ``raise ... f
 
 from __future__ import annotations
 
+import os
+
 
 class SupervisorError(Exception):
     """Base class of every error the supervisor raises on purpose."""
@@ -73,3 +75,13 @@ class LogError(SupervisorError, ValueError):
 
 class GroundLinkError(SupervisorError, OSError):
     """The MAVLink ground link cannot be opened, used or closed."""
+
+
+def os_error_text(exc: OSError) -> str:
+    """``exc`` as a user reads it: a permission error met by a user other than root says
+    what to do (the installed files belong to root and the service user)."""
+    text = exc.strerror or str(exc)
+    if isinstance(exc, PermissionError) and hasattr(os, "geteuid") and os.geteuid() != 0:
+        return (f"{text} (the installed files are readable by root and the service user "
+                "only: run this with sudo)")
+    return text

@@ -219,3 +219,45 @@ def test_readme_walk_through_site_rule_checks_and_its_case_passes(tmp_path: Path
     assert [str(r) for r in report.results if not r.passed] == []
     assert report.unfired_rules == []
     assert report.fire_counts["low-battery-hands-over-the-lead"] >= 1
+
+
+EXAMPLE_CONFIG = Path(__file__).resolve().parents[1] / "deploy" / "supervisor.toml.example"
+
+
+def test_without_a_directory_check_and_test_take_the_rules_the_config_runs_with(
+        rules_copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = tmp_path / "supervisor.toml"
+    cfg.write_text(re.sub(r'(?m)^# dir = "rules".*$', f'dir = "{rules_copy}"',
+                          EXAMPLE_CONFIG.read_text()))
+    assert main(["rules", "check", "--config", str(cfg)]) == 0
+    assert f"rules: {rules_copy} (the rules {cfg} runs with)" in capsys.readouterr().err
+    (rules_copy / "zz-user.clp").write_text("(defrule r\n  (own (colour red))\n  =>)\n")
+    assert main(["rules", "check", "--config", str(cfg)]) == 2
+    assert f"{rules_copy / 'zz-user.clp'}:2:" in capsys.readouterr().err
+    (rules_copy / "zz-user.clp").unlink()
+    assert main(["rules", "test", "-q", "--config", str(cfg)]) == 0
+    assert "cases passed" in capsys.readouterr().out
+
+
+def test_without_a_directory_or_an_installed_config_the_shipped_rules_are_checked(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from supervisor.cli import cmd_rules
+
+    monkeypatch.setattr(cmd_rules, "SERVICE_CONFIG", tmp_path / "absent.toml")
+    assert main(["rules", "check"]) == 0
+    assert "(the shipped rules; no " in capsys.readouterr().err
+
+
+def test_a_permission_error_off_root_says_to_use_sudo(monkeypatch: pytest.MonkeyPatch) -> None:
+    import os
+
+    from supervisor.errors import os_error_text
+
+    denied = PermissionError(13, "Permission denied")
+    monkeypatch.setattr(os, "geteuid", lambda: 1000)
+    assert os_error_text(denied).startswith("Permission denied (the installed files")
+    assert "sudo" in os_error_text(denied)
+    monkeypatch.setattr(os, "geteuid", lambda: 0)
+    assert os_error_text(denied) == "Permission denied"
+    assert os_error_text(FileNotFoundError(2, "No such file")) == "No such file"

@@ -1,9 +1,10 @@
 """``supervisor rules``: check and test rule files, show the templates they can use.
 
-* ``supervisor rules check DIR...``: load the files into a scratch engine and print every
+* ``supervisor rules check [DIR...]``: load the files into a scratch engine and print every
   problem as ``FILE:LINE: message`` (CLIPS's own message for syntax errors and unknown
-  slots); exit 2 when there is any.
-* ``supervisor rules test DIR...``: run the cases in ``DIR/tests/*.toml``, one line per case;
+  slots); exit 2 when there is any. Without DIR: the rules the service runs (``--config``,
+  else ``/etc/uav-supervisor/supervisor.toml``, else the shipped rules).
+* ``supervisor rules test [DIR...]``: run the cases in ``DIR/tests/*.toml``, one line per case;
   exit 1 when a case fails or a rule is fired by no case; ``--coverage`` adds, per rule, how
   many times it fired and in how many cases, and lists the rules no case reaches.
 * ``supervisor rules explain``: one tick explained (input facts, every claim and the rule
@@ -27,6 +28,9 @@ EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 
+#: The installed service's config (deploy/systemd/uav-supervisor.service).
+SERVICE_CONFIG = Path("/etc/uav-supervisor/supervisor.toml")
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``rules`` subcommand and its own subcommands."""
@@ -41,8 +45,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                            description="Load rule files into a scratch engine and report "
                                        "every syntax error, unknown template or slot, and "
                                        "unmarked redefinition as FILE:LINE: message.")
-    check.add_argument("dirs", nargs="+", type=Path, metavar="DIR",
-                       help="rule directory (its *.clp files, in name order) or a .clp file")
+    check.add_argument("dirs", nargs="*", type=Path, metavar="DIR",
+                       help="rule directory (its *.clp files, in name order) or a .clp file "
+                            "(default: the rules the service runs, see --config)")
+    check.add_argument("--config", type=Path, default=None, metavar="FILE",
+                       help="take the rules this config runs with (default, when no DIR is "
+                            f"given: {SERVICE_CONFIG} if it exists, else the shipped rules)")
     check.add_argument("--allow-override", action="store_true",
                        help="accept redefinitions across files without '; override: NAME'")
     check.set_defaults(func=run_check)
@@ -50,7 +58,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     test = sub.add_parser("test", help="run the test cases beside the rules (exit 1)",
                           description="Run the cases in DIR/tests/*.toml on a fresh engine "
                                       "each and print one line per case.")
-    test.add_argument("dirs", nargs="+", type=Path, metavar="DIR", help="rule directory")
+    test.add_argument("dirs", nargs="*", type=Path, metavar="DIR",
+                      help="rule directory (default: the rules the service runs, see "
+                           "--config)")
+    test.add_argument("--config", type=Path, default=None, metavar="FILE",
+                      help="test the rules this config runs with (default, when no DIR is "
+                           f"given: {SERVICE_CONFIG} if it exists, else the shipped rules)")
     test.add_argument("--allow-override", action="store_true",
                       help="accept redefinitions across files without '; override: NAME'")
     test.add_argument("--cases", nargs="+", type=Path, metavar="TOML",
@@ -91,9 +104,30 @@ def _rules_arg(dirs: list[Path]) -> Path | list[Path]:
     return dirs[0] if len(dirs) == 1 else dirs
 
 
+def service_rules(args: argparse.Namespace) -> Path | list[Path]:
+    """The directories given, else the rules of ``--config``, else those of the installed
+    service's config, else the shipped rules (said on stderr, so the user knows which).
+    A config that cannot be read is a ``ConfigError`` naming it."""
+    if args.dirs:
+        return _rules_arg(args.dirs)
+    from supervisor.app import SHIPPED_RULES, rules_dir
+    from supervisor.config import load_config
+
+    config = args.config
+    if config is None and SERVICE_CONFIG.exists():
+        config = SERVICE_CONFIG
+    if config is None:
+        print(f"rules: {SHIPPED_RULES} (the shipped rules; no {SERVICE_CONFIG})",
+              file=sys.stderr)
+        return SHIPPED_RULES
+    found = rules_dir(load_config(config))
+    print(f"rules: {found} (the rules {config} runs with)", file=sys.stderr)
+    return found
+
+
 def run_check(args: argparse.Namespace) -> int:
     """Print every problem; exit 2 if any."""
-    problems = check_rules(_rules_arg(args.dirs), allow_override=args.allow_override)
+    problems = check_rules(service_rules(args), allow_override=args.allow_override)
     for p in problems:
         print(p, file=sys.stderr)
     if problems:
@@ -105,7 +139,7 @@ def run_check(args: argparse.Namespace) -> int:
 
 def run_test(args: argparse.Namespace) -> int:
     """Print one line per case; exit 1 on any failure (2 if the rules do not check)."""
-    report = run_rule_test_report(_rules_arg(args.dirs), allow_override=args.allow_override,
+    report = run_rule_test_report(service_rules(args), allow_override=args.allow_override,
                                   cases=args.cases)
     for r in report.results:
         if not (args.quiet and r.passed):

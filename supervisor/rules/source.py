@@ -33,6 +33,7 @@ from pathlib import Path
 import clips
 from clips.routers import Router
 
+from supervisor.errors import os_error_text
 from supervisor.rules.facts import HOST_TEMPLATE_NAMES, HOST_TEMPLATES
 
 #: Top-level constructs a rule file may contain.
@@ -318,7 +319,10 @@ def load_rules(env: clips.Environment, router: CaptureRouter,
     for path in files:
         try:
             text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
+        except OSError as exc:
+            problems.append(RuleProblem(str(path), 0, f"cannot read: {os_error_text(exc)}"))
+            continue
+        except UnicodeDecodeError as exc:
             problems.append(RuleProblem(str(path), 0, f"cannot read: {exc}"))
             continue
         source = split_constructs(text, str(path))
