@@ -261,3 +261,36 @@ def test_a_permission_error_off_root_says_to_use_sudo(monkeypatch: pytest.Monkey
     monkeypatch.setattr(os, "geteuid", lambda: 0)
     assert os_error_text(denied) == "Permission denied"
     assert os_error_text(FileNotFoundError(2, "No such file")) == "No such file"
+
+
+def test_a_missing_parenthesis_is_reported_where_it_went_missing_and_the_rest_is_checked(
+        tmp_path: Path) -> None:
+    (tmp_path / "a.clp").write_text(
+        "(defrule a\n  (own (id ?i))\n  =>\n  (printout t ?i crlf)\n\n"
+        "(defrule b (own (idd ?j)) => (printout t ?j crlf))\n")
+    problems = check_rules(tmp_path)
+    assert [(p.line, p.message.split(":")[0]) for p in problems] == [
+        (4, "defrule a"), (6, "[TMPLTDEF1] Invalid slot 'idd' not defined in corresponding "
+                              "deftemplate 'own'.")]
+    assert "missing ')': still open when '(defrule' starts on line 6" in problems[0].message
+
+
+def test_an_unknown_template_with_slots_is_named(tmp_path: Path) -> None:
+    (tmp_path / "a.clp").write_text(
+        "(defrule c\n  (own (id ?i))\n  (nosuch (speed 3))\n  =>\n  (printout t ?i crlf))\n")
+    problems = check_rules(tmp_path)
+    assert [str(p) for p in problems] == [
+        f"{tmp_path / 'a.clp'}:3: defrule c: unknown template 'nosuch' (no deftemplate "
+        "defines it; see the templates in rules/README.md)"]
+
+
+def test_every_bad_slot_of_a_rule_is_reported_not_only_the_first(tmp_path: Path) -> None:
+    (tmp_path / "a.clp").write_text(
+        "(defrule d\n  (own (colour red))\n  (logical (not (leader (bogus 1))))\n"
+        "  ?p <- (proposal (module formation) (wrong x) (opinion ?o&:(eq ?o TRUE)))\n"
+        "  =>\n  (printout t x crlf))\n")
+    problems = check_rules(tmp_path)
+    assert [p.line for p in problems] == [2, 3, 4]
+    assert "'colour'" in problems[0].message
+    assert "template 'leader' has no slot 'bogus'" in problems[1].message
+    assert "template 'proposal' has no slot 'wrong'" in problems[2].message

@@ -153,6 +153,12 @@ def split_constructs(text: str, file: str) -> SourceFile:
     depth = 0
     start = 0
     for k, tok in enumerate(tokens):
+        if (tok.text == "(" and depth > 0 and k + 1 < len(tokens)
+                and tokens[k + 1].text.lower() in CONSTRUCTS):
+            # Constructs do not nest: the open one lacks its ')'. Say where it was last seen
+            # and go on with the new one, so the rest of the file is checked too.
+            problems.append(_unclosed(file, tokens[start:k], tok, tokens[k + 1].text))
+            depth = 0
         if tok.text == "(":
             if depth == 0:
                 start = k
@@ -173,6 +179,15 @@ def split_constructs(text: str, file: str) -> SourceFile:
         problems.append(RuleProblem(
             file, tokens[start].line, "'(' is never closed (missing ')' at end of construct)"))
     return SourceFile(file, constructs, overrides, problems)
+
+
+def _unclosed(file: str, body: list[Token], next_start: Token, keyword: str) -> RuleProblem:
+    """The problem of a construct still open when the next one starts: reported at its
+    last line (where the ')' most likely went missing), naming both."""
+    what = " ".join(t.text for t in body[1:3] if t.text not in "()") or "construct"
+    return RuleProblem(file, body[-1].line,
+                       f"{what}: missing ')': still open when '({keyword}' starts on line "
+                       f"{next_start.line} (each construct must be closed before the next)")
 
 
 def _construct(file: str, body: list[Token], text: str) -> Construct:
@@ -338,7 +353,8 @@ def load_rules(env: clips.Environment, router: CaptureRouter,
                 env.build(c.text)
             except clips.CLIPSError:
                 message, echo = clips_message(router.take_errors())
-                problems.append(RuleProblem(c.file, error_line(c, echo, message), message))
+                first = RuleProblem(c.file, error_line(c, echo, message), message)
+                problems.extend(_with_pattern_problems(first, c, env))
                 continue
             router.take_errors()
             defined[(_namespace(c.kind), c.name.lower())] = c
@@ -367,6 +383,33 @@ def load_rules(env: clips.Environment, router: CaptureRouter,
             message, _ = clips_message(errors)
             problems.append(RuleProblem(str(files[0].parent), 0, f"reset failed: {message}"))
     return LoadResult(problems, built, files)
+
+
+def _with_pattern_problems(first: RuleProblem, c: Construct,
+                           env: clips.Environment) -> list[RuleProblem]:
+    """CLIPS's (first) problem of a refused construct and every pattern problem it did not
+    get to (:mod:`supervisor.rules.lint`); CLIPS's bare "Syntax Error" gives way to the
+    unknown template it was about."""
+    from supervisor.rules.lint import pattern_problems
+
+    templates = {t.name: frozenset(slot.name for slot in t.slots)
+                 for t in env.templates() if not t.implied}
+    found = pattern_problems(c, templates)
+    if not found:
+        return [first]
+    generic = "[PRNTUTIL2]" in first.message
+    out = [] if generic else [first]
+    for p in found:
+        if not generic and p.line == first.line and _quoted(p.message) in first.message:
+            continue  # the one CLIPS reported
+        out.append(p)
+    return sorted(out, key=lambda p: p.line)
+
+
+def _quoted(message: str) -> str:
+    """The last '...' quoted name of a lint message (the slot, or the template)."""
+    parts = message.split("'")
+    return f"'{parts[-2]}'" if len(parts) >= 3 else message
 
 
 def _namespace(kind: str) -> str:
