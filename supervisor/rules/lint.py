@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from supervisor.rules.source import Construct, RuleProblem, Token
+from supervisor.rules.syntax import Construct, RuleProblem, Token
 
 __all__ = ["pattern_problems"]
 

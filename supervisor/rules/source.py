@@ -27,7 +27,7 @@ from __future__ import annotations
 import contextlib
 import re
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import clips
@@ -35,6 +35,8 @@ from clips.routers import Router
 
 from supervisor.errors import os_error_text
 from supervisor.rules.facts import HOST_TEMPLATE_NAMES, HOST_TEMPLATES
+from supervisor.rules.lint import pattern_problems
+from supervisor.rules.syntax import Construct, RuleProblem, Token
 
 #: Top-level constructs a rule file may contain.
 CONSTRUCTS = frozenset({
@@ -44,39 +46,6 @@ CONSTRUCTS = frozenset({
 
 _OVERRIDE_RE = re.compile(r";+\s*override:\s*([^\s;]+(?:[\s,]+[^\s;,]+)*)", re.IGNORECASE)
 _CODE_RE = re.compile(r"\[[A-Z]+[0-9]+\]")
-
-
-@dataclass(frozen=True, slots=True)
-class RuleProblem:
-    """One thing wrong with the rule files, shown as ``FILE:LINE: message``."""
-
-    file: str
-    line: int
-    message: str
-
-    def __str__(self) -> str:
-        return f"{self.file}:{self.line}: {self.message}"
-
-
-@dataclass(frozen=True, slots=True)
-class Token:
-    """A parenthesis, string or atom of CLIPS source, and its line."""
-
-    text: str
-    line: int
-    pos: int = 0
-
-
-@dataclass(slots=True)
-class Construct:
-    """One top-level ``(def... )`` form of a rule file."""
-
-    file: str
-    line: int
-    kind: str
-    name: str
-    text: str
-    tokens: list[Token] = field(default_factory=list)
 
 
 @dataclass(slots=True)
@@ -390,8 +359,6 @@ def _with_pattern_problems(first: RuleProblem, c: Construct,
     """CLIPS's (first) problem of a refused construct and every pattern problem it did not
     get to (:mod:`supervisor.rules.lint`); CLIPS's bare "Syntax Error" gives way to the
     unknown template it was about."""
-    from supervisor.rules.lint import pattern_problems
-
     templates = {t.name: frozenset(slot.name for slot in t.slots)
                  for t in env.templates() if not t.implied}
     found = pattern_problems(c, templates)
