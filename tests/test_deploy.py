@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import shlex
 import shutil
 import subprocess
 from pathlib import Path
@@ -250,7 +251,7 @@ def test_upgrade_replaces_the_old_shipped_can0_file_and_warns_about_an_edited_on
 
 def test_on_failure_reporter(tmp_path: Path) -> None:
     bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
+    bin_dir.mkdir(parents=True)
     (bin_dir / "systemctl").write_text(
         "#!/bin/sh\ncase \"$2\" in\n"
         "  --property=Result) echo watchdog ;;\n"
@@ -385,3 +386,48 @@ def test_example_config_with_every_key_set_runs(tmp_path: Path) -> None:
         _, err = proc.communicate(timeout=15)
     assert proc.returncode == 0, err
     assert "Traceback" not in err
+
+
+def _run_on_failure(tmp_path: Path, props: dict[str, str]) -> str:
+    """The OnFailure reporter against stub systemctl/journalctl (the unit's properties as
+    'systemctl show' prints them; journalctl prints its arguments)."""
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir(parents=True)
+    cases = "\n".join(f'  --property={k}) printf "%s\\n" {shlex.quote(v)} ;;'
+                      for k, v in props.items())
+    (bin_dir / "systemctl").write_text(
+        f'#!/bin/sh\ncase "$2" in\n{cases}\n  *) echo "" ;;\nesac\n')
+    (bin_dir / "journalctl").write_text('#!/bin/sh\necho "<4>journalctl $*"\n')
+    for f in bin_dir.iterdir():
+        f.chmod(0o755)
+    env = dict(os.environ, PATH=f"{bin_dir}:{os.environ['PATH']}")
+    proc = subprocess.run(["sh", str(DEPLOY / "libexec/uav-supervisor-on-failure"),
+                           "uav-supervisor.service"], capture_output=True, text=True,
+                          env=env, check=True)
+    return proc.stdout
+
+
+def test_on_failure_names_a_refused_start_and_only_this_runs_warnings(tmp_path: Path) -> None:
+    out = _run_on_failure(tmp_path, {
+        "Result": "exit-code", "ExecMainCode": "0", "ExecMainStatus": "0", "NRestarts": "0",
+        "InvocationID": "0123abcd",
+        "ExecStartPre": "{ path=/opt/uav-supervisor/venv/bin/supervisor ; argv[]=/opt/uav-"
+                        "supervisor/venv/bin/supervisor check --config /etc/uav-supervisor/"
+                        "supervisor.toml ; ignore_errors=no ; start_time=[n/a] ; stop_time=["
+                        "n/a] ; pid=812 ; code=exited ; status=2 }"})
+    first, *rest = out.splitlines()
+    assert first.startswith("<3>uav-supervisor.service failed: its start check "
+                            "(ExecStartPre) exited with status 2: a config, formation or "
+                            "rule file is invalid")
+    assert "status=2" in first
+    assert rest == ["<4>  last warning: journalctl --no-pager --priority=warning --lines=5 "
+                    "--output=cat _SYSTEMD_INVOCATION_ID=0123abcd"]
+
+
+def test_on_failure_reports_the_main_process_exit_and_the_watchdog(tmp_path: Path) -> None:
+    out = _run_on_failure(tmp_path, {
+        "Result": "exit-code", "ExecMainCode": "1", "ExecMainStatus": "1", "NRestarts": "5",
+        "InvocationID": "ff", "ExecStartPre": "{ path=x ; code=exited ; status=0 }"})
+    assert "failed: the supervisor exited with status 1 (" in out
+    out = _run_on_failure(tmp_path / "w", {"Result": "watchdog", "ExecMainStatus": "6"})
+    assert "stopped pinging the watchdog" in out and "--unit=uav-supervisor.service" in out
