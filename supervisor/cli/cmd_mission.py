@@ -3,7 +3,9 @@
 ``check FILE...`` loads each file strictly and runs the flyability checks (geofence, speeds,
 climb gradients, waypoint spacing); it prints ``FILE: ok (...)`` or one line per problem and
 exits 2 if any file has a problem. ``show FILE`` prints the waypoint table with leg lengths,
-courses and cumulative distance, the fence, and the same problems.
+courses and cumulative distance, the fence, and the same problems (``--png`` draws them).
+``survey``, ``square``, ``orbit`` and ``racetrack`` write a mission from a pattern for a
+formation (:mod:`supervisor.cli.mission_patterns`).
 """
 
 from __future__ import annotations
@@ -12,8 +14,10 @@ import argparse
 import itertools
 import math
 import sys
+from pathlib import Path
 from typing import Any
 
+from supervisor.cli import mission_patterns
 from supervisor.model import AircraftLimits
 from supervisor.navigation.checks import mission_problems
 from supervisor.navigation.mission import Mission, MissionFileError, load_mission
@@ -38,8 +42,14 @@ def register(subparsers: Any) -> None:
                           description="Print the waypoints with leg lengths and courses, the "
                                       "geofence and any problems (exit 2 if any).")
     show.add_argument("file", metavar="FILE", help="mission .toml or .plan file")
+    show.add_argument("--png", metavar="PNG", help="also draw the route, fence, area and "
+                                                   "footprints to this PNG file")
+    show.add_argument("--area", metavar="AREA", help="area TOML file to draw (with --png)")
+    show.add_argument("--swath", type=float, metavar="M",
+                      help="draw the footprints of a swath this wide along every leg")
     _limit_args(show)
     show.set_defaults(func=run_show)
+    mission_patterns.register(sub, _limit_args)
 
 
 def _limit_args(p: argparse.ArgumentParser) -> None:
@@ -141,4 +151,17 @@ def run_show(args: argparse.Namespace) -> int:
         print(line, file=out)
     if not problems:
         print("checks: ok", file=out)
+    if args.png:
+        _draw(args, mission)
     return EXIT_BAD_INPUT if problems else EXIT_OK
+
+
+def _draw(args: argparse.Namespace, mission: Mission) -> None:
+    from supervisor.cli.mission_png import leg_footprints, render  # matplotlib when asked
+    from supervisor.navigation.area import load_area
+
+    area = load_area(args.area).local_polygon(mission.frame()) if args.area else None
+    seen = leg_footprints(mission, args.swath) if args.swath else None
+    png = render(mission, area=area, footprints=seen)
+    Path(args.png).write_bytes(png)
+    print(f"wrote {args.png}")

@@ -1,0 +1,381 @@
+"""Survey of a polygon (concave too) by a formation: lanes, their order and the route.
+
+Pure geometry in the mission's local ENU frame (metres, x east, y north), polygons with
+shapely. What a pass covers is the formation's own swath: every aircraft's footprint
+centred on its slot's cross offset (:func:`formation_sweep`); a line abreast, echelon or V
+of N whose slots are a footprint less the overlap apart covers N footprints per pass. Lanes
+(the swath's centre line) are ``swath - overlap * footprint`` apart, so that neighbouring
+passes overlap by the same fraction of one footprint as an aircraft's own images would.
+
+The formation turns as a rigid body about its leader (:mod:`supervisor.formation.turns`): at
+its turn-rate limit the leader's U-turn has radius ``r = V / w`` and its outer slot flies
+``r + max|cross|``. Two passes flown one after the other must have their leader tracks at
+least ``2 r`` apart, so when adjacent lanes are closer, lanes are skipped (as Mission
+Planner does): the lanes of a cell are flown in an order whose every step is wide enough to
+turn in, found by a depth-first search. A concave polygon is split along the sweep into
+cells whose lanes do not fork; each cell is flown back and forth, cells in nearest-first
+order. Each pass starts ``lead_in`` metres before the area (to settle the formation on the
+lane) and ends ``run_out`` metres after it (so the last waypoint is not accepted early).
+
+The transect angle (the lanes' course) defaults to the one with the fewest passes, then the
+shortest lanes, scanned in 1 degree steps.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import shapely
+from shapely import affinity
+from shapely.geometry import LineString, MultiPolygon, Polygon, box
+from shapely.geometry.base import BaseGeometry
+
+from supervisor.errors import MissionError
+
+#: Depth-first search budget (visited states) for a lane order with turnable steps.
+ORDER_SEARCH_BUDGET = 50_000
+_MIN_PIECE_AREA_M2 = 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class FormationSweep:
+    """What one pass of the formation sees and how tightly it turns.
+
+    ``lo``/``hi``: the swath's edges in the leader's frame (m, right of the track
+    positive); ``footprint``: one aircraft's footprint across the track (m);
+    ``turn_radius``: the leader's radius at the formation's turn-rate limit (m);
+    ``outer``: the largest slot cross offset (m), so the outer slot's arc is
+    ``turn_radius + outer``; ``count``: aircraft in the formation.
+    """
+
+    lo: float
+    hi: float
+    footprint: float
+    turn_radius: float
+    outer: float
+    count: int
+
+    @property
+    def width(self) -> float:
+        """The swath's width (m)."""
+        return self.hi - self.lo
+
+    @property
+    def centre(self) -> float:
+        """The swath centre's offset right of the leader (m)."""
+        return 0.5 * (self.lo + self.hi)
+
+
+def formation_sweep(slot_cross: Sequence[float], footprint: float, turn_radius: float
+                    ) -> FormationSweep:
+    """The swath of a formation whose followers fly at ``slot_cross`` (m right of the
+    leader; the leader at 0 is added), each seeing ``footprint`` metres across the track.
+
+    Raises :class:`MissionError` when the footprints leave a gap between slots (the
+    formation is too wide for the sensor: that strip would never be seen).
+    """
+    if not (math.isfinite(footprint) and footprint > 0.0):
+        raise MissionError(f"footprint must be > 0 m, not {footprint!r}")
+    if not (math.isfinite(turn_radius) and turn_radius > 0.0):
+        raise MissionError(f"turn radius must be > 0 m, not {turn_radius!r}")
+    xs = sorted({0.0, *(float(c) for c in slot_cross)})
+    for a, b in itertools.pairwise(xs):
+        if b - a > footprint + 1e-9:
+            raise MissionError(
+                f"the slots {a:.1f} m and {b:.1f} m across are {b - a:.1f} m apart, wider "
+                f"than the {footprint:.1f} m footprint: a {b - a - footprint:.1f} m strip "
+                f"between them is never seen (close the formation up or fly higher)")
+    half = 0.5 * footprint
+    return FormationSweep(xs[0] - half, xs[-1] + half, footprint, turn_radius,
+                          max(abs(x) for x in xs), len(xs))
+
+
+@dataclass(frozen=True, slots=True)
+class Pass:
+    """One pass: the leader flies from ``start`` to ``end`` (local x, y, m) on lane
+    ``lane`` of cell ``cell``; ``area_start``/``area_end`` bound the part over the area."""
+
+    cell: int
+    lane: int
+    start: tuple[float, float]
+    end: tuple[float, float]
+    area_start: tuple[float, float]
+    area_end: tuple[float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class SurveyPlan:
+    """A planned survey: the passes in flying order and the figures the summary prints."""
+
+    passes: tuple[Pass, ...]
+    angle_deg: float
+    lane_spacing: float
+    skip: int
+    cells: int
+    sweep: FormationSweep
+    lead_in: float
+    run_out: float
+
+    def route(self) -> list[tuple[float, float]]:
+        """The leader's waypoints (x, y): each pass's start and end."""
+        out: list[tuple[float, float]] = []
+        for p in self.passes:
+            out.extend((p.start, p.end))
+        return out
+
+    def length(self) -> float:
+        """Length (m) of the route from the first pass's start, turns as straight legs
+        plus the arc the turn adds (pi r - 2 r per U-turn at the turn radius)."""
+        pts = self.route()
+        total = sum(math.dist(a, b) for a, b in itertools.pairwise(pts))
+        return total + max(len(self.passes) - 1, 0) * (math.pi - 2.0) * self.sweep.turn_radius
+
+    def lane_length(self) -> float:
+        """Length (m) of the passes over the area."""
+        return sum(math.dist(p.area_start, p.area_end) for p in self.passes)
+
+    def turn_extent(self) -> float:
+        """How far (m) beyond the area the outer slot's turn reaches: the turn is flown
+        between one pass's end and the next one's lead-in point, so beyond the farther of
+        the two by up to a turn radius, plus the outer slot's offset."""
+        return max(self.lead_in, self.run_out) + self.sweep.turn_radius + self.sweep.outer
+
+
+def _course_vectors(angle_deg: float) -> tuple[float, float]:
+    a = math.radians(angle_deg)
+    return math.sin(a), math.cos(a)
+
+
+def _rotated(area: Polygon, angle_deg: float) -> BaseGeometry:
+    # Rotate so that the lanes' course maps to +x: the course's math angle is 90 - course.
+    return affinity.rotate(area, -(90.0 - angle_deg), origin=(0.0, 0.0))
+
+
+def _pieces(g: BaseGeometry) -> list[Polygon]:
+    if isinstance(g, Polygon):
+        return [g] if g.area > _MIN_PIECE_AREA_M2 else []
+    if isinstance(g, MultiPolygon) or hasattr(g, "geoms"):
+        out: list[Polygon] = []
+        for part in g.geoms:
+            out.extend(_pieces(part))
+        return out
+    return []
+
+
+def _lanes(rot: BaseGeometry, sweep: FormationSweep, spacing: float
+           ) -> list[tuple[float, list[tuple[float, float]]]]:
+    """(y, [(x0, x1), ...]) of each lane in the rotated frame: where its strip meets it."""
+    xmin, ymin, xmax, ymax = rot.bounds
+    height = ymax - ymin
+    n = 1 if height <= sweep.width else math.ceil((height - sweep.width) / spacing) + 1
+    first = ymin + 0.5 * height - 0.5 * (n - 1) * spacing
+    out = []
+    for k in range(n):
+        y = first + k * spacing
+        strip = box(xmin - 1.0, y - 0.5 * sweep.width, xmax + 1.0, y + 0.5 * sweep.width)
+        segs = sorted((p.bounds[0], p.bounds[2]) for p in _pieces(rot.intersection(strip)))
+        out.append((y, segs))
+    return out
+
+
+def _cells(lanes: list[tuple[float, list[tuple[float, float]]]]
+           ) -> list[list[tuple[int, float, float, float]]]:
+    """Split lanes into cells: runs of lanes whose segments overlap one-to-one from one
+    lane to the next (a fork or a join starts new cells). Items: (lane, y, x0, x1)."""
+    cells: list[list[tuple[int, float, float, float]]] = []
+    prev: list[tuple[float, float, int]] = []  # (x0, x1, cell index) of the last lane
+    for k, (y, segs) in enumerate(lanes):
+        cur: list[tuple[float, float, int]] = []
+        for x0, x1 in segs:
+            over = [(a, b, c) for a, b, c in prev if a < x1 and x0 < b]
+            if len(over) == 1:
+                a, b, ci = over[0]
+                if sum(1 for s0, s1 in segs if a < s1 and s0 < b) == 1:
+                    cells[ci].append((k, y, x0, x1))
+                    cur.append((x0, x1, ci))
+                    continue
+            cells.append([(k, y, x0, x1)])
+            cur.append((x0, x1, len(cells) - 1))
+        prev = cur
+    return cells
+
+
+def _order(ys: Sequence[float], centre: float, need: float, budget: int
+           ) -> list[tuple[int, int]] | None:
+    """An order of all lanes (index, direction +1 for +x / -1) flown alternately, in which
+    consecutive leader tracks are at least ``need`` apart; None if the search finds none.
+
+    Flying +x the leader is ``centre`` to the left (+y) of the swath centre, flying -x to
+    the right, so the step between passes depends on the direction flown. Lanes are taken
+    in blocks of about ``2 m`` (``m`` lanes: the smallest step that is wide enough), each
+    ordered by a depth-first search that prefers short steps and must end in the block's
+    lower part, so the next block can be entered: transits stay about ``m`` lanes long
+    instead of crossing the whole area.
+    """
+    n = len(ys)
+    if n == 1:
+        return [(0, 1)]
+    gap = min(abs(b - a) for a, b in itertools.pairwise(ys))
+    m = max(1, math.ceil((need + 2.0 * abs(centre)) / max(gap, 1e-9) - 1e-9))
+    bounds = list(range(0, n, 2 * m))
+    if len(bounds) > 1 and n - bounds[-1] < 2 * m:
+        bounds.pop()
+    blocks = [(b, bounds[i + 1] if i + 1 < len(bounds) else n) for i, b in enumerate(bounds)]
+    count = [0]
+
+    def track(i: int, d: int) -> float:
+        return ys[i] + centre * d
+
+    def ok(i: int, d: int, j: int) -> bool:
+        return abs(track(j, -d) - track(i, d)) >= need - 1e-6
+
+    def dfs(path: list[tuple[int, int]], todo: set[int], end_below: int | None
+            ) -> list[tuple[int, int]] | None:
+        if not todo:
+            return path if end_below is None or path[-1][0] < end_below else None
+        count[0] += 1
+        if count[0] > budget:
+            return None
+        i, d = path[-1]
+        for j in sorted((j for j in todo if ok(i, d, j)), key=lambda j: (abs(j - i), j)):
+            todo.discard(j)
+            path.append((j, -d))
+            r = dfs(path, todo, end_below)
+            if r is not None:
+                return r
+            path.pop()
+            todo.add(j)
+        return None
+
+    order: list[tuple[int, int]] = []
+    for bi, (lo, hi) in enumerate(blocks):
+        end_below = None if bi == len(blocks) - 1 else blocks[bi + 1][1] - m
+        found = None
+        starts = ([(j, dd) for j in range(lo, hi) for dd in (1, -1)] if not order else
+                  [(j, -order[-1][1]) for j in range(lo, hi) if ok(*order[-1], j)])
+        for j, dd in starts:
+            found = dfs([(j, dd)], set(range(lo, hi)) - {j}, end_below)
+            if found is not None or count[0] > budget:
+                break
+        if found is None:
+            return None
+        order.extend(found)
+    return order
+
+
+def best_angle(area: Polygon, sweep: FormationSweep, spacing: float) -> float:
+    """The transect course (degrees, 0..179) with the fewest passes, then the shortest."""
+    def key(a: float) -> tuple[int, float, float]:
+        lanes = _lanes(_rotated(area, a), sweep, spacing)
+        n = sum(len(s) for _, s in lanes)
+        return n, round(sum(x1 - x0 for _, s in lanes for x0, x1 in s), 1), a
+
+    # a 5-degree scan, then 1-degree steps around its best (the count changes slowly)
+    coarse = min(key(float(a)) for a in range(0, 180, 5))
+    fine = min(key(float((coarse[2] + da) % 180)) for da in range(-4, 5))
+    return fine[2]
+
+
+def check_area(area: BaseGeometry, what: str = "area") -> Polygon:
+    """``area`` as a valid polygon with an inside; raises :class:`MissionError` naming the
+    problem (empty, self-intersecting, several parts)."""
+    if not isinstance(area, Polygon) or area.is_empty or area.area <= _MIN_PIECE_AREA_M2:
+        raise MissionError(f"{what} is empty (no area inside its polygon)")
+    if not area.is_valid:
+        why = shapely.is_valid_reason(area)
+        raise MissionError(f"{what} polygon is not simple ({why}): a self-intersecting "
+                           f"polygon has no meaningful inside")
+    return area
+
+
+def plan_survey(area: Polygon, sweep: FormationSweep, *, side_overlap: float = 0.2,
+                angle_deg: float | None = None, lead_in: float | None = None,
+                run_out: float = 30.0, footprint_along: float | None = None,
+                start: tuple[float, float] = (0.0, 0.0)) -> SurveyPlan:
+    """Plan the survey of ``area`` (local metres) by a formation with ``sweep``.
+
+    ``side_overlap`` in [0, 1): fraction of a footprint neighbouring passes share;
+    ``angle_deg``: the lanes' course (None: fewest passes); ``lead_in`` (default: two turn
+    radii) and ``run_out`` (m) extend each pass before and after the area;
+    ``footprint_along`` (m) with the across footprint checks the footprint is smaller than
+    the area; ``start`` is where the aircraft come from (the first cell is the nearest).
+
+    Raises :class:`MissionError` for an empty or self-intersecting polygon, a footprint
+    covering the whole area, an overlap out of range, or lanes the formation cannot turn
+    between even skipping lanes.
+    """
+    area = check_area(area)
+    if not (math.isfinite(side_overlap) and 0.0 <= side_overlap < 1.0):
+        raise MissionError(f"side overlap must be in [0, 1), not {side_overlap!r}")
+    rect = area.minimum_rotated_rectangle
+    xy = list(rect.exterior.coords)
+    sides = sorted((math.dist(xy[0], xy[1]), math.dist(xy[1], xy[2])))
+    fp = sorted((sweep.footprint, footprint_along if footprint_along else sweep.footprint))
+    if fp[0] >= sides[0] and fp[1] >= sides[1]:
+        raise MissionError(f"the footprint ({sweep.footprint:.0f} m) is larger than the area "
+                           f"({sides[0]:.0f} x {sides[1]:.0f} m): one image sees it all")
+    spacing = sweep.width - side_overlap * sweep.footprint
+    if spacing <= 0.0:
+        raise MissionError(f"side overlap {side_overlap:g} leaves no lane spacing for a "
+                           f"{sweep.width:.1f} m swath")
+    angle = best_angle(area, sweep, spacing) if angle_deg is None else float(angle_deg) % 360
+    lead = 2.0 * sweep.turn_radius if lead_in is None else float(lead_in)
+    if not (math.isfinite(lead) and lead >= 0.0 and math.isfinite(run_out) and run_out >= 0):
+        raise MissionError(f"lead-in and run-out must be >= 0 m, not {lead!r}, {run_out!r}")
+    lanes = _lanes(_rotated(area, angle), sweep, spacing)
+    cells = _cells(lanes)
+    need = 2.0 * sweep.turn_radius
+    ux, uy = _course_vectors(angle)
+
+    def world(x: float, y: float) -> tuple[float, float]:
+        # rotated frame (x along the course, y to its left) back to east/north
+        return (x * ux - y * uy, x * uy + y * ux)
+
+    orders: list[list[tuple[int, int]]] = []
+    skip = 1
+    for ci, cell in enumerate(cells):
+        ys = [y for _, y, _, _ in cell]
+        order = _order(ys, sweep.centre, need, ORDER_SEARCH_BUDGET)
+        if order is None:
+            raise MissionError(
+                f"lane spacing {spacing:.0f} m: the formation cannot turn between the "
+                f"{len(ys)} lanes of cell {ci} even skipping lanes (its U-turn needs "
+                f"{need:.0f} m between tracks at turn radius {sweep.turn_radius:.0f} m); "
+                f"fly a tighter formation, slower, or split the area")
+        orders.append(order)
+        skip = max([skip, *(abs(b[0] - a[0]) for a, b in itertools.pairwise(order))])
+
+    passes: list[Pass] = []
+    pos = start
+    todo = list(range(len(cells)))
+    while todo:
+        def entry(ci: int, flip: bool) -> tuple[float, float]:
+            i, d = orders[ci][-1 if flip else 0]
+            d = -d if flip else d
+            _, y, x0, x1 = cells[ci][i]
+            return world(x0 - lead if d > 0 else x1 + lead, y + sweep.centre * d)
+        choice = min(((ci, flip) for ci in todo for flip in (False, True)),
+                     key=lambda cf: math.dist(pos, entry(*cf)))
+        ci, flip = choice
+        todo.remove(ci)
+        seq = [(i, -d) for i, d in reversed(orders[ci])] if flip else orders[ci]
+        for i, d in seq:
+            _, y, x0, x1 = cells[ci][i]
+            yl = y + sweep.centre * d
+            a, b = (x0, x1) if d > 0 else (x1, x0)
+            passes.append(Pass(ci, i, world(a - d * lead, yl), world(b + d * run_out, yl),
+                               world(a, yl), world(b, yl)))
+        pos = passes[-1].end
+    return SurveyPlan(tuple(passes), angle, spacing, skip, len(cells), sweep, lead, run_out)
+
+
+def swath_strips(tracks: Sequence[Sequence[tuple[float, float]]], width: float
+                 ) -> BaseGeometry:
+    """The ground seen along ``tracks`` (polylines, m) by a sensor ``width`` metres across:
+    each track buffered by half the width with flat ends."""
+    parts = [LineString(t).buffer(0.5 * width, cap_style="flat")
+             for t in tracks if len(t) >= 2]
+    return shapely.union_all(parts) if parts else Polygon()
