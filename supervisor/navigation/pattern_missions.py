@@ -169,7 +169,8 @@ def square_mission(home: Home, centre: tuple[float, float], formation: Formation
     pts = expanding_square(_centre_xy(frame, centre), d, legs, wind_from_deg,
                            sweep.turn_radius)
     _check_alt(alt_m, floor, ceiling, "--alt")
-    fence = _fence_around(pts, sweep.turn_radius + sweep.outer + sweep.width + fence_margin)
+    fence = _fence_around([*pts, (0.0, 0.0)],
+                          sweep.turn_radius + sweep.outer + sweep.width + fence_margin)
     data = mission_data(home, frame, pts, alt_m, name="expanding square", speed=speed,
                         end="return_home", fence=fence, floor=floor, ceiling=ceiling)
     mission = _finish(data, out_name, limits)

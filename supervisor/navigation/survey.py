@@ -144,6 +144,20 @@ class SurveyPlan:
         return max(self.lead_in, self.run_out) + self.sweep.turn_radius + self.sweep.outer
 
 
+def turnable(a: Pass, b: Pass, need: float) -> bool:
+    """Whether the formation can fly from the end of pass ``a`` onto pass ``b``: a pass
+    flown the other way needs its leader track ``need`` (two turn radii) or more to the
+    side; one flown the same way must start ``need`` or more ahead (room to sidestep)."""
+    ux, uy = a.end[0] - a.start[0], a.end[1] - a.start[1]
+    n = math.hypot(ux, uy)
+    ux, uy = ux / n, uy / n
+    vx, vy = b.end[0] - b.start[0], b.end[1] - b.start[1]
+    dx, dy = b.start[0] - a.end[0], b.start[1] - a.end[1]
+    if ux * vx + uy * vy < 0.0:
+        return abs(dx * uy - dy * ux) >= need - 1e-6
+    return dx * ux + dy * uy >= need - 1e-6
+
+
 def _course_vectors(angle_deg: float) -> tuple[float, float]:
     a = math.radians(angle_deg)
     return math.sin(a), math.cos(a)
@@ -266,6 +280,54 @@ def _order(ys: Sequence[float], centre: float, need: float, budget: int
     return order
 
 
+def _order_global(cells: list[list[tuple[int, float, float, float]]], centre: float,
+                  need: float, lead: float, start: tuple[float, float], budget: int
+                  ) -> list[tuple[int, int, int]] | None:
+    """All passes of all cells in one order (cell, index in cell, direction), for when a
+    cell has too few lanes to be flown on its own: consecutive passes fly opposite ways
+    with leader tracks at least ``need`` apart, the next pass the nearest such (by the
+    transit from one's end to the other's lead-in point, in the rotated frame)."""
+    items = [(ci, i) for ci, cell in enumerate(cells) for i in range(len(cell))]
+    count = [0]
+
+    def ends(ci: int, i: int, d: int) -> tuple[tuple[float, float], tuple[float, float]]:
+        _, y, x0, x1 = cells[ci][i]
+        yl = y + centre * d
+        return ((x0 - lead, yl), (x1, yl)) if d > 0 else ((x1 + lead, yl), (x0, yl))
+
+    def dfs(path: list[tuple[int, int, int]], todo: set[tuple[int, int]]
+            ) -> list[tuple[int, int, int]] | None:
+        if not todo:
+            return path
+        count[0] += 1
+        if count[0] > budget:
+            return None
+        ci, i, d = path[-1]
+        here = ends(ci, i, d)
+        cands = []
+        for cj, j in todo:
+            there = ends(cj, j, -d)
+            if abs(there[0][1] - here[1][1]) >= need - 1e-6:
+                cands.append((math.dist(here[1], there[0]), cj, j))
+        for _, cj, j in sorted(cands):
+            todo.discard((cj, j))
+            path.append((cj, j, -d))
+            r = dfs(path, todo)
+            if r is not None:
+                return r
+            path.pop()
+            todo.add((cj, j))
+        return None
+
+    firsts = sorted(((math.dist(start, ends(ci, i, d)[0]), ci, i, d)
+                     for ci, i in items for d in (1, -1)))
+    for _, ci, i, d in firsts:
+        r = dfs([(ci, i, d)], set(items) - {(ci, i)})
+        if r is not None or count[0] > budget:
+            return r
+    return None
+
+
 def best_angle(area: Polygon, sweep: FormationSweep, spacing: float) -> float:
     """The transect course (degrees, 0..179) with the fewest passes, then the shortest."""
     def key(a: float) -> tuple[int, float, float]:
@@ -282,12 +344,14 @@ def best_angle(area: Polygon, sweep: FormationSweep, spacing: float) -> float:
 def check_area(area: BaseGeometry, what: str = "area") -> Polygon:
     """``area`` as a valid polygon with an inside; raises :class:`MissionError` naming the
     problem (empty, self-intersecting, several parts)."""
-    if not isinstance(area, Polygon) or area.is_empty or area.area <= _MIN_PIECE_AREA_M2:
+    if not isinstance(area, Polygon) or area.is_empty:
         raise MissionError(f"{what} is empty (no area inside its polygon)")
     if not area.is_valid:
         why = shapely.is_valid_reason(area)
         raise MissionError(f"{what} polygon is not simple ({why}): a self-intersecting "
                            f"polygon has no meaningful inside")
+    if area.area <= _MIN_PIECE_AREA_M2:
+        raise MissionError(f"{what} is empty (no area inside its polygon)")
     return area
 
 
@@ -334,41 +398,51 @@ def plan_survey(area: Polygon, sweep: FormationSweep, *, side_overlap: float = 0
         # rotated frame (x along the course, y to its left) back to east/north
         return (x * ux - y * uy, x * uy + y * ux)
 
+    def pass_of(ci: int, i: int, d: int) -> Pass:
+        _, y, x0, x1 = cells[ci][i]
+        yl = y + sweep.centre * d
+        a, b = (x0, x1) if d > 0 else (x1, x0)
+        return Pass(ci, i, world(a - d * lead, yl), world(b + d * run_out, yl),
+                    world(a, yl), world(b, yl))
+
     orders: list[list[tuple[int, int]]] = []
-    skip = 1
-    for ci, cell in enumerate(cells):
-        ys = [y for _, y, _, _ in cell]
-        order = _order(ys, sweep.centre, need, ORDER_SEARCH_BUDGET)
+    for cell in cells:
+        order = _order([y for _, y, _, _ in cell], sweep.centre, need, ORDER_SEARCH_BUDGET)
         if order is None:
+            break
+        orders.append(order)
+    passes: list[Pass] = []
+    if len(orders) == len(cells):
+        todo = list(range(len(cells)))
+        while todo:
+            def seq(ci: int, flip: bool) -> list[tuple[int, int]]:
+                return [(i, -d) for i, d in reversed(orders[ci])] if flip else orders[ci]
+            choices = [(ci, flip) for ci in todo for flip in (False, True)
+                       if not passes or turnable(passes[-1], pass_of(ci, *seq(ci, flip)[0]),
+                                                 need)]
+            if not choices:
+                break
+            pos = passes[-1].end if passes else start
+            ci, flip = min(choices,
+                           key=lambda cf: math.dist(pos, pass_of(cf[0], *seq(*cf)[0]).start))
+            todo.remove(ci)
+            passes.extend(pass_of(ci, i, d) for i, d in seq(ci, flip))
+        if todo:
+            passes = []
+    if not passes:
+        ux_, uy_ = ux, uy  # start in the rotated frame: the inverse of world()
+        rs = (start[0] * ux_ + start[1] * uy_, -start[0] * uy_ + start[1] * ux_)
+        glob = _order_global(cells, sweep.centre, need, lead, rs, ORDER_SEARCH_BUDGET)
+        if glob is None:
+            n = sum(len(c) for c in cells)
             raise MissionError(
                 f"lane spacing {spacing:.0f} m: the formation cannot turn between the "
-                f"{len(ys)} lanes of cell {ci} even skipping lanes (its U-turn needs "
-                f"{need:.0f} m between tracks at turn radius {sweep.turn_radius:.0f} m); "
-                f"fly a tighter formation, slower, or split the area")
-        orders.append(order)
-        skip = max([skip, *(abs(b[0] - a[0]) for a, b in itertools.pairwise(order))])
-
-    passes: list[Pass] = []
-    pos = start
-    todo = list(range(len(cells)))
-    while todo:
-        def entry(ci: int, flip: bool) -> tuple[float, float]:
-            i, d = orders[ci][-1 if flip else 0]
-            d = -d if flip else d
-            _, y, x0, x1 = cells[ci][i]
-            return world(x0 - lead if d > 0 else x1 + lead, y + sweep.centre * d)
-        choice = min(((ci, flip) for ci in todo for flip in (False, True)),
-                     key=lambda cf: math.dist(pos, entry(*cf)))
-        ci, flip = choice
-        todo.remove(ci)
-        seq = [(i, -d) for i, d in reversed(orders[ci])] if flip else orders[ci]
-        for i, d in seq:
-            _, y, x0, x1 = cells[ci][i]
-            yl = y + sweep.centre * d
-            a, b = (x0, x1) if d > 0 else (x1, x0)
-            passes.append(Pass(ci, i, world(a - d * lead, yl), world(b + d * run_out, yl),
-                               world(a, yl), world(b, yl)))
-        pos = passes[-1].end
+                f"{n} passes even skipping lanes (its U-turn needs {need:.0f} m between "
+                f"tracks at turn radius {sweep.turn_radius:.0f} m); fly a tighter "
+                f"formation, slower, or a larger area")
+        passes = [pass_of(ci, i, d) for ci, i, d in glob]
+    skip = max([1, *(abs(b.lane - a.lane) for a, b in itertools.pairwise(passes)
+                     if a.cell == b.cell)])
     return SurveyPlan(tuple(passes), angle, spacing, skip, len(cells), sweep, lead, run_out)
 
 
