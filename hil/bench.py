@@ -35,7 +35,7 @@ from hil.scenario import Scenario
 from hil.weather import WindField
 from supervisor.app import Supervisor
 from supervisor.config import Config, parse_config
-from supervisor.errors import ConfigError, ScenarioError
+from supervisor.errors import ConfigError, MissionError, ScenarioError
 from supervisor.formation.spec import VIRTUAL, FormationSpec, load_formation
 from supervisor.formation.templates import make_formation
 from supervisor.formation.turns import leader_turn_limit
@@ -45,6 +45,7 @@ from supervisor.io.bus import BusConfig
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
 from supervisor.model import AircraftLimits, LocalState, Mode
+from supervisor.navigation.mission import load_mission
 from supervisor.navigation.plan import Home, Mission, Waypoint
 from supervisor.navigation.virtual_leader import VirtualLeader
 
@@ -176,6 +177,16 @@ def leader_mission(sc: Scenario) -> Mission:
     return Mission(home=Home(sc.lat, sc.lon, sc.alt), waypoints=tuple(points),
                    default_speed=sc.speed, name=f"{sc.name} virtual leader",
                    source=f"<{sc.name} legs>", start_time_gps_s=GPS_EPOCH_MS / 1000.0)
+
+
+def scenario_mission(sc: Scenario) -> Mission:
+    """The mission of the scenario's ``[mission] file``; a file that does not load is a
+    :class:`ScenarioError` naming the scenario and the mission's problem."""
+    assert sc.mission_file is not None
+    try:
+        return load_mission(sc.mission_file)
+    except MissionError as exc:
+        raise ScenarioError(f"mission.file: {exc}", sc.source) from exc
 
 
 def leg_turn_limits(sc: Scenario, formation: FormationSpec,
@@ -410,8 +421,11 @@ class Bench:
         #: their slot errors are measured against
         self.reference: VirtualLeader | None = None
         limits = AircraftLimits()
+        if scenario.mission_file is not None:
+            self.mission = scenario_mission(scenario)
         if lead is None:
-            self.mission = leader_mission(scenario)
+            if self.mission is None:
+                self.mission = leader_mission(scenario)
             self.reference = make_virtual_leader(self.mission, self.formation, limits,
                                                  self.frame)
             self.leader_id = VIRTUAL_ID

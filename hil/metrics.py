@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from hil.bench import VIRTUAL_ID, BenchResult, Sample, build_formation, slot_error
+from hil.mission_metrics import mission_metrics
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.spec import FormationSpec
 
@@ -356,6 +357,7 @@ def compute_metrics(res: BenchResult) -> dict[str, Any]:
         "radio": res.radio,
         "supervisor_counters": {res.names[i]: {k: v for k, v in c.items() if v}
                                 for i, c in res.supervisor_counters.items()},
+        **({"mission": mission_metrics(res)} if sc.mission_file is not None else {}),
     }
 
 

@@ -136,6 +136,13 @@ class Scenario:
     #: fly the formation around a virtual leader (``[formation] virtual_leader = true``):
     #: the leader's legs become the shared mission, every aircraft a follower
     virtual_leader: bool = False
+    #: ``[mission] file``: the route the leader's supervisor navigation flies (every
+    #: supervisor has it, for succession and the fence); None: the leader flies ``legs``
+    mission_file: Path | None = None
+    #: ``[mission] area``: the area file the coverage metric measures (with ``swath_m``)
+    area_file: Path | None = None
+    #: ``[mission] swath_m``: each aircraft's footprint across its track (m), for coverage
+    swath_m: float | None = None
 
     def with_(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (``compare`` swaps the algorithm)."""
@@ -145,7 +152,8 @@ class Scenario:
 
 
 _TOP = {"name", "duration_s", "seed", "algorithm", "fdm", "join_s", "formation", "start",
-        "leader", "link", "wind", "faults", "autopilot"}
+        "leader", "link", "wind", "faults", "autopilot", "mission"}
+_MISSION = {"file", "area", "swath_m"}
 _FORMATION = {"template", "file", "count", "spacing", "altitude_step", "personal_space",
               "emergency_space", "virtual_leader"}
 _START = {"lat", "lon", "alt", "heading_deg", "speed", "start_error_m"}
@@ -242,6 +250,36 @@ class _P:
         return n, e
 
 
+def _mission_table(p: _P, table: Any, source: str
+                   ) -> tuple[Path | None, Path | None, float | None]:
+    """``[mission]``: the leader's mission file, the area and footprint for coverage;
+    paths relative to the scenario file."""
+    if table is None:
+        return None, None, None
+    m = p.keys(table, _MISSION, "mission")
+    paths: list[Path | None] = []
+    for key in ("file", "area"):
+        v = m.get(key)
+        if v is None:
+            paths.append(None)
+            continue
+        if not isinstance(v, str):
+            p.problems.append(f"mission.{key}: must be a file name, got {v!r}")
+            paths.append(None)
+            continue
+        path = Path(v) if Path(v).is_absolute() else Path(source).parent / v
+        if not path.is_file():
+            p.problems.append(f"mission.{key}: {path} does not exist")
+        paths.append(path)
+    if paths[0] is None:
+        p.problems.append("mission.file: required in [mission]")
+    swath = p.num(m, "swath_m", "mission", None, 1.0, 5000.0) if "swath_m" in m else None
+    if (paths[1] is None) != (swath is None):
+        p.problems.append("mission: give area and swath_m together (the coverage metric "
+                          "needs both)")
+    return paths[0], paths[1], swath
+
+
 def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
     """Validate parsed TOML ``data`` read from ``source``."""
     p = _P(source)
@@ -260,6 +298,7 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
             ffile_path = Path(source).parent / ffile_path
         if not ffile_path.is_file():
             p.problems.append(f"formation.file: {ffile_path} does not exist")
+    mission_file, area_file, swath_m = _mission_table(p, data.get("mission"), source)
     s = p.keys(data.get("start", {}), _START, "start")
     leader = p.keys(data.get("leader", {}), _LEADER, "leader")
     legs_raw = leader.get("legs", [])
@@ -437,6 +476,7 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         leader_turn=turn,
         wind_changes=tuple(changes), gust_speed=gust_speed, gust_period_s=gust_period,
         autopilot=autopilot, virtual_leader=virtual,
+        mission_file=mission_file, area_file=area_file, swath_m=swath_m,
     )
     if virtual:
         for i, fl in enumerate(sc.faults):

@@ -29,6 +29,9 @@ EARTH_RADIUS_M = 6_371_000.0
 #: Points closer than this to an edge (m) are "on the boundary", hence inside.
 BOUNDARY_EPS_M = 1e-6
 Point = tuple[float, float]
+#: How far ahead (s) :meth:`Geofence.breach` predicts a breach (the supervisor's default);
+#: a generated fence leaves this much flight beyond every waypoint.
+BREACH_LOOKAHEAD_S = 10.0
 
 
 def _cross(ox: float, oy: float, ax: float, ay: float, bx: float, by: float) -> float:
@@ -240,7 +243,8 @@ class Geofence:
                 for i in range(n))
         return d if self.contains_xy(x, y) else -d
 
-    def breach(self, own: LocalState, lookahead_s: float = 10.0, step_s: float = 0.5
+    def breach(self, own: LocalState, lookahead_s: float = BREACH_LOOKAHEAD_S,
+               step_s: float = 0.5
                ) -> str | None:
         """Is the aircraft outside, or will it leave within ``lookahead_s``?
 

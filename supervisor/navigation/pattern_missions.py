@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import shapely
-from shapely.geometry import Point, Polygon
+from shapely.geometry import LineString, Point, Polygon
 
 from supervisor.errors import MissionError
 from supervisor.formation.spec import FormationSpec
@@ -25,6 +25,7 @@ from supervisor.model import AircraftLimits
 from supervisor.navigation.area import Area
 from supervisor.navigation.checks import mission_problems
 from supervisor.navigation.formation_pass import formation_turn_radius, sweep_of
+from supervisor.navigation.geofence import BREACH_LOOKAHEAD_S
 from supervisor.navigation.mission import parse_mission
 from supervisor.navigation.mission_write import mission_data
 from supervisor.navigation.patterns import expanding_square, orbit_radius, racetrack
@@ -98,8 +99,7 @@ def survey_mission(area: Area, formation: FormationSpec | None, limits: Aircraft
         sweep = sweep_of(formation, limits, speed, across, wind_speed)
         poly = area.local_polygon(frame)
         plan = plan_survey(poly, sweep, side_overlap=side_overlap, angle_deg=angle_deg,
-                           lead_in=lead_in, footprint_along=along,
-                           run_out=30.0, start=(0.0, 0.0))
+                           lead_in=lead_in, footprint_along=along, start=(0.0, 0.0))
     except MissionError as exc:
         raise MissionError(str(exc), src) from exc
     if area.geofence is not None:
@@ -107,26 +107,30 @@ def survey_mission(area: Area, formation: FormationSpec | None, limits: Aircraft
         fpoly = _fence_polygon(fence_spec, frame)
         floor_, ceiling_ = fence_spec.floor_m, fence_spec.ceiling_m
     else:
-        fpoly = poly.buffer(plan.turn_extent() + fence_margin, join_style="mitre")
+        # the supervisor predicts breaches BREACH_LOOKAHEAD_S ahead on a straight or
+        # steady turn: leave that much flight beyond every waypoint it turns at
+        ahead = speed * BREACH_LOOKAHEAD_S
+        flown = LineString([(0.0, 0.0), *plan.route()]).buffer(sweep.outer + ahead)
+        # room at home to join up at the start and to loiter at the end
+        base = Point(0.0, 0.0).buffer(2.0 * sweep.turn_radius + sweep.outer)
+        fpoly = shapely.union_all([poly, flown, base]).convex_hull.buffer(fence_margin,
+                                                                     join_style="mitre")
         fpoly = shapely.simplify(fpoly, 1.0)
         floor_, ceiling_ = floor, ceiling
     _check_alt(alt_m, floor_, ceiling_, src)
-    bulbs = shapely.union_all([Point(q).buffer(sweep.turn_radius + sweep.outer)
-                               for p in plan.passes for q in (p.start, p.end)])
-    if not fpoly.buffer(1.0).contains(bulbs):
-        raise MissionError("the formation's turns (outer slot "
-                           f"{sweep.turn_radius + sweep.outer:.0f} m from the lane ends) "
-                           "leave the geofence", src)
+    flown = LineString([(0.0, 0.0), *plan.route(), (0.0, 0.0)]).buffer(max(sweep.outer, 1.0))
+    if not fpoly.buffer(1.0).contains(flown):
+        raise MissionError(f"the formation's route and turns (its outer slot {sweep.outer:.0f} "
+                           "m out) leave the geofence", src)
     fence_xy = list(fpoly.exterior.coords)[:-1]
     data = mission_data(area.home, frame, plan.route(), alt_m,
                         name=f"survey of {area.name or src}", speed=speed, end="return_home",
+                        loiter=(math.ceil(sweep.turn_radius / 10.0) * 10.0, "cw"),
                         fence=fence_xy, floor=floor_, ceiling=ceiling_)
     mission = _finish(data, out_name, limits)
     n = sweep.count
     length = plan.length()
-    single = plan_survey(poly, sweep_of(None, limits, speed, across, wind_speed),
-                         side_overlap=side_overlap, angle_deg=angle_deg, footprint_along=along)
-    t_f, t_1 = length / speed, single.length() / speed
+    t_f = length / speed
     summary = [
         f"area {area.name or src}: {poly.area / 1e4:.1f} ha; {sensor.describe(agl)}",
         f"formation of {n}: swath {sweep.width:.0f} m, turn radius {sweep.turn_radius:.0f} m "
@@ -134,12 +138,23 @@ def survey_mission(area: Area, formation: FormationSpec | None, limits: Aircraft
         f"lanes: course {plan.angle_deg:.0f} deg, spacing {plan.lane_spacing:.0f} m, "
         f"{len(plan.passes)} passes in {plan.cells} cell(s), skipping up to {plan.skip - 1} "
         f"lane(s), lead-in {plan.lead_in:.0f} m",
-        f"route {length / 1000:.2f} km, {t_f / 60:.1f} min; one aircraft: "
-        f"{len(single.passes)} passes, {single.length() / 1000:.2f} km, {t_1 / 60:.1f} min "
-        f"(1/{n} of it: {t_1 / n / 60:.1f} min)",
     ]
-    return PatternMission(data, mission, summary, plan, poly, (across, along),
-                          {"time_s": t_f, "single_time_s": t_1})
+    extra = {"time_s": t_f}
+    try:
+        single = plan_survey(poly, sweep_of(None, limits, speed, across, wind_speed),
+                             side_overlap=side_overlap, angle_deg=angle_deg,
+                             footprint_along=along)
+    except MissionError as exc:
+        summary.append(f"route {length / 1000:.2f} km, {t_f / 60:.1f} min; one aircraft "
+                       f"could not fly it: {exc}")
+    else:
+        t_1 = single.length() / speed
+        extra["single_time_s"] = t_1
+        summary.append(
+            f"route {length / 1000:.2f} km, {t_f / 60:.1f} min; one aircraft: "
+            f"{len(single.passes)} passes, {single.length() / 1000:.2f} km, "
+            f"{t_1 / 60:.1f} min (1/{n} of it: {t_1 / n / 60:.1f} min)")
+    return PatternMission(data, mission, summary, plan, poly, (across, along), extra)
 
 
 def _centre_xy(frame: LocalFrame, centre: tuple[float, float]) -> tuple[float, float]:
@@ -169,8 +184,8 @@ def square_mission(home: Home, centre: tuple[float, float], formation: Formation
     pts = expanding_square(_centre_xy(frame, centre), d, legs, wind_from_deg,
                            sweep.turn_radius)
     _check_alt(alt_m, floor, ceiling, "--alt")
-    fence = _fence_around([*pts, (0.0, 0.0)],
-                          sweep.turn_radius + sweep.outer + sweep.width + fence_margin)
+    fence = _fence_around([*pts, (0.0, 0.0)], sweep.turn_radius + sweep.outer + sweep.width
+                          + speed * BREACH_LOOKAHEAD_S + fence_margin)
     data = mission_data(home, frame, pts, alt_m, name="expanding square", speed=speed,
                         end="return_home", fence=fence, floor=floor, ceiling=ceiling)
     mission = _finish(data, out_name, limits)
@@ -195,7 +210,8 @@ def orbit_mission(home: Home, centre: tuple[float, float], formation: FormationS
     _check_alt(alt_m, floor, ceiling, "--alt")
     outer = max((abs(formation.slot_geometry(d.name).cross) for d in formation.followers()),
                 default=0.0) if formation else 0.0
-    fence = _fence_around([(0.0, 0.0), c], r + outer + fence_margin)
+    fence = _fence_around([(0.0, 0.0), c], r + outer + speed * BREACH_LOOKAHEAD_S
+                          + fence_margin)
     data = mission_data(home, frame, [c], alt_m, name="orbit", speed=speed, end="loiter",
                         loiter=(r, "cw" if clockwise else "ccw"), fence=fence, floor=floor,
                         ceiling=ceiling)
@@ -220,7 +236,8 @@ def racetrack_mission(home: Home, centre: tuple[float, float],
     _check_alt(alt_m, floor, ceiling, "--alt")
     outer = max((abs(formation.slot_geometry(d.name).cross) for d in formation.followers()),
                 default=0.0) if formation else 0.0
-    fence = _fence_around([*pts, (0.0, 0.0)], outer + fence_margin)
+    fence = _fence_around([*pts, (0.0, 0.0)], outer + speed * BREACH_LOOKAHEAD_S
+                          + fence_margin)
     data = mission_data(home, frame, pts, alt_m, name="racetrack", speed=speed, loop=True,
                         fence=fence, floor=floor, ceiling=ceiling)
     mission = _finish(data, out_name, limits)

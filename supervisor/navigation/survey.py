@@ -15,7 +15,13 @@ Planner does): the lanes of a cell are flown in an order whose every step is wid
 turn in, found by a depth-first search. A concave polygon is split along the sweep into
 cells whose lanes do not fork; each cell is flown back and forth, cells in nearest-first
 order. Each pass starts ``lead_in`` metres before the area (to settle the formation on the
-lane) and ends ``run_out`` metres after it (so the last waypoint is not accepted early).
+lane) and ends ``run_out`` (default: the lead-in) after it. A U-turn between passes is drawn
+as waypoints on a half circle through the two passes' ends (its radius half their distance,
+at least the turn radius, as the skipping guarantees), after padding the pass that ends
+nearer the area so that both ends are level; the route follower flies the arc's chords
+at the formation's turn-rate limit. The first pass is entered from an approach point
+``APPROACH_RADII`` turn radii further out, so that the turn onto it from wherever the
+aircraft come from is over before the lead-in.
 
 The transect angle (the lanes' course) defaults to the one with the fewest passes, then the
 shortest lanes, scanned in 1 degree steps.
@@ -37,6 +43,10 @@ from supervisor.errors import MissionError
 
 #: Depth-first search budget (visited states) for a lane order with turnable steps.
 ORDER_SEARCH_BUDGET = 50_000
+#: The first pass is entered this many turn radii before its lead-in.
+APPROACH_RADII = 2.0
+#: Waypoints on a U-turn's half circle (besides its ends).
+ARC_POINTS = 3
 _MIN_PIECE_AREA_M2 = 1.0
 
 
@@ -120,28 +130,67 @@ class SurveyPlan:
     run_out: float
 
     def route(self) -> list[tuple[float, float]]:
-        """The leader's waypoints (x, y): each pass's start and end."""
-        out: list[tuple[float, float]] = []
-        for p in self.passes:
-            out.extend((p.start, p.end))
+        """The leader's waypoints (x, y): the approach point, then each pass's start and
+        end with the U-turn's arc to the next (see the module's docstring)."""
+        if not self.passes:
+            return []
+        first = self.passes[0]
+        u = _unit(first.start, first.end)
+        back = APPROACH_RADII * self.sweep.turn_radius
+        out: list[tuple[float, float]] = [(first.start[0] - back * u[0],
+                                           first.start[1] - back * u[1])]
+        for a, b in itertools.pairwise(self.passes):
+            out.extend((a.start, a.end))
+            out.extend(_u_turn(a, b))
+        out.extend((self.passes[-1].start, self.passes[-1].end))
         return out
 
     def length(self) -> float:
-        """Length (m) of the route from the first pass's start, turns as straight legs
-        plus the arc the turn adds (pi r - 2 r per U-turn at the turn radius)."""
-        pts = self.route()
-        total = sum(math.dist(a, b) for a, b in itertools.pairwise(pts))
-        return total + max(len(self.passes) - 1, 0) * (math.pi - 2.0) * self.sweep.turn_radius
+        """Length (m) of the route from the approach point (arcs as their chords)."""
+        return sum(math.dist(a, b) for a, b in itertools.pairwise(self.route()))
 
     def lane_length(self) -> float:
         """Length (m) of the passes over the area."""
         return sum(math.dist(p.area_start, p.area_end) for p in self.passes)
 
     def turn_extent(self) -> float:
-        """How far (m) beyond the area the outer slot's turn reaches: the turn is flown
-        between one pass's end and the next one's lead-in point, so beyond the farther of
-        the two by up to a turn radius, plus the outer slot's offset."""
-        return max(self.lead_in, self.run_out) + self.sweep.turn_radius + self.sweep.outer
+        """How far (m) beyond the area the outer slot's turn reaches: the widest U-turn's
+        radius beyond the farther of lead-in and run-out, plus the outer slot's offset."""
+        widest = max([0.5 * self.sweep.turn_radius * 2,
+                      *(0.5 * math.dist(a.end, b.start)
+                        for a, b in itertools.pairwise(self.passes))])
+        return max(self.lead_in, self.run_out) + widest + self.sweep.outer
+
+
+def _unit(a: tuple[float, float], b: tuple[float, float]) -> tuple[float, float]:
+    n = math.dist(a, b)
+    return ((b[0] - a[0]) / n, (b[1] - a[1]) / n) if n > 0 else (1.0, 0.0)
+
+
+def _u_turn(a: Pass, b: Pass) -> list[tuple[float, float]]:
+    """Waypoints from the end of pass ``a`` to the start of pass ``b`` when ``b`` is
+    flown the other way: the nearer end padded level with the farther, then a half circle
+    bulging outwards. Passes flown the same way: none (a straight transit)."""
+    u = _unit(a.start, a.end)
+    v = _unit(b.start, b.end)
+    if u[0] * v[0] + u[1] * v[1] >= 0.0:
+        return []
+    da = (b.start[0] - a.end[0]) * u[0] + (b.start[1] - a.end[1]) * u[1]
+    t = max(0.0, da)
+    e = (a.end[0] + t * u[0], a.end[1] + t * u[1])
+    s = (b.start[0] + (t - da) * u[0], b.start[1] + (t - da) * u[1])
+    c = (0.5 * (e[0] + s[0]), 0.5 * (e[1] + s[1]))
+    r = 0.5 * math.dist(e, s)
+    out: list[tuple[float, float]] = [e] if t > 1.0 else []
+    if r > 0:
+        w = ((e[0] - c[0]) / r, (e[1] - c[1]) / r)
+        for k in range(1, ARC_POINTS + 1):
+            th = math.pi * k / (ARC_POINTS + 1)
+            out.append((c[0] + r * (math.cos(th) * w[0] + math.sin(th) * u[0]),
+                        c[1] + r * (math.cos(th) * w[1] + math.sin(th) * u[1])))
+    if t - da > 1.0:
+        out.append(s)
+    return out
 
 
 def turnable(a: Pass, b: Pass, need: float) -> bool:
@@ -357,13 +406,14 @@ def check_area(area: BaseGeometry, what: str = "area") -> Polygon:
 
 def plan_survey(area: Polygon, sweep: FormationSweep, *, side_overlap: float = 0.2,
                 angle_deg: float | None = None, lead_in: float | None = None,
-                run_out: float = 30.0, footprint_along: float | None = None,
+                run_out: float | None = None, footprint_along: float | None = None,
                 start: tuple[float, float] = (0.0, 0.0)) -> SurveyPlan:
     """Plan the survey of ``area`` (local metres) by a formation with ``sweep``.
 
     ``side_overlap`` in [0, 1): fraction of a footprint neighbouring passes share;
-    ``angle_deg``: the lanes' course (None: fewest passes); ``lead_in`` (default: two turn
-    radii) and ``run_out`` (m) extend each pass before and after the area;
+    ``angle_deg``: the lanes' course (None: fewest passes); ``lead_in`` (default: half a
+    turn radius, at least 50 m) and ``run_out`` (m, default: the lead-in) extend each
+    pass before and after the area;
     ``footprint_along`` (m) with the across footprint checks the footprint is smaller than
     the area; ``start`` is where the aircraft come from (the first cell is the nearest).
 
@@ -386,7 +436,8 @@ def plan_survey(area: Polygon, sweep: FormationSweep, *, side_overlap: float = 0
         raise MissionError(f"side overlap {side_overlap:g} leaves no lane spacing for a "
                            f"{sweep.width:.1f} m swath")
     angle = best_angle(area, sweep, spacing) if angle_deg is None else float(angle_deg) % 360
-    lead = 2.0 * sweep.turn_radius if lead_in is None else float(lead_in)
+    lead = max(0.5 * sweep.turn_radius, 50.0) if lead_in is None else float(lead_in)
+    run_out = lead if run_out is None else float(run_out)
     if not (math.isfinite(lead) and lead >= 0.0 and math.isfinite(run_out) and run_out >= 0):
         raise MissionError(f"lead-in and run-out must be >= 0 m, not {lead!r}, {run_out!r}")
     lanes = _lanes(_rotated(area, angle), sweep, spacing)
