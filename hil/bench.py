@@ -37,11 +37,12 @@ from supervisor.app import Supervisor
 from supervisor.config import Config, parse_config
 from supervisor.errors import ConfigError, MissionError, ScenarioError
 from supervisor.formation.spec import VIRTUAL, FormationSpec, load_formation
-from supervisor.formation.templates import make_formation
+from supervisor.formation.templates import KINDS, make_formation
 from supervisor.formation.turns import leader_turn_limit
 from supervisor.formation.virtual import make_virtual_leader
 from supervisor.geodesy import LocalFrame
 from supervisor.io.bus import BusConfig
+from supervisor.io.codes import status_codes
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
 from supervisor.model import AircraftLimits, LocalState, Mode
@@ -480,6 +481,10 @@ class Bench:
                     for d in self.formation.drones},
                     comment=f"written by hil-bench for scenario {scenario.name}: the config "
                             "this aircraft's supervisor flew with (for supervisor replay)")
+            self._radio_io = radio_io
+            self._op_seq = 0
+            self._op_codes = {name: code for code, name in
+                              status_codes(Contract.load()).operator.items()}
             self.radio = RadioLink(radio_io, latency_s=scenario.latency_s,
                                    jitter_s=scenario.jitter_s, loss=scenario.loss,
                                    range_m=scenario.range_m, seed=scenario.seed)
@@ -510,6 +515,30 @@ class Bench:
 
     def _faults_at(self, t: float) -> None:
         apply_gps_noise(self.autopilots, self.sc, t)
+        self._operator_at(t)
+
+    def _operator_at(self, t: float) -> None:
+        """Send the ``[[operator]]`` commands due in ``(t - CONTROL_DT, t]`` on every
+        aircraft's bus, as its ground radio would (E2E by the contract's encoder)."""
+        for ev in self.sc.operator:
+            if not t - CONTROL_DT < ev.at_s <= t:
+                continue
+            self._op_seq += 1
+            argument, target = 0, 255
+            if ev.command == "change-formation":
+                assert ev.formation is not None
+                argument = KINDS.index(ev.formation)
+            elif ev.command == "change-leader":
+                assert ev.aircraft is not None
+                argument = ev.aircraft
+            elif ev.aircraft is not None:
+                target = ev.aircraft
+            code = self._op_codes[ev.command]
+            for io in self._radio_io.values():
+                for _ in range(3):
+                    io.send("GND_OperatorCommand", {"Command": code, "TargetAircraft": target,
+                                                    "Argument": argument,
+                                                    "Sequence": self._op_seq % 65536})
 
     def _alive(self, i: int, t: float) -> bool:
         return not any(f.kind == "kill_supervisor" and f.aircraft == i and f.at_s <= t < f.until_s

@@ -357,7 +357,8 @@ def compute_metrics(res: BenchResult) -> dict[str, Any]:
         "radio": res.radio,
         "supervisor_counters": {res.names[i]: {k: v for k, v in c.items() if v}
                                 for i, c in res.supervisor_counters.items()},
-        **({"mission": mission_metrics(res)} if sc.mission_file is not None else {}),
+        **({"mission": mission_metrics(res)} if sc.mission_file is not None or sc.operator
+           else {}),
     }
 
 

@@ -14,6 +14,10 @@ Computed from the recorded true trajectories, never from what a supervisor belie
   mission's fence to outside (``Geofence.violation``), and the time outside.
 * **Separation while covering**: the smallest distance between two aircraft from the end
   of the join to the time the area is covered (the survey itself, not the flight home).
+* **Re-form time**: after each ``change-formation`` of the ``[[operator]]`` timeline, the
+  time until every follower is within twice its slot tolerance (the template's distance
+  range, ``spacing * OFFSET_RANGE_TOLERANCE``) of its new slot and stays there
+  ``REFORM_HOLD_S``.
 * **Modes**: per aircraft, the sequence of modes flown (each kept for at least
   ``MODE_DWELL_S``; shorter flickers are left out of the sequence), and the time in each.
 """
@@ -30,6 +34,7 @@ from shapely.geometry import LineString, Polygon
 from shapely.geometry.base import BaseGeometry
 
 from hil.bench import VIRTUAL_ID, BenchResult, Sample
+from supervisor.formation.spec import OFFSET_RANGE_TOLERANCE
 from supervisor.geodesy import LocalFrame
 from supervisor.model import G
 from supervisor.navigation.area import load_area
@@ -39,6 +44,8 @@ from supervisor.navigation.mission import load_mission
 MAX_IMAGING_BANK_DEG = 10.0
 COVER_TARGET = 0.98
 MODE_DWELL_S = 1.0
+#: A formation counts as re-formed once every follower stays in its slot this long (s).
+REFORM_HOLD_S = 5.0
 
 
 def _by_aircraft(samples: list[Sample]) -> dict[int, list[Sample]]:
@@ -153,16 +160,40 @@ def min_separation(by_ac: dict[int, list[Sample]], start: float = -math.inf,
     return best
 
 
+def reform_time(by_ac: dict[int, list[Sample]], since: float, tolerance: float,
+                hold_s: float = REFORM_HOLD_S) -> float | None:
+    """Seconds after ``since`` until every follower is within ``2 * tolerance`` of its slot
+    (the slot of the formation its supervisor flies) and all stay so for ``hold_s``;
+    None if that never happens. A sample without a slot error (a leader, a dead
+    supervisor) is left out."""
+    at: dict[float, list[float]] = defaultdict(list)
+    for ss in by_ac.values():
+        for s in ss:
+            if s.t >= since and not math.isnan(s.err_along):
+                at[s.t].append(math.sqrt(s.err_along ** 2 + s.err_cross ** 2
+                                         + s.err_up ** 2))
+    start: float | None = None
+    for t in sorted(at):
+        ok = max(at[t]) <= 2.0 * tolerance
+        if ok and start is None:
+            start = t
+        elif not ok:
+            start = None
+        if start is not None and t - start >= hold_s:
+            return round(start - since, 1)
+    return None
+
+
 def mission_metrics(res: BenchResult) -> dict[str, Any]:
-    """The mission block of ``metrics.json`` (empty without a ``[mission]``)."""
+    """The mission block of ``metrics.json``: per aircraft its modes (and fence breaches
+    with a mission fence); coverage with ``[mission] area``; the re-form time after each
+    ``change-formation`` of ``[[operator]]``."""
     sc = res.scenario
-    if sc.mission_file is None:
-        return {}
     frame = LocalFrame(sc.lat, sc.lon, sc.alt)
     by_ac = _by_aircraft(res.samples)
-    out: dict[str, Any] = {"mission": str(sc.mission_file)}
-    mission = load_mission(sc.mission_file)
-    fence = Geofence.from_mission(mission, frame)
+    out: dict[str, Any] = {"mission": str(sc.mission_file) if sc.mission_file else None}
+    mission = load_mission(sc.mission_file) if sc.mission_file is not None else None
+    fence = Geofence.from_mission(mission, frame) if mission is not None else None
     per: dict[str, Any] = {}
     for i, ss in sorted(by_ac.items()):
         entry: dict[str, Any] = {"modes": mode_sequence(ss), "mode_time_s": mode_times(ss)}
@@ -172,6 +203,11 @@ def mission_metrics(res: BenchResult) -> dict[str, Any]:
             entry["time_outside_fence_s"] = t_out
         per[res.names[i]] = entry
     out["aircraft"] = per
+    tol = sc.spacing * OFFSET_RANGE_TOLERANCE
+    out["reform"] = [{"at_s": ev.at_s, "formation": ev.formation,
+                      "reform_s": reform_time(by_ac, ev.at_s, tol),
+                      "tolerance_m": round(tol, 2)}
+                     for ev in sc.operator if ev.command == "change-formation"]
     if sc.area_file is not None and sc.swath_m is not None:
         area = load_area(sc.area_file).local_polygon(frame)
         out["coverage_percent"] = round(100.0 * coverage(by_ac, area, sc.swath_m), 2)

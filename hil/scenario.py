@@ -71,6 +71,20 @@ class AutopilotSettings:
 
 
 @dataclass(frozen=True, slots=True)
+class OperatorEvent:
+    """An operator's command sent at ``at_s`` as a ``GND_OperatorCommand`` frame (with its
+    E2E protection, three times with one sequence number, as the ground radio does):
+    ``command`` one of ``OPERATOR_COMMANDS``; ``formation`` the template kind for
+    ``change-formation``; ``aircraft`` the new leader for ``change-leader``, else the
+    target (None: every aircraft)."""
+
+    at_s: float
+    command: str
+    formation: str | None = None
+    aircraft: int | None = None
+
+
+@dataclass(frozen=True, slots=True)
 class Fault:
     """A fault injected at ``at_s``: ``leader_lost`` (the leader's radio, or aircraft
     ``aircraft``'s, goes silent until ``until_s``), ``blackout`` (no radio until ``until_s``),
@@ -143,6 +157,8 @@ class Scenario:
     area_file: Path | None = None
     #: ``[mission] swath_m``: each aircraft's footprint across its track (m), for coverage
     swath_m: float | None = None
+    #: ``[[operator]]``: the operator's commands, in time order
+    operator: tuple[OperatorEvent, ...] = ()
 
     def with_(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (``compare`` swaps the algorithm)."""
@@ -152,7 +168,10 @@ class Scenario:
 
 
 _TOP = {"name", "duration_s", "seed", "algorithm", "fdm", "join_s", "formation", "start",
-        "leader", "link", "wind", "faults", "autopilot", "mission"}
+        "leader", "link", "wind", "faults", "autopilot", "mission", "operator"}
+_OPERATOR = {"at_s", "command", "formation", "aircraft"}
+OPERATOR_COMMANDS = ("agent-on", "agent-off", "return-home", "change-formation",
+                     "change-leader", "resume")
 _MISSION = {"file", "area", "swath_m"}
 _FORMATION = {"template", "file", "count", "spacing", "altitude_step", "personal_space",
               "emergency_space", "virtual_leader"}
@@ -278,6 +297,36 @@ def _mission_table(p: _P, table: Any, source: str
         p.problems.append("mission: give area and swath_m together (the coverage metric "
                           "needs both)")
     return paths[0], paths[1], swath
+
+
+def _operator_events(p: _P, raw: Any) -> tuple[OperatorEvent, ...]:
+    if raw is None:
+        return ()
+    if not isinstance(raw, list):
+        p.problems.append("operator: must be an array of tables ([[operator]])")
+        return ()
+    out = []
+    for i, ev in enumerate(raw):
+        w = f"operator[{i}]"
+        t = p.keys(ev, _OPERATOR, w)
+        cmd = p.choice(t, "command", w, None, OPERATOR_COMMANDS)
+        kind = t.get("formation")
+        if cmd == "change-formation":
+            if kind not in TEMPLATES:
+                p.problems.append(f"{w}.formation: {kind!r} is not one of "
+                                  f"{', '.join(TEMPLATES)}")
+        elif kind is not None:
+            p.problems.append(f"{w}.formation: only for command = \"change-formation\"")
+        ac = t.get("aircraft")
+        if ac is not None and (isinstance(ac, bool) or not isinstance(ac, int)
+                               or not 0 <= ac <= 15):
+            p.problems.append(f"{w}.aircraft: must be an aircraft id 0..15, got {ac!r}")
+            ac = None
+        if cmd == "change-leader" and ac is None:
+            p.problems.append(f"{w}.aircraft: required (the new leader)")
+        out.append(OperatorEvent(p.num(t, "at_s", w, None, 0.0, 36000.0), cmd,
+                                 kind if isinstance(kind, str) else None, ac))
+    return tuple(sorted(out, key=lambda e: e.at_s))
 
 
 def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
@@ -477,6 +526,7 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         wind_changes=tuple(changes), gust_speed=gust_speed, gust_period_s=gust_period,
         autopilot=autopilot, virtual_leader=virtual,
         mission_file=mission_file, area_file=area_file, swath_m=swath_m,
+        operator=_operator_events(p, data.get("operator")),
     )
     if virtual:
         for i, fl in enumerate(sc.faults):

@@ -20,7 +20,7 @@ from hil.mission_metrics import (
     mode_sequence,
     time_to_cover,
 )
-from hil.scenario import SCENARIO_DIR, load_scenario
+from hil.scenario import SCENARIO_DIR, OperatorEvent, load_scenario
 from supervisor.errors import ScenarioError
 from supervisor.navigation.geofence import Geofence
 
@@ -99,3 +99,57 @@ def test_leader_flies_the_survey_through_its_navigation(strip_flight) -> None:
     for name in ("2", "3"):
         assert "maintain" in mm["aircraft"][name]["modes"]
     assert mm["min_separation_while_covering_m"] >= res.scenario.personal_space
+
+
+@pytest.fixture(scope="module")
+def reform_flight() -> dict:
+    """V -> line astern -> V, agent off/on for aircraft 2, return home: a shortened
+    ``reform_v3`` timeline."""
+    sc = load_scenario("reform_v3")
+    ops = (OperatorEvent(30.0, "change-formation", "line_astern"),
+           OperatorEvent(75.0, "change-formation", "v"),
+           OperatorEvent(110.0, "agent-off", aircraft=2),
+           OperatorEvent(120.0, "agent-on", aircraft=2),
+           OperatorEvent(132.0, "return-home"))
+    sc = sc.with_(duration_s=145.0, join_s=25.0, operator=ops)
+    with Bench(sc) as bench:
+        return compute_metrics(bench.run())
+
+
+@pytest.mark.slow
+def test_formation_changes_reform_within_60_s(reform_flight: dict) -> None:
+    mm = reform_flight["mission"]
+    assert [r["formation"] for r in mm["reform"]] == ["line_astern", "v"]
+    for r in mm["reform"]:
+        assert r["reform_s"] is not None and r["reform_s"] <= 60.0
+    assert reform_flight["min_separation_after_join_m"] >= 15.0  # the personal space
+
+
+@pytest.mark.slow
+def test_agent_off_and_return_home_mode_sequences(reform_flight: dict) -> None:
+    per = reform_flight["mission"]["aircraft"]
+    off = per["3"]["modes"]  # aircraft id 2
+    i = off.index("unattended", 1)  # agent off: the supervisor stops commanding
+    assert "maintain" in off[:i] and "maintain" in off[i:]
+    assert all(a["modes"][-1] == "failsafe" for a in per.values())  # return home
+
+
+@pytest.fixture(scope="module")
+def fence_flight() -> dict:
+    with Bench(load_scenario("fence_v3")) as bench:
+        return compute_metrics(bench.run())
+
+
+@pytest.mark.slow
+def test_predicted_geofence_breach_returns_home_before_leaving(fence_flight: dict) -> None:
+    lead = fence_flight["mission"]["aircraft"]["1"]
+    assert lead["modes"] == ["navigation", "failsafe"]
+    assert lead["geofence_breaches"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="a formation leader's return home turns at its own "
+                   "bank limit, not the formation's: followers are squeezed to ~5 m (known "
+                   "weakness, issue 13 report)")
+def test_return_home_keeps_the_personal_space(fence_flight: dict) -> None:
+    assert fence_flight["min_separation_after_join_m"] >= 15.0
