@@ -66,7 +66,7 @@ def _need(d: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str
     if key not in d:
         raise FleetError(f"{where}.{key}: missing", src)
     v = d[key]
-    if isinstance(v, bool) and kind is not bool or not isinstance(v, kind):
+    if (isinstance(v, bool) and kind is not bool) or not isinstance(v, kind):
         raise FleetError(f"{where}.{key}: wrong type {type(v).__name__}", src)
     return v
 
