@@ -411,8 +411,8 @@ def plan_survey(area: Polygon, sweep: FormationSweep, *, side_overlap: float = 0
     """Plan the survey of ``area`` (local metres) by a formation with ``sweep``.
 
     ``side_overlap`` in [0, 1): fraction of a footprint neighbouring passes share;
-    ``angle_deg``: the lanes' course (None: fewest passes); ``lead_in`` (default: half a
-    turn radius, at least 50 m) and ``run_out`` (m, default: the lead-in) extend each
+    ``angle_deg``: the lanes' course (None: fewest passes); ``lead_in`` (default: 1.5
+    turn radii, at least 50 m) and ``run_out`` (m, default: the lead-in) extend each
     pass before and after the area;
     ``footprint_along`` (m) with the across footprint checks the footprint is smaller than
     the area; ``start`` is where the aircraft come from (the first cell is the nearest).
@@ -436,7 +436,7 @@ def plan_survey(area: Polygon, sweep: FormationSweep, *, side_overlap: float = 0
         raise MissionError(f"side overlap {side_overlap:g} leaves no lane spacing for a "
                            f"{sweep.width:.1f} m swath")
     angle = best_angle(area, sweep, spacing) if angle_deg is None else float(angle_deg) % 360
-    lead = max(0.5 * sweep.turn_radius, 50.0) if lead_in is None else float(lead_in)
+    lead = max(1.5 * sweep.turn_radius, 50.0) if lead_in is None else float(lead_in)
     run_out = lead if run_out is None else float(run_out)
     if not (math.isfinite(lead) and lead >= 0.0 and math.isfinite(run_out) and run_out >= 0):
         raise MissionError(f"lead-in and run-out must be >= 0 m, not {lead!r}, {run_out!r}")
