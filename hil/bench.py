@@ -35,16 +35,18 @@ from hil.scenario import Scenario
 from hil.weather import WindField
 from supervisor.app import Supervisor
 from supervisor.config import Config, parse_config
-from supervisor.errors import ConfigError, ScenarioError
+from supervisor.errors import ConfigError, MissionError, ScenarioError
 from supervisor.formation.spec import VIRTUAL, FormationSpec, load_formation
-from supervisor.formation.templates import make_formation
+from supervisor.formation.templates import KINDS, make_formation
 from supervisor.formation.turns import leader_turn_limit
 from supervisor.formation.virtual import make_virtual_leader
 from supervisor.geodesy import LocalFrame
 from supervisor.io.bus import BusConfig
+from supervisor.io.codes import status_codes
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
 from supervisor.model import AircraftLimits, LocalState, Mode
+from supervisor.navigation.mission import load_mission
 from supervisor.navigation.plan import Home, Mission, Waypoint
 from supervisor.navigation.virtual_leader import VirtualLeader
 
@@ -176,6 +178,16 @@ def leader_mission(sc: Scenario) -> Mission:
     return Mission(home=Home(sc.lat, sc.lon, sc.alt), waypoints=tuple(points),
                    default_speed=sc.speed, name=f"{sc.name} virtual leader",
                    source=f"<{sc.name} legs>", start_time_gps_s=GPS_EPOCH_MS / 1000.0)
+
+
+def scenario_mission(sc: Scenario) -> Mission:
+    """The mission of the scenario's ``[mission] file``; a file that does not load is a
+    :class:`ScenarioError` naming the scenario and the mission's problem."""
+    assert sc.mission_file is not None
+    try:
+        return load_mission(sc.mission_file)
+    except MissionError as exc:
+        raise ScenarioError(f"mission.file: {exc}", sc.source) from exc
 
 
 def leg_turn_limits(sc: Scenario, formation: FormationSpec,
@@ -410,8 +422,11 @@ class Bench:
         #: their slot errors are measured against
         self.reference: VirtualLeader | None = None
         limits = AircraftLimits()
+        if scenario.mission_file is not None:
+            self.mission = scenario_mission(scenario)
         if lead is None:
-            self.mission = leader_mission(scenario)
+            if self.mission is None:
+                self.mission = leader_mission(scenario)
             self.reference = make_virtual_leader(self.mission, self.formation, limits,
                                                  self.frame)
             self.leader_id = VIRTUAL_ID
@@ -466,6 +481,10 @@ class Bench:
                     for d in self.formation.drones},
                     comment=f"written by hil-bench for scenario {scenario.name}: the config "
                             "this aircraft's supervisor flew with (for supervisor replay)")
+            self._radio_io = radio_io
+            self._op_seq = 0
+            self._op_codes = {name: code for code, name in
+                              status_codes(Contract.load()).operator.items()}
             self.radio = RadioLink(radio_io, latency_s=scenario.latency_s,
                                    jitter_s=scenario.jitter_s, loss=scenario.loss,
                                    range_m=scenario.range_m, seed=scenario.seed)
@@ -496,6 +515,30 @@ class Bench:
 
     def _faults_at(self, t: float) -> None:
         apply_gps_noise(self.autopilots, self.sc, t)
+        self._operator_at(t)
+
+    def _operator_at(self, t: float) -> None:
+        """Send the ``[[operator]]`` commands due in ``(t - CONTROL_DT, t]`` on every
+        aircraft's bus, as its ground radio would (E2E by the contract's encoder)."""
+        for ev in self.sc.operator:
+            if not t - CONTROL_DT < ev.at_s <= t:
+                continue
+            self._op_seq += 1
+            argument, target = 0, 255
+            if ev.command == "change-formation":
+                assert ev.formation is not None
+                argument = KINDS.index(ev.formation)
+            elif ev.command == "change-leader":
+                assert ev.aircraft is not None
+                argument = ev.aircraft
+            elif ev.aircraft is not None:
+                target = ev.aircraft
+            code = self._op_codes[ev.command]
+            for io in self._radio_io.values():
+                for _ in range(3):
+                    io.send("GND_OperatorCommand", {"Command": code, "TargetAircraft": target,
+                                                    "Argument": argument,
+                                                    "Sequence": self._op_seq % 65536})
 
     def _alive(self, i: int, t: float) -> bool:
         return not any(f.kind == "kill_supervisor" and f.aircraft == i and f.at_s <= t < f.until_s
