@@ -148,8 +148,10 @@ def test_predicted_geofence_breach_returns_home_before_leaving(fence_flight: dic
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="a formation leader's return home turns at its own "
-                   "bank limit, not the formation's: followers are squeezed to ~5 m (known "
-                   "weakness, issue 13 report)")
+@pytest.mark.xfail(strict=True, reason="each follower predicts its own fence breach and "
+                   "returns home on its own, at its own bank limit, and return home (700) "
+                   "outranks the personal-space blend (500): the two followers came to 5.5 m "
+                   "(emergency space 5 m). Pacing the leader's return home at the formation's "
+                   "limit does not help and costs a fence breach (measured)")
 def test_return_home_keeps_the_personal_space(fence_flight: dict) -> None:
     assert fence_flight["min_separation_after_join_m"] >= 15.0
