@@ -4,7 +4,8 @@
 ;;; its conditions hold. select-decision copies the highest-priority claim into the
 ;;; decision fact the supervisor reads. Claim priorities (see rules/README.md):
 ;;;   1000 operator agent off      900 own telemetry stale     800 emergency space
-;;;    700 return home              650 elected leader (self)   600 stale-leader chain
+;;;    750 personal space homeward  700 return home      650 elected leader (self)
+;;;    600 stale-leader chain
 ;;;    500 personal space blend     300 formation                200 navigation
 ;;;      0 nothing to do (release)
 

@@ -110,3 +110,17 @@
   (assert (claim (priority 700) (source return-home)
                  (module failsafe) (mode failsafe) (in-control TRUE) (action return_home)
                  (reason (str-cat "returning home: " ?cause)))))
+
+(defrule personal-space-on-the-way-home
+  "Returning home with a peer in personal space: collision avoidance first. A fleet going home
+   together converges on one point, each at its own bank limit; without this only emergency
+   space (800) would outrank the return home. Home resumes once the peer is clear."
+  (logical
+    (return-home (active TRUE))
+    (exists (peer (zone personal)))
+    (proposal (module collision_avoidance) (opinion TRUE)))
+  =>
+  (assert (claim (priority 750) (source personal-space-on-the-way-home)
+                 (module collision_avoidance) (mode collision_avoidance) (in-control TRUE)
+                 (w-collision-avoidance 1.0)
+                 (reason "peer in personal space while returning home: collision avoidance"))))

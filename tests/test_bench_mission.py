@@ -148,10 +148,10 @@ def test_predicted_geofence_breach_returns_home_before_leaving(fence_flight: dic
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="each follower predicts its own fence breach and "
-                   "returns home on its own, at its own bank limit, and return home (700) "
-                   "outranks the personal-space blend (500): the two followers came to 5.5 m "
-                   "(emergency space 5 m). Pacing the leader's return home at the formation's "
-                   "limit does not help and costs a fence breach (measured)")
 def test_return_home_keeps_the_personal_space(fence_flight: dict) -> None:
+    """Each aircraft returns home on its own; on the way, a peer in personal space gives
+    collision avoidance the lead (rule personal-space-on-the-way-home). Without it two
+    followers came to 5.5 m (emergency space 5 m)."""
     assert fence_flight["min_separation_after_join_m"] >= 15.0
+    modes = fence_flight["mission"]["aircraft"]["3"]["modes"]
+    assert "failsafe" in modes
