@@ -114,9 +114,11 @@
 (defrule personal-space-on-the-way-home
   "Returning home with a peer in personal space: collision avoidance first. A fleet going home
    together converges on one point, each at its own bank limit; without this only emergency
-   space (800) would outrank the return home. Home resumes once the peer is clear."
+   space (800) would outrank the return home. Home resumes once the peer is clear. Not for
+   a leader: it dodges its own followers only inside emergency space (they keep clear of it)."
   (logical
     (return-home (active TRUE))
+    (own (role ~leader))
     (exists (peer (zone personal)))
     (proposal (module collision_avoidance) (opinion TRUE)))
   =>
