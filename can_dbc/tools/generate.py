@@ -18,6 +18,7 @@ from cantools.database.conversion import BaseConversion
 MAX_PEERS = 16
 PEER_POSITION_BASE = 0x200
 PEER_MOTION_BASE = 0x220
+PEER_INTENT_BASE = 0x240
 
 # name, start, length, signed, scale, offset, min, max, unit, comment, choices
 S = tuple
@@ -60,6 +61,27 @@ def motion(receivers):
             receivers=receivers),
         sig("TimeOfValidity", 48, 16, False, 1, 0, 0, 65535, "ms",
             "GPS time of week of this state, modulo 65536 ms", receivers=receivers),
+    ]
+
+
+def intent(receivers):
+    """What a supervisor commands now and its next turn (can_dbc/README.md, "Intent")."""
+    return e2e(receivers) + [
+        sig("TurnRight", 12, 1, lo=0, hi=1, comment="Direction of the announced turn: 1 "
+            "right (clockwise), 0 left", receivers=receivers),
+        sig("TurnIn", 13, 6, False, 0.25, 0, 0, 15.75, "s", "Time from TimeOfValidity to "
+            "the start of the announced turn; 0: the turn is under way", receivers=receivers),
+        sig("TurnRate", 19, 6, False, 0.25, 0, 0, 15.75, "deg/s", "Rate of the announced "
+            "turn; 0: no turn announced (straight on, or not known)", receivers=receivers),
+        sig("TimeOfValidity", 25, 16, False, 1, 0, 0, 65535, "ms", "GPS time of week of the "
+            "state this intent goes with (its SUP_OwnMotion), modulo 65536 ms",
+            receivers=receivers),
+        sig("CmdTurnRate", 41, 8, True, 0.25, 0, -32, 31.75, "deg/s", "Course rate "
+            "commanded now, positive right (clockwise)", receivers=receivers),
+        sig("CmdSpeed", 49, 6, False, 0.5, 10, 10, 41.5, "m/s", "Airspeed commanded now",
+            receivers=receivers),
+        sig("TurnCourse", 55, 9, False, 0.703125, 0, 0, 359.296875, "deg", "True course at "
+            "the end of the announced turn", receivers=receivers),
     ]
 
 
@@ -169,12 +191,18 @@ def build() -> Database:
         ], 100, "Autopilot telemetry: time of validity and status; sent last, closes a sample"),
         msg(0x1F0, "SUP_OwnPosition", sup, lat_lon(radio), 100, "Own state for the radio"),
         msg(0x1F1, "SUP_OwnMotion", sup, motion(radio), 100, "Own state for the radio"),
+        msg(0x1F2, "SUP_OwnIntent", sup, intent(radio), 100,
+            "Own intent for the radio: the command now and the next turn, valid with the "
+            "SUP_OwnMotion of the same TimeOfValidity"),
     ]
     for k in range(MAX_PEERS):
         messages.append(msg(PEER_POSITION_BASE + k, f"RADIO_PeerPosition{k:02d}", radio,
                             lat_lon(sup), 100, f"State of peer aircraft {k} from the radio"))
         messages.append(msg(PEER_MOTION_BASE + k, f"RADIO_PeerMotion{k:02d}", radio,
                             motion(sup), 100, f"State of peer aircraft {k} from the radio"))
+        messages.append(msg(PEER_INTENT_BASE + k, f"RADIO_PeerIntent{k:02d}", radio,
+                            intent(sup), 100, f"Intent of peer aircraft {k} from the radio "
+                            "(its SUP_OwnIntent, re-protected by the radio)"))
     messages.sort(key=lambda m: m.frame_id)
     nodes = [Node("AP", "Aircraft autopilot"), Node("SUP", "Mission supervisor (Raspberry Pi)"),
              Node("RADIO", "Inter-aircraft radio modem and ground link")]

@@ -41,7 +41,7 @@ BAD_FRAME_KINDS = (
     "out_of_range", "not_finite", "decode",
 )
 
-_PEER_NAME = re.compile(r"^RADIO_Peer(Position|Motion)(\d\d)$")
+_PEER_NAME = re.compile(r"^RADIO_Peer(Position|Motion|Intent)(\d\d)$")
 
 #: A protected frame's receiver forgets its sender's alive counter after this many of the
 #: frame's DBC cycle times without a valid frame (event frames: E2E_MIN_TIMEOUT_S).
