@@ -25,6 +25,7 @@ from typing import Any
 import can
 from can.typechecking import CanFilter
 
+from hil.announce import intent_source
 from hil.benchbus import BenchBus
 from hil.fdm import AircraftTruth
 from hil.gps import GpsError
@@ -442,7 +443,8 @@ class Bench:
                 ap_io = self._io(channel, ("SUP_Command",))
                 plan = make_plan(scenario, self.formation, limits, geo.alt_m, rates)
                 self.autopilots[i] = make_autopilot(scenario, ac, ap_io, i, plan)
-                radio_io[i] = self._io(channel, ("SUP_OwnPosition", "SUP_OwnMotion"))
+                radio_io[i] = self._io(channel, ("SUP_OwnPosition", "SUP_OwnMotion",
+                                                 "SUP_OwnIntent"))
                 sio = self._io(channel)
                 self.sup_io[i] = sio
                 cfg = supervisor_config(scenario, d.name, i, channel, self.algorithm)
@@ -450,6 +452,9 @@ class Bench:
                                  gcs=self._ground_station(i, cfg.loop_hz))
                 self._closers.append(sup.shutdown)
                 self.supervisors[i] = sup
+                if d.is_leader:  # the leader flying legs announces its turns
+                    sup.intent_source = intent_source(self.autopilots[i],
+                                                      scenario.leader_intent)
                 if log_dir is not None:
                     rec = BenchBus(channel)
                     log_dir.mkdir(parents=True, exist_ok=True)

@@ -126,6 +126,13 @@ class OwnPlan:
                 i = k
         return i
 
+    def leg_turns(self) -> list[tuple[float, float, float, float | None, float]]:
+        """Per leg: (start time, unwrapped heading its turn starts from, unwrapped heading
+        it turns to, its turn rate or None when unpaced, its speed): what the plan's
+        announcer (``hil.announce``) tells of it."""
+        return [(leg.t0, start, target, self._rate(leg), leg.speed)
+                for leg, (start, target, _) in zip(self._legs, self._starts, strict=True)]
+
     def turn_rate_at(self, t: float) -> float | None:
         """The turn rate (rad/s) of the leg flown at ``t`` (None: unpaced)."""
         return self._rate(self._legs[self._index(t)]) if self._legs else self.turn_rate
@@ -214,6 +221,14 @@ class AutopilotNode:
             self._take_over(now)
         if not self.in_control:
             self._fly_own(now)
+
+    @property
+    def flies_plan(self) -> bool:
+        """Whether the autopilot flies its own plan as planned: not under the supervisor's
+        command, not loitering, not slewing back to the plan after a take-over."""
+        if self.in_control or self.plan is None or self._slew is not None:
+            return False
+        return not self._had_control or self.fallback == "own_plan"
 
     def _take_over(self, now: float) -> None:
         """The supervisor let go at ``now``: start ``on_timeout``."""
@@ -305,13 +320,16 @@ class _Pending:
     source: int = field(compare=False)
     position: dict[str, float] = field(compare=False)
     motion: dict[str, float] = field(compare=False)
+    intent: dict[str, float] | None = field(compare=False, default=None)
 
 
 class RadioLink:
     """The thesis's router R: forwards each aircraft's own-state broadcast to the others.
 
     Every new ``SUP_OwnPosition``/``SUP_OwnMotion`` pair on aircraft ``i``'s bus is delivered
-    to every other bus as ``RADIO_PeerPosition<i>``/``RADIO_PeerMotion<i>`` after
+    to every other bus as ``RADIO_PeerPosition<i>``/``RADIO_PeerMotion<i>`` (with its
+    ``SUP_OwnIntent`` of the same time of validity, if one was sent, as
+    ``RADIO_PeerIntent<i>``, protected again by the radio) after
     ``latency + U(0, jitter)`` seconds, unless lost (probability ``loss``), out of range, or
     inside a blackout, or its sender was cut off (leader lost: ``silenced`` holds, per
     aircraft, the intervals ``[from, until)`` its radio is silent; several are allowed).
@@ -328,6 +346,7 @@ class RadioLink:
         self.blackouts: list[tuple[float, float]] = []
         self.silenced: dict[int, list[tuple[float, float]]] = {}  # id -> [(from, until)]
         self._seen: dict[int, int] = {}
+        self._seen_intent: dict[int, int] = {}
         self._queue: list[_Pending] = []
         self._order = 0
         self.stats = {"sent": 0, "delivered": 0, "lost": 0, "out_of_range": 0, "blackout": 0}
@@ -354,6 +373,12 @@ class RadioLink:
             self._seen[src] = mot.seq
             if self.is_silenced(src, now):
                 continue
+            intent = io.latest("SUP_OwnIntent")
+            if intent is not None and (intent.seq == self._seen_intent.get(src) or int(
+                    intent.values["TimeOfValidity"]) != int(mot.values["TimeOfValidity"])):
+                intent = None
+            if intent is not None:
+                self._seen_intent[src] = intent.seq
             self.stats["sent"] += 1
             for dest in self.nodes:
                 if dest == src:
@@ -368,8 +393,9 @@ class RadioLink:
                 due = now + self.latency_s + (self.rng.uniform(0, self.jitter_s)
                                               if self.jitter_s else 0.0)
                 self._order += 1
-                heapq.heappush(self._queue, _Pending(due, self._order, dest, src,
-                                                     dict(pos.values), dict(mot.values)))
+                heapq.heappush(self._queue, _Pending(
+                    due, self._order, dest, src, dict(pos.values), dict(mot.values),
+                    _payload(intent.values) if intent is not None else None))
         while self._queue and self._queue[0].due <= now + 1e-9:
             p = heapq.heappop(self._queue)
             if self._blacked_out(p.due):
@@ -379,4 +405,11 @@ class RadioLink:
             pos_name, mot_name = io.contract.peer_frame_names(p.source)
             io.send(pos_name, p.position)
             io.send(mot_name, p.motion)
+            if p.intent is not None:
+                io.send(f"RADIO_PeerIntent{p.source:02d}", p.intent)
             self.stats["delivered"] += 1
+
+
+def _payload(values: dict[str, float]) -> dict[str, float]:
+    """A protected frame's signals without its CRC and counter (the radio protects again)."""
+    return {k: v for k, v in values.items() if k not in ("CRC", "AliveCounter")}

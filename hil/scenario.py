@@ -129,6 +129,10 @@ class Scenario:
     fdm: str = "jsbsim"
     join_s: float = 60.0
     leader_turn: float | str = "formation"
+    #: what the leader announces of its turns (``[leader] intent``, ``hil.announce``):
+    #: ``on`` (its plan), ``off`` (nothing: followers as before intent), ``lie`` (each turn
+    #: announced the other way round)
+    leader_intent: str = "on"
     wind_changes: tuple[WindChange, ...] = ()
     gust_speed: float = 0.0
     gust_period_s: float = 0.0
@@ -149,7 +153,7 @@ _TOP = {"name", "duration_s", "seed", "algorithm", "fdm", "join_s", "formation",
 _FORMATION = {"template", "file", "count", "spacing", "altitude_step", "personal_space",
               "emergency_space", "virtual_leader"}
 _START = {"lat", "lon", "alt", "heading_deg", "speed", "start_error_m"}
-_LEADER = {"legs", "turn_rate_deg_s"}
+_LEADER = {"legs", "turn_rate_deg_s", "intent"}
 _LEG = {"heading_deg", "duration_s", "climb_rate", "speed", "altitude", "turn", "turn_deg"}
 _LINK = {"latency_s", "jitter_s", "loss", "range_m", "rate_hz"}
 _WIND = {"north", "east", "down", "turbulence", "from_deg", "speed", "changes", "gust_speed",
@@ -435,6 +439,7 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         faults=tuple(faults), fdm=str(fdm),
         join_s=p.num(data, "join_s", "", 60.0, 0.0, 3600.0),
         leader_turn=turn,
+        leader_intent=p.choice(leader, "intent", "leader", "on", ("on", "off", "lie")) or "on",
         wind_changes=tuple(changes), gust_speed=gust_speed, gust_period_s=gust_period,
         autopilot=autopilot, virtual_leader=virtual,
     )

@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -34,6 +34,13 @@ from supervisor.faults import fault_signals, fault_values
 from supervisor.formation import templates
 from supervisor.formation.base import FormationOutput
 from supervisor.formation.geometry import SlotGeometry
+from supervisor.formation.intent import (
+    AnnouncedPath,
+    Intent,
+    IntentParams,
+    IntentTracker,
+    intent_values,
+)
 from supervisor.formation.spec import DroneSpec, FormationSpec
 from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_turn_limit
 from supervisor.formation.virtual import make_virtual_leader
@@ -196,6 +203,15 @@ class Supervisor:
 
             gcs = GroundStation(config.gcs, key=setup.gcs_key)
         self.gcs = gcs
+        #: the peers' announced intents and whether they are believed (only with an
+        #: algorithm that uses intent: the thesis baseline flies without)
+        self.intents = IntentTracker(IntentParams(
+            lag_s=float(getattr(getattr(self.controller, "params", None), "heading_lead_s",
+                                IntentParams.lag_s))))
+        self._intents_seen: dict[int, Intent] = {}
+        #: what this aircraft is about to do, for its ``SUP_OwnIntent`` (None: nothing
+        #: announced): given its own state, the intent valid at that state's time
+        self.intent_source: Callable[[LocalState], Intent | None] | None = None
 
     # -- formation bookkeeping ---------------------------------------------------------
     def _me(self) -> DroneSpec | None:
@@ -270,6 +286,9 @@ class Supervisor:
         else:
             leader = peers.get(self.leader_id) if self.leader_id is not None else None
         leader_age = (now - leader.t) if leader is not None else math.inf
+        announced = self._track_intents(peers, now, wind)
+        if not self.virtual and self.leader_id is not None:
+            self.controller.set_intent(announced.get(self.leader_id))
 
         # 1. the modules
         formation_out = None
@@ -290,11 +309,12 @@ class Supervisor:
             # The peers' data age is already margined by the avoidance module itself
             # (``margin_per_second_of_age``); adding the formation's own margin on top
             # would count the same age twice and put the slots inside personal space.
-            estimates = None
+            # a peer's fresh, consistent announced path replaces the straight line
+            estimates = {pid: path.state_at(now, wind) for pid, path in announced.items()}
             if formation_out is not None and self.leader_id is not None:
                 lead_now = self.controller.leader_estimate(now)
                 if lead_now is not None:
-                    estimates = {self.leader_id: lead_now}
+                    estimates[self.leader_id] = lead_now
             av = self.avoidance.update(own_now, peers, now,
                                        preferred=proposals.get(Module.FORMATION),
                                        estimates=estimates, wind=wind)
@@ -365,6 +385,27 @@ class Supervisor:
         self.last = report
         self._last_tick = now
         return report
+
+    def _track_intents(self, peers: dict[int, LocalState], now: float,
+                       wind: Wind | None) -> dict[int, AnnouncedPath]:
+        """Feed the peers' new intents and trusted states to the intent tracker; the
+        announced paths it believes, by peer (none with an algorithm that uses no intent)."""
+        if not self.controller.uses_intent:
+            return {}
+        tracker = self.intents
+        for pid, intent in self.state.intents.items():
+            if self._intents_seen.get(pid) is not intent:
+                self._intents_seen[pid] = intent
+                tracker.intent(pid, intent)
+        out: dict[int, AnnouncedPath] = {}
+        for pid, s in peers.items():
+            tracker.observe(pid, s, now, wind)
+            path = tracker.path(pid, s, now)
+            if path is not None:
+                out[pid] = path
+        for k in ("intent_contradicted", "intent_pairs"):
+            self.counters[k] = tracker.counters[k]
+        return out
 
     def _log_change(self, r: TickReport) -> None:
         """One INFO line when the state, mode, module or control changes (ACTIVE, MAINTAIN,
@@ -770,6 +811,9 @@ class Supervisor:
             "Altitude": g.alt_m, "Course": cmdlib.heading_deg(g.course),
             "GroundSpeed": g.ground_speed, "TimeOfValidity": own.gps_tow_ms % 65536,
         }))
+        intent = self.intent_source(own.local) if self.intent_source is not None else None
+        if intent is not None and "SUP_OwnIntent" in self.io.contract.by_name:
+            self.io.send("SUP_OwnIntent", intent_values(intent, own.gps_tow_ms))
 
     def status_values(self, r: TickReport) -> dict[str, float]:
         """``SUP_Status`` signal values for tick report ``r`` and the current leader and

@@ -25,6 +25,7 @@ import math
 from collections import Counter
 from dataclasses import dataclass
 
+from supervisor.formation.intent import Intent, intent_from_values
 from supervisor.geodesy import LocalFrame
 from supervisor.home import MAX_HOME_DISTANCE_M, HomeStore
 from supervisor.io.manager import IOManager, Received
@@ -119,6 +120,13 @@ class StateManager:
         self._tow_ref: tuple[float, int] | None = None  # (supervisor time, GPS tow ms)
         self._peer_names = {pid: io.contract.peer_frame_names(pid)
                             for pid in range(MAX_PEERS) if pid != own_id}
+        #: each peer's latest intent (``RADIO_PeerIntent<kk>``), its time of validity
+        #: unwrapped like a state's: whether to believe it is
+        #: :class:`supervisor.formation.intent.IntentTracker`'s business
+        self.intents: dict[int, Intent] = {}
+        self._intent_names = {pid: f"RADIO_PeerIntent{pid:02d}" for pid in self._peer_names
+                              if f"RADIO_PeerIntent{pid:02d}" in io.contract.by_name}
+        self._intent_seq: dict[int, int] = {}
 
     # -- time -------------------------------------------------------------------------
     def gps_time_ms(self, now: float) -> float | None:
@@ -153,6 +161,31 @@ class StateManager:
             self._peer_seq[peer_id] = motion.seq
             self._peer_pos_seq[peer_id] = position.seq
             self._take_peer(peer_id, position, motion, now)
+        for peer_id, name in self._intent_names.items():
+            frame = self.io.latest(name)
+            if frame is None or frame.seq == self._intent_seq.get(peer_id):
+                continue
+            self._intent_seq[peer_id] = frame.seq
+            self._take_intent(peer_id, frame)
+
+    def _valid_time(self, tov_ms: int, received_at: float) -> float | None:
+        """Supervisor time of a peer frame's ``TimeOfValidity`` (ms mod 65536) received at
+        ``received_at``, or None when it is implausible or there is no GPS time yet."""
+        gps_now = self.gps_time_ms(received_at)
+        if gps_now is None:
+            return None
+        diff = (tov_ms - int(gps_now) % TOW16 + TOW16 // 2) % TOW16 - TOW16 // 2
+        age_at_rx = -diff / 1000.0
+        if age_at_rx < -MAX_FUTURE_S or age_at_rx > MAX_PEER_AGE_S:
+            return None
+        return received_at - max(age_at_rx, 0.0)
+
+    def _take_intent(self, peer_id: int, frame: Received) -> None:
+        t_valid = self._valid_time(int(frame.values["TimeOfValidity"]), frame.t)
+        if t_valid is None:
+            self.counters["peer_intent_bad_time"] += 1
+            return
+        self.intents[peer_id] = intent_from_values(frame.values, t_valid)
 
     def _take_sample(self, status: Received) -> None:
         parts = [self.io.latest(n) for n in ("AP_Position", "AP_Kinematics", "AP_Attitude")]

@@ -71,16 +71,16 @@ def intent(receivers):
             "right (clockwise), 0 left", receivers=receivers),
         sig("TurnIn", 13, 6, False, 0.25, 0, 0, 15.75, "s", "Time from TimeOfValidity to "
             "the start of the announced turn; 0: the turn is under way", receivers=receivers),
-        sig("TurnRate", 19, 6, False, 0.25, 0, 0, 15.75, "deg/s", "Rate of the announced "
+        sig("TurnRate", 19, 6, False, 0.25, 0, 0, 15.75, "deg/s", "Heading rate of the announced "
             "turn; 0: no turn announced (straight on, or not known)", receivers=receivers),
         sig("TimeOfValidity", 25, 16, False, 1, 0, 0, 65535, "ms", "GPS time of week of the "
             "state this intent goes with (its SUP_OwnMotion), modulo 65536 ms",
             receivers=receivers),
-        sig("CmdTurnRate", 41, 8, True, 0.25, 0, -32, 31.75, "deg/s", "Course rate "
+        sig("CmdTurnRate", 41, 8, True, 0.25, 0, -32, 31.75, "deg/s", "Heading rate "
             "commanded now, positive right (clockwise)", receivers=receivers),
         sig("CmdSpeed", 49, 6, False, 0.5, 10, 10, 41.5, "m/s", "Airspeed commanded now",
             receivers=receivers),
-        sig("TurnCourse", 55, 9, False, 0.703125, 0, 0, 359.296875, "deg", "True course at "
+        sig("TurnHeading", 55, 9, False, 0.703125, 0, 0, 359.296875, "deg", "True heading at "
             "the end of the announced turn", receivers=receivers),
     ]
 

@@ -29,15 +29,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--wind-from", metavar="N|DEG,DEG,...",
                    help="also turn the scenario's wind to blow from each of these "
                         "directions (degrees), or from N evenly spaced ones")
+    p.add_argument("--intent", action="store_true",
+                   help="compare the predictive algorithm without and with the leader's "
+                        "announced intent (the scenario's [leader] intent, 'on' if it is "
+                        "'off') instead of thesis and predictive")
     p.add_argument("--algorithms", default="thesis,predictive", metavar="A,B",
                    help="with --seeds/--wind-from: which algorithms (default: both)")
     p.set_defaults(func=run)
 
 
-def compare_table(th: dict, pr: dict) -> str:
-    """Both metric sets side by side, per follower, with thesis/predictive ratios."""
+def compare_table(th: dict, pr: dict, labels: tuple[str, str] = ("thesis", "predictive")
+                  ) -> str:
+    """Both metric sets side by side, per follower, with first/second ratios."""
     rows = [f"scenario {pr['scenario']} · link {pr['link']['latency_s']:g} s",
-            f"{'follower':<9}{'metric':<22}{'thesis':>10}{'predictive':>12}{'ratio':>8}"]
+            f"{'follower':<9}{'metric':<22}{labels[0]:>10}{labels[1]:>12}{'ratio':>8}"]
     for name, a in pr["aircraft"].items():
         if a["role"] != "follower" or "slot_error_rms" not in a:
             continue
@@ -80,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
         out = out / f"{resolve_scenario(args.scenario).stem}-compare"
     if args.seeds or args.wind_from:
         return run_sweep(args, out)
+    if args.intent:
+        return run_intent(args, out)
     th = fly(args.scenario, out / "thesis", algorithm="thesis", fdm=args.fdm,
              duration=args.duration, plots=not args.no_plots)
     pr = fly(args.scenario, out / "predictive", algorithm="predictive", fdm=args.fdm,
@@ -87,6 +94,23 @@ def run(args: argparse.Namespace) -> int:
     table = compare_table(th, pr)
     (out / "compare.json").write_text(json.dumps({"thesis": th, "predictive": pr}, indent=2,
                                                  default=float) + "\n")
+    print(table)
+    return 0
+
+
+def run_intent(args: argparse.Namespace, out: Path) -> int:
+    """``--intent``: predictive without the leader's intent, then with it."""
+    from hil.scenario import load_scenario
+
+    mode = load_scenario(args.scenario).leader_intent
+    mode = "on" if mode == "off" else mode
+    off = fly(args.scenario, out / "no-intent", algorithm="predictive", fdm=args.fdm,
+              duration=args.duration, plots=not args.no_plots, intent="off")
+    on = fly(args.scenario, out / f"intent-{mode}", algorithm="predictive", fdm=args.fdm,
+             duration=args.duration, plots=not args.no_plots, intent=mode)
+    table = compare_table(off, on, ("no intent", f"intent {mode}"))
+    (out / "compare.json").write_text(json.dumps({"no_intent": off, f"intent_{mode}": on},
+                                                 indent=2, default=float) + "\n")
     print(table)
     return 0
 

@@ -52,6 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="realtime: the buses are PREFIX0, PREFIX1, ... (default: vcan)")
     p.add_argument("--channel-offset", type=int, default=0, metavar="N",
                    help="realtime: number of the first aircraft's bus (default: 0)")
+    p.add_argument("--intent", choices=("on", "off", "lie"),
+                   help="override what the leader announces of its turns ([leader] intent: "
+                        "on, off, or lie: each turn announced the other way round)")
     p.add_argument("--gcs", metavar="URL",
                    help="inprocess: stream every aircraft to a MAVLink ground station "
                         "(udpout:127.0.0.1:14550 for QGroundControl; system id = aircraft "
@@ -73,7 +76,7 @@ def progress_bar(label: str) -> object:
 def fly(scenario: str, out: Path, *, algorithm: str | None = None, fdm: str | None = None,
         duration: float | None = None, plots: bool = True, quiet: bool = False,
         mode: str = "inprocess", channel_prefix: str = "vcan", channel_offset: int = 0,
-        gcs: str | None = None) -> dict[str, Any]:
+        gcs: str | None = None, intent: str | None = None) -> dict[str, Any]:
     """Fly and write everything; returns the metrics (``realtime`` mode adds a ``realtime``
     section: late and skipped steps, supervisor process health)."""
     from hil.scenario import load_scenario
@@ -84,6 +87,8 @@ def fly(scenario: str, out: Path, *, algorithm: str | None = None, fdm: str | No
         changes["fdm"] = fdm
     if duration:
         changes["duration_s"] = duration
+    if intent:
+        changes["leader_intent"] = intent
     if changes:
         sc = sc.with_(**changes)
     return fly_scenario(sc, out, algorithm=algorithm, plots=plots, quiet=quiet, mode=mode,
@@ -134,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
     metrics = fly(args.scenario, out, algorithm=args.algorithm, fdm=args.fdm,
                   duration=args.duration, plots=not args.no_plots, mode=args.mode,
                   channel_prefix=args.channel_prefix, channel_offset=args.channel_offset,
-                  gcs=args.gcs)
+                  gcs=args.gcs, intent=args.intent)
     print(summary_table(metrics))
     if "realtime" in metrics:
         print(realtime_summary(metrics["realtime"]))

@@ -17,12 +17,15 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import MISSING, dataclass, fields
-from typing import Any, ClassVar, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 from supervisor.errors import ConfigError
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.model import AircraftLimits, LocalState, Mode, Module, Proposal
 from supervisor.wind import Wind
+
+if TYPE_CHECKING:
+    from supervisor.formation.intent import AnnouncedPath
 
 NAN = math.nan
 
@@ -76,10 +79,17 @@ class FormationController(ABC):
     """
 
     name: ClassVar[str]
+    #: whether the algorithm uses a leader's announced intent (``set_intent``); the thesis
+    #: baseline does not, and with it the supervisor uses no intent at all
+    uses_intent: ClassVar[bool] = False
 
     def __init__(self, limits: AircraftLimits) -> None:
         validate_limits(limits)
         self.limits = limits
+
+    def set_intent(self, path: AnnouncedPath | None) -> None:  # noqa: B027 (optional hook)
+        """The leader's announced path (:mod:`supervisor.formation.intent`) for the next
+        ``update``, None when none is believed; ignored by algorithms that use none."""
 
     @abstractmethod
     def update(self, own: LocalState, leader: LocalState | None, slot: SlotGeometry,

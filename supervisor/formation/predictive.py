@@ -56,6 +56,7 @@ from supervisor.formation.base import (
     state_is_finite,
 )
 from supervisor.formation.geometry import SlotGeometry
+from supervisor.formation.intent import AnnouncedPath
 from supervisor.model import (
     AircraftLimits,
     G,
@@ -86,6 +87,7 @@ class PredictiveParams:
     altitude_lead_s: float = 2.0
     turn_rate_tau_s: float = 0.2
     turn_extrapolation_s: float = 5.0
+    intent_lead_s: float = 0.5
     stale_after_s: float = 2.0
     lost_after_s: float = 10.0
     join_distance: float = 150.0
@@ -102,6 +104,7 @@ class PredictiveParams:
             v = getattr(self, name)
             require(math.isfinite(v) and v > 0.0, f"{name} {v!r} must be > 0")
         for name in ("heading_lead_s", "altitude_lead_s", "turn_rate_tau_s", "xtrack_lead_s",
+                     "intent_lead_s",
                      "turn_extrapolation_s", "maintain_fraction", "margin_gain"):
             v = getattr(self, name)
             require(math.isfinite(v) and v >= 0.0, f"{name} {v!r} must be >= 0")
@@ -119,6 +122,7 @@ class PredictiveController(FormationController):
     """Dead-reckoned leader, rotating slot, cross-track and look-ahead speed guidance."""
 
     name = "predictive"
+    uses_intent = True
 
     def __init__(self, limits: AircraftLimits, params: PredictiveParams | None = None) -> None:
         super().__init__(limits)
@@ -127,12 +131,37 @@ class PredictiveController(FormationController):
         self._turn_rate = 0.0
         self._wind: Wind | None = None
         self._mode = Mode.UNATTENDED
+        self._path: AnnouncedPath | None = None
 
     def reset(self) -> None:
         self._last = None
         self._turn_rate = 0.0
         self._wind = None
         self._mode = Mode.UNATTENDED
+        self._path = None
+
+    # ------------------------------------------------------------------ intent hook
+
+    def set_intent(self, path: AnnouncedPath | None) -> None:
+        """The leader's announced path for the next update (None: none believed)."""
+        self._path = path
+
+    def _announced(self) -> AnnouncedPath | None:
+        """The announced path if it is anchored on the report the estimate is built on."""
+        path, last = self._path, self._last
+        if path is None or last is None or abs(path.state.t - last.t) > 0.005:
+            return None
+        return path
+
+    def _rate_ahead(self, lead: LocalState, w: float, now: float) -> float:
+        """The leader's course rate to feed forward: with an announced path its mean over
+        the next ``intent_lead_s`` (the roll-in the heading lead does not cover: the
+        follower banks as the leader will), else the rate now."""
+        path, lag = self._announced(), self.params.intent_lead_s
+        if path is None or lag <= 0.0:
+            return w
+        ahead = path.state_at(now + lag, self._wind)
+        return wrap_pi(ahead.course - lead.course) / lag
 
     @property
     def turn_rate_estimate(self) -> float:
@@ -183,6 +212,11 @@ class PredictiveController(FormationController):
                        vertical_speed=clamp(self._last.vertical_speed,
                                             -lim.max_sink_rate, lim.max_climb_rate))
         wind = self._wind
+        path = self._announced()
+        if path is not None:  # fresh, consistent intent: along the announced path
+            s = path.state_at(now, wind)
+            s = replace(s, vertical_speed=base.vertical_speed)
+            return s, s.turn_rate
 
         def fly(s: LocalState, rate: float, t: float) -> LocalState:
             if wind is not None:  # in the air mass: the rate is the air heading's
@@ -246,7 +280,7 @@ class PredictiveController(FormationController):
         e_ct = dx * tr[0] + dy * tr[1]
 
         own_turn_cap = lim.max_turn_rate(max(own.ground_speed, lim.min_speed))
-        w_ff = clamp(w, -own_turn_cap, own_turn_cap)
+        w_ff = clamp(self._rate_ahead(lead, w, now), -own_turn_cap, own_turn_cap)
         intercept = p.max_intercept_angle * aggr
         # cross-track error projected xtrack_lead_s ahead: damps the heading loop's lag
         e_ct_rate = own.ground_speed * math.sin(own.course - chi)
