@@ -207,7 +207,7 @@ class Supervisor:
         #: algorithm that uses intent: the thesis baseline flies without)
         self.intents = IntentTracker(IntentParams(
             lag_s=float(getattr(getattr(self.controller, "params", None), "heading_lead_s",
-                                IntentParams.lag_s))))
+                                IntentParams().lag_s))))
         self._intents_seen: dict[int, Intent] = {}
         #: what this aircraft is about to do, for its ``SUP_OwnIntent`` (None: nothing
         #: announced): given its own state, the intent valid at that state's time
