@@ -211,7 +211,9 @@ class IntentParams:
     seconds before it (the oldest in the window); the path must be within ``course_tol`` of
     its course and ``position_tol`` plus ``position_tol_per_s`` per second of prediction of
     its position. ``distrust_s``: how long a sender that contradicted its intent is not
-    believed.
+    believed. ``use_before_s``: a path is handed out only from this long before its turn
+    starts until the turn is flown: straight on, the states alone are as good (their
+    filtered turn rate follows the small wobbles a straight path has not).
     """
 
     lag_s: float = 1.0
@@ -222,6 +224,7 @@ class IntentParams:
     position_tol: float = 8.0
     position_tol_per_s: float = 2.0
     distrust_s: float = 60.0
+    use_before_s: float = 2.0
 
 
 @dataclass(slots=True)
@@ -333,16 +336,20 @@ class IntentTracker:
     def path(self, peer_id: int, state: LocalState | None, now: float) -> AnnouncedPath | None:
         """The announced path of ``peer_id`` anchored on ``state`` (its latest trusted one):
         None when it has no intent of that state's time of validity, the pair is older than
-        ``fresh_s``, the peer is distrusted, or no check has passed yet since it started or
-        last contradicted itself (a liar is re-examined before it is believed again)."""
+        ``fresh_s``, the peer is distrusted, no check has passed yet since it started or
+        last contradicted itself (a liar is re-examined before it is believed again), or
+        it announces no turn starting within ``use_before_s``."""
         p = self._peers.get(peer_id)
         if (p is None or state is None or not p.pairs or not p.verified
                 or now < p.distrust_until):
             return None
         s, intent = p.pairs[-1]
-        if abs(s.t - state.t) > 0.005 or now - s.t > self.params.fresh_s:
+        q = self.params
+        if abs(s.t - state.t) > 0.005 or now - s.t > q.fresh_s:
             return None
-        return AnnouncedPath(s, intent, self.params.lag_s)
+        if intent.turn is None or intent.turn.t_start > now + q.use_before_s:
+            return None  # straight on: nothing the states do not tell as well
+        return AnnouncedPath(s, intent, q.lag_s)
 
     def forget(self, peer_id: int) -> None:
         """Drop what is known of ``peer_id`` (a leader change)."""
