@@ -48,14 +48,15 @@ def plan_intent(plan: OwnPlan, t: float, *, lie: bool = False) -> Intent | None:
         if now_turn is None:
             return None
         return Intent(t, now_turn.rate, speed, now_turn)
-    nxt = None
     if i + 1 < len(legs) and legs[i + 1][0] - t <= MAX_TURN_IN_S:
         n0, nf, nto, nrate, _ = legs[i + 1]
         assert nrate is not None
         if abs(nto - nf) >= 2.0 * math.pi - 1e-6:
             return None
-        nxt = turn(n0, nf, nto, nrate)
-    return Intent(t, 0.0, speed, nxt)
+        return Intent(t, 0.0, speed, turn(n0, nf, nto, nrate))
+    # the turn onto this leg is flown (its target held): still told, while the heading
+    # settles onto it; None if the leg began without a turn
+    return Intent(t, 0.0, speed, turn(t0, h_from, h_to, rate) if t >= t0 else None)
 
 
 def intent_source(autopilot: AutopilotNode, mode: str

@@ -113,10 +113,15 @@ def test_an_honest_leader_is_believed_once_checked() -> None:
     s = north(1.0)
     assert tr.path(1, s, 1.1) is None  # nothing checked yet
     tr = IntentTracker()
-    _feed(tr, _honest_course, _intent, 30.0)
+    _feed(tr, _honest_course, _intent, 15.0)
+    last = tr._peers[1].pairs[-1][0]
+    assert tr.path(1, last, 15.1) is not None  # in the turn
+    _feed(tr, _honest_course, _intent, 40.0)
     assert tr.counters["intent_contradicted"] == 0
     assert tr.counters["intent_pairs"] > 100
-    assert not tr.distrusted(1, 30.1)
+    assert not tr.distrusted(1, 40.1)
+    last = tr._peers[1].pairs[-1][0]
+    assert tr.path(1, last, 40.1) is None  # flown and settled: the states are as good
 
 
 def test_a_leader_that_announced_a_turn_and_flew_straight_is_distrusted() -> None:
@@ -165,5 +170,6 @@ def test_the_bench_plan_announces_its_next_turn_and_the_liar_mirrors_it() -> Non
     lie = plan_intent(plan, 20.0, lie=True)
     assert lie is not None and lie.turn is not None and lie.turn.rate < 0.0
     assert math.degrees(lie.turn.heading) == pytest.approx(270.0)
-    after = plan_intent(plan, 60.0)
-    assert after is not None and after.turn is None and after.cmd_rate == 0.0
+    after = plan_intent(plan, 60.0)  # the turn just flown, its target held
+    assert after is not None and after.turn is not None and after.cmd_rate == 0.0
+    assert after.turn.t_start == 30.0

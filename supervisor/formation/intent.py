@@ -45,6 +45,8 @@ MAX_TURN_RATE = math.radians(15.75)
 MAX_CMD_RATE = math.radians(31.75)
 #: A turn "under way" whose end heading is this close behind the state has ended (overshoot).
 _OVERSHOOT = math.radians(10.0)
+#: A flown turn whose heading is this close to its end has settled (whatever the lag).
+_SETTLED = math.radians(0.5)
 
 
 @dataclass(frozen=True, slots=True)
@@ -211,9 +213,10 @@ class IntentParams:
     seconds before it (the oldest in the window); the path must be within ``course_tol`` of
     its course and ``position_tol`` plus ``position_tol_per_s`` per second of prediction of
     its position. ``distrust_s``: how long a sender that contradicted its intent is not
-    believed. ``use_before_s``: a path is handed out only from this long before its turn
-    starts until the turn is flown: straight on, the states alone are as good (their
-    filtered turn rate follows the small wobbles a straight path has not).
+    believed. ``use_before_s``, ``settle_lags``: a path is handed out only from this long
+    before its turn starts until ``settle_lags`` lags after its command ended: straight on,
+    the states alone are as good (their filtered turn rate follows the small wobbles a
+    straight path has not).
     """
 
     lag_s: float = 1.0
@@ -225,6 +228,7 @@ class IntentParams:
     position_tol_per_s: float = 2.0
     distrust_s: float = 60.0
     use_before_s: float = 2.0
+    settle_lags: float = 3.0
 
 
 @dataclass(slots=True)
@@ -338,7 +342,8 @@ class IntentTracker:
         None when it has no intent of that state's time of validity, the pair is older than
         ``fresh_s``, the peer is distrusted, no check has passed yet since it started or
         last contradicted itself (a liar is re-examined before it is believed again), or
-        it announces no turn starting within ``use_before_s``."""
+        it announces no turn starting within ``use_before_s`` nor one that has not yet
+        settled."""
         p = self._peers.get(peer_id)
         if (p is None or state is None or not p.pairs or not p.verified
                 or now < p.distrust_until):
@@ -349,6 +354,11 @@ class IntentTracker:
             return None
         if intent.turn is None or intent.turn.t_start > now + q.use_before_s:
             return None  # straight on: nothing the states do not tell as well
+        lagged = _lagged_turn(s, intent, None, q.lag_s)
+        if lagged is not None and (now > lagged.t_end + q.settle_lags * lagged.tau or (
+                lagged.t_end <= lagged.t0 and abs(lagged.e0) < max(
+                    math.exp(-q.settle_lags) * abs(lagged.rate) * lagged.tau, _SETTLED))):
+            return None  # the turn is flown and settled: straight on again
         return AnnouncedPath(s, intent, q.lag_s)
 
     def forget(self, peer_id: int) -> None:
