@@ -40,6 +40,7 @@ from supervisor.formation.intent import (
     IntentParams,
     IntentTracker,
     intent_values,
+    within,
 )
 from supervisor.formation.spec import DroneSpec, FormationSpec
 from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_turn_limit
@@ -86,6 +87,10 @@ from supervisor.wind import Wind, WindEstimator, air_targets, ground_speed_bound
 if TYPE_CHECKING:  # pymavlink is imported only when a ground link is configured
     from supervisor.gcs.station import GroundStation
     from supervisor.gcs.telemetry import Snapshot
+
+#: How far (m) a peer's announced path may put it from its reports' straight projection for
+#: collision avoidance (the formation controller has its own ``intent_max_offset_m``).
+INTENT_MAX_OFFSET_M = 10.0
 
 log = logging.getLogger("supervisor")
 
@@ -310,7 +315,10 @@ class Supervisor:
             # (``margin_per_second_of_age``); adding the formation's own margin on top
             # would count the same age twice and put the slots inside personal space.
             # a peer's fresh, consistent announced path replaces the straight line
-            estimates = {pid: path.state_at(now, wind) for pid, path in announced.items()}
+            # (never more than INTENT_MAX_OFFSET_M off the reports' own projection)
+            estimates = {pid: within(path.state_at(now, wind), peers[pid].predict(now),
+                                     INTENT_MAX_OFFSET_M)
+                         for pid, path in announced.items()}
             if formation_out is not None and self.leader_id is not None:
                 lead_now = self.controller.leader_estimate(now)
                 if lead_now is not None:

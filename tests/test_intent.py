@@ -22,6 +22,7 @@ from supervisor.formation.intent import (
     fly_announced,
     intent_from_values,
     intent_values,
+    within,
 )
 from supervisor.formation.predictive import PredictiveController
 from supervisor.io.contract import Contract
@@ -173,3 +174,13 @@ def test_the_bench_plan_announces_its_next_turn_and_the_liar_mirrors_it() -> Non
     after = plan_intent(plan, 60.0)  # the turn just flown, its target held
     assert after is not None and after.turn is not None and after.cmd_rate == 0.0
     assert after.turn.t_start == 30.0
+
+
+def test_an_announced_path_is_never_far_from_the_reports() -> None:
+    """A liar's path (mirrored turn) is held within the bound of the reports' estimate."""
+    reported = LocalState(0.0, 100.0, 300.0, 20.0, math.radians(20.0), 0.0, 5.0, 0.07)
+    lied = LocalState(-30.0, 95.0, 300.0, 20.0, math.radians(-20.0), 0.0, 5.0, -0.07)
+    held = within(lied, reported, 10.0)
+    assert math.hypot(held.x - reported.x, held.y - reported.y) == pytest.approx(10.0)
+    assert abs(math.degrees(held.course - reported.course)) < 40.0 * 10.0 / 30.4 + 0.1
+    assert within(reported, reported, 10.0) == reported

@@ -201,6 +201,28 @@ def fly_announced(s: LocalState, intent: Intent, t: float, wind: Wind | None,
     return cur
 
 
+def within(announced: LocalState, reported: LocalState, max_offset_m: float) -> LocalState:
+    """``announced`` (a state along an announced path) moved toward ``reported`` (the
+    same time's estimate from the reports alone) so that it is at most ``max_offset_m``
+    from it, course and turn rate moved by the same fraction: an intent may say *when* and
+    *which way* the sender turns before the reports show it, never put it anywhere the
+    reports do not nearly agree with. A lie (a turn announced one way, flown the other)
+    misleads the follower by at most that much until it is caught."""
+    d = math.hypot(announced.x - reported.x, announced.y - reported.y)
+    if d <= max_offset_m:
+        return announced
+    f = max_offset_m / d
+    return replace(
+        announced,
+        x=reported.x + f * (announced.x - reported.x),
+        y=reported.y + f * (announced.y - reported.y),
+        course=wrap_2pi(reported.course + f * wrap_pi(announced.course - reported.course)),
+        turn_rate=reported.turn_rate + f * (announced.turn_rate - reported.turn_rate),
+        ground_speed=reported.ground_speed + f * (announced.ground_speed
+                                                  - reported.ground_speed),
+    )
+
+
 @dataclass(frozen=True, slots=True)
 class IntentParams:
     """When an intent is believed (SI: s, rad, m).

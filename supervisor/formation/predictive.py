@@ -56,7 +56,7 @@ from supervisor.formation.base import (
     state_is_finite,
 )
 from supervisor.formation.geometry import SlotGeometry
-from supervisor.formation.intent import AnnouncedPath
+from supervisor.formation.intent import AnnouncedPath, within
 from supervisor.model import (
     AircraftLimits,
     G,
@@ -88,6 +88,7 @@ class PredictiveParams:
     turn_rate_tau_s: float = 0.2
     turn_extrapolation_s: float = 5.0
     intent_lead_s: float = 0.5
+    intent_max_offset_m: float = 10.0
     stale_after_s: float = 2.0
     lost_after_s: float = 10.0
     join_distance: float = 150.0
@@ -100,6 +101,7 @@ class PredictiveParams:
 
     def __post_init__(self) -> None:
         for name in ("lookahead_s", "xtrack_gain", "speed_gain", "stale_after_s",
+                     "intent_max_offset_m",
                      "lost_after_s", "join_distance", "maintain_tolerance", "margin_ref"):
             v = getattr(self, name)
             require(math.isfinite(v) and v > 0.0, f"{name} {v!r} must be > 0")
@@ -160,8 +162,11 @@ class PredictiveController(FormationController):
         path, lag = self._announced(), self.params.intent_lead_s
         if path is None or lag <= 0.0:
             return w
+        here = path.state_at(now, self._wind)
+        if math.hypot(here.x - lead.x, here.y - lead.y) > 0.5:
+            return w  # the path was held to the reports: its rate ahead is not believed
         ahead = path.state_at(now + lag, self._wind)
-        return wrap_pi(ahead.course - lead.course) / lag
+        return wrap_pi(ahead.course - here.course) / lag
 
     @property
     def turn_rate_estimate(self) -> float:
@@ -212,12 +217,6 @@ class PredictiveController(FormationController):
                        vertical_speed=clamp(self._last.vertical_speed,
                                             -lim.max_sink_rate, lim.max_climb_rate))
         wind = self._wind
-        path = self._announced()
-        if path is not None:  # fresh, consistent intent: along the announced path
-            s = path.state_at(now, wind)
-            s = replace(s, vertical_speed=base.vertical_speed)
-            return s, s.turn_rate
-
         def fly(s: LocalState, rate: float, t: float) -> LocalState:
             if wind is not None:  # in the air mass: the rate is the air heading's
                 return predict_in_wind(s, rate, wind, t)
@@ -227,6 +226,11 @@ class PredictiveController(FormationController):
             s = fly(base, self._turn_rate, now)
         else:
             s = fly(fly(base, self._turn_rate, base.t + p.turn_extrapolation_s), 0.0, now)
+        path = self._announced()
+        if path is not None:  # fresh, consistent intent: along the announced path, but
+            # never further than intent_max_offset_m from what the reports say
+            s = within(replace(path.state_at(now, wind), vertical_speed=base.vertical_speed),
+                       s, p.intent_max_offset_m)
         return s, s.turn_rate
 
     def leader_estimate(self, now: float) -> LocalState | None:
