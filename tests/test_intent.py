@@ -93,7 +93,7 @@ def _feed(tr: IntentTracker, course_of, intent_of, t_end: float, dt: float = 0.2
     while t <= t_end + 1e-9:
         c = course_of(t)
         s = LocalState(s.x + 20.0 * math.sin(c) * dt, s.y + 20.0 * math.cos(c) * dt, 300.0,
-                       20.0, c, 0.0, t)
+                       20.0, c, 0.0, t, (c - course_of(t - dt)) / dt)
         tr.intent(1, intent_of(t))
         tr.observe(1, s, now=t + 0.1)
         t = round(t + dt, 6)
@@ -128,6 +128,10 @@ def test_an_honest_leader_is_believed_once_checked() -> None:
 def test_a_leader_that_announced_a_turn_and_flew_straight_is_distrusted() -> None:
     tr = IntentTracker()
     _feed(tr, lambda t: 0.0, _intent, 12.0)
+    assert tr.counters["intent_contradicted"] == 1
+    assert tr.distrusted(1, 12.1)
+    tr = IntentTracker()  # turning the other way: caught as soon as the turn shows
+    _feed(tr, lambda t: -_honest_course(t), _intent, 3.6)
     assert tr.counters["intent_contradicted"] == 1
     assert tr.distrusted(1, 12.1)
     last = LocalState(0.0, 240.0, 300.0, 20.0, 0.0, 0.0, 12.0)

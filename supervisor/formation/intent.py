@@ -234,8 +234,11 @@ class IntentParams:
     ``check_before_s``: each new state is compared with the path of the pair from this many
     seconds before it (the oldest in the window); the path must be within ``course_tol`` of
     its course and ``position_tol`` plus ``position_tol_per_s`` per second of prediction of
-    its position. ``distrust_s``: how long a sender that contradicted its intent is not
-    believed. ``use_before_s``, ``settle_lags``: a path is handed out only from this long
+    its position; once an announced turn should show (``lag_s`` after its start) the
+    state's turn rate must not turn the other way faster than ``wrong_way_rate``, nor,
+    ``check_after_s`` later and before the turn's end, at less than ``min_rate_fraction``
+    of the announced rate. ``distrust_s``: how long a sender that contradicted its intent is
+    not believed. ``use_before_s``, ``settle_lags``: a path is handed out only from this long
     before its turn starts until ``settle_lags`` lags after its command ended: straight on,
     the states alone are as good (their filtered turn rate follows the small wobbles a
     straight path has not).
@@ -249,6 +252,8 @@ class IntentParams:
     position_tol: float = 8.0
     position_tol_per_s: float = 2.0
     distrust_s: float = 60.0
+    wrong_way_rate: float = math.radians(1.0)
+    min_rate_fraction: float = 0.2
     use_before_s: float = 2.0
     settle_lags: float = 3.0
 
@@ -342,6 +347,20 @@ class IntentTracker:
                        wind: Wind | None) -> str | None:
         q = self.params
         s0, intent = ref
+        turn = intent.turn
+        if turn is not None and state.t > turn.t_start + q.lag_s:
+            # the turn should show by now: in its direction, and at a good part of its rate
+            seg = _lagged_turn(s0, intent, wind, q.lag_s)
+            turning = seg is not None and state.t < seg.t_end
+            rate = state.turn_rate * math.copysign(1.0, turn.rate)
+            if rate < -q.wrong_way_rate:
+                return (f"turning {'left' if turn.rate > 0 else 'right'} at "
+                        f"{math.degrees(abs(state.turn_rate)):.1f} deg/s, announced "
+                        f"{'right' if turn.rate > 0 else 'left'}")
+            if turning and state.t > turn.t_start + q.lag_s + q.check_after_s \
+                    and rate < q.min_rate_fraction * abs(turn.rate):
+                return (f"turning at {math.degrees(state.turn_rate):.1f} deg/s, announced "
+                        f"{math.degrees(turn.rate):.1f} deg/s")
         pred = fly_announced(s0, intent, state.t, wind, q.lag_s)
         dc = abs(wrap_pi(pred.course - state.course))
         dt = state.t - s0.t
