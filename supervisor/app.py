@@ -90,7 +90,7 @@ if TYPE_CHECKING:  # pymavlink is imported only when a ground link is configured
 
 #: How far (m) a peer's announced path may put it from its reports' straight projection for
 #: collision avoidance (the formation controller has its own ``intent_max_offset_m``).
-INTENT_MAX_OFFSET_M = 10.0
+INTENT_MAX_OFFSET_M = 3.0
 
 log = logging.getLogger("supervisor")
 

@@ -88,7 +88,7 @@ class PredictiveParams:
     turn_rate_tau_s: float = 0.2
     turn_extrapolation_s: float = 5.0
     intent_lead_s: float = 0.5
-    intent_max_offset_m: float = 10.0
+    intent_max_offset_m: float = 3.0
     stale_after_s: float = 2.0
     lost_after_s: float = 10.0
     join_distance: float = 150.0
