@@ -295,6 +295,7 @@ class IntentTracker:
         self.counters: Counter[str] = Counter()
         self._peers: dict[int, _Peer] = {}
         self._limited = RateLimitedLogger(log, interval_s=30.0)
+        self._wind: Wind | None = None  # the last observe()'s, for path()'s settle test
 
     def _peer(self, peer_id: int) -> _Peer:
         p = self._peers.get(peer_id)
@@ -320,6 +321,7 @@ class IntentTracker:
         pair from ``check_after_s``..``check_before_s`` before it, then pairs it with the
         intent of its time of validity, if that has come."""
         p, q = self._peer(peer_id), self.params
+        self._wind = wind
         if state.t <= p.last_t + 1e-6:
             return
         p.last_t = state.t
@@ -395,7 +397,7 @@ class IntentTracker:
             return None
         if intent.turn is None or intent.turn.t_start > now + q.use_before_s:
             return None  # straight on: nothing the states do not tell as well
-        lagged = _lagged_turn(s, intent, None, q.lag_s)
+        lagged = _lagged_turn(s, intent, self._wind, q.lag_s)  # air heading: not the course
         if lagged is not None and (now > lagged.t_end + q.settle_lags * lagged.tau or (
                 lagged.t_end <= lagged.t0 and abs(lagged.e0) < max(
                     math.exp(-q.settle_lags) * abs(lagged.rate) * lagged.tau, _SETTLED))):
