@@ -265,6 +265,7 @@ class _Peer:
     distrust_until: float = -math.inf
     verified: bool = False  # a check passed since the start or the last contradiction
     last_t: float = -math.inf  # the last state observed
+    settled: float = math.nan  # start time of the last announced turn found settled
 
 
 @dataclass(frozen=True, slots=True)
@@ -397,10 +398,13 @@ class IntentTracker:
             return None
         if intent.turn is None or intent.turn.t_start > now + q.use_before_s:
             return None  # straight on: nothing the states do not tell as well
+        if abs(intent.turn.t_start - p.settled) < 0.01:
+            return None  # found settled once: not handed out again (no toggling in gusts)
         lagged = _lagged_turn(s, intent, self._wind, q.lag_s)  # air heading: not the course
         if lagged is not None and (now > lagged.t_end + q.settle_lags * lagged.tau or (
                 lagged.t_end <= lagged.t0 and abs(lagged.e0) < max(
                     math.exp(-q.settle_lags) * abs(lagged.rate) * lagged.tau, _SETTLED))):
+            p.settled = intent.turn.t_start
             return None  # the turn is flown and settled: straight on again
         return AnnouncedPath(s, intent, q.lag_s)
 
