@@ -221,14 +221,26 @@ def leg_turn_limits(sc: Scenario, formation: FormationSpec,
     return out
 
 
+#: How long each flight model's autopilot takes to bring its heading round to a steady turn's
+#: target (s), the ``heading_lead_s`` the predictive follower is set to, as an integrator
+#: sets it for the autopilot on board: the JSBSim aircraft's heading hold trails a 4.3 deg/s
+#: turn by about 2.7 s; the point mass's heading lag is 1 s. With the JSBSim one at the
+#: supervisor's default of 1 s every follower turned a few degrees late (v3 turn RMS 2.9 m
+#: against 0.8 m; a 25 m V under link stress 16.5 m against 2.3 m).
+HEADING_LAG_S = {"jsbsim": 2.5, "pointmass": 1.0}
+
+
 def supervisor_config_data(sc: Scenario, name: str, aircraft_id: int, channel: str,
                            algorithm: str) -> dict[str, dict[str, Any]]:
     """The config a bench aircraft's supervisor runs with, as TOML sections (the bench
     writes them next to its logs: ``hil.runconfig``)."""
+    formation: dict[str, Any] = {"algorithm": algorithm}
+    if algorithm == "predictive":
+        formation["params"] = {"heading_lead_s": HEADING_LAG_S[sc.fdm]}
     return {
         "aircraft": {"name": name, "id": aircraft_id, "home": [sc.lat, sc.lon, sc.alt]},
         "can": {"interface": "virtual", "channel": channel},
-        "formation": {"algorithm": algorithm},
+        "formation": formation,
         "loop": {"rate_hz": 1.0 / CONTROL_DT, "heartbeat_hz": 2.0, "own_state_hz": sc.radio_hz},
     }
 

@@ -258,3 +258,15 @@ def test_faults_weather_and_timeouts_in_one_short_flight() -> None:
     assert all(4.0 < math.hypot(s.err_along, s.err_cross) < 6.0 for s in late)
     m = compute_metrics(res)
     assert m["aircraft"]["3"]["formation_losses"] >= 1
+
+
+def test_each_flight_model_s_supervisors_lead_its_autopilot_s_heading_lag() -> None:
+    """The bench sets the predictive follower's heading_lead_s to its autopilot's lag, as an
+    integrator does (the thesis baseline takes no such setting)."""
+    from hil.bench import HEADING_LAG_S, supervisor_config
+
+    for fdm, lag in (("jsbsim", 2.5), ("pointmass", 1.0)):
+        sc = load_scenario("v3").with_(fdm=fdm)
+        cfg = supervisor_config(sc, "2", 1, "unused", "predictive")
+        assert cfg.params["formation"]["heading_lead_s"] == lag == HEADING_LAG_S[fdm]
+        assert supervisor_config(sc, "2", 1, "unused", "thesis").params["formation"] == {}

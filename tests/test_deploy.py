@@ -282,6 +282,10 @@ def test_install_with_venv_runs_the_supervisor(tmp_path: Path) -> None:
     exe = root / "opt/uav-supervisor/venv/bin/supervisor"
     assert "check" in sh(exe, "--help").stdout
     assert "doctor" in sh(exe, "--help").stdout
+    # the installed package carries its rules' test cases, and they pass
+    cases = sh(exe, "rules", "test", "-q")
+    assert cases.returncode == 0 and " cases passed" in cases.stdout, cases.stdout
+    assert int(cases.stdout.split("/")[0].split()[-1]) >= 40
     verify_root(root, "uav-supervisor.service")
 
 

@@ -80,7 +80,8 @@ def test_fuzz_thousands_of_random_and_mutated_frames(channel: str, sender: can.B
                 sender.send(frame(fid, data[:n]))
                 expected["bad_length"] += 1
             elif kind == "unknown":
-                uid = rng.choice([0x000, 0x7FF, 0x3AB, 0x150, 0x240])
+                uid = rng.choice([0x000, 0x7FF, 0x3AB, 0x150, 0x5A5])
+                assert uid not in rx.specs  # (0x240 became RADIO_PeerIntent00)
                 sender.send(frame(uid, data))
                 expected["unknown_id"] += 1
             elif kind == "error":

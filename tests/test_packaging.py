@@ -38,7 +38,7 @@ def test_every_declared_dependency_is_used() -> None:
     names = {re.split(r"[<>=!~ \[]", d, maxsplit=1)[0].lower() for d in deps}
     imports = {"python-can": "can", "cantools": "cantools", "clipspy": "clips",
                "numpy": "numpy", "pymap3d": "pymap3d",
-               "pymavlink": "pymavlink"}
+               "pymavlink": "pymavlink", "shapely": "shapely"}
     without_import = {"pyserial": "python-can's slcan interface (USB-serial adapters) and "
                       "pymavlink's serial telemetry radios"}
     assert names == set(imports) | set(without_import), names

@@ -60,7 +60,7 @@ def _changed_rules(tmp_path: Path, old: str, new: str, file: str = "arbitration.
 
 def test_bench_writes_each_supervisors_config_and_formation_next_to_its_log(
         flight: Path) -> None:
-    sc = load_scenario("v3")
+    sc = load_scenario("v3").with_(fdm="pointmass")  # as flown: the config follows the model
     assert (flight / "formation.json").is_file()
     for i, name in enumerate(("1", "2", "3")):
         got = load_config(_cfg(flight, name))
