@@ -21,15 +21,21 @@ if ! command -v cc >/dev/null 2>&1 || [[ ! -f /usr/include/dlfcn.h ]]; then
 fi
 
 failed=()
-status=0
-# On every core (pytest-xdist; PYTEST_WORKERS=0 runs in this process): the vcan tests' UML
-# boot is one test and goes first, so it runs on one core while the rest share the others.
-.venv/bin/python -m pytest -q -p no:cacheprovider -n "${PYTEST_WORKERS:-auto}" "$@" || status=$?
-case $status in
-  0) ;;
-  5) echo "test.sh: pytest collected no tests" >&2; failed+=("pytest (no tests)") ;;
-  *) failed+=("pytest (exit $status)") ;;
-esac
+# Two pytest runs. First the vcan tests alone (one User-Mode Linux boot where the kernel has no
+# CAN): their real-time bench must have the machine to itself, or its step overruns and a
+# restarted supervisor's start-up measure the load, not the code. Then everything else on
+# every core (pytest-xdist; PYTEST_WORKERS=0 runs in this process). Extra arguments go to both.
+vcan=0
+.venv/bin/python -m pytest -q -p no:cacheprovider -m vcan "$@" || vcan=$?
+rest=0
+.venv/bin/python -m pytest -q -p no:cacheprovider -m "not vcan" -n "${PYTEST_WORKERS:-auto}" \
+  "$@" || rest=$?
+if [[ $vcan -eq 5 && $rest -eq 5 ]]; then
+  echo "test.sh: pytest collected no tests" >&2; failed+=("pytest (no tests)")
+else
+  [[ $vcan -eq 0 || $vcan -eq 5 ]] || failed+=("pytest vcan (exit $vcan)")
+  [[ $rest -eq 0 || $rest -eq 5 ]] || failed+=("pytest (exit $rest)")
+fi
 
 if [[ -d rules ]] && [[ -n $(find rules -name '*.clp' -print -quit) ]]; then
   .venv/bin/supervisor rules check rules/ || failed+=("supervisor rules check")
