@@ -29,13 +29,23 @@ pytestmark = pytest.mark.vcan
 SUP_STATUS, SUP_COMMAND, AP_STATUS = 0x090, 0x080, 0x103
 
 
+#: The flight model here, flown without leader intent. Under User-Mode Linux one slow CPU
+#: runs the bench and three supervisor processes; after the intent and mission merges the
+#: bench no longer kept up (a clean-clone CI: 212 of 601 steps overran, 475 telemetry frames
+#: of 500, a restarted supervisor still starting at the end; with the point mass alone 257
+#: overran). With the point mass and intent off it keeps up (which of the two matters more
+#: was not isolated). What these tests check is the processes, the buses and the pacing;
+#: intent is tested in-process (tests/test_intent_bench.py).
+UML_FDM = "pointmass"
+
+
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], RealtimeResult,
                                                                Path]:
     for ch in ("vcan0", "vcan1", "vcan2"):
         require_interface(ch)
     out = tmp_path_factory.mktemp("v3_realtime")
-    sc = load_scenario("v3_realtime")
+    sc = load_scenario("v3_realtime").with_(fdm=UML_FDM, leader_intent="off")
     with RealtimeBench(sc, out) as bench:
         res = bench.run()
     metrics = realtime_metrics(res)
@@ -120,6 +130,7 @@ def test_killed_supervisor_restarts_and_a_crash_is_counted(tmp_path: Path) -> No
     for ch in ("vcan0", "vcan1", "vcan2"):
         require_interface(ch)
     sc = load_scenario("v3_realtime").with_(
+        fdm=UML_FDM, leader_intent="off",
         duration_s=24.0, join_s=0.0,
         faults=(Fault("kill_supervisor", at_s=6.0, until_s=8.0, aircraft=2),))
     with RealtimeBench(sc, tmp_path) as bench:
