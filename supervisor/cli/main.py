@@ -57,6 +57,17 @@ def dispatch(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``supervisor`` command."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args[:1] == ["run"]:
+        # Building the parser imports every subcommand (shapely, numpy, ...: seconds on a
+        # slow CPU). A stop asked for meanwhile (systemd, the real-time bench) is a clean
+        # exit, as it is once 'run' installs its own handlers.
+        import signal
+
+        def _stop(signum: int, _frame: object) -> None:
+            raise SystemExit(0)
+
+        signal.signal(signal.SIGTERM, _stop)
     parser = build_parser(
         "supervisor",
         "On-board mission supervisor for UAV formation flight over CAN.",
