@@ -24,21 +24,23 @@ EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 
 
-def _subcommand_modules(package: str) -> list[ModuleType]:
+def _subcommand_modules(package: str, only: str | None = None) -> list[ModuleType]:
     pkg = importlib.import_module(package)
     names = sorted(
         m.name for m in pkgutil.iter_modules(pkg.__path__) if m.name.startswith("cmd_")
+        and (only is None or m.name == f"cmd_{only}")
     )
     return [importlib.import_module(f"{package}.{name}") for name in names]
 
 
-def build_parser(prog: str, description: str, package: str, version: str
-                 ) -> argparse.ArgumentParser:
-    """A parser whose subcommands are the ``cmd_*`` modules of ``package``."""
+def build_parser(prog: str, description: str, package: str, version: str,
+                 only: str | None = None) -> argparse.ArgumentParser:
+    """A parser whose subcommands are the ``cmd_*`` modules of ``package`` (only
+    ``cmd_ONLY`` when given: the service's start-up need not import the others)."""
     parser = argparse.ArgumentParser(prog=prog, description=description)
     parser.add_argument("--version", action="version", version=f"%(prog)s {version}")
     sub = parser.add_subparsers(title="commands", metavar="COMMAND", required=True)
-    for module in _subcommand_modules(package):
+    for module in _subcommand_modules(package, only):
         module.register(sub)
     return parser
 
@@ -73,6 +75,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "On-board mission supervisor for UAV formation flight over CAN.",
         "supervisor.cli",
         __version__,
+        only="run" if args[:1] == ["run"] else None,
     )
     return dispatch(parser, argv)
 
