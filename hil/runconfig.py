@@ -9,14 +9,13 @@ supervisor's own loader (a config the service would refuse fails here, with its 
 
 from __future__ import annotations
 
-import json
-import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from supervisor.config import load_config
 from supervisor.formation.spec import FormationSpec
+from supervisor.tomlwrite import toml_value
 
 FORMATION_FILE = "formation.json"
 
@@ -24,25 +23,6 @@ FORMATION_FILE = "formation.json"
 def config_name(aircraft_name: str) -> str:
     """The file name of an aircraft's supervisor config in a run directory."""
     return f"supervisor-{aircraft_name}.toml"
-
-
-def toml_value(v: Any) -> str:
-    """One TOML value (number, string, list or inline table) as text."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            raise ValueError(f"cannot write {v} to TOML")
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)  # a JSON string literal is a valid TOML basic string
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    if isinstance(v, Mapping):
-        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
 def to_toml(data: Mapping[str, Mapping[str, Any]], comment: str = "") -> str:

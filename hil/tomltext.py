@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from hil.runconfig import toml_value
+from supervisor.tomlwrite import toml_value
 
 
 def dumps(data: Mapping[str, Any], comment: str = "") -> str:

@@ -12,13 +12,12 @@ go through the same strict loader as a file (:func:`supervisor.navigation.missio
 
 from __future__ import annotations
 
-import json
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 from supervisor.geodesy import LocalFrame
 from supervisor.navigation.plan import Home, Mission
+from supervisor.tomlwrite import toml_value
 
 
 def mission_data(home: Home, frame: LocalFrame, points: Sequence[tuple[float, float]],
@@ -63,35 +62,19 @@ def mission_data(home: Home, frame: LocalFrame, points: Sequence[tuple[float, fl
     return data
 
 
-def _value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            raise ValueError(f"cannot write non-finite {v!r} to TOML")
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
 def mission_toml(data: Mapping[str, Any], comment: str = "") -> str:
     """The mission tables ``data`` (from :func:`mission_data`) as TOML text."""
     lines = [f"# {c}" for c in comment.splitlines()]
     for k, v in data.items():
         if not isinstance(v, Mapping) and k != "waypoints":
-            lines.append(f"{k} = {_value(v)}")
+            lines.append(f"{k} = {toml_value(v)}")
     for k, v in data.items():
         if isinstance(v, Mapping):
             lines += ["", f"[{k}]"]
-            lines += [f"{kk} = {_value(vv)}" for kk, vv in v.items()]
+            lines += [f"{kk} = {toml_value(vv)}" for kk, vv in v.items()]
     for wp in data.get("waypoints", []):
         lines += ["", "[[waypoints]]"]
-        lines += [f"{kk} = {_value(vv)}" for kk, vv in wp.items()]
+        lines += [f"{kk} = {toml_value(vv)}" for kk, vv in wp.items()]
     return "\n".join(lines) + "\n"
 
 
