@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import gc
+import shutil
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -22,3 +24,14 @@ def no_leaked_resources() -> Iterator[None]:
     lifecycle.forget_all()
     if leaked:
         pytest.fail("test left resources open (call shutdown()): " + ", ".join(leaked))
+
+
+@pytest.fixture
+def rules_copy(tmp_path: Path) -> Path:
+    """A private copy of the shipped rules' ``*.clp`` files to add broken files to (the
+    rule-authoring tests, which need the cases too, copy the whole directory)."""
+    d = tmp_path / "rules"
+    d.mkdir()
+    for f in (Path(__file__).resolve().parents[1] / "rules").glob("*.clp"):
+        shutil.copy(f, d / f.name)
+    return d

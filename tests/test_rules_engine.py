@@ -5,7 +5,6 @@ from __future__ import annotations
 import gc
 import logging
 import math
-import shutil
 import threading
 from pathlib import Path
 
@@ -46,16 +45,6 @@ def tick_input(now: float = 0.0, *, zone: str | None = None, own: OwnFacts | Non
         operator=list(operator),
         succession=succession,
     )
-
-
-@pytest.fixture
-def rules_copy(tmp_path: Path) -> Path:
-    """A private copy of the shipped rules to add broken files to."""
-    d = tmp_path / "rules"
-    d.mkdir()
-    for f in RULES.glob("*.clp"):
-        shutil.copy(f, d / f.name)
-    return d
 
 
 # ------------------------------------------------------------------ arbitration cases

@@ -3,7 +3,6 @@ file is parsed again, a rule set with problems is never cached."""
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import pytest
@@ -11,16 +10,7 @@ import pytest
 from supervisor.errors import RuleError
 from supervisor.model import Module
 from supervisor.rules import RuleEngine, image_cache
-from tests.test_rules_engine import RULES, tick_input
-
-
-@pytest.fixture
-def rules_copy(tmp_path: Path) -> Path:
-    d = tmp_path / "rules"
-    d.mkdir()
-    for f in RULES.glob("*.clp"):
-        shutil.copy(f, d / f.name)
-    return d
+from tests.test_rules_engine import tick_input
 
 
 def test_same_rules_come_back_from_the_image_and_decide_the_same(rules_copy: Path) -> None:
