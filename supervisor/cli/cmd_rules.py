@@ -48,9 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     check.add_argument("dirs", nargs="*", type=Path, metavar="DIR",
                        help="rule directory (its *.clp files, in name order) or a .clp file "
                             "(default: the rules the service runs, see --config)")
-    check.add_argument("--config", type=Path, default=None, metavar="FILE",
-                       help="take the rules this config runs with (default, when no DIR is "
-                            f"given: {SERVICE_CONFIG} if it exists, else the shipped rules)")
+    _add_config_arg(check, "check")
     check.add_argument("--allow-override", action="store_true",
                        help="accept redefinitions across files without '; override: NAME'")
     check.set_defaults(func=run_check)
@@ -61,9 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     test.add_argument("dirs", nargs="*", type=Path, metavar="DIR",
                       help="rule directory (default: the rules the service runs, see "
                            "--config)")
-    test.add_argument("--config", type=Path, default=None, metavar="FILE",
-                      help="test the rules this config runs with (default, when no DIR is "
-                           f"given: {SERVICE_CONFIG} if it exists, else the shipped rules)")
+    _add_config_arg(test, "test")
     test.add_argument("--allow-override", action="store_true",
                       help="accept redefinitions across files without '; override: NAME'")
     test.add_argument("--cases", nargs="+", type=Path, metavar="TOML",
@@ -98,6 +94,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     templates = sub.add_parser("templates", help="print the fact templates rules can use")
     templates.set_defaults(func=run_templates)
+
+
+def _add_config_arg(parser: argparse.ArgumentParser, verb: str) -> None:
+    parser.add_argument("--config", type=Path, default=None, metavar="FILE",
+                        help=f"{verb} the rules this config runs with (default, when no DIR "
+                             f"is given: {SERVICE_CONFIG} if it exists, else the shipped "
+                             "rules)")
 
 
 def _rules_arg(dirs: list[Path]) -> Path | list[Path]:
