@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from supervisor import lifecycle
+from supervisor.formation.spec import FormationSpec, load_formation
 
 pytest_plugins = ["vcan_plugin"]
 
@@ -35,3 +36,10 @@ def rules_copy(tmp_path: Path) -> Path:
     for f in (Path(__file__).resolve().parents[1] / "rules").glob("*.clp"):
         shutil.copy(f, d / f.name)
     return d
+
+
+@pytest.fixture
+def v3() -> FormationSpec:
+    """The shipped V of three (``supervisor/data/formations/v_3.json``)."""
+    return load_formation(Path(__file__).resolve().parents[1] / "supervisor" / "data"
+                          / "formations" / "v_3.json")

@@ -32,7 +32,7 @@ import pytest
 from supervisor.app import Supervisor
 from supervisor.config import parse_config
 from supervisor.faults import fault_signals
-from supervisor.formation.spec import FormationSpec, load_formation
+from supervisor.formation.spec import FormationSpec
 from supervisor.formation.templates import KINDS
 from supervisor.formation.turns import formation_turn_rate
 from supervisor.geodesy import LocalFrame
@@ -208,11 +208,6 @@ class Rig:
         assert len(commands) == 1, f"t={self.t:.1f}: expected one SUP_Command, got {got}"
         status = got.get("SUP_Status")
         return Frames(commands[0], status[-1] if status else None, got)
-
-
-@pytest.fixture
-def v3() -> FormationSpec:
-    return load_formation(DATA / "formations" / "v_3.json")
 
 
 @pytest.fixture

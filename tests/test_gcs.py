@@ -29,7 +29,7 @@ from test_fullpath_arbitration import (
 
 from supervisor.assembly import assemble
 from supervisor.config import ConfigProblems, parse_config
-from supervisor.formation.spec import FormationSpec, load_formation
+from supervisor.formation.spec import FormationSpec
 from supervisor.gcs import keys
 from supervisor.gcs import telemetry as tm
 from supervisor.gcs.commands import CMD_AGENT, CMD_LEADER, map_command
@@ -178,11 +178,6 @@ def test_an_absent_radio_is_one_counted_fault_retried_with_backoff_never_blockin
 
 
 # ============================================================== a real ground station
-@pytest.fixture
-def v3() -> FormationSpec:
-    return load_formation(DATA / "formations" / "v_3.json")
-
-
 class Ground:
     """The test's ground station: a pymavlink ``udpin`` connection on a free port."""
 

@@ -17,9 +17,9 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mav
 from test_fullpath_arbitration import HOME, in_formation_flight
-from test_gcs import DATA, Ground, acks, make_rig, statustexts
+from test_gcs import Ground, acks, make_rig, statustexts
 
-from supervisor.formation.spec import FormationSpec, load_formation
+from supervisor.formation.spec import FormationSpec
 from supervisor.gcs import keys
 from supervisor.gcs import mission_items as mi
 from supervisor.gcs import mission_protocol as mp
@@ -254,11 +254,6 @@ def test_route_upload_and_download_round_trip_and_a_bad_upload_keeps_the_route(
 
 
 # ===================================================== signing, timeouts, a second station
-@pytest.fixture
-def v3() -> FormationSpec:
-    return load_formation(DATA / "formations" / "v_3.json")
-
-
 def test_only_signed_uploads_and_a_stalled_upload_is_asked_again_then_cancelled(
         v3: FormationSpec, tmp_path: Path) -> None:
     key_file = tmp_path / "fleet.key"

@@ -13,9 +13,9 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mav
 from test_fullpath_arbitration import in_formation_flight
-from test_gcs import AIRCRAFT, DATA, Ground, acks, make_rig
+from test_gcs import AIRCRAFT, Ground, acks, make_rig
 
-from supervisor.formation.spec import FormationSpec, load_formation
+from supervisor.formation.spec import FormationSpec
 from supervisor.gcs import keys
 from supervisor.gcs.commands import (
     MODE_AGENT_OFF,
@@ -44,11 +44,6 @@ def test_custom_modes_map_to_operator_commands(base: float, custom: float,
     assert m.command == expected
     assert m.result == (mav.MAV_RESULT_ACCEPTED if expected else mav.MAV_RESULT_DENIED)
     assert map_command(mav.MAV_CMD_DO_SET_MODE, base, custom) == m
-
-
-@pytest.fixture
-def v3() -> FormationSpec:
-    return load_formation(DATA / "formations" / "v_3.json")
 
 
 def test_set_mode_and_command_int_take_effect_signed_and_are_refused_unsigned(

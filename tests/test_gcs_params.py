@@ -12,18 +12,13 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mav
 from test_fullpath_arbitration import in_formation_flight
-from test_gcs import AIRCRAFT, DATA, Ground, make_rig, statustexts
+from test_gcs import AIRCRAFT, Ground, make_rig, statustexts
 
 from supervisor import inflight
 from supervisor.config import parse_config
-from supervisor.formation.spec import FormationSpec, load_formation
+from supervisor.formation.spec import FormationSpec
 from supervisor.gcs import keys
 from supervisor.model import Module
-
-
-@pytest.fixture
-def v3() -> FormationSpec:
-    return load_formation(DATA / "formations" / "v_3.json")
 
 
 def test_every_setting_fits_a_mavlink_name_and_reads_the_config() -> None:
