@@ -60,7 +60,8 @@ def dispatch(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``supervisor`` command."""
     args = list(sys.argv[1:] if argv is None else argv)
-    if args[:1] == ["run"]:
+    running = args[:1] == ["run"]
+    if running:
         # Building the parser imports every subcommand (shapely, numpy, ...: seconds on a
         # slow CPU). A stop asked for meanwhile (systemd, the real-time bench) is a clean
         # exit, as it is once 'run' installs its own handlers.
@@ -75,7 +76,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "On-board mission supervisor for UAV formation flight over CAN.",
         "supervisor.cli",
         __version__,
-        only="run" if args[:1] == ["run"] else None,
+        only="run" if running else None,
     )
     return dispatch(parser, argv)
 
