@@ -302,6 +302,25 @@ class _TxState:
     counter: int = 0
 
 
+#: DBC files parsed in this process, by path, modification time and size: ``supervisor run``
+#: checks the config (the DBC included) and then builds its contract from the same file, and
+#: a parse costs a quarter of a second here, seconds on a slow board. The database is only
+#: read after loading; each Contract keeps its own receiver state.
+_parsed: dict[tuple[str, int, int], Any] = {}
+
+
+def _parse_dbc(p: Path) -> Any:
+    st = p.stat()
+    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
+    db = _parsed.get(key)
+    if db is None:
+        db = cantools.database.load_file(str(p), strict=True)
+        if len(_parsed) >= 8:
+            _parsed.pop(next(iter(_parsed)))
+        _parsed[key] = db
+    return db
+
+
 @dataclass
 class Contract:
     """The loaded DBC with receive checks and protected encoding.
@@ -354,7 +373,7 @@ class Contract:
         """Load the DBC at ``path`` (default: the shipped one)."""
         p = Path(path) if path is not None else default_dbc_path()
         try:
-            db = cantools.database.load_file(str(p), strict=True)
+            db = _parse_dbc(p)
         except FileNotFoundError as exc:
             raise ContractError(f"{p}: DBC file not found") from exc
         except Exception as exc:  # cantools raises many parser-specific types

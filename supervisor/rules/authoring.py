@@ -48,16 +48,27 @@ from supervisor.rules.facts import (
     RuleConfig,
     TickInput,
 )
+from supervisor.rules.image_cache import cache_key, has_image, store_image
 from supervisor.rules.source import RuleProblem, load_rules, new_environment, rule_files
 
 FLOAT_TOLERANCE = 1e-6
 
 
 def check_rules(rules: RulesPath, *, allow_override: bool = False) -> list[RuleProblem]:
-    """Load the rule files into a scratch environment; every problem found, in file order."""
+    """Load the rule files into a scratch environment; every problem found, in file order.
+
+    A set that checks clean is kept as a binary image (``image_cache``): the engine that
+    ``supervisor run`` builds next from the same files loads it in milliseconds instead of
+    parsing it a second time (seconds on a slow board), and a set already in the cache was
+    checked clean by an earlier parse of byte-identical files."""
+    key = cache_key(rules, allow_override)
+    if has_image(key):
+        return []
     env, router = new_environment()
     try:
-        return load_rules(env, router, rules, allow_override=allow_override).problems
+        loaded = load_rules(env, router, rules, allow_override=allow_override)
+        store_image(key, env, router, loaded)
+        return loaded.problems
     finally:
         del env
 

@@ -29,7 +29,7 @@ import clips
 
 from supervisor.rules.source import CaptureRouter, LoadResult, rule_files
 
-__all__ = ["cache_key", "clear", "load_image", "store_image"]
+__all__ = ["cache_key", "clear", "has_image", "load_image", "store_image"]
 
 #: At most this many rule sets are kept (a test run uses a handful).
 MAX_IMAGES = 32
@@ -83,6 +83,11 @@ def cache_key(rules: Path | Sequence[Path], allow_override: bool) -> str | None:
         h.update(str(path.resolve()).encode() + b"\0" + len(data).to_bytes(8, "little"))
         h.update(data)
     return h.hexdigest()
+
+
+def has_image(key: str | None) -> bool:
+    """True when a rule set is stored under ``key`` (it loaded without a problem)."""
+    return key is not None and key in _current().images
 
 
 def load_image(key: str | None) -> tuple[clips.Environment, CaptureRouter, LoadResult] | None:

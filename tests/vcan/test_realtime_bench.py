@@ -124,6 +124,13 @@ def test_the_buses_carried_the_contract_between_processes(
     assert m["radio"]["delivered"] > 0
 
 
+#: The restart test's flight: follower 3 is killed at 2 s and started again at 4 s. A
+#: ``supervisor run`` starting beside a running bench under User-Mode Linux took 15 s once
+#: and more than 32 s another time (its imports, run at a small share of the one slow CPU,
+#: are most of it; 1 s on this machine's host), so the flight leaves it 41 s to come back.
+RESTART_FLIGHT_S = 45.0
+
+
 def test_killed_supervisor_restarts_and_a_crash_is_counted(tmp_path: Path) -> None:
     """Fault ``kill_supervisor`` SIGKILLs follower 3's process and starts it again; a SIGKILL
     from outside (follower 2) is a crash: counted and reported, the bench flies on."""
@@ -131,8 +138,8 @@ def test_killed_supervisor_restarts_and_a_crash_is_counted(tmp_path: Path) -> No
         require_interface(ch)
     sc = load_scenario("v3_realtime").with_(
         fdm=UML_FDM, leader_intent="off",
-        duration_s=24.0, join_s=0.0,
-        faults=(Fault("kill_supervisor", at_s=6.0, until_s=8.0, aircraft=2),))
+        duration_s=RESTART_FLIGHT_S, join_s=0.0,
+        faults=(Fault("kill_supervisor", at_s=2.0, until_s=4.0, aircraft=2),))
     with RealtimeBench(sc, tmp_path) as bench:
         crashed: list[int] = []
 
@@ -150,13 +157,21 @@ def test_killed_supervisor_restarts_and_a_crash_is_counted(tmp_path: Path) -> No
     assert [e["kind"] for e in rt.events["3"]] == ["killed", "restarted"]
     assert [(e["kind"], e["returncode"]) for e in rt.events["2"]] == [("crash", -9)]
     assert rt.events["1"] == []
-    assert (tmp_path / "supervisor-3-restart1.log").is_file()
+    restart_log = tmp_path / "supervisor-3-restart1.log"
+    assert restart_log.is_file()
     assert rt.exit_codes["3"] == 0 and rt.exit_codes["2"] == -9
-    last = {s.aircraft: s for s in res.samples if s.t == res.samples[-1].t}
-    assert last[2].mode in ("maintain", "synchronization")  # the restarted one is back
-    assert last[1].mode == "unattended"  # the crashed one is gone
-    killed = [s for s in res.samples if s.aircraft == 2 and 7.6 <= s.t <= 8.0]
+    killed = [s for s in res.samples if s.aircraft == 2 and 3.6 <= s.t <= 4.0]
     assert killed and all(s.mode == "unattended" for s in killed)
+    back = [s.t for s in res.samples if s.aircraft == 2 and s.t > 4.0 and s.mode != "unattended"]
+    tail = restart_log.read_text(errors="replace").strip().splitlines()[-1:]
+    assert back, f"the restarted supervisor sent no heartbeat in {RESTART_FLIGHT_S - 4.0:g} s " \
+                 f"(its log ends: {tail})"
+    print(f"restarted supervisor back after {back[0] - 4.0:.1f} s")
+    last = {s.aircraft: s for s in res.samples if s.t == res.samples[-1].t}
+    # the restarted one flies on: in its slot, or keeping clear of the crashed one, whose
+    # autopilot flies on without a supervisor
+    assert last[2].mode in ("maintain", "synchronization", "collision_avoidance")
+    assert last[1].mode == "unattended"  # the crashed one is gone
     assert all(math.isfinite(s.x) for s in res.samples)
 
 
