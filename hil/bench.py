@@ -310,11 +310,14 @@ def make_autopilot(sc: Scenario, ac: Any, io: IOManager, aircraft_id: int,
                          noise_seed=f"gps-noise-{sc.seed}-{aircraft_id}")
 
 
-def apply_wind(aircraft: dict[int, Any], wind: WindField, t: float) -> None:
-    """Set the scenario's wind at ``t`` on every aircraft model (before it steps)."""
-    n, e, d = wind.at(t)
-    for ac in aircraft.values():
-        ac.set_wind(n, e, d)
+def apply_wind(aircraft: dict[int, Any], wind: WindField, t: float,
+               pos: dict[int, tuple[float, float, float]]) -> None:
+    """Set the scenario's wind at ``t`` on every aircraft model (before it steps): the
+    wind everywhere, and the shared turbulence field where each aircraft is (``pos``: local
+    east, north, up at ``t``)."""
+    for i, ac in aircraft.items():
+        p = pos.get(i)
+        ac.set_wind(*wind.at_position(t, p[0], p[1]) if p is not None else wind.at(t))
 
 
 def start_state(sc: Scenario, formation: FormationSpec, aircraft_id: int) -> LocalState:
@@ -346,7 +349,9 @@ def make_aircraft(sc: Scenario, frame: LocalFrame, state: LocalState, aircraft_i
 
         ac: Any = JSBSimAircraft(lat_deg=geo.lat_deg, lon_deg=geo.lon_deg, alt_m=geo.alt_m,
                                  heading_rad=state.course, speed_mps=sc.speed,
-                                 wind_ned_mps=sc.wind_ned, turbulence=sc.turbulence,
+                                 wind_ned_mps=sc.wind_ned,
+                                 turbulence=sc.turbulence if sc.turbulence_model == "jsbsim"
+                                 else 0.0,
                                  seed=sc.seed * 100 + aircraft_id)
     else:
         ac = PointMassAdapter(frame, state, limits)
@@ -457,6 +462,9 @@ class Bench:
         self.recorders: dict[int, tuple[can.BusABC, Any]] = {}
         check_flyable(scenario, limits)
         self.wind = WindField(scenario)
+        #: every aircraft's position (local east, north, up) at the last step, where the
+        #: turbulence field is sampled for the next one
+        self._pos: dict[int, tuple[float, float, float]] = {}
         rates = leg_turn_limits(scenario, self.formation, limits)
         try:
             for d in self.formation.drones:
@@ -605,11 +613,12 @@ class Bench:
         t = self.t
         self._faults_at(t)
         if k > 0:
-            apply_wind(self.aircraft, self.wind, t - CONTROL_DT)
+            apply_wind(self.aircraft, self.wind, t - CONTROL_DT, self._pos)
             for ac in self.aircraft.values():
                 ac.run_for(CONTROL_DT)
         truth = {i: ac.state() for i, ac in self.aircraft.items()}
         pos = {i: self._enu(s) for i, s in truth.items()}
+        self._pos = pos
         for ap in self.autopilots.values():
             ap.send_telemetry(t)
         self.radio.step(t, pos)

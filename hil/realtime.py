@@ -584,6 +584,7 @@ class RealtimeBench:
         pacer.t0 = self._t0
         wall0 = time.perf_counter()
         k, prev, done = 0, 0, 0
+        last_pos: dict[int, tuple[float, float, float]] = {}
         next_progress = 0
         while k <= steps:
             pacer.wait_for(k)
@@ -591,12 +592,13 @@ class RealtimeBench:
             t = k * CONTROL_DT
             self._faults_at(t)
             if k > prev:
-                apply_wind(self.aircraft, self.wind, prev * CONTROL_DT)
+                apply_wind(self.aircraft, self.wind, prev * CONTROL_DT, last_pos)
                 for ac in self.aircraft.values():
                     ac.run_for((k - prev) * CONTROL_DT)
             prev = k
             truth = {i: ac.state() for i, ac in self.aircraft.items()}
             pos = {i: self._enu(s) for i, s in truth.items()}
+            last_pos = pos
             for ap in self.autopilots.values():
                 ap.send_telemetry(t)
             self.radio.step(t, pos)  # polls every bus

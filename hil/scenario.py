@@ -150,6 +150,8 @@ class Scenario:
     wind_changes: tuple[WindChange, ...] = ()
     gust_speed: float = 0.0
     gust_period_s: float = 0.0
+    #: ``[wind] turbulence_model`` (:data:`TURBULENCE_MODELS`)
+    turbulence_model: str = "field"
     autopilot: AutopilotSettings = AutopilotSettings()
     #: fly the formation around a virtual leader (``[formation] virtual_leader = true``):
     #: the leader's legs become the shared mission, every aircraft a follower
@@ -183,8 +185,12 @@ _START = {"lat", "lon", "alt", "heading_deg", "speed", "start_error_m"}
 _LEADER = {"legs", "turn_rate_deg_s", "intent"}
 _LEG = {"heading_deg", "duration_s", "climb_rate", "speed", "altitude", "turn", "turn_deg"}
 _LINK = {"latency_s", "jitter_s", "loss", "range_m", "rate_hz"}
-_WIND = {"north", "east", "down", "turbulence", "from_deg", "speed", "changes", "gust_speed",
-         "gust_period_s"}
+_WIND = {"north", "east", "down", "turbulence", "turbulence_model", "from_deg", "speed", "changes",
+         "gust_speed", "gust_period_s"}
+#: ``[wind] turbulence_model``: ``field``, one frozen turbulence field in the air mass that
+#: every aircraft flies through (``hil.turbulence``); ``jsbsim``, JSBSim's Milspec turbulence,
+#: an independent random stream per aircraft (unrelated gusts 40 m apart: a stress case)
+TURBULENCE_MODELS = ("field", "jsbsim")
 _WIND_CHANGE = {"at_s", "north", "east", "from_deg", "speed", "ramp_s"}
 _AUTOPILOT = {"command_timeout_s", "on_timeout", "loiter_radius_m", "aircraft"}
 _AUTOPILOT_AC = {"id", "on_timeout"}
@@ -529,6 +535,8 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         leader_turn=turn,
         leader_intent=p.choice(leader, "intent", "leader", "on", ("on", "off", "lie")) or "on",
         wind_changes=tuple(changes), gust_speed=gust_speed, gust_period_s=gust_period,
+        turbulence_model=p.choice(wind, "turbulence_model", "wind", "field",
+                                  TURBULENCE_MODELS) or "field",
         autopilot=autopilot, virtual_leader=virtual,
         mission_file=mission_file, area_file=area_file, swath_m=swath_m,
         operator=_operator_events(p, data.get("operator")),

@@ -5,8 +5,11 @@ over ``ramp_s`` from whatever the wind was at ``at_s`` to the new value; gusts a
 discrete "1 - cos" gusts (the shape of MIL-F-8785C's discrete gust) of peak ``gust_speed``
 lasting ``gust_period_s`` each, at random times and in random horizontal directions drawn
 from the scenario seed, with quiet gaps of one to three gust lengths between them. The
-wind is the same everywhere (the formation spans a few hundred metres); JSBSim adds its
-own turbulence on top. Deterministic: the same scenario gives the same wind history.
+mean wind and the gusts are the same everywhere (the formation spans a few hundred metres);
+turbulence is on top: with ``turbulence_model = "field"`` one frozen field drifting with the
+air (``hil.turbulence``), sampled where each aircraft is (:meth:`WindField.at_position`);
+with ``"jsbsim"`` JSBSim's own, per aircraft. Deterministic: the same scenario gives the
+same wind history.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import random
 from dataclasses import dataclass
 
 from hil.scenario import Scenario
+from hil.turbulence import TurbulenceField
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,6 +48,10 @@ class WindField:
                 self.gusts.append(Gust(t, sc.gust_period_s, sc.gust_speed * math.cos(a),
                                        sc.gust_speed * math.sin(a)))
                 t += sc.gust_period_s * (1.0 + rng.uniform(1.0, 3.0))
+        self.turbulence: TurbulenceField | None = None
+        if sc.turbulence > 0.0 and sc.turbulence_model == "field":
+            self.turbulence = TurbulenceField.milspec(
+                sc.turbulence, math.hypot(self.steady[0], self.steady[1]), sc.alt, sc.seed)
 
     def mean_at(self, t: float) -> tuple[float, float]:
         """The steady wind (north, east) at ``t``, with the scheduled changes ramped in."""
@@ -65,3 +73,15 @@ class WindField:
             elif g.t0 > t:
                 break
         return n, e, self.steady[2]
+
+    def at_position(self, t: float, east: float, north: float) -> tuple[float, float, float]:
+        """The wind (north, east, down) at ``t`` where an aircraft is (local east, north):
+        :meth:`at` plus the turbulence field there. Calls must come in time order (the
+        field drifts with the mean wind)."""
+        n, e, d = self.at(t)
+        if self.turbulence is None:
+            return n, e, d
+        mn, me = self.mean_at(t)
+        self.turbulence.drift(t, mn, me)
+        tn, te, td = self.turbulence.at(east, north)
+        return n + tn, e + te, d + td

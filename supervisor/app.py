@@ -359,7 +359,9 @@ class Supervisor:
         self._apply_bookkeeping(decision)
 
         # 3. the command
-        cmd = self._air_command(self._command(decision, proposals, own_now, leader), wind)
+        cmd = self._air_command(self._command(decision, proposals, own_now, leader), wind,
+                                in_air_mass=decision.module == Module.FORMATION
+                                and self.controller.flies_in_air_mass)
         if "telemetry_stale" in faults or not self.agent_enabled:
             cmd = Command.release()
         self.io.send("SUP_Command", cmdlib.command_values(cmd))
@@ -651,13 +653,24 @@ class Supervisor:
                 speed = min(max(speed, lo), hi)
         return replace(nav, heading=heading, speed=speed)
 
-    def _air_command(self, cmd: Command, wind: Wind | None) -> Command:
+    def _air_command(self, cmd: Command, wind: Wind | None, *,
+                     in_air_mass: bool = False) -> Command:
         """The modules' ground course and ground speed as the autopilot's true heading and
         airspeed, through the wind estimate ``wind`` (``supervisor.wind``); as they are in
-        still air or before the estimate has settled."""
+        still air or before the estimate has settled.
+
+        ``in_air_mass``: the command is a follower's slot keeping, whose ground velocity
+        already carries the gust it and its leader fly in (the predictive follower
+        dead-reckons the leader with it); converted through the recent wind (mean and gust)
+        it is flown as meant, where the slow mean would make the follower fight a gust the
+        leader rides. A leader's route, avoidance and the failsafes keep the mean wind: their
+        aircraft ride the gusts, as its autopilot's airspeed hold does, which is what the
+        followers' dead reckoning assumes of a leader."""
         if not cmd.in_control or cmd.heading is None or wind is None:
             return cmd
         own = self.state.own
+        if in_air_mass:
+            wind = wind.recent()
         heading, speed = air_targets(cmd.heading, cmd.speed, wind, self.config.limits,
                                      own.airspeed if own is not None else None)
         return Command(heading, cmd.altitude, speed, cmd.in_control)

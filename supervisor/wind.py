@@ -24,14 +24,25 @@ from supervisor.navigation.guidance import clamp_speed
 
 @dataclass(frozen=True, slots=True)
 class Wind:
-    """Wind velocity (m/s, the direction the air moves to: east and north components)."""
+    """Wind velocity (m/s, the direction the air moves to: east and north components).
+
+    ``gust_east`` and ``gust_north`` are how far the last seconds' wind differs from that
+    mean (:class:`WindEstimator`'s fast filter less its slow one): a formation's aircraft fly
+    in the same air, so a gust the follower meets now is, about, one its leader met too,
+    after the leader's last report (:mod:`supervisor.formation.predictive`)."""
 
     east: float
     north: float
+    gust_east: float = 0.0
+    gust_north: float = 0.0
 
     @property
     def speed(self) -> float:
         return math.hypot(self.east, self.north)
+
+    def recent(self) -> Wind:
+        """The wind of the last seconds: the mean with the gust in it (no gust left over)."""
+        return Wind(self.east + self.gust_east, self.north + self.gust_north)
 
     def along_right(self, course: float) -> tuple[float, float]:
         """The wind's components (m/s) along ``course`` and to its right."""
@@ -43,19 +54,28 @@ class WindEstimator:
     """Wind from successive own samples: ``ground velocity - airspeed * heading vector``.
 
     First-order filtered with time constant ``tau_s`` (the estimate follows the real wind,
-    not the gusts and the sideslip of each manoeuvre). No estimate until ``settle_s`` of
-    valid samples have been taken; samples with a non-finite value or an airspeed below
-    ``min_airspeed`` (on the ground, sensor fault) are skipped and counted, and a gap longer
-    than ``max_gap_s`` starts the estimate again. Implausible winds (above ``max_wind``) are
-    rejected: a wrong heading or airspeed must not steer the aircraft.
+    not the gusts and the sideslip of each manoeuvre), and again with ``gust_tau_s`` for the
+    gust: the fast filter less the slow one (:attr:`Wind.gust_east`), held while the heading
+    turns faster than ``gust_max_turn_rate``. No estimate until
+    ``settle_s`` of valid samples have been taken; samples with a non-finite value or an
+    airspeed below ``min_airspeed`` (on the ground, sensor fault) are skipped and counted,
+    and a gap longer than ``max_gap_s`` starts the estimate again. Implausible winds (above
+    ``max_wind``) are rejected: a wrong heading or airspeed must not steer the aircraft.
     """
 
     def __init__(self, *, tau_s: float = 10.0, settle_s: float = 3.0, min_airspeed: float = 5.0,
-                 max_wind: float = 25.0, max_gap_s: float = 5.0) -> None:
+                 max_wind: float = 25.0, max_gap_s: float = 5.0,
+                 gust_tau_s: float = 1.0, gust_max_turn_rate: float = math.radians(1.5)
+                 ) -> None:
         if not (tau_s > 0.0 and settle_s >= 0.0 and min_airspeed > 0.0 and max_wind > 0.0
-                and max_gap_s > 0.0):
+                and max_gap_s > 0.0 and gust_tau_s > 0.0 and gust_max_turn_rate > 0.0):
             raise ValueError("wind estimator parameters must be positive")
         self.tau_s = tau_s
+        self.gust_tau_s = gust_tau_s
+        self.gust_max_turn_rate = gust_max_turn_rate
+        self._fe = self._fn = 0.0
+        self._heading: float | None = None
+        self._turn_rate = 0.0  # the heading's rate, filtered over gust_tau_s
         self.settle_s = settle_s
         self.min_airspeed = min_airspeed
         self.max_wind = max_wind
@@ -67,6 +87,9 @@ class WindEstimator:
 
     def reset(self) -> None:
         self._e = self._n = 0.0
+        self._fe = self._fn = 0.0
+        self._heading = None
+        self._turn_rate = 0.0
         self._t = None
         self._valid_for = 0.0
 
@@ -84,19 +107,35 @@ class WindEstimator:
             return
         if self._t is None or t - self._t > self.max_gap_s or t < self._t:
             self._e, self._n, self._valid_for = we, wn, 0.0
+            self._fe, self._fn = we, wn
+            self._turn_rate = 0.0
         else:
             dt = t - self._t
+            gust = (self._fe - self._e, self._fn - self._n)
             a = dt / (self.tau_s + dt)
             self._e += a * (we - self._e)
             self._n += a * (wn - self._n)
+            a = dt / (self.gust_tau_s + dt)
+            if self._heading is not None and dt > 0.0:
+                rate = math.remainder(heading - self._heading, 2.0 * math.pi) / dt
+                self._turn_rate += a * (rate - self._turn_rate)
+            if abs(self._turn_rate) > self.gust_max_turn_rate:
+                # Turning, the triangle's samples carry the sideslip and the lag between
+                # the GPS course and the heading (a rotating error of about a metre per
+                # second in a formation turn): the gust is held as it was before the turn.
+                self._fe, self._fn = self._e + gust[0], self._n + gust[1]
+            else:
+                self._fe += a * (we - self._fe)
+                self._fn += a * (wn - self._fn)
             self._valid_for += dt
         self._t = t
+        self._heading = heading
 
     def wind(self, now: float) -> Wind | None:
         """The estimate at ``now``, or None before it settled or after a gap."""
         if self._t is None or self._valid_for < self.settle_s or now - self._t > self.max_gap_s:
             return None
-        return Wind(self._e, self._n)
+        return Wind(self._e, self._n, self._fe - self._e, self._fn - self._n)
 
 
 def air_targets(course: float, ground_speed: float | None, wind: Wind | None,

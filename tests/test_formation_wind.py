@@ -138,3 +138,33 @@ def test_formation_turn_rate_in_wind_keeps_the_slots_margins_at_every_heading() 
     assert formation_turn_rate([v3.slot_geometry("2")], LIM, 20.0, wind_speed=20.0) == 0.0
     with pytest.raises(ValueError):
         formation_turn_rate([], LIM, 20.0, wind_speed=-1.0)
+
+
+def test_predictive_moves_the_dead_reckoned_leader_with_the_gust_it_meets() -> None:
+    """A gust after the leader's last report is in no report yet; the follower, in the same
+    air, carries the leader with the gust it meets itself (velocity and drift since the
+    report); without a gust history, or with ``gust_dead_reckoning`` off, it does not."""
+    from supervisor.formation.predictive import PredictiveParams
+
+    lead = LocalState(0.0, 0.0, 100.0, 20.0, 0.0, 0.0, 0.0)  # reported at t = 0
+    own = behind_slot(lead.predict(1.5), 0.0)
+
+    def estimate(gusty: bool, **params: object) -> LocalState:
+        ctrl = PredictiveController(LIM, PredictiveParams(**params))  # type: ignore[arg-type]
+        for k in range(16):  # the follower's ticks, 0 .. 1.5 s; the gust starts at 0.5 s
+            t = 0.1 * k
+            g = 2.0 if gusty and t >= 0.5 else 0.0
+            ctrl.update(own, lead, SLOT, t, wind=Wind(0.0, 0.0, gust_east=g))
+        est = ctrl.leader_estimate(1.5)
+        assert est is not None
+        return est
+
+    calm = estimate(False)
+    assert (calm.x, calm.y) == pytest.approx((0.0, 30.0))
+    gust = estimate(True)
+    ve = gust.ground_speed * math.sin(gust.course)
+    assert ve == pytest.approx(2.0, abs=1e-6)  # the leader drifts with the air
+    assert gust.x == pytest.approx(2.0, abs=0.15)  # 2 m/s for the 1 s since the gust
+    assert gust.y == pytest.approx(30.0, abs=1e-6)
+    off = estimate(True, gust_dead_reckoning=False)
+    assert (off.x, off.y) == pytest.approx((0.0, 30.0))

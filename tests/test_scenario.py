@@ -353,3 +353,15 @@ def test_a_formation_the_bench_cannot_fly_is_refused(tmp_path: Path) -> None:
     f.write_text('{"name": "bad", "drones": []}')
     probs = _problems(tmp_path, f'[formation]\nfile = "{f}"\n' + _LEG1)
     assert len(probs) == 1 and probs[0].startswith("formation.file: "), probs
+
+
+def test_turbulence_model_is_field_by_default_and_checked(tmp_path: Path) -> None:
+    base = ('name = "t"\n[formation]\ntemplate = "v"\ncount = 3\n'
+            '[leader]\nlegs = [{ heading_deg = 0.0, duration_s = 60.0 }]\n')
+    p = tmp_path / "t.toml"
+    p.write_text(base + "[wind]\nspeed = 8\nfrom_deg = 270\nturbulence = 1\n")
+    assert load_scenario(p).turbulence_model == "field"
+    p.write_text(base + '[wind]\nturbulence = 1\nturbulence_model = "jsbsim"\n')
+    assert load_scenario(p).turbulence_model == "jsbsim"
+    probs = _problems(tmp_path, base + '[wind]\nturbulence_model = "dryden"\n')
+    assert probs == ["wind.turbulence_model: 'dryden' is not one of field, jsbsim"]

@@ -97,3 +97,22 @@ def test_ground_speed_bounds_are_the_airspeed_range_over_the_ground() -> None:
         assert math.isclose(air_targets(course, hi, w, lim)[1], lim.max_speed, abs_tol=1e-9)
     # a wind stronger than the airframe: never a negative ground speed
     assert ground_speed_bounds(0.0, Wind(0.0, -30.0), lim) == (0.0, 0.0)
+
+
+def test_estimator_separates_a_gust_from_the_mean_wind() -> None:
+    est = WindEstimator(tau_s=10.0, settle_s=1.0, gust_tau_s=1.0)
+    heading = 0.0
+    for k in range(301):  # 30 s in a steady 5 m/s easterly flow
+        gs, course = _ground(heading, 20.0, Wind(5.0, 0.0))
+        est.update(0.1 * k, gs, course, 20.0, heading)
+    w = est.wind(30.0)
+    assert w is not None and w.gust_east == pytest.approx(0.0, abs=0.05)
+    assert w.recent().east == pytest.approx(5.0, abs=0.05)
+    for k in range(301, 331):  # a 3 m/s gust toward the north, for 3 s
+        gs, course = _ground(heading, 20.0, Wind(5.0, 3.0))
+        est.update(0.1 * k, gs, course, 20.0, heading)
+    w = est.wind(33.0)
+    assert w is not None
+    assert w.north < 1.0  # the mean barely moved
+    assert w.recent().north == pytest.approx(3.0, abs=0.3)  # the recent wind has the gust
+    assert w.gust_north == pytest.approx(w.recent().north - w.north)

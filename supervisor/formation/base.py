@@ -87,6 +87,13 @@ class FormationController(ABC):
         validate_limits(limits)
         self.limits = limits
 
+    @property
+    def flies_in_air_mass(self) -> bool:
+        """Whether the proposals' ground velocity carries the gust this aircraft meets (the
+        leader dead-reckoned with it): the supervisor then flies them through the recent
+        wind, gust included, not the mean (``Supervisor._air_command``)."""
+        return False
+
     def set_intent(self, path: AnnouncedPath | None) -> None:  # noqa: B027 (optional hook)
         """The leader's announced path (:mod:`supervisor.formation.intent`) for the next
         ``update``, None when none is believed; ignored by algorithms that use none."""

@@ -42,6 +42,8 @@ unattended without a usable leader.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
+from collections import deque
 from dataclasses import dataclass, replace
 
 from supervisor.formation.base import (
@@ -88,6 +90,7 @@ class PredictiveParams:
     turn_rate_tau_s: float = 0.2
     turn_extrapolation_s: float = 5.0
     intent_lead_s: float = 0.5
+    gust_dead_reckoning: bool = True
     intent_max_offset_m: float = 3.0
     stale_after_s: float = 2.0
     lost_after_s: float = 10.0
@@ -132,13 +135,20 @@ class PredictiveController(FormationController):
         self._last: LocalState | None = None
         self._turn_rate = 0.0
         self._wind: Wind | None = None
+        #: the gust this aircraft met, (time, east, north), over the last lost_after_s
+        self._gusts: deque[tuple[float, float, float]] = deque()
         self._mode = Mode.UNATTENDED
         self._path: AnnouncedPath | None = None
+
+    @property
+    def flies_in_air_mass(self) -> bool:
+        return self.params.gust_dead_reckoning
 
     def reset(self) -> None:
         self._last = None
         self._turn_rate = 0.0
         self._wind = None
+        self._gusts.clear()
         self._mode = Mode.UNATTENDED
         self._path = None
 
@@ -231,7 +241,51 @@ class PredictiveController(FormationController):
             # never further than intent_max_offset_m from what the reports say
             s = within(replace(path.state_at(now, wind), vertical_speed=base.vertical_speed),
                        s, p.intent_max_offset_m)
+        if p.gust_dead_reckoning:
+            s = self._with_gust(s, base.t, now)
         return s, s.turn_rate
+
+    def _record_gust(self, now: float, wind: Wind | None) -> None:
+        gusts = self._gusts
+        if wind is None or not (math.isfinite(wind.gust_east) and math.isfinite(wind.gust_north)):
+            gusts.clear()  # no estimate: no gust history to trust
+            return
+        if gusts and now <= gusts[-1][0]:
+            return
+        gusts.append((now, wind.gust_east, wind.gust_north))
+        while gusts and gusts[0][0] < now - self.params.lost_after_s:
+            gusts.popleft()
+
+    def _with_gust(self, s: LocalState, t_report: float, now: float) -> LocalState:
+        """``s`` (the leader dead-reckoned from its report at ``t_report`` with the ground
+        velocity it reported) moved with the gust this aircraft met since: the leader flies
+        in the same air, and a gust that came after its report is in no report yet. The
+        velocity gains the gust's change since the report, the position its integral.
+        Without a gust history covering the report time, ``s`` as it is."""
+        gusts = self._gusts
+        if len(gusts) < 2 or not gusts[0][0] <= t_report < now:
+            return s
+        times = [g[0] for g in gusts]
+        i = bisect_right(times, t_report)  # gusts[i - 1] <= t_report < gusts[i]
+        t0, e0, n0 = gusts[i - 1]
+        t1, e1, n1 = gusts[i] if i < len(gusts) else gusts[-1]
+        f = (t_report - t0) / (t1 - t0) if t1 > t0 else 0.0
+        ge, gn = e0 + f * (e1 - e0), n0 + f * (n1 - n0)  # the gust at the report
+        # integral of (gust - gust at report) from the report to the last sample
+        ie = in_ = 0.0
+        pt, pe, pn = t_report, ge, gn
+        for t, e, n in list(gusts)[i:]:
+            ie += 0.5 * (pe + e - 2.0 * ge) * (t - pt)
+            in_ += 0.5 * (pn + n - 2.0 * gn) * (t - pt)
+            pt, pe, pn = t, e, n
+        de, dn = pe - ge, pn - gn
+        ie += de * max(now - pt, 0.0)
+        in_ += dn * max(now - pt, 0.0)
+        vx = s.ground_speed * math.sin(s.course) + de
+        vy = s.ground_speed * math.cos(s.course) + dn
+        v = math.hypot(vx, vy)
+        return replace(s, x=s.x + ie, y=s.y + in_, ground_speed=v,
+                       course=wrap_2pi(math.atan2(vx, vy)) if v > 1e-6 else s.course)
 
     def leader_estimate(self, now: float) -> LocalState | None:
         if self._last is None or not math.isfinite(now) or now - self._last.t > \
@@ -250,6 +304,7 @@ class PredictiveController(FormationController):
         if leader is None:
             self._mode = Mode.UNATTENDED
             return no_targets(Mode.UNATTENDED, "no leader data")
+        self._record_gust(now, wind)
         if state_is_finite(leader):
             self._ingest(leader, wind)
         if self._last is None:
