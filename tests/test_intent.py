@@ -130,8 +130,12 @@ def test_a_leader_that_announced_a_turn_and_flew_straight_is_distrusted() -> Non
     _feed(tr, lambda t: 0.0, _intent, 12.0)
     assert tr.counters["intent_contradicted"] == 1
     assert tr.distrusted(1, 12.1)
-    tr = IntentTracker()  # turning the other way: caught as soon as the turn shows
+    # turning the other way: caught about a second after the turn shows (its heading has
+    # then gone the wrong way by more than 1 deg/s over the check window)
+    tr = IntentTracker()
     _feed(tr, lambda t: -_honest_course(t), _intent, 3.6)
+    assert tr.counters["intent_contradicted"] == 0
+    _feed(tr, lambda t: -_honest_course(t), _intent, 4.4)
     assert tr.counters["intent_contradicted"] == 1
     assert tr.distrusted(1, 12.1)
     last = LocalState(0.0, 240.0, 300.0, 20.0, 0.0, 0.0, 12.0)

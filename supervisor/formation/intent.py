@@ -235,13 +235,14 @@ class IntentParams:
     seconds before it (the oldest in the window); the path must be within ``course_tol`` of
     its course and ``position_tol`` plus ``position_tol_per_s`` per second of prediction of
     its position; once an announced turn should show (``lag_s`` after its start) the
-    state's turn rate must not turn the other way faster than ``wrong_way_rate``, nor,
-    ``check_after_s`` later and before the turn's end, at less than ``min_rate_fraction``
-    of the announced rate. ``distrust_s``: how long a sender that contradicted its intent is
-    not believed. ``use_before_s``, ``settle_lags``: a path is handed out only from this long
-    before its turn starts until ``settle_lags`` lags after its command ended: straight on,
-    the states alone are as good (their filtered turn rate follows the small wobbles a
-    straight path has not).
+    state's air heading, over the window since that pair, must not have turned the other
+    way by more than ``wrong_way_rate`` times its length, nor, ``check_after_s`` later and
+    before the turn's end, by less than ``min_rate_fraction`` of what the announced path
+    turns over the same window (once that is at least ``min_check_turn``). ``distrust_s``:
+    how long a sender that contradicted its intent is not believed. ``use_before_s``,
+    ``settle_lags``: a path is handed out only from this long before its turn starts until
+    ``settle_lags`` lags after its command ended: straight on, the states alone are as good
+    (their filtered turn rate follows the small wobbles a straight path has not).
     """
 
     lag_s: float = 1.0
@@ -254,6 +255,7 @@ class IntentParams:
     distrust_s: float = 60.0
     wrong_way_rate: float = math.radians(1.0)
     min_rate_fraction: float = 0.2
+    min_check_turn: float = math.radians(4.0)
     use_before_s: float = 2.0
     settle_lags: float = 3.0
 
@@ -351,19 +353,28 @@ class IntentTracker:
         q = self.params
         s0, intent = ref
         turn = intent.turn
-        if turn is not None and state.t > turn.t_start + q.lag_s:
-            # the turn should show by now: in its direction, and at a good part of its rate
-            seg = _lagged_turn(s0, intent, wind, q.lag_s)
-            turning = seg is not None and state.t < seg.t_end
-            rate = state.turn_rate * math.copysign(1.0, turn.rate)
-            if rate < -q.wrong_way_rate:
-                return (f"turning {'left' if turn.rate > 0 else 'right'} at "
-                        f"{math.degrees(abs(state.turn_rate)):.1f} deg/s, announced "
+        seg = _lagged_turn(s0, intent, wind, q.lag_s) if turn is not None else None
+        dt = state.t - s0.t
+        if turn is not None and seg is not None and dt > 0.0 and \
+                state.t > turn.t_start + q.lag_s:
+            # The turn should show by now: in its direction, and by a good part of what the
+            # announced path turns over the same seconds. Judged on the air heading's change
+            # over the whole window (seconds), not the reported instantaneous course rate:
+            # in wind the course turns slower downwind than the heading the leader banks
+            # for, and turbulence swings the course rate by degrees per second either way.
+            sign = math.copysign(1.0, turn.rate)
+            a = max(s0.t, seg.t0)
+            expected = seg.turned(a, state.t) * sign if state.t > a else 0.0
+            measured = wrap_pi(_heading(state, wind) - _heading(s0, wind)) * sign
+            if measured < -q.wrong_way_rate * dt and expected > q.wrong_way_rate * dt:
+                return (f"turned {'left' if turn.rate > 0 else 'right'} "
+                        f"{math.degrees(abs(measured)):.1f} deg in {dt:.1f} s, announced "
                         f"{'right' if turn.rate > 0 else 'left'}")
-            if turning and state.t > turn.t_start + q.lag_s + q.check_after_s \
-                    and rate < q.min_rate_fraction * abs(turn.rate):
-                return (f"turning at {math.degrees(state.turn_rate):.1f} deg/s, announced "
-                        f"{math.degrees(turn.rate):.1f} deg/s")
+            if state.t < seg.t_end and state.t > turn.t_start + q.lag_s + q.check_after_s \
+                    and expected > q.min_check_turn and \
+                    measured < q.min_rate_fraction * expected:
+                return (f"turned {math.degrees(measured * sign):.1f} deg in {dt:.1f} s, "
+                        f"announced {math.degrees(expected * sign):.1f} deg")
         pred = fly_announced(s0, intent, state.t, wind, q.lag_s)
         dc = abs(wrap_pi(pred.course - state.course))
         dt = state.t - s0.t
