@@ -93,7 +93,7 @@ MODULES = {0: "NONE", 1: "FORMATION", 2: "COLLISION_AVOIDANCE", 3: "NAVIGATION",
 FMODES = {0: "UNATTENDED", 1: "SYNCHRONIZATION", 2: "MAINTAIN", 3: "COLLISION_AVOIDANCE",
           4: "NAVIGATION", 5: "FAILSAFE"}
 OPS = {0: "NONE", 1: "AGENT_ON", 2: "AGENT_OFF", 3: "RETURN_HOME", 4: "CHANGE_FORMATION",
-       5: "CHANGE_LEADER", 6: "RESUME"}
+       5: "CHANGE_LEADER", 6: "RESUME", 7: "LOITER_HERE"}
 
 #: The supervisor's faults in SUP_Status, one 1-bit signal each from bit 24 in this order
 #: (the bits of the former 16-bit FaultBits, so the payload is unchanged). The supervisor
@@ -127,7 +127,9 @@ def build() -> Database:
     sup, ap, radio = ["SUP"], ["AP"], ["RADIO"]
     messages = [
         msg(0x070, "GND_OperatorCommand", ["RADIO"], e2e(sup) + [
-            sig("Command", 12, 4, lo=0, hi=6, choices=OPS, receivers=sup),
+            sig("Command", 12, 4, lo=0, hi=7, choices=OPS, receivers=sup,
+                comment="What the operator asks; LOITER_HERE: circle the aircraft's position "
+                "when taken, at its altitude, until RESUME"),
             sig("TargetAircraft", 16, 8, lo=0, hi=255, comment="Aircraft id, 255 = all",
                 receivers=sup),
             sig("Argument", 24, 8, lo=0, hi=255,

@@ -23,7 +23,7 @@ ROLES = ("none", "leader", "follower")
 #: The operator commands the rules know (``rules/README.md``); the DBC's ``NONE`` is no
 #: command.
 OPERATOR_COMMANDS = ("agent-on", "agent-off", "return-home", "change-formation",
-                     "change-leader", "resume")
+                     "change-leader", "resume", "loiter-here")
 
 
 @dataclass(frozen=True)

@@ -16,8 +16,8 @@ Test cases live in ``DIR/tests/*.toml``. A file holds ``[[case]]`` tables::
 its ``at`` sets ``now``, and its ``expect`` (optional) is checked after that tick. ``expect``
 keys are :class:`~supervisor.rules.decision.Decision` fields (``module``, ``mode``,
 ``in_control``, ``action``, ``weights``, ``heading``, ``new_leader_id``, ``formation_index``,
-``rank_first``, ``agent_enabled``, ``fallback``, ``rule``, ``mode_times``), plus
-``reason_contains`` and ``leader_reason_contains``.
+``rank_first``, ``agent_enabled``, ``loiter_seq``, ``fallback``, ``rule``, ``mode_times``),
+plus ``reason_contains`` and ``leader_reason_contains``.
 
 Each case runs on a fresh engine, so cases do not leak state into each other. The runner also
 watches which rules fired: a rule no case fires is reported, so every rule has cases.
@@ -306,7 +306,7 @@ def tick_input(given: Mapping[str, Any]) -> TickInput:
 
 _EXPECT_KEYS = {"module", "mode", "in_control", "action", "weights", "heading", "altitude",
                 "speed", "new_leader_id", "formation_index", "rank_first", "agent_enabled",
-                "fallback",
+                "loiter_seq", "fallback",
                 "rule", "mode_times", "reason_contains", "leader_reason_contains", "priority"}
 
 
@@ -340,7 +340,7 @@ def compare(decision: Decision, expect: Mapping[str, Any]) -> list[str]:
                     out.append(f"mode_times[{m}]: expected {t}, got {got_map.get(m, 0.0)}")
             continue
         if want == "none" and key in ("new_leader_id", "formation_index", "rank_first",
-                                      "heading", "altitude", "speed"):
+                                      "loiter_seq", "heading", "altitude", "speed"):
             want = None
         if isinstance(got, float) and isinstance(want, int | float) and not isinstance(
                 want, bool):

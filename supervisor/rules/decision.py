@@ -10,6 +10,10 @@ The command encoder turns a :class:`Decision` into ``SUP_Command``:
 * ``new_leader_id`` / ``formation_index`` are one-tick requests (succession, operator);
   ``leader_reason`` says why the leader changes (logged); ``rank_first`` re-ranks the
   succession list (the operator's change-leader: that aircraft becomes rank 0);
+* ``loiter_seq`` is the ``seq`` of the operator's loiter here in force (the rules'
+  ``operator-loiter`` fact; None: none): the host captures the loiter centre once per
+  command and keeps it while this stays the same, whatever wins meanwhile; the claim
+  that flies it has ``action`` ``loiter_here``;
 * ``fallback`` True means the rules failed this tick and :func:`safe_default` decided.
 """
 
@@ -21,7 +25,7 @@ from dataclasses import dataclass, field
 from supervisor.model import Mode, Module, Zone
 from supervisor.rules.facts import TickInput
 
-ACTIONS = ("none", "hold_heading", "loiter", "return_home", "release")
+ACTIONS = ("none", "hold_heading", "loiter", "return_home", "release", "loiter_here")
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,6 +45,7 @@ class Decision:
     rank_first: int | None = None
     leader_reason: str = ""
     agent_enabled: bool = True
+    loiter_seq: int | None = None
     fallback: bool = False
     reason: str = ""
     rule: str = ""

@@ -15,8 +15,8 @@ Each tick:
 3. the engine runs at most ``run_limit`` rule firings;
 4. CLIPS's error output is checked (``env.run()`` does not raise when an action fails,
    clipspy issue 48), and a run that used the whole limit counts as "did not settle";
-5. the ``decision`` fact, ``request`` facts, ``mode-time`` facts and the ``agent`` fact are
-   read; requests and left-over operator commands are retracted (nothing asserted by the
+5. the ``decision`` fact, ``request`` facts, ``mode-time`` facts, the ``agent`` and the
+   ``operator-loiter`` fact are read; requests and left-over operator commands are retracted (nothing asserted by the
    host outlives its tick, so memory does not grow).
 
 On a runtime error, an unsettled run or no decision, the tick's decision is
@@ -526,6 +526,10 @@ class RuleEngine:
         agent_enabled = True
         for _, f in _rows(s, "agent"):
             agent_enabled = str(f["enabled"]) == "TRUE"
+        loiter_seq: int | None = None
+        for _, f in _rows(s, "operator-loiter"):
+            if str(f["active"]) == "TRUE":
+                loiter_seq = int(f["seq"])
         mode_times: dict[Mode, float] = {}
         for _, f in _rows(s, "mode-time"):
             try:
@@ -545,7 +549,8 @@ class RuleEngine:
                 rank_first = int(f["value"])
             else:
                 formation = int(f["value"])
-        extra: dict[str, Any] = {"rank_first": rank_first, "leader_reason": why}
+        extra: dict[str, Any] = {"rank_first": rank_first, "leader_reason": why,
+                                 "loiter_seq": loiter_seq}
         if fault is None:
             decisions = [f for _, f in _rows(s, "decision")]
             if not decisions:
@@ -561,7 +566,8 @@ class RuleEngine:
                 d = max(decisions, key=lambda d: int(d["priority"]))
                 self.last_fault = None
                 decided = _decision(d, agent_enabled, new_leader, formation, mode_times)
-                return replace(decided, **extra) if rank_first is not None or why else decided
+                return replace(decided, **extra) \
+                    if rank_first is not None or why or loiter_seq is not None else decided
         self.faults.fallbacks += 1
         self.last_fault = fault
         self._log_once(logging.ERROR, fault, fault + "; using the safe default decision")

@@ -11,8 +11,9 @@ Three kinds of fact:
   ``leader``, ``peer``, ``heard``, ``link``, ``proposal``, ``succession``,
   ``operator-command``);
 * **state** facts persist across ticks, are created by the rules' ``deffacts`` and changed
-  only by rules (``agent``, ``leader-failsafe``, ``return-home``, ``leadership``,
-  ``mode-time``, ``mode-clock``); they are carried over when the rules are reloaded;
+  only by rules (``agent``, ``leader-failsafe``, ``return-home``, ``operator-loiter``,
+  ``leadership``, ``mode-time``, ``mode-clock``); they are carried over when the rules are
+  reloaded;
 * **output** facts are what the host reads back (``claim``, ``decision``, ``request``).
 
 CLIPS cannot read NaN or infinity back, and a NaN compared in a rule is neither above nor below
@@ -47,6 +48,7 @@ OPERATOR_COMMANDS = (
     "resume",
     "change-formation",
     "change-leader",
+    "loiter-here",
 )
 
 #: The slots of a claim and of the decision copied from the winning claim (one list, so
@@ -59,7 +61,8 @@ _DECISION_SLOTS = r"""  (slot priority (type INTEGER))
     (allowed-symbols unattended synchronization maintain collision_avoidance navigation
                      failsafe))
   (slot in-control (type SYMBOL) (allowed-symbols TRUE FALSE))
-  (slot action (type SYMBOL) (allowed-symbols none hold_heading loiter return_home release)
+  (slot action (type SYMBOL) (allowed-symbols none hold_heading loiter return_home release
+                                                 loiter_here)
     (default none))
   (slot w-formation (type FLOAT) (default 0.0))
   (slot w-collision-avoidance (type FLOAT) (default 0.0))
@@ -155,6 +158,11 @@ HOST_TEMPLATES = r"""
   (slot cause (type STRING) (default ""))
   (slot since (type FLOAT) (default 0.0)))
 
+(deftemplate operator-loiter "The operator's loiter here, in force until resume."
+  (slot active (type SYMBOL) (allowed-symbols TRUE FALSE) (default FALSE))
+  (slot seq (type INTEGER) (default 0))   ; the command's seq: a new command re-centres
+  (slot since (type FLOAT) (default 0.0)))
+
 (deftemplate leadership "Succession bookkeeping."
   (slot lost-leader (type INTEGER SYMBOL) (allowed-symbols nil) (default nil))
   (slot elected (type INTEGER SYMBOL) (allowed-symbols nil) (default nil)))
@@ -184,8 +192,8 @@ INPUT_TEMPLATES = (
     "clock", "config", "own", "leader", "peer", "heard", "link", "proposal", "succession",
     "operator-command",
 )
-STATE_TEMPLATES = ("agent", "leader-failsafe", "return-home", "leadership", "mode-time",
-                   "mode-clock")
+STATE_TEMPLATES = ("agent", "leader-failsafe", "return-home", "operator-loiter", "leadership",
+                   "mode-time", "mode-clock")
 OUTPUT_TEMPLATES = ("claim", "decision", "request")
 HOST_TEMPLATE_NAMES = frozenset(INPUT_TEMPLATES + STATE_TEMPLATES + OUTPUT_TEMPLATES)
 
@@ -302,12 +310,16 @@ class LinkFacts:
 class OperatorCommand:
     """A command from the ground station, received this tick.
 
-    ``seq`` identifies the command so a retransmission is acted on once.
+    ``seq`` identifies the command so a retransmission is acted on once. ``center`` is for
+    the host only, never asserted: the centre (local east, north, m) a ground station gave
+    a ``loiter-here`` (already checked inside the geofence); None: where the aircraft is
+    when the rules take the command.
     """
 
     seq: int
     command: str
     argument: int | float | None = None
+    center: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True, slots=True)
