@@ -66,7 +66,7 @@ from supervisor.model import (
 )
 from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
-from supervisor.navigation.guidance import clamp_speed
+from supervisor.navigation.guidance import clamp_speed, loiter_radius
 from supervisor.navigation.plan import Home, LoiterSpec, Mission
 from supervisor.navigation.virtual_leader import VirtualLeader
 from supervisor.periodic import Periodic
@@ -190,6 +190,9 @@ class Supervisor:
         self._own_state_due = Periodic(1.0 / config.own_state_hz)
         self._last_tick: float | None = None
         self._loiter_center: tuple[float, float] | None = None
+        #: the operator's loiter here in force: its command's seq, centre (local m) and
+        #: altitude (m), captured once per command (``_track_operator_loiter``)
+        self._op_loiter: tuple[int, float, float, float] | None = None
         self._failsafe_alt: float | None = None
         self._home_target: tuple[float, float, float | None] | None = None
         self._hold: Proposal | None = None
@@ -222,6 +225,7 @@ class Supervisor:
         if gcs is not None:
             gcs.attach_route(self)
             gcs.attach_settings(self)
+            gcs.attach_loiter(self)
 
     # -- formation bookkeeping ---------------------------------------------------------
     def _me(self) -> DroneSpec | None:
@@ -357,6 +361,7 @@ class Supervisor:
         if decision.fallback:
             faults.add("rules_fallback")
         self._apply_bookkeeping(decision)
+        self._track_operator_loiter(decision, own_now, ground_ops)
 
         # 3. the command
         cmd = self._air_command(self._command(decision, proposals, own_now, leader), wind)
@@ -541,6 +546,51 @@ class Supervisor:
             why = d.leader_reason or ("the operator's change-leader"
                                       if d.rank_first == d.new_leader_id else d.reason)
             self._change_leader(d.new_leader_id, why)
+
+    def _track_operator_loiter(self, d: Decision, own: LocalState | None,
+                               ground_ops: Sequence[OperatorCommand]) -> None:
+        """The operator's loiter centre, captured once per command: on the tick the rules
+        take a ``loiter-here`` (a new ``seq``), the centre a ground station gave with it,
+        else where the aircraft is now, at its altitude now; kept while that command is in
+        force, whatever wins meanwhile (avoidance, a return home), so the loiter resumes
+        round the same point; cleared when the rules end it (resume, agent off, return
+        home). Not re-centred every tick: the circle is flown round a fixed point."""
+        if d.loiter_seq is None:
+            self._op_loiter = None
+            return
+        if self._op_loiter is not None and self._op_loiter[0] == d.loiter_seq:
+            return
+        if own is None:
+            return  # no position yet: captured at the first tick with one
+        given = next((op.center for op in ground_ops if op.seq == d.loiter_seq
+                      and op.command == "loiter-here" and op.center is not None), None)
+        x, y = given if given is not None else (own.x, own.y)
+        self._op_loiter = (d.loiter_seq, x, y, own.z)
+        log.info("aircraft %d: operator: loiter here round (%.0f, %.0f) m at %.0f m%s",
+                 self.config.aircraft_id, x, y, own.z,
+                 "" if self.role != "follower" else ", leaving its formation slot")
+
+    def loiter_center(self, lat_deg: float, lon_deg: float) -> tuple[float, float] | str:
+        """A ground station's loiter centre in local metres, or why it is refused: it must
+        be finite, and the circle flown round it (the failsafe loiter's radius, raised to
+        the safe minimum) inside the mission's geofence; without a fence or a local frame
+        only "here" (no centre) is accepted."""
+        if not (math.isfinite(lat_deg) and math.isfinite(lon_deg)):
+            return f"loiter centre ({lat_deg!r}, {lon_deg!r}) is not finite"
+        frame = self._frame_ready()
+        if frame is None or self.geofence is None:
+            return "no geofence to check a loiter centre against: send 0 or NaN for here"
+        e, n, _ = frame.to_enu(lat_deg, lon_deg, frame.alt0_m)
+        x, y = float(e), float(n)
+        radius, _ = self._loiter_spec()
+        lim = self.config.limits
+        r = loiter_radius(radius, clamp_speed(lim.cruise_speed, lim), lim)
+        margin = self.geofence.distance_to_boundary(x, y)
+        if margin < r:
+            where = "outside the geofence" if margin < 0 else \
+                f"{margin:.0f} m inside the geofence, less than the loiter radius {r:.0f} m"
+            return f"loiter centre {lat_deg:.7f}, {lon_deg:.7f} is {where}"
+        return x, y
 
     def _formation_for(self, leader_id: int) -> FormationSpec | None:
         """The plan's formation re-formed around ``leader_id``: the plan itself for its own
@@ -745,6 +795,13 @@ class Supervisor:
                     speed=leader.ground_speed if leader else lim.cruise_speed)
             return cmdlib.from_proposal(self._hold)
         self._hold = None
+        if d.action == "loiter_here" and own is not None and self._op_loiter is not None:
+            self._failsafe_alt = self._home_target = self._loiter_center = None
+            _, cx, cy, alt = self._op_loiter
+            radius, direction = self._loiter_spec()
+            return cmdlib.from_proposal(loiter(own, (cx, cy), radius, direction, alt,
+                                               lim.cruise_speed, lim,
+                                               reason="operator: loiter here"))
         if d.action in ("loiter", "return_home") and own is not None:
             radius, direction = self._loiter_spec()
             fs_alt = self.config.failsafe.altitude_m
@@ -812,7 +869,8 @@ class Supervisor:
             return SupState.AGENT_OFF
         if own is None:
             return SupState.STANDBY
-        if "telemetry_stale" in faults or d.module == Module.FAILSAFE or d.action != "none":
+        if "telemetry_stale" in faults or d.module == Module.FAILSAFE or \
+                d.action not in ("none", "loiter_here"):  # the operator's loiter: ACTIVE
             return SupState.FAILSAFE
         return SupState.ACTIVE
 

@@ -5,8 +5,10 @@ The mapping (``docs/ground-station.md``); anything else is answered ``UNSUPPORTE
 
 =================================  ===========================================
 MAV_CMD_NAV_RETURN_TO_LAUNCH (20)  ``return-home``
+MAV_CMD_NAV_LOITER_UNLIM (17)      ``loiter-here``; param5/6 (COMMAND_INT: x/y) the centre,
+                                   0 or NaN (both): where the aircraft is
 MAV_CMD_USER_1 (31010)             param1 = 1: ``agent-on``; 0: ``agent-off``
-MAV_CMD_USER_2 (31011)             ``resume`` (clear a latched return home)
+MAV_CMD_USER_2 (31011)             ``resume`` (clear a latched return home, a loiter)
 MAV_CMD_USER_3 (31012)             ``change-formation``, param1 = template index
 MAV_CMD_USER_4 (31013)             ``change-leader``, param1 = aircraft id
 MAV_CMD_DO_SET_MODE (176)          param1 = base mode, param2 = custom mode, as SET_MODE
@@ -14,18 +16,26 @@ MAV_CMD_DO_SET_MODE (176)          param1 = base mode, param2 = custom mode, as 
 
 SET_MODE (and DO_SET_MODE) with ``MAV_MODE_FLAG_CUSTOM_MODE_ENABLED`` in the base mode asks
 for a custom mode: ``MODE_AGENT_OFF`` (100: the autopilot alone), ``MODE_AGENT_ON`` (101),
-``MODE_RESUME`` (102). These are requests, not the modes HEARTBEAT reports (its custom mode
-is the formation mode, 0-5, which the rules choose: a ground station cannot set it).
+``MODE_RESUME`` (102), ``MODE_LOITER`` (103: loiter here, as ArduPilot's and PX4's LOITER /
+HOLD switch does: circle where the aircraft is). These are requests, not the modes
+HEARTBEAT reports (its custom mode is the formation mode, 0-5, which the rules choose: a
+ground station cannot set it).
 
 A mapped command enters the rules exactly as a CAN ``GND_OperatorCommand`` does (one
 operator-command path, one set of rules). Parameters that are not finite whole numbers in
-range are answered ``DENIED`` with the reason. Pure functions.
+range are answered ``DENIED`` with the reason. A loiter centre that is given (both
+coordinates non-zero and not NaN) must be finite and in range here, and the ground station
+then asks the supervisor whether its circle is inside the geofence (DENIED with the reason
+if not). The loiter's radius, direction and altitude are the supervisor's (the failsafe
+loiter's radius and direction, the altitude when the command is taken): param 3 (radius),
+4 (yaw) and 7 (altitude) are ignored. Pure functions.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
@@ -37,7 +47,15 @@ CMD_LEADER = mav.MAV_CMD_USER_4
 MODE_AGENT_OFF = 100
 MODE_AGENT_ON = 101
 MODE_RESUME = 102
-SET_MODES = {MODE_AGENT_OFF: "agent-off", MODE_AGENT_ON: "agent-on", MODE_RESUME: "resume"}
+MODE_LOITER = 103
+SET_MODES = {MODE_AGENT_OFF: "agent-off", MODE_AGENT_ON: "agent-on", MODE_RESUME: "resume",
+             MODE_LOITER: "loiter-here"}
+CMD_LOITER = mav.MAV_CMD_NAV_LOITER_UNLIM
+#: COMMAND_INT frames whose x/y are latitude/longitude in degE7.
+GLOBAL_FRAMES = frozenset({mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                           mav.MAV_FRAME_GLOBAL_INT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                           mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+                           mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
 #: Aircraft ids the CAN contract carries (``aircraft.id`` in [0, 15]).
 MAX_AIRCRAFT_ID = 15
 #: Formation templates an index may name at most (the rules check the real count).
@@ -53,6 +71,8 @@ class Mapped:
     argument: int
     result: int
     reason: str = ""
+    #: a ``loiter-here``'s centre (latitude, longitude, deg) when one was given
+    center: tuple[float, float] | None = None
 
 
 def _whole(value: float, lo: int, hi: int) -> int | None:
@@ -75,8 +95,44 @@ def map_mode(base_mode: float, custom_mode: float) -> Mapped:
     command = SET_MODES.get(mode) if mode is not None else None
     if command is None:
         return _denied(f"set mode: custom mode {custom_mode!r} is not 100 (agent off), "
-                       "101 (agent on) or 102 (resume)")
+                       "101 (agent on), 102 (resume) or 103 (loiter)")
     return Mapped(command, 0, mav.MAV_RESULT_ACCEPTED)
+
+
+def _here(value: float) -> bool:
+    return value == 0.0 or math.isnan(value)
+
+
+def map_loiter(lat_deg: float, lon_deg: float) -> Mapped:
+    """MAV_CMD_NAV_LOITER_UNLIM with centre ``lat_deg``, ``lon_deg``: both 0 or NaN is
+    "here"; else both must be finite and in range (whether the circle is inside the
+    geofence only the supervisor knows: see the module's docstring)."""
+    if _here(lat_deg) and _here(lon_deg):
+        return Mapped("loiter-here", 0, mav.MAV_RESULT_ACCEPTED)
+    if _here(lat_deg) or _here(lon_deg):
+        return _denied(f"loiter: centre ({lat_deg!r}, {lon_deg!r}): give both latitude and "
+                       "longitude, or neither (0 or NaN: here)")
+    if not (math.isfinite(lat_deg) and math.isfinite(lon_deg)):
+        return _denied(f"loiter: centre ({lat_deg!r}, {lon_deg!r}) is not finite")
+    if not (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0):
+        return _denied(f"loiter: centre ({lat_deg!r}, {lon_deg!r}) is not a latitude, "
+                       "longitude in degrees")
+    return Mapped("loiter-here", 0, mav.MAV_RESULT_ACCEPTED, center=(lat_deg, lon_deg))
+
+
+def map_loiter_message(kind: str, msg: Any) -> Mapped:
+    """What a COMMAND_LONG (centre in param5/6, deg) or COMMAND_INT (x/y, degE7, in a
+    global frame) MAV_CMD_NAV_LOITER_UNLIM asks (:func:`map_loiter`)."""
+    if kind != "COMMAND_INT":
+        return map_loiter(float(msg.param5), float(msg.param6))
+    x, y = int(msg.x), int(msg.y)
+    if x == 0 and y == 0:
+        return map_loiter(0.0, 0.0)
+    frame = int(msg.frame)
+    if frame not in GLOBAL_FRAMES:
+        return _denied(f"loiter: COMMAND_INT frame {frame} is not a global frame (x, y as "
+                       "latitude, longitude)")
+    return map_loiter(x / 1e7, y / 1e7)
 
 
 def map_command(command: int, param1: float, param2: float = 0.0) -> Mapped:

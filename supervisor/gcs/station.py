@@ -25,13 +25,20 @@ import logging
 import math
 from collections import Counter
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common as mav
 
 from supervisor import __version__
 from supervisor.gcs import telemetry as tm
-from supervisor.gcs.commands import Mapped, command_ack, map_command, map_mode
+from supervisor.gcs.commands import (
+    CMD_LOITER,
+    Mapped,
+    command_ack,
+    map_command,
+    map_loiter_message,
+    map_mode,
+)
 from supervisor.gcs.link import GcsLink
 from supervisor.gcs.mission_protocol import READS as MISSION_READS
 from supervisor.gcs.mission_protocol import WRITES as MISSION_WRITES
@@ -76,6 +83,13 @@ BUILDERS: dict[str, Callable[[tm.Snapshot], Any]] = {
 }
 
 
+class LoiterHost(Protocol):
+    """What a loiter centre from the ground needs of the supervisor."""
+
+    def loiter_center(self, lat_deg: float, lon_deg: float) -> tuple[float, float] | str:
+        """The centre in local metres (east, north), or why it is refused."""
+
+
 def _whole_or(value: float, default: int) -> int:
     """``value`` as a whole number in [0, 65535], else ``default``."""
     if not math.isfinite(value) or value != math.floor(value) or not 0 <= value <= 65535:
@@ -111,6 +125,7 @@ class GroundStation:
         self._now = 0.0
         self._text_id = 0  # the id of the last chunked STATUSTEXT
         self._settings: SettingsHost | None = None
+        self._loiter: LoiterHost | None = None
         #: the mission protocol for the route of ``route`` (:meth:`attach_route`)
         self.missions = MissionProtocol(route, lambda m: self.link.send(m, self._now),
                                         self._text)
@@ -121,6 +136,11 @@ class GroundStation:
     def attach_route(self, route: RouteHost) -> None:
         """Serve the mission protocol for ``route`` (the supervisor, once built)."""
         self.missions.host = route
+
+    def attach_loiter(self, host: LoiterHost) -> None:
+        """Check and convert the loiter centres the ground gives with ``host`` (the
+        supervisor); without one only "loiter here" (no centre) is accepted."""
+        self._loiter = host
 
     def attach_settings(self, host: SettingsHost) -> None:
         """Serve ``host``'s settings as parameters after the ground link's own."""
@@ -182,6 +202,8 @@ class GroundStation:
             self._ack(msg, mav.MAV_CMD_DO_SET_MISSION_CURRENT,
                       mav.MAV_RESULT_ACCEPTED if why is None else mav.MAV_RESULT_DENIED, now)
             return None
+        if kind in ("COMMAND_LONG", "COMMAND_INT") and int(msg.command) == CMD_LOITER:
+            return self._command(msg, CMD_LOITER, self._loiter_here(kind, msg), forwarded, now)
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             cmd = int(msg.command)
             return self._command(msg, cmd, map_command(cmd, float(msg.param1),
@@ -198,6 +220,21 @@ class GroundStation:
             return None
         self.counters["unsupported"] += 1
         return None
+
+    def _loiter_here(self, kind: str, msg: Any) -> Mapped:
+        """MAV_CMD_NAV_LOITER_UNLIM: "here", or a given centre the supervisor finds inside
+        the geofence (converted to local metres); refusals counted as ``loiter_refused``."""
+        m = map_loiter_message(kind, msg)
+        if m.command is not None and m.center is not None:
+            found = (self._loiter.loiter_center(*m.center) if self._loiter is not None
+                     else "no supervisor to check a loiter centre: send 0 or NaN for here")
+            if isinstance(found, str):
+                m = Mapped(None, 0, mav.MAV_RESULT_DENIED, f"loiter: {found}")
+            else:
+                m = Mapped(m.command, 0, m.result, center=found)
+        if m.command is None:
+            self.counters["loiter_refused"] += 1
+        return m
 
     def _for_me(self, msg: Any) -> bool:
         """Whether ``msg`` is addressed to this aircraft (or to every system)."""
@@ -246,7 +283,8 @@ class GroundStation:
         self._seq = (self._seq + 1) % 65536
         log.info("ground link: %s (%d) from system %d", m.command, m.argument,
                  msg.get_srcSystem())
-        return OperatorCommand(seq=self._seq, command=m.command, argument=m.argument)
+        return OperatorCommand(seq=self._seq, command=m.command, argument=m.argument,
+                               center=m.center)
 
     def _read_params(self, msg: Any, kind: str, now: float) -> None:
         """PARAM_REQUEST_LIST: every PARAM_VALUE; PARAM_REQUEST_READ: the one asked for."""

@@ -16,8 +16,8 @@ Each tick:
 4. CLIPS's error output is checked (``env.run()`` does not raise when an action fails,
    clipspy issue 48), and a run that used the whole limit counts as "did not settle";
 5. the ``decision`` fact, ``request`` facts, ``mode-time`` facts, the ``agent`` and the
-   ``operator-loiter`` fact are read; requests and left-over operator commands are retracted (nothing asserted by the
-   host outlives its tick, so memory does not grow).
+   ``operator-loiter`` fact are read; requests and left-over operator commands are
+   retracted (nothing asserted by the host outlives its tick, so memory does not grow).
 
 On a runtime error, an unsettled run or no decision, the tick's decision is
 :func:`~supervisor.rules.decision.safe_default` with ``fallback`` True; the fault is counted
