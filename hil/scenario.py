@@ -177,7 +177,7 @@ _TOP = {"name", "duration_s", "seed", "algorithm", "fdm", "join_s", "formation",
         "leader", "link", "wind", "faults", "autopilot", "mission", "operator"}
 _OPERATOR = {"at_s", "command", "formation", "aircraft"}
 OPERATOR_COMMANDS = ("agent-on", "agent-off", "return-home", "change-formation",
-                     "change-leader", "resume")
+                     "change-leader", "resume", "loiter-here")
 _MISSION = {"file", "area", "swath_m"}
 _FORMATION = {"template", "file", "count", "spacing", "altitude_step", "personal_space",
               "emergency_space", "virtual_leader"}

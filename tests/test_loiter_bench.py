@@ -1,8 +1,9 @@
 """Issue 12 item 5 on the in-process bench (point-mass aircraft, v3): a follower told to
-"loiter here" over its CAN ground radio leaves its slot and circles the point where it was
-for 60 s (never further from it than the loiter radius and a margin), while the leader and
-the other follower fly on in formation; on RESUME it goes back to its slot (about 940 m
-behind it by then: at 28 m/s against the leader's 20 it is back in maintain by ~150 s).
+"loiter here" over its CAN ground radio (a scenario's ``[[operator]]`` event) leaves its
+slot and circles the point where it was for 60 s (never further from it than the loiter
+radius and a margin), while the leader and the other follower fly on in formation; on RESUME
+it goes back to its slot (about 940 m behind it by then: at 28 m/s against the leader's 20
+it is back in maintain by ~150 s).
 
 The entry from the centre overshoots the circle (the loiter guidance's, the same as the
 failsafe loiter's, which also starts where the aircraft is): about 40 m on an 80 m circle,
@@ -17,8 +18,7 @@ import math
 import pytest
 
 from hil.bench import CONTROL_DT, Bench, Sample
-from hil.scenario import load_scenario
-from supervisor.io.codes import shipped_codes
+from hil.scenario import OperatorEvent, load_scenario
 from supervisor.model import Mode, Module
 from supervisor.navigation.guidance import clamp_speed, loiter_radius
 
@@ -30,16 +30,6 @@ ENTRY_MARGIN_M = 50.0  # the overshoot on the way out (measured: 39 m)
 MARGIN_M = 15.0  # either side of the flown radius once on the circle (measured: 8 m)
 
 
-def send(bench: Bench, command: str, target: int, seq: int) -> None:
-    """``command`` to aircraft ``target`` over its ground radio on CAN, three times with
-    one sequence number, as ``Bench._operator_at`` sends a scenario's ``[[operator]]``."""
-    code = {name: c for c, name in shipped_codes().operator.items()}[command]
-    io = bench._radio_io[target]
-    for _ in range(3):
-        io.send("GND_OperatorCommand", {"Command": code, "TargetAircraft": target,
-                                        "Argument": 0, "Sequence": seq})
-
-
 def slot_error(samples: list[Sample], aircraft: int, t0: float, t1: float) -> float:
     """The largest total slot error (m) of ``aircraft`` in ``[t0, t1]``."""
     return max(math.sqrt(s.err_along ** 2 + s.err_cross ** 2) for s in samples
@@ -49,18 +39,19 @@ def slot_error(samples: list[Sample], aircraft: int, t0: float, t1: float) -> fl
 
 @pytest.fixture(scope="module")
 def flight() -> tuple[Bench, list[Sample], int, tuple[float, float], float]:
-    sc = load_scenario("v3").with_(fdm="pointmass", duration_s=END)
+    # the operator's commands come as a scenario's [[operator]] events: over each
+    # aircraft's CAN ground radio, three times with one sequence number
+    follower = 1
+    sc = load_scenario("v3").with_(fdm="pointmass", duration_s=END, operator=(
+        OperatorEvent(LOITER_AT, "loiter-here", aircraft=follower),
+        OperatorEvent(RESUME_AT, "resume", aircraft=follower)))
     with Bench(sc) as bench:
-        follower = min(i for i in bench.supervisors if i != bench.leader_id)
+        assert follower != bench.leader_id and follower in bench.supervisors
         sup = bench.supervisors[follower]
         samples: list[Sample] = []
         centre: tuple[float, float] | None = None
         for k in range(bench.steps + 1):
             t = k * CONTROL_DT
-            if math.isclose(t, LOITER_AT):
-                send(bench, "loiter-here", follower, 900)
-            if math.isclose(t, RESUME_AT):
-                send(bench, "resume", follower, 901)
             bench.step(k, samples)
             if centre is None and sup._op_loiter is not None:
                 centre = sup._op_loiter[1:3]
