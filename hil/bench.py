@@ -645,7 +645,8 @@ class Bench:
                            wall_s, dict(self.radio.stats),
                            [self.log_dir / f"can-{n}.log" for n in self.names.values()]
                            if self.log_dir else [],
-                           {i: dict(s.io.counters) for i, s in self.supervisors.items()})
+                           {i: {**s.io.counters, **s.intents.counters}
+                            for i, s in self.supervisors.items()})
 
     def _enu(self, s: Any) -> tuple[float, float, float]:
         e, n, u = self.frame.to_enu(s.lat_deg, s.lon_deg, s.alt_m)

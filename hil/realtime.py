@@ -643,7 +643,8 @@ class RealtimeBench:
             return {}
         v = rec.values
         return {"rx_bad_frames": int(v["RxBadFrames"]), "tx_failures": int(v["TxFailures"]),
-                "bus_restarts": int(v["BusRestarts"]), "rule_faults": int(v["RuleFaults"])}
+                "bus_restarts": int(v["BusRestarts"]), "rule_faults": int(v["RuleFaults"]),
+                "intent_distrusts": int(v["IntentDistrusts"])}
 
     def _enu(self, s: Any) -> tuple[float, float, float]:
         e, n, u = self.frame.to_enu(s.lat_deg, s.lon_deg, s.alt_m)

@@ -927,6 +927,7 @@ class Supervisor:
             "TxFailures": min(c["tx_failures"], 65535),
             "BusRestarts": min(c["bus_restarts"], 255),
             "RuleFaults": min(self.engine.faults.fallbacks, 255),
+            "IntentDistrusts": min(self.intents.counters["intent_contradicted"], 15),
         })
 
     def release(self, now: float | None = None, state: SupState = SupState.AGENT_OFF) -> None:

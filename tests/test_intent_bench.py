@@ -18,8 +18,10 @@ TURN_AT_S = 12.0
 DURATION_S = 42.0
 
 
-def _fly(intent: str) -> tuple[dict[int, IntentTracker], dict[int, list[tuple]], float]:
-    """Each follower's tracker, its (t, slot error) samples, and the smallest separation."""
+def _fly(intent: str) -> tuple[dict[int, IntentTracker], dict[int, list[tuple]], float,
+                              dict[int, dict[str, int]]]:
+    """Each follower's tracker, its (t, slot error) samples, the smallest separation, and
+    the supervisors' counters as the bench reports them."""
     sc = load_scenario("v3").with_(
         fdm="pointmass", duration_s=DURATION_S, start_error_m=0.0, join_s=0.0,
         legs=(Leg(45.0, TURN_AT_S), Leg(135.0, DURATION_S - TURN_AT_S)),
@@ -35,7 +37,7 @@ def _fly(intent: str) -> tuple[dict[int, IntentTracker], dict[int, list[tuple]],
             errors[s.aircraft].append((s.t, math.hypot(s.err_along, s.err_cross)))
     sep = min(math.dist((a.x, a.y, a.z), (b.x, b.y, b.z))
               for group in by_t.values() for k, a in enumerate(group) for b in group[k + 1:])
-    return trackers, errors, sep
+    return trackers, errors, sep, res.supervisor_counters
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +51,8 @@ def _rms(samples: list[tuple], t0: float, t1: float) -> float:
 
 
 def test_an_honest_leader_is_heard_believed_and_helps(flights: dict[str, tuple]) -> None:
-    trackers, errors, _ = flights["on"]
-    _, off, _ = flights["off"]
+    trackers, errors, _, _ = flights["on"]
+    _, off, _, _ = flights["off"]
     for i, tr in trackers.items():
         assert tr.counters["intent_pairs"] > 100  # 5 Hz for most of the flight
         assert tr.counters["intent_contradicted"] == 0
@@ -61,19 +63,20 @@ def test_an_honest_leader_is_heard_believed_and_helps(flights: dict[str, tuple])
 
 
 def test_no_intent_is_no_intent(flights: dict[str, tuple]) -> None:
-    trackers, _, _ = flights["off"]
+    trackers, _, _, _ = flights["off"]
     for tr in trackers.values():
         assert tr.counters["intent_pairs"] == 0
 
 
 def test_a_lying_leader_is_distrusted_and_costs_no_separation(
         flights: dict[str, tuple]) -> None:
-    trackers, errors, sep = flights["lie"]
-    _, off, _ = flights["off"]
+    trackers, errors, sep, counters = flights["lie"]
+    _, off, _, _ = flights["off"]
     print(f"lying leader: min separation {sep:.1f} m")
     assert sep > 20.0  # personal space
     for i, tr in trackers.items():
         assert tr.counters["intent_contradicted"] == 1  # distrusted for 60 s: once
+        assert counters[i]["intent_contradicted"] == 1  # in the flight's metrics too
         # once it stopped believing (a few seconds into the turn), no worse than without
         late = (TURN_AT_S + 15.0, DURATION_S)
         print(f"follower {i}: after distrust RMS {_rms(errors[i], *late):.2f} m lied to, "

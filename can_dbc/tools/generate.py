@@ -162,6 +162,9 @@ def build() -> Database:
             sig("Role", 50, 2, lo=0, hi=2, choices={0: "NONE", 1: "LEADER", 2: "FOLLOWER"}),
         ], 500, "Supervisor heartbeat"),
         msg(0x091, "SUP_Counters", sup, e2e(["AP", "RADIO"]) + [
+            sig("IntentDistrusts", 12, 4, lo=0, hi=15,
+                comment="Times a peer's announced intent was contradicted by its own reports "
+                        "(that peer's intent then distrusted for a while); saturating"),
             sig("RxBadFrames", 16, 16, lo=0, hi=65535, comment="Saturating"),
             sig("TxFailures", 32, 16, lo=0, hi=65535, comment="Saturating"),
             sig("BusRestarts", 48, 8, lo=0, hi=255, comment="Saturating"),
