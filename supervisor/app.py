@@ -190,6 +190,7 @@ class Supervisor:
         self._own_state_due = Periodic(1.0 / config.own_state_hz)
         self._last_tick: float | None = None
         self._loiter_center: tuple[float, float] | None = None
+        self._loiter_direction = 1  # of the failsafe loiter under way (_break_away)
         #: the operator's loiter here in force: its command's seq, centre (local m) and
         #: altitude (m), captured once per command (``_track_operator_loiter``)
         self._op_loiter: tuple[int, float, float, float] | None = None
@@ -824,9 +825,10 @@ class Supervisor:
             if d.action == "loiter":
                 self._home_target = None
                 if self._loiter_center is None:
-                    self._loiter_center = (own.x, own.y)
-                p = loiter(own, self._loiter_center, radius, direction, alt, lim.cruise_speed,
-                           lim)
+                    self._loiter_center, self._loiter_direction = self._break_away(
+                        own, radius, direction)
+                p = loiter(own, self._loiter_center, radius, self._loiter_direction, alt,
+                           lim.cruise_speed, lim)
             else:
                 self._loiter_center = None
                 if self._home_target is None:
@@ -848,6 +850,29 @@ class Supervisor:
                 return cmdlib.from_proposal(ca)
             return cmdlib.blend(proposals, d.weights)
         return cmdlib.from_proposal(proposals.get(d.module))
+
+    def _break_away(self, own: LocalState, radius: float,
+                    direction: int) -> tuple[tuple[float, float], int]:
+        """Where a failsafe loiter goes round, and which way: a follower breaks away from
+        its formation, turning to the side of its slot (a slot right of the leader turns
+        right), on a circle beside its track whose edge it is on, so the whole circle lies
+        on its own side and it turns away at once. Circling its own position instead, with
+        the configured direction, sent a follower on the left of a V turning right across
+        its neighbour, who was still holding the formation's heading, blind in a blackout
+        (bench ``blackout_long``: 8 m). Followers on the same side turn the same way at the
+        same rate, which keeps their offsets. A leader, a slot on the axis (line astern) or
+        an aircraft without a slot circles its own position in ``direction``."""
+        slot = None
+        me = self._me() if self.role == "follower" and self.formation is not None else None
+        if me is not None:
+            slot = self._slot_geometry(me.name)
+        if slot is None or abs(slot.cross) < 1.0:
+            return (own.x, own.y), direction
+        side = 1 if slot.cross > 0.0 else -1
+        lim = self.config.limits
+        flown = loiter_radius(radius, clamp_speed(lim.cruise_speed, lim), lim)
+        rx, ry = math.cos(own.course), -math.sin(own.course)  # to the right of the track
+        return (own.x + side * flown * rx, own.y + side * flown * ry), side
 
     def _loiter_spec(self) -> tuple[float, int]:
         """Failsafe loiter radius (m) and direction (+1 clockwise): ``[failsafe]`` of the

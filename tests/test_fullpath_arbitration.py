@@ -40,7 +40,8 @@ from supervisor.io.bus import BusConfig
 from supervisor.io.codes import shipped_codes
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
-from supervisor.model import AircraftLimits, Mode, Module, SupState
+from supervisor.model import AircraftLimits, LocalState, Mode, Module, SupState
+from supervisor.navigation.guidance import clamp_speed, loiter_radius
 from supervisor.navigation.mission import Mission, parse_mission
 
 DATA = Path(__file__).resolve().parents[1] / "supervisor" / "data"
@@ -758,7 +759,8 @@ def test_leader_stale_holds_heading_then_loiters_then_returns_home(
     # circling: no longer the held heading, and turning one way all the time
     assert all(abs(angle_diff(h, 10.0)) > 1.0 for h in headings[1:]), headings
     turns = [angle_diff(b, a) for a, b in itertools.pairwise(headings)]
-    assert all(d > 0 for d in turns) or all(d < 0 for d in turns), turns
+    # breaking away to the side of its slot (right of the leader): right turns all along
+    assert all(d > 0 for d in turns), turns
     assert abs(sum(turns)) > 20.0, turns
     going_home = phase(t_home, math.inf)
     assert going_home
@@ -769,6 +771,28 @@ def test_leader_stale_holds_heading_then_loiters_then_returns_home(
     assert_status(st, module=Module.FAILSAFE, mode=Mode.FAILSAFE, state=SupState.FAILSAFE)
     assert fault(st, "leader_stale")
     assert st["LeaderId"] == 0  # not yet lost: leader_lost_s is 60 s
+
+
+def test_a_follower_s_failsafe_loiter_breaks_away_to_its_own_side(
+        rig_factory: Any, v3: FormationSpec) -> None:
+    """The failsafe loiter's circle lies beside the follower's track on its slot's side,
+    the follower on its edge turning that way; a slot on the left turns left. (Circling its
+    own position the configured way sent a left-hand follower across its neighbour.)"""
+    for aircraft_id, side in ((1, 1), (2, -1)):  # drone "2" right of the leader, "3" left
+        rig = rig_factory(aircraft_id=aircraft_id, formation=v3)
+        sup = rig.sup
+        assert sup is not None
+        sup.leader_id = 0  # a follower of aircraft 0
+        own = LocalState(100.0, 200.0, 300.0, 20.0, math.radians(90.0), 0.0, 0.0)  # east
+        radius, configured = sup._loiter_spec()
+        (cx, cy), direction = sup._break_away(own, radius, configured)
+        assert direction == side
+        lim = sup.config.limits
+        flown = loiter_radius(radius, clamp_speed(lim.cruise_speed, lim), lim)
+        # flying east, the right side is south: the centre one loiter radius that way
+        assert (cx, cy) == pytest.approx((100.0, 200.0 - side * flown))
+        sup.leader_id = aircraft_id  # a leader circles where it is, the configured way
+        assert sup._break_away(own, radius, configured) == ((100.0, 200.0), configured)
 
 
 def test_status_reports_each_failsafe_stage(rig_factory: Any, v3: FormationSpec) -> None:
