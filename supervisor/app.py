@@ -333,9 +333,12 @@ class Supervisor:
                 lead_now = self.controller.leader_estimate(now)
                 if lead_now is not None:
                     estimates[self.leader_id] = lead_now
+            # rejoining from further off its slot than twice the personal space
+            rejoining = formation_out is not None and formation_out.slot_error > \
+                2.0 * self.avoidance.params.personal_space
             av = self.avoidance.update(own_now, peers, now,
                                        preferred=proposals.get(Module.FORMATION),
-                                       estimates=estimates, wind=wind)
+                                       estimates=estimates, wind=wind, rejoining=rejoining)
             threats = av.threats
             worst = av.worst_zone
             if av.proposal is not None:

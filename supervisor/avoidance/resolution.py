@@ -85,6 +85,9 @@ _CLEAR_FACTOR = 1.25  # hysteresis on the predicted miss of a committed peer
 # Relative speed (m/s) below which a peer is keeping station with us (a slot neighbour
 # correcting its slot error), not in an encounter: no hysteresis for it.
 _ENCOUNTER_SPEED = 3.0
+#: a formation wish turning less than this off the current course is not checked apart
+#: (:meth:`CollisionAvoidance._wish_conflicts`): in its slot a follower's wish is its course
+_WISH_TURN = math.radians(10.0)
 _SIDE_EPS = 1e-3  # |sin| of the angle below which a passing side is undefined
 
 
@@ -216,6 +219,7 @@ class CollisionAvoidance:
             "silent_dropped_far": 0,
             "emergency_ticks": 0,
             "personal_ticks": 0,
+            "wish_conflict_ticks": 0,
             "side_switches": 0,
         }
         self._sides: dict[int, _Commit] = {}
@@ -587,6 +591,7 @@ class CollisionAvoidance:
         estimates: Mapping[int, LocalState] | None = None,
         *,
         wind: Wind | None = None,
+        rejoining: bool = False,
     ) -> AvoidanceOutput:
         """Assess the peers and, if any is in personal or emergency space, propose an escape.
 
@@ -594,6 +599,10 @@ class CollisionAvoidance:
         reference the escape deviates from as little as safety allows); ``None`` means "keep
         the current course, speed and altitude"; ``estimates`` as in :meth:`assess`.
         ``wind`` is the own wind estimate (``None``: still air, or none yet): the escape is
+        ``rejoining``: the formation's wish is a rejoin from far off its slot; then a wish
+        that would fly into a peer's personal space keeps that peer a threat
+        (:meth:`_wish_conflicts`). Not in a formation's slot keeping: with slots 25 m apart
+        and 20 m of personal space every correction would.
         still a ground course and ground speed, but its speeds are sampled within what the
         airspeed range makes over the ground along each course (above ``max_speed`` with a
         tailwind, below ``min_speed`` into a headwind) and its trajectories are flown in the
@@ -608,11 +617,60 @@ class CollisionAvoidance:
             return AvoidanceOutput(None, (), Zone.FAR, "invalid-own-state")
         threats = tuple(a.threats)
         worst = threats[0].zone if threats else Zone.FAR
+        conflict = (self._wish_conflicts(a, preferred)
+                    if rejoining and worst not in URGENCY else None)
+        if conflict is not None:
+            # Clear as it flies now, but what the formation wants would fly into a peer's
+            # personal space: releasing now would hand the aircraft to that wish, and it
+            # would be back here next tick (a follower rejoining across its neighbour
+            # chattered between the two into emergency space). That peer is a
+            # personal-space threat (for the rules too) until the wish clears it.
+            self.counters["wish_conflict_ticks"] += 1
+            worst = Zone.PERSONAL
+            a.threats = sorted(
+                (replace(th, zone=Zone.PERSONAL) if th.peer_id == conflict else th
+                 for th in a.threats),
+                key=lambda th: (_ZONE_RANK[th.zone], th.distance, th.peer_id))
+            a.zones = [Zone.PERSONAL if pid == conflict else z
+                       for pid, z in zip(a.ids, a.zones, strict=True)]
+            threats = tuple(a.threats)
         if worst not in URGENCY:
             self._last_heading = None
             return AvoidanceOutput(None, threats, worst, "clear")
         self.counters["emergency_ticks" if worst is Zone.EMERGENCY else "personal_ticks"] += 1
         return self._resolve(a, now, worst, preferred, wind)
+
+    def _wish_conflicts(self, a: _Assessment, preferred: Proposal | None) -> int | None:
+        """Whether flying ``preferred`` (the formation's heading and speed, when it asks for
+        a turn of more than ``_WISH_TURN``) instead of the current velocity would bring a
+        peer, not already closing, inside its personal space plus margin within the
+        personal horizon, closer than the current course passes it: that peer's id, or
+        None."""
+        if preferred is None or preferred.heading is None or not math.isfinite(
+                preferred.heading) or not len(a.ids):
+            return None
+        own = a.own
+        if abs(wrap_pi(preferred.heading - own.course)) < _WISH_TURN:
+            return None
+        speed = preferred.speed if preferred.speed is not None and math.isfinite(
+            preferred.speed) else own.ground_speed
+        wish = replace(own, course=preferred.heading, ground_speed=max(speed, 0.0))
+        p = self.params
+        by_id = {th.peer_id: th for th in a.threats}
+        for i, pid in enumerate(a.ids):
+            th = by_id[pid]
+            if th.zone in URGENCY:
+                continue
+            peer = replace(own, x=float(a.pos[i, 0]), y=float(a.pos[i, 1]),
+                           z=float(a.pos[i, 2]), ground_speed=math.hypot(
+                               float(a.vel[i, 0]), float(a.vel[i, 1])),
+                           course=math.atan2(float(a.vel[i, 0]), float(a.vel[i, 1])),
+                           vertical_speed=float(a.vel[i, 2]), turn_rate=0.0)
+            tcpa, dcpa = cpa(wish, peer)
+            if tcpa <= p.personal_horizon_s and dcpa < p.personal_space + float(a.margin[i]) \
+                    and dcpa < th.dcpa:
+                return pid
+        return None
 
     def _expire(self, now: float) -> None:
         for store in (self._sides, self._vertical):
