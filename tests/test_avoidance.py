@@ -1188,3 +1188,28 @@ def test_a_better_estimate_replaces_the_projection_but_not_the_age() -> None:
     bad = st_(0, math.nan, c=NORTH, t=10.0)
     (th,) = ca.assess(own, {2: report}, 10.0, estimates={2: bad})
     assert th.distance == pytest.approx(40.0)  # a broken estimate is not used
+
+
+def test_a_rejoin_wish_across_a_neighbour_keeps_it_a_threat() -> None:
+    """Flying north beside a neighbour 24 m to its right (clear as it flies), a follower
+    whose formation wish is 60 deg right, across the neighbour, gets an escape when it is
+    rejoining (its slot far off): released, it would fly that wish into personal space. In
+    slot keeping (not rejoining), or with a wish along its course, it is left alone."""
+    own = st_(0.0, 0.0, c=NORTH)
+    peer = {2: st_(24.0, 0.0, c=NORTH)}
+    wish = straight(math.radians(60.0))
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    out = ca.update(own, peer, 0.0, preferred=wish, rejoining=True)
+    assert out.proposal is not None and out.worst_zone is Zone.PERSONAL
+    assert out.threats[0].peer_id == 2 and out.threats[0].zone is Zone.PERSONAL
+    assert ca.counters["wish_conflict_ticks"] == 1
+    for kwargs in ({"preferred": wish}, {"preferred": straight(NORTH), "rejoining": True}):
+        other = CollisionAvoidance(1, LIMITS, PARAMS)
+        clear = other.update(own, peer, 0.0, **kwargs)  # type: ignore[arg-type]
+        assert clear.proposal is None and clear.worst_zone not in (Zone.PERSONAL,
+                                                                    Zone.EMERGENCY)
+        assert other.counters["wish_conflict_ticks"] == 0
+    # a wish turning away from the neighbour is no conflict either
+    away = CollisionAvoidance(1, LIMITS, PARAMS).update(
+        own, peer, 0.0, preferred=straight(math.radians(-60.0)), rejoining=True)
+    assert away.proposal is None
