@@ -191,6 +191,7 @@ class Supervisor:
         self._last_tick: float | None = None
         self._loiter_center: tuple[float, float] | None = None
         self._loiter_direction = 1  # of the failsafe loiter under way (_break_away)
+        self._flying_formation = False  # the last decision flew the formation (or avoided)
         #: the operator's loiter here in force: its command's seq, centre (local m) and
         #: altitude (m), captured once per command (``_track_operator_loiter``)
         self._op_loiter: tuple[int, float, float, float] | None = None
@@ -333,9 +334,10 @@ class Supervisor:
                 lead_now = self.controller.leader_estimate(now)
                 if lead_now is not None:
                     estimates[self.leader_id] = lead_now
-            # rejoining from further off its slot than twice the personal space
-            rejoining = formation_out is not None and formation_out.slot_error > \
-                2.0 * self.avoidance.params.personal_space
+            # rejoining from further off its slot than twice the personal space, with the
+            # formation the module it flies (not a return home it computes alongside)
+            rejoining = self._flying_formation and formation_out is not None and \
+                formation_out.slot_error > 2.0 * self.avoidance.params.personal_space
             av = self.avoidance.update(own_now, peers, now,
                                        preferred=proposals.get(Module.FORMATION),
                                        estimates=estimates, wind=wind, rejoining=rejoining)
@@ -544,6 +546,13 @@ class Supervisor:
 
     def _apply_bookkeeping(self, d: Decision) -> None:
         self.agent_enabled = d.agent_enabled
+        # whether the formation is what this aircraft flies (through avoidance episodes:
+        # they return to what was flown before); a failsafe, a route or the operator's
+        # loiter is not, and their formation proposal is no wish of the aircraft's
+        if d.module in (Module.FORMATION, Module.BLEND):
+            self._flying_formation = True
+        elif d.module != Module.COLLISION_AVOIDANCE:
+            self._flying_formation = False
         if d.formation_index is not None:
             self._change_formation(d.formation_index)
         if d.rank_first is not None:
