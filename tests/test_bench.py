@@ -215,7 +215,7 @@ def test_crosswind_is_flown_through_the_wind_triangle(monkeypatch: pytest.Monkey
     sc = load_scenario("v3").with_(duration_s=80.0, wind_ned=(0.0, -6.0, 0.0))
     with Bench(sc) as bench:
         compensated = _straight_rms(bench.run(), 50.0)
-    monkeypatch.setattr(Supervisor, "_air_command", lambda self, cmd, now: cmd)
+    monkeypatch.setattr(Supervisor, "_air_command", lambda self, cmd, wind, **kw: cmd)
     with Bench(sc) as bench:
         raw = _straight_rms(bench.run(), 50.0)
     assert compensated < 2.0, compensated

@@ -110,7 +110,13 @@ def test_mavproxy_sees_every_bench_aircraft_and_its_commands_take_effect(
                 mp.out[-2000:]
             fly_until(lambda: False, 0.5)
             modules = {i + 1: s.last.module for i, s in bench.supervisors.items() if s.last}
-            assert modules[target] is Module.FAILSAFE, modules
+            # on its way home; or keeping out of a neighbour's personal space on the way
+            # (rules/failsafe.clp, when the turn home comes close to one: the bench is
+            # paced by the wall clock here, so where it is when the command lands varies)
+            last = bench.supervisors[target - 1].last
+            assert last is not None
+            assert modules[target] is Module.FAILSAFE or (
+                "returning home" in last.decision.reason), (modules, last.decision.reason)
             assert all(m is not Module.FAILSAFE for s, m in modules.items() if s != target)
             # agent off to system 3 through MAVProxy's "mode" (MAV_CMD_DO_SET_MODE, 100)
             other = systems[2]
