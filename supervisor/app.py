@@ -597,9 +597,7 @@ class Supervisor:
             return "no geofence to check a loiter centre against: send 0 or NaN for here"
         e, n, _ = frame.to_enu(lat_deg, lon_deg, frame.alt0_m)
         x, y = float(e), float(n)
-        radius, _ = self._loiter_spec()
-        lim = self.config.limits
-        r = loiter_radius(radius, clamp_speed(lim.cruise_speed, lim), lim)
+        r = self._flown_loiter_radius(self._loiter_spec()[0])
         margin = self.geofence.distance_to_boundary(x, y)
         if margin < r:
             where = "outside the geofence" if margin < 0 else \
@@ -874,17 +872,20 @@ class Supervisor:
         (bench ``blackout_long``: 8 m). Followers on the same side turn the same way at the
         same rate, which keeps their offsets. A leader, a slot on the axis (line astern) or
         an aircraft without a slot circles its own position in ``direction``."""
-        slot = None
-        me = self._me() if self.role == "follower" and self.formation is not None else None
-        if me is not None:
-            slot = self._slot_geometry(me.name)
+        me = self._me() if self.role == "follower" else None
+        slot = self._slot_geometry(me.name) if me is not None else None
         if slot is None or abs(slot.cross) < 1.0:
             return (own.x, own.y), direction
         side = 1 if slot.cross > 0.0 else -1
-        lim = self.config.limits
-        flown = loiter_radius(radius, clamp_speed(lim.cruise_speed, lim), lim)
+        flown = self._flown_loiter_radius(radius)
         rx, ry = math.cos(own.course), -math.sin(own.course)  # to the right of the track
         return (own.x + side * flown * rx, own.y + side * flown * ry), side
+
+    def _flown_loiter_radius(self, radius: float) -> float:
+        """The radius the loiter guidance flies for ``radius`` at cruise speed (raised to the
+        safe minimum turn radius, :func:`supervisor.navigation.guidance.loiter_radius`)."""
+        lim = self.config.limits
+        return loiter_radius(radius, clamp_speed(lim.cruise_speed, lim), lim)
 
     def _loiter_spec(self) -> tuple[float, int]:
         """Failsafe loiter radius (m) and direction (+1 clockwise): ``[failsafe]`` of the

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from supervisor.model import AircraftLimits, LocalState, wrap_2pi
+from supervisor.model import AircraftLimits, LocalState, wrap_2pi, wrap_pi
 from supervisor.navigation.guidance import clamp_speed
 
 
@@ -117,7 +117,7 @@ class WindEstimator:
             self._n += a * (wn - self._n)
             a = dt / (self.gust_tau_s + dt)
             if self._heading is not None and dt > 0.0:
-                rate = math.remainder(heading - self._heading, 2.0 * math.pi) / dt
+                rate = wrap_pi(heading - self._heading) / dt
                 self._turn_rate += a * (rate - self._turn_rate)
             if abs(self._turn_rate) > self.gust_max_turn_rate:
                 # Turning, the triangle's samples carry the sideslip and the lag between

@@ -40,7 +40,7 @@ How it works, per tick (see docs/collision-avoidance.md for the reasoning):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, replace
 from enum import IntEnum
 
@@ -162,6 +162,11 @@ class _Assessment:
     vel: FloatArray  # (n, 3)
     margin: FloatArray  # (n,)
     zones: list[Zone]
+
+
+def _ranked(threats: Iterable[Threat]) -> list[Threat]:
+    """Threats worst first: by zone, then distance, then peer id (deterministic)."""
+    return sorted(threats, key=lambda th: (_ZONE_RANK[th.zone], th.distance, th.peer_id))
 
 
 def _finite(s: LocalState) -> bool:
@@ -576,8 +581,7 @@ class CollisionAvoidance:
         margin: FloatArray,
     ) -> _Assessment:
         zones = [th.zone for th in threats]
-        ordered = sorted(threats, key=lambda th: (_ZONE_RANK[th.zone], th.distance, th.peer_id))
-        return _Assessment(own, ordered, ids, pos, vel, margin, zones)
+        return _Assessment(own, _ranked(threats), ids, pos, vel, margin, zones)
 
     # ------------------------------------------------------------------ update
 
@@ -599,16 +603,16 @@ class CollisionAvoidance:
         reference the escape deviates from as little as safety allows); ``None`` means "keep
         the current course, speed and altitude"; ``estimates`` as in :meth:`assess`.
         ``wind`` is the own wind estimate (``None``: still air, or none yet): the escape is
-        ``rejoining``: the formation's wish is a rejoin from far off its slot; then a wish
-        that would fly into a peer's personal space keeps that peer a threat
-        (:meth:`_wish_conflicts`). Not in a formation's slot keeping: with slots 25 m apart
-        and 20 m of personal space every correction would.
         still a ground course and ground speed, but its speeds are sampled within what the
         airspeed range makes over the ground along each course (above ``max_speed`` with a
         tailwind, below ``min_speed`` into a headwind) and its trajectories are flown in the
         air mass; a non-finite wind is counted and taken as none. Never
         raises on bad states: a non-finite own state gives no opinion (``resolution ==
         "invalid-own-state"``), non-finite peers are skipped; both are counted.
+        ``rejoining``: the formation's wish is a rejoin from far off its slot; then a wish
+        that would fly into a peer's personal space keeps that peer a threat
+        (:meth:`_wish_conflicts`). Not in a formation's slot keeping: with slots 25 m apart
+        and 20 m of personal space every correction would.
         """
         self.counters["ticks"] += 1
         wind = self._wind_ok(wind)
@@ -627,10 +631,8 @@ class CollisionAvoidance:
             # personal-space threat (for the rules too) until the wish clears it.
             self.counters["wish_conflict_ticks"] += 1
             worst = Zone.PERSONAL
-            a.threats = sorted(
-                (replace(th, zone=Zone.PERSONAL) if th.peer_id == conflict else th
-                 for th in a.threats),
-                key=lambda th: (_ZONE_RANK[th.zone], th.distance, th.peer_id))
+            a.threats = _ranked(replace(th, zone=Zone.PERSONAL) if th.peer_id == conflict
+                                else th for th in a.threats)
             a.zones = [Zone.PERSONAL if pid == conflict else z
                        for pid, z in zip(a.ids, a.zones, strict=True)]
             threats = tuple(a.threats)
@@ -641,34 +643,28 @@ class CollisionAvoidance:
         return self._resolve(a, now, worst, preferred, wind)
 
     def _wish_conflicts(self, a: _Assessment, preferred: Proposal | None) -> int | None:
-        """Whether flying ``preferred`` (the formation's heading and speed, when it asks for
-        a turn of more than ``_WISH_TURN``) instead of the current velocity would bring a
-        peer, not already closing, inside its personal space plus margin within the
-        personal horizon, closer than the current course passes it: that peer's id, or
-        None."""
+        """The peer, not already a threat, that flying ``preferred`` (the formation's
+        heading and speed, when it asks for a turn of more than ``_WISH_TURN``) instead of
+        the current velocity would bring inside its personal space plus margin within the
+        personal horizon, closer than the current course passes it; None if there is none."""
         if preferred is None or preferred.heading is None or not math.isfinite(
-                preferred.heading) or not len(a.ids):
+                preferred.heading) or not a.ids:
             return None
         own = a.own
         if abs(wrap_pi(preferred.heading - own.course)) < _WISH_TURN:
             return None
         speed = preferred.speed if preferred.speed is not None and math.isfinite(
             preferred.speed) else own.ground_speed
-        wish = replace(own, course=preferred.heading, ground_speed=max(speed, 0.0))
-        p = self.params
+        speed = max(speed, 0.0)
+        wish_vel = np.array([speed * math.sin(preferred.heading),
+                             speed * math.cos(preferred.heading), own.vertical_speed])
+        tcpa, dcpa = cpa_arrays(a.pos - np.array([own.x, own.y, own.z]), a.vel - wish_vel)
         by_id = {th.peer_id: th for th in a.threats}
+        p = self.params
         for i, pid in enumerate(a.ids):
             th = by_id[pid]
-            if th.zone in URGENCY:
-                continue
-            peer = replace(own, x=float(a.pos[i, 0]), y=float(a.pos[i, 1]),
-                           z=float(a.pos[i, 2]), ground_speed=math.hypot(
-                               float(a.vel[i, 0]), float(a.vel[i, 1])),
-                           course=math.atan2(float(a.vel[i, 0]), float(a.vel[i, 1])),
-                           vertical_speed=float(a.vel[i, 2]), turn_rate=0.0)
-            tcpa, dcpa = cpa(wish, peer)
-            if tcpa <= p.personal_horizon_s and dcpa < p.personal_space + float(a.margin[i]) \
-                    and dcpa < th.dcpa:
+            if th.zone not in URGENCY and tcpa[i] <= p.personal_horizon_s and \
+                    dcpa[i] < min(p.personal_space + a.margin[i], th.dcpa):
                 return pid
         return None
 

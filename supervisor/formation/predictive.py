@@ -45,6 +45,7 @@ import math
 from bisect import bisect_right
 from collections import deque
 from dataclasses import dataclass, replace
+from itertools import islice
 
 from supervisor.formation.base import (
     FormationController,
@@ -265,8 +266,7 @@ class PredictiveController(FormationController):
         gusts = self._gusts
         if len(gusts) < 2 or not gusts[0][0] <= t_report < now:
             return s
-        times = [g[0] for g in gusts]
-        i = bisect_right(times, t_report)  # gusts[i - 1] <= t_report < gusts[i]
+        i = bisect_right(gusts, t_report, key=lambda g: g[0])  # [i-1] <= t_report < [i]
         t0, e0, n0 = gusts[i - 1]
         t1, e1, n1 = gusts[i] if i < len(gusts) else gusts[-1]
         f = (t_report - t0) / (t1 - t0) if t1 > t0 else 0.0
@@ -274,7 +274,7 @@ class PredictiveController(FormationController):
         # integral of (gust - gust at report) from the report to the last sample
         ie = in_ = 0.0
         pt, pe, pn = t_report, ge, gn
-        for t, e, n in list(gusts)[i:]:
+        for t, e, n in islice(gusts, i, None):
             ie += 0.5 * (pe + e - 2.0 * ge) * (t - pt)
             in_ += 0.5 * (pn + n - 2.0 * gn) * (t - pt)
             pt, pe, pn = t, e, n
