@@ -315,9 +315,11 @@ def apply_wind(aircraft: dict[int, Any], wind: WindField, t: float,
     """Set the scenario's wind at ``t`` on every aircraft model (before it steps): the
     wind everywhere, and the shared turbulence field where each aircraft is (``pos``: local
     east, north, up at ``t``)."""
+    n, e, d = wind.at(t)
     for i, ac in aircraft.items():
         p = pos.get(i)
-        ac.set_wind(*wind.at_position(t, p[0], p[1]) if p is not None else wind.at(t))
+        tn, te, td = wind.turbulence_at(t, p[0], p[1]) if p is not None else (0.0, 0.0, 0.0)
+        ac.set_wind(n + tn, e + te, d + td)
 
 
 def start_state(sc: Scenario, formation: FormationSpec, aircraft_id: int) -> LocalState:

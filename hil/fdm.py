@@ -25,6 +25,7 @@ from types import TracebackType
 import jsbsim
 
 from hil.errors import PropertyError, SimulationError, SimulationInputError
+from hil.turbulence import w20_for
 from supervisor import lifecycle
 from supervisor.model import wrap_2pi
 
@@ -50,9 +51,6 @@ _TRIM_SPEED = (13.0, 14.0, 15.0, 16.0, 18.0, 20.0, 22.0, 25.0, 28.0, 30.0)
 _TRIM_ALPHA_DEG = (5.40, 4.23, 3.28, 2.50, 1.32, 0.47, -0.16, -0.84, -1.31, -1.55)
 _TRIM_ELEVATOR = (-0.095, -0.063, -0.037, -0.016, 0.016, 0.039, 0.057, 0.075, 0.088, 0.094)
 
-# Milspec low-altitude turbulence needs the wind speed at 20 ft. If the given wind is weaker,
-# this floor per severity level is used (knots; MIL-F-8785C: light 15, moderate 30, severe 45).
-_TURB_W20_KT = (0.0, 7.5, 10.0, 15.0, 30.0, 37.5, 45.0, 60.0)
 
 WRITTEN_PROPERTIES: tuple[str, ...] = (
     "ic/h-sl-ft",
@@ -293,12 +291,12 @@ class JSBSimAircraft:
         self.set_property("atmosphere/wind-down-fps", wd / FT)
         self._wind = (wn, we, wd)
         if turb > 0.0:
-            w20_kt = max(math.hypot(wn, we) / KT, _interp(turb, tuple(float(i) for i in
-                                                                      range(8)), _TURB_W20_KT))
+            # Milspec low-altitude turbulence needs the wind at 20 ft: the steady wind, at
+            # least the severity's floor (the bench's own turbulence field uses the same)
             self.set_property("atmosphere/turb-type", 3)  # ttMilspec (Dryden form)
             self.set_property("atmosphere/turbulence/milspec/severity", turb)
             self.set_property("atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps",
-                              w20_kt * KT / FT)
+                              w20_for(turb, math.hypot(wn, we)) / FT)
         # Spin the propeller up with the airframe frozen: from 0 rpm JSBSim's propeller applies
         # a huge reaction torque and no thrust, which would roll the aircraft 70 deg.
         self.set_property("simulation/models/FGPropagate/enabled", 0)

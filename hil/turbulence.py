@@ -39,7 +39,8 @@ MODES = 128
 MIN_WAVELENGTH_M = 8.0
 
 #: MIL-F-8785C's W20 floor per severity level (knots: light 15, moderate 30, severe 45),
-#: the same table ``hil.fdm`` gives JSBSim; a stronger mean wind takes its place.
+#: for this field and for JSBSim's own Milspec turbulence (``hil.fdm``); a stronger mean
+#: wind takes its place.
 W20_FLOOR_KT = (0.0, 7.5, 10.0, 15.0, 30.0, 37.5, 45.0, 60.0)
 KT = 0.514444
 

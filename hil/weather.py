@@ -7,7 +7,7 @@ lasting ``gust_period_s`` each, at random times and in random horizontal directi
 from the scenario seed, with quiet gaps of one to three gust lengths between them. The
 mean wind and the gusts are the same everywhere (the formation spans a few hundred metres);
 turbulence is on top: with ``turbulence_model = "field"`` one frozen field drifting with the
-air (``hil.turbulence``), sampled where each aircraft is (:meth:`WindField.at_position`);
+air (``hil.turbulence``), sampled where each aircraft is (:meth:`WindField.turbulence_at`);
 with ``"jsbsim"`` JSBSim's own, per aircraft. Deterministic: the same scenario gives the
 same wind history.
 """
@@ -74,14 +74,11 @@ class WindField:
                 break
         return n, e, self.steady[2]
 
-    def at_position(self, t: float, east: float, north: float) -> tuple[float, float, float]:
-        """The wind (north, east, down) at ``t`` where an aircraft is (local east, north):
-        :meth:`at` plus the turbulence field there. Calls must come in time order (the
-        field drifts with the mean wind)."""
-        n, e, d = self.at(t)
+    def turbulence_at(self, t: float, east: float, north: float) -> tuple[float, float, float]:
+        """The turbulence (north, east, down) at ``t`` where an aircraft is (local east,
+        north), to add to :meth:`at`: the shared field there, zero without one. Calls must
+        come in time order (the field drifts with the mean wind)."""
         if self.turbulence is None:
-            return n, e, d
-        mn, me = self.mean_at(t)
-        self.turbulence.drift(t, mn, me)
-        tn, te, td = self.turbulence.at(east, north)
-        return n + tn, e + te, d + td
+            return 0.0, 0.0, 0.0
+        self.turbulence.drift(t, *self.mean_at(t))
+        return self.turbulence.at(east, north)

@@ -62,11 +62,12 @@ def test_wind_field_gives_each_position_its_own_turbulence_only_with_the_field_m
     assert sc.turbulence > 0.0 and sc.turbulence_model == "field"
     wind = WindField(sc)
     assert wind.turbulence is not None
-    a = wind.at_position(10.0, 0.0, 0.0)
-    b = wind.at_position(10.0, 500.0, 0.0)
-    mean = wind.at(10.0)
-    assert a != b and a != mean
-    # JSBSim's own turbulence: the same wind everywhere here (JSBSim adds its own)
+    a = wind.turbulence_at(10.0, 0.0, 0.0)
+    b = wind.turbulence_at(10.0, 500.0, 0.0)
+    assert a != b and a != (0.0, 0.0, 0.0)
+    # JSBSim's own turbulence: none from the bench (JSBSim adds its own), the same wind
+    # everywhere
     js = WindField(sc.with_(turbulence_model="jsbsim"))
     assert js.turbulence is None
-    assert js.at_position(10.0, 0.0, 0.0) == js.at_position(10.0, 500.0, 0.0) == js.at(10.0)
+    assert js.turbulence_at(10.0, 0.0, 0.0) == js.turbulence_at(10.0, 500.0, 0.0) == (
+        0.0, 0.0, 0.0)
