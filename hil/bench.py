@@ -32,7 +32,7 @@ from hil.gps import GpsError
 from hil.nodes import AutopilotNode, OwnPlan, PlanLeg, RadioLink
 from hil.preflight import check_flyable
 from hil.runconfig import write_configs
-from hil.scenario import Scenario
+from hil.scenario import AutopilotSettings, Scenario
 from hil.weather import WindField
 from supervisor.app import Supervisor
 from supervisor.config import Config, parse_config
@@ -46,7 +46,7 @@ from supervisor.io.bus import BusConfig
 from supervisor.io.codes import status_codes
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
-from supervisor.model import AircraftLimits, LocalState, Mode
+from supervisor.model import AircraftLimits, LocalState, Mode, OffboardLoss
 from supervisor.navigation.mission import load_mission
 from supervisor.navigation.plan import Home, Mission, Waypoint
 from supervisor.navigation.virtual_leader import VirtualLeader
@@ -141,7 +141,17 @@ def build_formation(sc: Scenario) -> FormationSpec:
         f = make_formation(sc.formation_kind, sc.count, sc.spacing,
                            altitude_step=sc.altitude_step, personal_space=sc.personal_space,
                            emergency_space=sc.emergency_space)
+    f = with_offboard_losses(f, sc.autopilot)
     return f.with_virtual_leader() if sc.virtual_leader else f
+
+
+def with_offboard_losses(f: FormationSpec, ap: AutopilotSettings) -> FormationSpec:
+    """``f`` with every drone's ``offboard_loss`` what the bench's autopilot of that
+    aircraft does (the fleet's formation file tells the truth about its autopilots)."""
+    drones = tuple(replace(d, offboard_loss=OffboardLoss(
+        ap.on_timeout_for(d.aircraft_id), ap.command_timeout_s, ap.loiter_radius_m, 1))
+        for d in f.drones)
+    return replace(f, drones=drones)
 
 
 #: The aircraft id the bench records a virtual leader under (no aircraft has it: 0..15).

@@ -469,8 +469,14 @@ class Supervisor:
         conflicts with them to them and still reacts in emergency space: a leader that
         dodged its followers would move the very reference they dead-reckon), and the leader
         turns no faster than they can follow (``supervisor.formation.turns``: in the
-        wind estimate's speed, rounded up to whole m/s; recomputed when that changes)."""
+        wind estimate's speed, rounded up to whole m/s; recomputed when that changes).
+        Avoidance also learns what each drone's autopilot flies when its supervisor falls
+        silent (the formation file's ``offboard_loss``)."""
         led = self.formation if self.role == "leader" else None
+        known = self.formation or self._plan
+        self.avoidance.offboard_losses = {
+            d.aircraft_id: d.offboard_loss for d in known.drones
+            if d.offboard_loss is not None} if known is not None else {}
         self.avoidance.give_way = frozenset(
             d.aircraft_id for d in led.followers()) if led is not None else frozenset()
         self._turn_limit = None

@@ -153,6 +153,30 @@ class AircraftLimits:
         return G * math.tan(self.max_bank) / max(speed, 1.0)
 
 
+#: What an autopilot can do when its supervisor's commands stop (``OffboardLoss.action``).
+OFFBOARD_LOSS_ACTIONS = ("continue", "loiter", "own_plan")
+
+
+@dataclass(frozen=True, slots=True)
+class OffboardLoss:
+    """What an aircraft's own autopilot does when its supervisor falls silent.
+
+    The autopilot's command timeout (ArduPilot's ``GUID_TIMEOUT``, PX4's offboard loss
+    ``COM_OF_LOSS_T``/``COM_OBL_RC_ACT``): ``timeout_s`` after the last command it stops
+    flying the supervisor's targets and does ``action``: ``continue`` holds the last targets
+    (straight on), ``loiter`` circles the point where it let go at ``loiter_radius`` (m),
+    clockwise for ``loiter_direction`` +1 (ArduPilot's default) or counter-clockwise for -1,
+    ``own_plan`` flies its own mission (which the other aircraft do not know). Written per
+    drone in the formation file, so every aircraft of the fleet knows what a peer whose
+    supervisor died is flying (``supervisor.avoidance.fallback``).
+    """
+
+    action: str = "continue"
+    timeout_s: float = 1.0
+    loiter_radius: float = 80.0
+    loiter_direction: int = 1
+
+
 @dataclass(frozen=True, slots=True)
 class Proposal:
     """One module's suggestion for the autopilot targets, or ``None`` for "no opinion".

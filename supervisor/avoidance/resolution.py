@@ -41,12 +41,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
 import numpy as np
 
 from supervisor.avoidance.cpa import FloatArray, cpa, cpa_arrays
+from supervisor.avoidance.fallback import OffboardTrack, offboard_tracks
 from supervisor.avoidance.params import AvoidanceParams
 from supervisor.errors import ConfigError
 from supervisor.model import (
@@ -54,6 +55,7 @@ from supervisor.model import (
     LocalState,
     Mode,
     Module,
+    OffboardLoss,
     Proposal,
     Zone,
     wrap_2pi,
@@ -64,6 +66,10 @@ from supervisor.wind import Wind
 #: Above this many peers :meth:`CollisionAvoidance.assess` uses numpy (measured break-even,
 #: ``benchmarks/bench_modules.py``).
 VECTOR_THRESHOLD = 16
+#: A peer silent this long (s) past its autopilot's command timeout is tracked flying its
+#: offboard-loss action (``CollisionAvoidance.offboard_losses``): a 5 Hz link losing a
+#: third of its frames goes this long without a frame about once in a million tries.
+OFFBOARD_LOSS_GRACE_S = 1.0
 
 #: Urgency of the proposal per worst zone (the rule engine blends on it).
 URGENCY = {Zone.EMERGENCY: 1.0, Zone.PERSONAL: 0.5}
@@ -162,6 +168,9 @@ class _Assessment:
     vel: FloatArray  # (n, 3)
     margin: FloatArray  # (n,)
     zones: list[Zone]
+    #: index -> (H, K, 3) positions at the resolution's sample times of the peers tracked
+    #: along a known path (``fallback``), one row per hypothesis: kept clear of every one
+    paths: dict[int, FloatArray] = field(default_factory=dict)
 
 
 def _ranked(threats: Iterable[Threat]) -> list[Threat]:
@@ -222,6 +231,7 @@ class CollisionAvoidance:
             "silent_tracked": 0,
             "silent_dropped_clear": 0,
             "silent_dropped_far": 0,
+            "offboard_loss_tracked": 0,
             "emergency_ticks": 0,
             "personal_ticks": 0,
             "wish_conflict_ticks": 0,
@@ -241,6 +251,13 @@ class CollisionAvoidance:
         #: out of its personal space, so it reacts to them only in emergency space and flies
         #: the predictable path their formation keeping relies on.
         self.give_way: frozenset[int] = frozenset()
+        #: What each peer's autopilot does when its supervisor falls silent (the formation
+        #: file's ``offboard_loss``): a peer silent for longer than its command timeout plus
+        #: ``OFFBOARD_LOSS_GRACE_S`` while other peers are still heard (so it is that
+        #: aircraft, not this one's radio) is tracked flying it (``fallback``).
+        self.offboard_losses: Mapping[int, OffboardLoss] = {}
+        #: peer -> its last report's time of validity and the tracks flown from it
+        self._offboard: dict[int, tuple[float, tuple[OffboardTrack, ...]]] = {}
 
     def reset(self) -> None:
         """Forget commitments and the last output (e.g. after the supervisor re-engages)."""
@@ -248,6 +265,7 @@ class CollisionAvoidance:
         self._vertical.clear()
         self._silent.clear()
         self._dropped.clear()
+        self._offboard.clear()
         self._last_heading = None
         self._last_time = -math.inf
 
@@ -337,6 +355,91 @@ class CollisionAvoidance:
             s, turn_rate=0.0, vertical_speed=0.0, z=s.z + s.vertical_speed * p.peer_coast_s
         )
 
+    def _offboard_paths(self, own: LocalState, peers: Mapping[int, LocalState], now: float,
+                        wind: Wind | None
+                        ) -> dict[int, tuple[LocalState, FloatArray, float]]:
+        """The peers tracked as flying their autopilot's offboard-loss action: per peer its
+        state at ``now`` (of the hypothesis nearest to this aircraft), its positions at the
+        resolution's sample times, (H, K, 3), one row per hypothesis, and the margin the
+        model's error may have grown to (added to the age margin).
+
+        A peer is, once it has been silent for longer than its command timeout plus
+        ``OFFBOARD_LOSS_GRACE_S`` (a link that merely drops a few frames never trips it)
+        while another peer was heard within that timeout: when every peer is silent at
+        once, it is this aircraft's radio that failed and the others fly on in formation,
+        so the straight track stands. ``own_plan`` (a route only that aircraft knows)
+        keeps the straight track and its margin.
+        """
+        ages = {pid: now - s.t for pid, s in peers.items()
+                if pid != self.own_id and _finite(s)}
+        for pid in [k for k in self._offboard if k not in ages]:
+            del self._offboard[pid]
+        we, wn = (wind.east, wind.north) if wind is not None else (0.0, 0.0)
+        times = now + self._times
+        out: dict[int, tuple[LocalState, FloatArray, float]] = {}
+        for pid, age in ages.items():
+            loss = self.offboard_losses.get(pid)
+            if loss is None or age <= loss.timeout_s + OFFBOARD_LOSS_GRACE_S:
+                continue
+            if not any(a <= loss.timeout_s for q, a in ages.items() if q != pid):
+                continue
+            last = peers[pid]
+            known = self._offboard.get(pid)
+            if known is None or known[0] != last.t:
+                tracks = offboard_tracks(last, loss, self.limits)
+                if not tracks:
+                    continue
+                known = self._offboard[pid] = (last.t, tracks)
+                self.counters["offboard_loss_tracked"] += 1
+            best: LocalState | None = None
+            best_d = math.inf
+            rows = []
+            for track in known[1]:
+                track.advance(float(times[-1]), we, wn)
+                state = track.state(now)
+                d = math.hypot(state.x - own.x, state.y - own.y)
+                if d < best_d:
+                    best, best_d = state, d
+                rows.append(track.positions(times))
+            path = np.stack(rows)
+            if best is None or not _finite(best) or not np.isfinite(path).all():
+                continue
+            out[pid] = (best, path, known[1][0].model_margin(now))
+        return out
+
+    def _apply_paths(self, a: _Assessment,
+                     tracked: Mapping[int, tuple[LocalState, FloatArray, float]],
+                     silent: list[bool]) -> None:
+        """Zones of the peers tracked along a known path from their closest approach to this
+        aircraft (flying straight on) over the horizon, not from a straight line through
+        their present state (a loitering peer turns across the formation within it), their
+        margins grown by the model's error."""
+        if not tracked:
+            return
+        own, t = a.own, self._times
+        ox = own.x + own.ve * t
+        oy = own.y + own.vn * t
+        oz = own.z + own.vertical_speed * t
+        threats = {th.peer_id: th for th in a.threats}
+        for i, pid in enumerate(a.ids):
+            if pid not in tracked:
+                continue
+            _, path, extra = tracked[pid]
+            a.paths[i] = path
+            a.margin[i] += extra
+            dist = np.sqrt((path[:, :, 0] - ox) ** 2 + (path[:, :, 1] - oy) ** 2
+                           + (path[:, :, 2] - oz) ** 2).min(axis=0)  # (K,)
+            k = int(np.argmin(dist))
+            th = threats[pid]
+            tcpa, dcpa = float(t[k]), float(dist[k])
+            if th.distance <= dcpa:
+                tcpa, dcpa = 0.0, th.distance
+            zone = self._classify(pid, th.distance, tcpa, dcpa, float(a.margin[i]), silent[i],
+                                  math.inf)
+            threats[pid] = replace(th, zone=zone, tcpa=tcpa, dcpa=dcpa)
+            a.zones[i] = zone
+        a.threats = _ranked(threats.values())
+
     def _note_far(self, a: _Assessment, now: float) -> None:
         for th in a.threats:
             if th.silent:
@@ -371,6 +474,9 @@ class CollisionAvoidance:
         silent: list[bool] = []
         if self._silent or self._dropped:
             self._forget_absent(peers)
+        tracked = (self._offboard_paths(own_now, peers, now, wind)
+                   if self.offboard_losses else {})
+        fallbacks = {pid: entry[0] for pid, entry in tracked.items()}
         for pid, s in peers.items():
             if pid == self.own_id:
                 continue
@@ -383,14 +489,14 @@ class CollisionAvoidance:
                 if track is None:
                     continue  # surely clear: dropped
                 ids.append(pid)
-                states.append(track)
+                states.append(fallbacks.get(pid, track))
                 ages.append(age)
                 silent.append(True)
                 continue
             if pid in self._silent or pid in self._dropped:  # heard again
                 self._silent.pop(pid, None)
                 self._dropped.pop(pid, None)
-            better = estimates.get(pid) if estimates else None
+            better = fallbacks.get(pid) or (estimates.get(pid) if estimates else None)
             if better is not None and _finite(better):
                 s = better  # already projected by a better model: keep the data's age
             elif s.turn_rate != 0.0 and age > turn_cap:
@@ -403,6 +509,7 @@ class CollisionAvoidance:
             a = self._assess_vector(own_now, ids, states, now, own_margin, ages, silent)
         else:
             a = self._assess_scalar(own_now, ids, states, now, own_margin, ages, silent)
+        self._apply_paths(a, tracked, silent)
         if self._silent:
             self._note_far(a, now)
         return a
@@ -833,6 +940,13 @@ class CollisionAvoidance:
         ddy = oy[:, :, None, :] - py[None, None]
         ddz = oz[None, None, None, :] - pz[None, None]
         dist = np.sqrt(ddx * ddx + ddy * ddy + ddz * ddz)
+        for j, i in enumerate(watch):  # peers along a known path: clear of every hypothesis
+            path = a.paths.get(i)
+            if path is not None:
+                dist[:, :, j, :] = np.sqrt(
+                    (ox[:, :, None, :] - path[None, None, :, :, 0]) ** 2
+                    + (oy[:, :, None, :] - path[None, None, :, :, 1]) ** 2
+                    + (oz[None, None, None, :] - path[None, None, :, :, 2]) ** 2).min(axis=2)
         r_e = (p.emergency_space + margin)[:, None]
         r_p = (p.personal_space + margin)[:, None]
         pen_e = np.clip(r_e - dist, 0.0, None) / r_e

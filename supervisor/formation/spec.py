@@ -26,6 +26,7 @@ from typing import Any
 
 from supervisor.errors import FormationError
 from supervisor.formation.geometry import SlotGeometry
+from supervisor.model import OFFBOARD_LOSS_ACTIONS, OffboardLoss
 
 #: Name a slot is relative to when the formation has a virtual leader (``has_leader: false``).
 VIRTUAL = "virtual"
@@ -49,7 +50,11 @@ _BEHIND_EPS = 1e-6
 _TOP_REQUIRED = ("name", "has_leader", "drones", "geometry")
 _TOP_OPTIONAL = ("units", "succession", "description")
 _DRONE_REQUIRED = ("name", "personal_space", "emergency_space", "is_leader")
-_DRONE_OPTIONAL = ("role", "id")
+_DRONE_OPTIONAL = ("role", "id", "offboard_loss")
+_LOSS_KEYS = ("action", "timeout_s", "loiter_radius", "loiter_direction")
+#: Accepted ranges of ``offboard_loss`` values: timeout (s), loiter radius (m).
+OFFBOARD_TIMEOUT_RANGE_S = (0.1, 60.0)
+OFFBOARD_RADIUS_RANGE_M = (20.0, 2000.0)
 _SLOT_REQUIRED = ("drone_name", "relative_to")
 _SLOT_OPTIONAL = ("distance", "distance_specs", "offset", "distance_range")
 _OFFSET_REQUIRED = ("along", "cross")
@@ -74,7 +79,8 @@ class DroneSpec:
 
     ``aircraft_id`` (0..15) is the CAN peer id; it defaults to the drone's position in the
     ``drones`` list. ``personal_space`` / ``emergency_space`` are the radii of the thesis's
-    coordination spheres (Figure 4.6).
+    coordination spheres (Figure 4.6). ``offboard_loss`` is what its own autopilot does when
+    its supervisor falls silent (``None``: not known; the others then track it straight on).
     """
 
     name: str
@@ -83,6 +89,7 @@ class DroneSpec:
     personal_space: float
     emergency_space: float
     is_leader: bool
+    offboard_loss: OffboardLoss | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -292,12 +299,7 @@ class FormationSpec:
         doc.update({
             "units": "m",
             "has_leader": self.has_leader,
-            "drones": [
-                {"name": d.name, "id": d.aircraft_id, "role": d.role,
-                 "personal_space": d.personal_space, "emergency_space": d.emergency_space,
-                 "is_leader": d.is_leader}
-                for d in self.drones
-            ],
+            "drones": [_drone_dict(d) for d in self.drones],
             "geometry": [_slot_dict(s) for s in self.slots.values()],
             "succession": list(self.succession),
         })
@@ -306,6 +308,18 @@ class FormationSpec:
     def to_json(self) -> str:
         """The spec as JSON text that :func:`parse_formation` reads back to an equal spec."""
         return json.dumps(self.to_dict(), indent=2) + "\n"
+
+
+def _drone_dict(d: DroneSpec) -> dict[str, Any]:
+    out: dict[str, Any] = {"name": d.name, "id": d.aircraft_id, "role": d.role,
+                           "personal_space": d.personal_space,
+                           "emergency_space": d.emergency_space, "is_leader": d.is_leader}
+    loss = d.offboard_loss
+    if loss is not None:
+        out["offboard_loss"] = {"action": loss.action, "timeout_s": loss.timeout_s,
+                                "loiter_radius": loss.loiter_radius,
+                                "loiter_direction": "cw" if loss.loiter_direction > 0 else "ccw"}
+    return out
 
 
 def _sub(a: tuple[float, float, float], b: tuple[float, float, float]
@@ -583,14 +597,52 @@ class _Validator:
             if ps is not None and es is not None and es > ps:
                 self.err(f"{path}.emergency_space", f"emergency space ({_fmt(es)} {self.unit}) "
                          f"must not exceed personal space ({_fmt(ps)} {self.unit})")
+            loss = self.offboard_loss(d["offboard_loss"], f"{path}.offboard_loss") \
+                if "offboard_loss" in d else None
             if len(self.problems) == n_bad and name is not None and ps is not None \
                     and es is not None and is_leader is not None and aid is not None:
                 out.append((DroneSpec(name, aid, role or "", ps * self.scale, es * self.scale,
-                                      is_leader), path))
+                                      is_leader, loss), path))
             elif name is not None and name != VIRTUAL:
                 # keep the name known so references to it are not reported as unknown
                 out.append((DroneSpec(name, -1, "", 0.0, 0.0, bool(is_leader)), path))
         return out
+
+    def offboard_loss(self, value: Any, path: str) -> OffboardLoss | None:
+        """A drone's ``offboard_loss`` object: its autopilot's command-timeout action."""
+        d = self.obj(value, path, ("action",), _LOSS_KEYS[1:])
+        if d is None:
+            return None
+        n_bad = len(self.problems)
+        action = self.string(d, "action", path)
+        if action is not None and action not in OFFBOARD_LOSS_ACTIONS:
+            self.err(f"{path}.action", f"must be one of {', '.join(OFFBOARD_LOSS_ACTIONS)}, "
+                     f"got {action!r}")
+        default = OffboardLoss()
+        timeout = default.timeout_s
+        if "timeout_s" in d:
+            v = self.number(d["timeout_s"], f"{path}.timeout_s", positive=True)
+            lo, hi = OFFBOARD_TIMEOUT_RANGE_S
+            if v is not None and not lo <= v <= hi:
+                self.err(f"{path}.timeout_s", f"must be {_fmt(lo)}..{_fmt(hi)} s, got {_fmt(v)}")
+            timeout = v if v is not None else timeout
+        radius = default.loiter_radius
+        if "loiter_radius" in d:
+            v = self.number(d["loiter_radius"], f"{path}.loiter_radius", positive=True)
+            lo, hi = OFFBOARD_RADIUS_RANGE_M
+            if v is not None and not lo <= v * self.scale <= hi:
+                self.err(f"{path}.loiter_radius", f"must be {_fmt(lo)}..{_fmt(hi)} m, "
+                         f"got {_fmt(v)} {self.unit}")
+            radius = v * self.scale if v is not None else radius
+        direction = 1
+        if "loiter_direction" in d:
+            raw = d["loiter_direction"]
+            if raw not in ("cw", "ccw"):
+                self.err(f"{path}.loiter_direction", f'must be "cw" or "ccw", got {raw!r}')
+            direction = -1 if raw == "ccw" else 1
+        if len(self.problems) != n_bad or action is None:
+            return None
+        return OffboardLoss(action, timeout, radius, direction)
 
     def geometry(self, value: Any, present: bool, names: set[str], has_leader: bool | None
                  ) -> list[tuple[SlotSpec, str]]:

@@ -1,0 +1,180 @@
+"""Where a peer whose supervisor fell silent is flying: its autopilot's offboard-loss action.
+
+A follower whose supervisor dies stops reporting, but its aircraft flies on: after its
+command timeout its own autopilot takes over and does what it is configured to do
+(:class:`~supervisor.model.OffboardLoss`, written per drone in the formation file). A
+straight-line dead reckoning of its last report is right only for ``continue``; an
+autopilot that loiters turns at once, at its bank limit, across the formation's path (the
+bench measured a neighbour passing at 19 m, inside personal space, while the straight-line
+track was 200 m ahead). This module is the pure prediction; the avoidance module decides
+when to believe it (``CollisionAvoidance.offboard_losses``) and flies clear of the whole
+predicted path over its horizon, not of a straight line through its present state.
+
+The loiter is flown as the vector-field orbit of Nelson et al. (IEEE T-RO 2007), the
+orbit-following law of Beard and McLain's *Small Unmanned Aircraft* (ROSplane) and of the
+bench's autopilot (PX4's NPFG and ArduPilot's L1 loiter converge on the circle in much the
+same way): the commanded heading is the
+circle's tangent turned in by ``atan(k (d - R) / R)`` (``k`` = :data:`FIELD_GAIN`), at the
+cruise airspeed, the heading turning at the bank-limited rate and the air mass drifting with
+the wind estimate. The circle is about the point where the autopilot let go, so the
+aircraft spirals out from its centre on the side of its turn. When the autopilot's heading
+hold rolls in is not known, so :class:`OffboardTrack` flies it for each of
+:data:`ENTRY_LAGS_S` and the avoidance keeps clear of every one. Measured on the bench
+(dead_follower, 17 flights: 5 and 8 m/s of wind from eight sides, several seeds), the
+better of the two was within 1-5 m of the truth 3 s after the timeout, 2-14 m at 5 s,
+3-20 m at 7 s, 4-30 m at 9 s and 5-54 m at 12 s (a phase error round the circle keeps
+growing; :data:`MODEL_ERROR_PER_S` covers the start of it); a straight-line track is 50-80 m
+off 5 s into the turn.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from supervisor.avoidance.cpa import FloatArray
+from supervisor.model import AircraftLimits, LocalState, OffboardLoss, wrap_2pi
+
+#: Seconds from the command timeout to the loiter entry's roll-in, the hypotheses flown:
+#: the command timeout counts from the last command (up to a tick after the last report)
+#: and a heading hold takes a second or two to bank. The bench's JSBSim autopilot matched
+#: 1.5-2.5 s in nine winds.
+ENTRY_LAGS_S = (1.0, 2.5)
+#: Gain of the vector field (how steeply the commanded heading turns in towards the circle).
+FIELD_GAIN = 2.0
+#: Integration step of the simulated path (s).
+STEP_S = 0.25
+#: How fast (m/s since the command timeout) and how far (m) the margin added around a
+#: loitering peer's tracks grows: the model's error (above) grows about that fast over the
+#: first seconds, when its neighbours are closest. On the bench larger margins (3 m/s up
+#: to 25 m, 4 m/s up to 40 m) kept the dead aircraft no farther away and pushed its
+#: neighbours out of their slots more often.
+MODEL_ERROR_PER_S = 2.0
+MODEL_ERROR_MAX_M = 15.0
+
+
+class OffboardTrack:
+    """The simulated path of one aircraft whose supervisor died right after the report
+    ``last``, flying ``loss`` with its heading hold rolling in ``lag`` s after the timeout.
+
+    Pure and incremental: :meth:`advance` integrates the path on to a time in the wind
+    given (the wind estimate of the moment, so a wind that is learnt later bends only the
+    path not yet flown), :meth:`positions` / :meth:`state` read it back by linear
+    interpolation. Until the timeout the aircraft flies its last targets: straight on at
+    the reported course and speed. ``limits`` (the own airframe's: a fleet flies one type)
+    give the cruise airspeed of the loiter and its bank-limited turn rate.
+    """
+
+    def __init__(self, last: LocalState, loss: OffboardLoss, limits: AircraftLimits,
+                 lag: float = 0.0) -> None:
+        self.last = last
+        self.loss = loss
+        self.limits = limits
+        self.t0 = last.t + loss.timeout_s + lag
+        self._ve = last.ground_speed * math.sin(last.course)
+        self._vn = last.ground_speed * math.cos(last.course)
+        self._centre = (last.x + self._ve * (self.t0 - last.t),
+                        last.y + self._vn * (self.t0 - last.t))
+        self._psi: float | None = None  # air heading once loitering
+        self._t = [self.t0]
+        self._x = [self._centre[0]]
+        self._y = [self._centre[1]]
+        self._e = [self._ve]
+        self._n = [self._vn]
+
+    @property
+    def loiters(self) -> bool:
+        """Whether the action is a loiter (else the path is the straight line on)."""
+        return self.loss.action == "loiter"
+
+    def model_margin(self, now: float) -> float:
+        """The margin (m) the model's error may have grown to at ``now``: none before the
+        timeout or for ``continue`` (the last targets are exact; the age margin covers the
+        rest)."""
+        if not self.loiters:
+            return 0.0
+        since = now - (self.last.t + self.loss.timeout_s)
+        return min(MODEL_ERROR_MAX_M, MODEL_ERROR_PER_S * max(0.0, since))
+
+    def advance(self, t_end: float, wind_east: float = 0.0, wind_north: float = 0.0) -> None:
+        """Integrate the loiter on to ``t_end`` in the wind (east, north, m/s) given."""
+        if not self.loiters:
+            return
+        lim = self.limits
+        va = lim.cruise_speed
+        w = lim.max_turn_rate(va)
+        r = max(self.loss.loiter_radius, 1.0)
+        sign = 1.0 if self.loss.loiter_direction >= 0 else -1.0
+        cx, cy = self._centre
+        if self._psi is None:
+            self._psi = math.atan2(self._ve - wind_east, self._vn - wind_north)
+        psi = self._psi
+        t, x, y = self._t[-1], self._x[-1], self._y[-1]
+        n = max(0, math.ceil((t_end - t) / STEP_S - 1e-9))
+        for _ in range(n):
+            dx, dy = x - cx, y - cy
+            d = math.hypot(dx, dy)
+            bearing = math.atan2(dx, dy) if d > 1.0 else psi - sign * 0.5 * math.pi
+            chi = bearing + sign * (0.5 * math.pi + math.atan(FIELD_GAIN * (d - r) / r))
+            turn = math.remainder(chi - psi, 2.0 * math.pi)
+            psi += max(-w * STEP_S, min(w * STEP_S, turn))
+            ve = va * math.sin(psi) + wind_east
+            vn = va * math.cos(psi) + wind_north
+            x += ve * STEP_S
+            y += vn * STEP_S
+            t += STEP_S
+            self._t.append(t)
+            self._x.append(x)
+            self._y.append(y)
+            self._e.append(ve)
+            self._n.append(vn)
+        self._psi = psi
+
+    def positions(self, times: FloatArray) -> FloatArray:
+        """Positions (east, north, up) at ``times`` (K,) as a (K, 3) array; before the
+        timeout, and for ``continue``, on the straight line; past the simulated end, the
+        end (call :meth:`advance` first)."""
+        times = np.asarray(times, dtype=float)
+        last = self.last
+        out = np.empty((len(times), 3))
+        out[:, 2] = last.z
+        straight = times <= self.t0
+        if not self.loiters:
+            straight[:] = True
+        dt = times - last.t
+        out[:, 0] = np.where(straight, last.x + self._ve * dt,
+                             np.interp(times, self._t, self._x))
+        out[:, 1] = np.where(straight, last.y + self._vn * dt,
+                             np.interp(times, self._t, self._y))
+        return out
+
+    def state(self, now: float) -> LocalState:
+        """The state at ``now`` (level, its velocity the simulated one, its turn rate the
+        course change over the last step); call :meth:`advance` first."""
+        last = self.last
+        p = self.positions(np.array([now]))[0]
+        if not self.loiters or now <= self.t0:
+            return LocalState(float(p[0]), float(p[1]), last.z, last.ground_speed,
+                              last.course, 0.0, now)
+        ve = float(np.interp(now, self._t, self._e))
+        vn = float(np.interp(now, self._t, self._n))
+        ve0 = float(np.interp(now - STEP_S, self._t, self._e))
+        vn0 = float(np.interp(now - STEP_S, self._t, self._n))
+        course = math.atan2(ve, vn)
+        rate = math.remainder(course - math.atan2(ve0, vn0), 2.0 * math.pi) / STEP_S
+        return LocalState(float(p[0]), float(p[1]), last.z, math.hypot(ve, vn),
+                          wrap_2pi(course), 0.0, now, rate)
+
+
+def offboard_tracks(last: LocalState, loss: OffboardLoss, limits: AircraftLimits
+                    ) -> tuple[OffboardTrack, ...]:
+    """The tracks to keep clear of for a peer last heard at ``last`` whose autopilot does
+    ``loss``: one per :data:`ENTRY_LAGS_S` for a loiter, one for ``continue``, none for
+    ``own_plan`` (a route only that aircraft knows: the straight track and its margin
+    stand)."""
+    if loss.action == "loiter":
+        return tuple(OffboardTrack(last, loss, limits, lag) for lag in ENTRY_LAGS_S)
+    if loss.action == "continue":
+        return (OffboardTrack(last, loss, limits),)
+    return ()

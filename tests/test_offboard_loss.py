@@ -1,0 +1,242 @@
+"""A peer whose supervisor died: its autopilot's offboard-loss action, predicted and avoided.
+
+The formation file says per drone what its autopilot does when its supervisor falls silent
+(``offboard_loss``); the avoidance module then tracks a peer silent past its command
+timeout along that path (``supervisor.avoidance.fallback``) instead of a straight line.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from supervisor.avoidance import AvoidanceParams, CollisionAvoidance
+from supervisor.avoidance.fallback import (
+    ENTRY_LAGS_S,
+    MODEL_ERROR_MAX_M,
+    OffboardTrack,
+    offboard_tracks,
+)
+from supervisor.formation.spec import FormationSpecError, parse_formation
+from supervisor.model import AircraftLimits, LocalState, OffboardLoss, Proposal, wrap_pi
+from supervisor.model import Module as Mod
+
+LIMITS = AircraftLimits()
+LOITER = OffboardLoss("loiter", 1.0, 150.0, 1)
+PARAMS = AvoidanceParams(personal_space=20.0, emergency_space=10.0,
+                         margin_per_second_of_age=1.5)
+
+
+def report(x: float = 0.0, y: float = 0.0, course: float = 0.0, t: float = 0.0,
+           v: float = 20.0) -> LocalState:
+    return LocalState(x, y, 100.0, v, course, 0.0, t)
+
+
+def flown(track: OffboardTrack, t_end: float, wind: tuple[float, float] = (0.0, 0.0)
+          ) -> np.ndarray:
+    track.advance(t_end, *wind)
+    return track.positions(np.arange(track.last.t, t_end, 0.5))
+
+
+# ---------------------------------------------------------------------- the prediction
+
+
+def test_straight_on_until_the_timeout_and_for_continue() -> None:
+    last = report(course=math.pi / 2, t=10.0)  # flying east
+    (cont,) = offboard_tracks(last, OffboardLoss("continue", 1.0), LIMITS)
+    p = flown(cont, 40.0)
+    assert p[:, 0] == pytest.approx(20.0 * (np.arange(10.0, 40.0, 0.5) - 10.0))
+    assert p[:, 1] == pytest.approx(0.0) and p[:, 2] == pytest.approx(100.0)
+    for track in offboard_tracks(last, LOITER, LIMITS):
+        before = track.positions(np.array([10.5, track.t0]))
+        assert before[:, 0] == pytest.approx([10.0, 20.0 * (track.t0 - 10.0)])
+        assert before[:, 1] == pytest.approx(0.0)
+        assert track.state(10.5).turn_rate == 0.0
+        assert track.model_margin(11.0) == 0.0
+
+
+def test_own_plan_is_not_modelled() -> None:
+    assert offboard_tracks(report(), OffboardLoss("own_plan"), LIMITS) == ()
+
+
+@pytest.mark.parametrize("direction", [1, -1])
+@pytest.mark.parametrize("wind", [(0.0, 0.0), (8.0, 0.0), (0.0, -8.0)])
+def test_a_loiter_spirals_out_onto_the_circle_about_where_it_let_go(
+        direction: int, wind: tuple[float, float]) -> None:
+    loss = OffboardLoss("loiter", 1.0, 150.0, direction)
+    tracks = offboard_tracks(report(), loss, LIMITS)
+    assert len(tracks) == len(ENTRY_LAGS_S)
+    for track in tracks:
+        centre = track.positions(np.array([track.t0]))[0]
+        p = flown(track, 200.0, wind)[-120:]  # the last minute
+        r = np.hypot(p[:, 0] - centre[0], p[:, 1] - centre[1])
+        assert r.min() > 0.8 * 150.0 and r.max() < 1.2 * 150.0, (r.min(), r.max())
+        # clockwise (+1) seen from above: the position vector turns clockwise
+        a = np.unwrap(np.arctan2(p[:, 0] - centre[0], p[:, 1] - centre[1]))
+        assert np.sign(a[-1] - a[0]) == direction
+        # it turns into the loiter's side at once, in still air at no more than the bank
+        # limit (in wind the course turns faster downwind than the heading does)
+        s = track.state(track.t0 + 3.0)
+        assert np.sign(s.turn_rate) == direction
+        if wind == (0.0, 0.0):
+            assert abs(s.turn_rate) <= LIMITS.max_turn_rate(LIMITS.cruise_speed) + 1e-9
+
+
+def test_the_model_margin_grows_from_the_timeout_and_is_capped() -> None:
+    (track, *_) = offboard_tracks(report(t=5.0), LOITER, LIMITS)
+    assert track.model_margin(6.0) == 0.0
+    assert 0.0 < track.model_margin(8.0) < track.model_margin(10.0)
+    assert track.model_margin(600.0) == MODEL_ERROR_MAX_M
+
+
+# ---------------------------------------------------------------------- the avoidance
+
+
+def _ca(known: bool = True) -> CollisionAvoidance:
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    if known:
+        ca.offboard_losses = {2: LOITER, 3: LOITER}
+    return ca
+
+
+def test_a_silent_loitering_peer_is_tracked_only_while_another_is_heard() -> None:
+    """8 s after its last report peer 2 is well into its loiter's turn, not 160 m straight
+    on; when peer 3 is silent too it is the own radio that failed, and peer 2 keeps the
+    straight track."""
+    own = report(100.0, 0.0, t=8.0)
+    dead = report(0.0, 0.0, t=0.0)
+    live = report(-60.0, 100.0, t=7.9)
+    ca = _ca()
+    th = {t.peer_id: t for t in ca.assess(own, {2: dead, 3: live}, 8.0)}
+    straight = math.hypot(100.0, 160.0)
+    assert th[2].distance < straight - 30.0
+    assert ca.counters["offboard_loss_tracked"] == 1
+    ca.assess(own, {2: dead, 3: live}, 8.1)
+    assert ca.counters["offboard_loss_tracked"] == 1  # the same silence counts once
+    # within the timeout plus grace: the link may merely have dropped a few frames
+    early = {t.peer_id: t for t in _ca().assess(report(100.0, 0.0, t=1.5),
+                                                {2: dead, 3: live}, 1.5)}
+    assert early[2].distance == pytest.approx(math.hypot(100.0, 30.0))
+    both_old = {2: dead, 3: report(-60.0, 100.0, t=0.0)}
+    ca = _ca()
+    th = {t.peer_id: t for t in ca.assess(own, both_old, 8.0)}
+    assert th[2].distance == pytest.approx(straight)
+    assert ca.counters["offboard_loss_tracked"] == 0
+    # unknown autopilots, and own_plan, keep the straight track too
+    th = {t.peer_id: t for t in _ca(known=False).assess(own, {2: dead, 3: live}, 8.0)}
+    assert th[2].distance == pytest.approx(straight)
+    ca = _ca()
+    ca.offboard_losses = {2: OffboardLoss("own_plan")}
+    th = {t.peer_id: t for t in ca.assess(own, {2: dead, 3: live}, 8.0)}
+    assert th[2].distance == pytest.approx(straight)
+
+
+def _closed_loop(known: bool, lag: float, wind: tuple[float, float]) -> float:
+    """Own aircraft 1 flies its slot north, 80 m right of and 30 m behind follower 2, whose
+    supervisor dies at 0 s: its autopilot loiters right-hand (the truth: the model flown
+    with a roll-in ``lag`` and the wind). Peer 3 far ahead is heard all along. The closest
+    approach between 1 and 2."""
+    truth = OffboardTrack(report(0.0, 0.0), LOITER, LIMITS, lag)
+    ca = _ca(known)
+    x, y, c, v = 80.0, -30.0, 0.0, 20.0
+    we, wn = wind
+    closest = math.inf
+    dead_report = report(0.0, 0.0)
+    for k in range(1, 400):
+        t = 0.1 * k
+        truth.advance(t + 0.1, we, wn)
+        p = truth.positions(np.array([t]))[0]
+        closest = min(closest, math.hypot(p[0] - x, p[1] - y))
+        own = LocalState(x, y, 100.0, v, c, 0.0, t)
+        live = report(-40.0, 20.0 * t + 200.0, t=t)
+        wish = Proposal(Mod.FORMATION, heading=0.0, altitude=100.0, speed=20.0, urgency=0.5)
+        out = ca.update(own, {2: dead_report, 3: live}, t, wish)
+        heading = out.proposal.heading if out.proposal is not None else 0.0
+        speed = out.proposal.speed if out.proposal is not None else 20.0
+        assert heading is not None and speed is not None
+        w = LIMITS.max_turn_rate(v)
+        c += max(-w * 0.1, min(w * 0.1, wrap_pi(heading - c)))
+        v += max(-0.1, min(0.1, speed - v))
+        v = min(max(v, LIMITS.min_speed), LIMITS.max_speed)
+        x += v * math.sin(c) * 0.1
+        y += v * math.cos(c) * 0.1
+    return closest
+
+
+@pytest.mark.parametrize("lag", [1.0, 1.75, 2.5])
+@pytest.mark.parametrize("wind", [(0.0, 0.0), (5.0, 0.0), (0.0, -6.0)])
+def test_a_neighbour_keeps_out_of_a_dead_followers_loiter(
+        lag: float, wind: tuple[float, float]) -> None:
+    """Tracked straight on, the loitering follower turns across the neighbour's path and
+    passes inside its personal space; tracked along its loiter it is kept out of it."""
+    assert _closed_loop(True, lag, wind) > PARAMS.personal_space
+
+
+def test_without_the_formation_files_offboard_loss_the_neighbour_flies_into_it() -> None:
+    assert _closed_loop(False, 1.75, (0.0, 0.0)) < PARAMS.personal_space
+
+
+# ---------------------------------------------------------------------- the formation file
+
+
+def _doc(loss: Any) -> dict[str, Any]:
+    doc: dict[str, Any] = {
+        "name": "V", "has_leader": True,
+        "drones": [
+            {"name": "1", "personal_space": 20, "emergency_space": 10, "is_leader": True},
+            {"name": "2", "personal_space": 20, "emergency_space": 10, "is_leader": False},
+        ],
+        "geometry": [{"drone_name": "2", "relative_to": "1", "distance": [0, 40, 40]}],
+    }
+    doc["drones"][1]["offboard_loss"] = loss
+    return doc
+
+
+def _problems(doc: dict[str, Any]) -> list[str]:
+    with pytest.raises(FormationSpecError) as info:
+        parse_formation(json.dumps(doc), "f.json")
+    return info.value.problems
+
+
+def test_offboard_loss_is_read_written_and_defaults() -> None:
+    spec = parse_formation(json.dumps(_doc({"action": "loiter", "timeout_s": 3,
+                                            "loiter_radius": 80, "loiter_direction": "ccw"})))
+    lead, follower = spec.drones
+    assert lead.offboard_loss is None
+    assert follower.offboard_loss == OffboardLoss("loiter", 3.0, 80.0, -1)
+    again = parse_formation(spec.to_json())
+    assert again.drones[1].offboard_loss == follower.offboard_loss
+    assert again.with_virtual_leader().drones[-1].offboard_loss == follower.offboard_loss
+    plain = parse_formation(json.dumps(_doc({"action": "continue"})))
+    assert plain.drones[1].offboard_loss == OffboardLoss("continue")
+    feet = _doc({"action": "loiter", "loiter_radius": 500})
+    feet["units"] = "ft"
+    for d in feet["drones"]:
+        d["personal_space"], d["emergency_space"] = 66, 33
+    feet["geometry"][0]["distance"] = [0, 130, 130]
+    loss = parse_formation(json.dumps(feet)).drones[1].offboard_loss
+    assert loss is not None and loss.loiter_radius == pytest.approx(152.4)
+
+
+@pytest.mark.parametrize("loss, problem", [
+    ({"action": "land"}, "drones[1].offboard_loss.action: must be one of continue, loiter, "
+                         "own_plan, got 'land'"),
+    ({"action": "loiter", "timeout_s": 120}, "drones[1].offboard_loss.timeout_s: must be "
+                                             "0.1..60 s, got 120"),
+    ({"action": "loiter", "loiter_radius": 5}, "drones[1].offboard_loss.loiter_radius: must "
+                                               "be 20..2000 m, got 5 m"),
+    ({"action": "loiter", "loiter_direction": "left"},
+     "drones[1].offboard_loss.loiter_direction: must be \"cw\" or \"ccw\", got 'left'"),
+    ({"timeout_s": 1}, "drones[1].offboard_loss"),
+    ({"action": "loiter", "speed": 3}, "drones[1].offboard_loss"),
+    ("loiter", "drones[1].offboard_loss"),
+])
+def test_a_bad_offboard_loss_is_named(loss: Any, problem: str) -> None:
+    probs = _problems(_doc(copy.deepcopy(loss)))
+    assert len(probs) == 1, probs
+    assert probs[0].startswith("f.json: ") and problem in probs[0], probs
