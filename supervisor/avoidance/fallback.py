@@ -30,6 +30,8 @@ off 5 s into the turn.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -43,6 +45,12 @@ from supervisor.model import AircraftLimits, LocalState, OffboardLoss, wrap_2pi
 ENTRY_LAGS_S = (1.0, 2.5)
 #: Gain of the vector field (how steeply the commanded heading turns in towards the circle).
 FIELD_GAIN = 2.0
+#: A peer silent this long (s) past its autopilot's command timeout is tracked flying its
+#: offboard-loss action. With the bench's 1 s timeout that is ten frames of a 5 Hz link in
+#: a row: a link losing 30 % of its frames does that about once in 13 hours per peer (a
+#: run of ten losses), and then only for a moment, the avoidance more careful than it had
+#: to be.
+OFFBOARD_LOSS_GRACE_S = 1.0
 #: Integration step of the simulated path (s).
 STEP_S = 0.25
 #: How fast (m/s since the command timeout) and how far (m) the margin added around a
@@ -178,3 +186,83 @@ def offboard_tracks(last: LocalState, loss: OffboardLoss, limits: AircraftLimits
     if loss.action == "continue":
         return (OffboardTrack(last, loss, limits),)
     return ()
+
+
+@dataclass(frozen=True, slots=True)
+class TrackedPeer:
+    """A peer tracked flying its offboard-loss action, as :meth:`OffboardTracker.track`
+    gives it: ``state`` at ``now`` (of the hypothesis nearest to the own aircraft), ``path``
+    its positions at the times asked for, (H, K, 3), one row per hypothesis, and ``margin``
+    what the model's error may have grown to (m, on top of the age margin)."""
+
+    state: LocalState
+    path: FloatArray
+    margin: float
+
+
+def _finite(s: LocalState) -> bool:
+    return all(math.isfinite(v) for v in (s.x, s.y, s.z, s.ground_speed, s.course, s.t))
+
+
+class OffboardTracker:
+    """Which silent peers fly their autopilot's offboard-loss action, and where.
+
+    ``losses`` is what each peer's autopilot does (the formation file's ``offboard_loss``).
+    A peer is tracked once it has been silent for longer than its command timeout plus
+    :data:`OFFBOARD_LOSS_GRACE_S` while another peer was heard within that timeout: when
+    every peer is silent at once, it is the own radio that failed and the others fly on in
+    formation, so their straight tracks stand. ``own_plan`` (a route only that aircraft
+    knows) is never tracked. ``started`` counts the silences tracked (a newer report ends
+    one). The tracks are kept between calls and integrated on incrementally.
+    """
+
+    def __init__(self, limits: AircraftLimits) -> None:
+        self.limits = limits
+        self.losses: Mapping[int, OffboardLoss] = {}
+        self.started = 0
+        self._tracks: dict[int, tuple[float, tuple[OffboardTrack, ...]]] = {}
+
+    def reset(self) -> None:
+        """Forget the tracks (they are flown again from the reports on the next call)."""
+        self._tracks.clear()
+
+    def track(self, own: LocalState, peers: Mapping[int, LocalState], now: float,
+              times: FloatArray, wind_east: float = 0.0, wind_north: float = 0.0
+              ) -> dict[int, TrackedPeer]:
+        """The peers of ``peers`` (their last reports; ``own``'s id must not be among them)
+        tracked at ``now``, with their paths at ``times`` (absolute, s) in the wind given."""
+        ages = {pid: now - s.t for pid, s in peers.items() if _finite(s)}
+        for pid in [k for k in self._tracks if k not in ages]:
+            del self._tracks[pid]
+        out: dict[int, TrackedPeer] = {}
+        if not self.losses or not len(times):
+            return out
+        for pid, age in ages.items():
+            loss = self.losses.get(pid)
+            if loss is None or age <= loss.timeout_s + OFFBOARD_LOSS_GRACE_S:
+                continue
+            if not any(a <= loss.timeout_s for q, a in ages.items() if q != pid):
+                continue
+            last = peers[pid]
+            known = self._tracks.get(pid)
+            if known is None or known[0] != last.t:
+                tracks = offboard_tracks(last, loss, self.limits)
+                if not tracks:
+                    continue
+                known = self._tracks[pid] = (last.t, tracks)
+                self.started += 1
+            best: LocalState | None = None
+            best_d = math.inf
+            rows = []
+            for tr in known[1]:
+                tr.advance(float(times[-1]), wind_east, wind_north)
+                state = tr.state(now)
+                d = math.hypot(state.x - own.x, state.y - own.y)
+                if d < best_d:
+                    best, best_d = state, d
+                rows.append(tr.positions(times))
+            path = np.stack(rows)
+            if best is None or not _finite(best) or not np.isfinite(path).all():
+                continue
+            out[pid] = TrackedPeer(best, path, known[1][0].model_margin(now))
+        return out

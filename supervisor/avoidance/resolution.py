@@ -47,7 +47,7 @@ from enum import IntEnum
 import numpy as np
 
 from supervisor.avoidance.cpa import FloatArray, cpa, cpa_arrays
-from supervisor.avoidance.fallback import OffboardTrack, offboard_tracks
+from supervisor.avoidance.fallback import OffboardTracker, TrackedPeer
 from supervisor.avoidance.params import AvoidanceParams
 from supervisor.errors import ConfigError
 from supervisor.model import (
@@ -66,10 +66,6 @@ from supervisor.wind import Wind
 #: Above this many peers :meth:`CollisionAvoidance.assess` uses numpy (measured break-even,
 #: ``benchmarks/bench_modules.py``).
 VECTOR_THRESHOLD = 16
-#: A peer silent this long (s) past its autopilot's command timeout is tracked flying its
-#: offboard-loss action (``CollisionAvoidance.offboard_losses``): a 5 Hz link losing a
-#: third of its frames goes this long without a frame about once in a million tries.
-OFFBOARD_LOSS_GRACE_S = 1.0
 
 #: Urgency of the proposal per worst zone (the rule engine blends on it).
 URGENCY = {Zone.EMERGENCY: 1.0, Zone.PERSONAL: 0.5}
@@ -251,13 +247,20 @@ class CollisionAvoidance:
         #: out of its personal space, so it reacts to them only in emergency space and flies
         #: the predictable path their formation keeping relies on.
         self.give_way: frozenset[int] = frozenset()
-        #: What each peer's autopilot does when its supervisor falls silent (the formation
-        #: file's ``offboard_loss``): a peer silent for longer than its command timeout plus
-        #: ``OFFBOARD_LOSS_GRACE_S`` while other peers are still heard (so it is that
-        #: aircraft, not this one's radio) is tracked flying it (``fallback``).
-        self.offboard_losses: Mapping[int, OffboardLoss] = {}
-        #: peer -> its last report's time of validity and the tracks flown from it
-        self._offboard: dict[int, tuple[float, tuple[OffboardTrack, ...]]] = {}
+        self._offboard = OffboardTracker(limits)
+
+    @property
+    def offboard_losses(self) -> Mapping[int, OffboardLoss]:
+        """What each peer's autopilot does when its supervisor falls silent (the formation
+        file's ``offboard_loss``): a peer silent for longer than its command timeout plus
+        ``fallback.OFFBOARD_LOSS_GRACE_S`` while other peers are still heard (so it is that
+        aircraft, not this one's radio) is tracked flying it, along its whole predicted
+        path (``supervisor.avoidance.fallback``)."""
+        return self._offboard.losses
+
+    @offboard_losses.setter
+    def offboard_losses(self, losses: Mapping[int, OffboardLoss]) -> None:
+        self._offboard.losses = losses
 
     def reset(self) -> None:
         """Forget commitments and the last output (e.g. after the supervisor re-engages)."""
@@ -265,7 +268,7 @@ class CollisionAvoidance:
         self._vertical.clear()
         self._silent.clear()
         self._dropped.clear()
-        self._offboard.clear()
+        self._offboard.reset()
         self._last_heading = None
         self._last_time = -math.inf
 
@@ -355,60 +358,21 @@ class CollisionAvoidance:
             s, turn_rate=0.0, vertical_speed=0.0, z=s.z + s.vertical_speed * p.peer_coast_s
         )
 
-    def _offboard_paths(self, own: LocalState, peers: Mapping[int, LocalState], now: float,
-                        wind: Wind | None
-                        ) -> dict[int, tuple[LocalState, FloatArray, float]]:
-        """The peers tracked as flying their autopilot's offboard-loss action: per peer its
-        state at ``now`` (of the hypothesis nearest to this aircraft), its positions at the
-        resolution's sample times, (H, K, 3), one row per hypothesis, and the margin the
-        model's error may have grown to (added to the age margin).
-
-        A peer is, once it has been silent for longer than its command timeout plus
-        ``OFFBOARD_LOSS_GRACE_S`` (a link that merely drops a few frames never trips it)
-        while another peer was heard within that timeout: when every peer is silent at
-        once, it is this aircraft's radio that failed and the others fly on in formation,
-        so the straight track stands. ``own_plan`` (a route only that aircraft knows)
-        keeps the straight track and its margin.
-        """
-        ages = {pid: now - s.t for pid, s in peers.items()
-                if pid != self.own_id and _finite(s)}
-        for pid in [k for k in self._offboard if k not in ages]:
-            del self._offboard[pid]
+    def _tracked(self, own: LocalState, peers: Mapping[int, LocalState], now: float,
+                 wind: Wind | None) -> dict[int, TrackedPeer]:
+        """The peers tracked flying their offboard-loss action, their paths at the
+        resolution's sample times (``OffboardTracker.track``); counted once per silence."""
+        if not self._offboard.losses:
+            return {}
+        before = self._offboard.started
         we, wn = (wind.east, wind.north) if wind is not None else (0.0, 0.0)
-        times = now + self._times
-        out: dict[int, tuple[LocalState, FloatArray, float]] = {}
-        for pid, age in ages.items():
-            loss = self.offboard_losses.get(pid)
-            if loss is None or age <= loss.timeout_s + OFFBOARD_LOSS_GRACE_S:
-                continue
-            if not any(a <= loss.timeout_s for q, a in ages.items() if q != pid):
-                continue
-            last = peers[pid]
-            known = self._offboard.get(pid)
-            if known is None or known[0] != last.t:
-                tracks = offboard_tracks(last, loss, self.limits)
-                if not tracks:
-                    continue
-                known = self._offboard[pid] = (last.t, tracks)
-                self.counters["offboard_loss_tracked"] += 1
-            best: LocalState | None = None
-            best_d = math.inf
-            rows = []
-            for track in known[1]:
-                track.advance(float(times[-1]), we, wn)
-                state = track.state(now)
-                d = math.hypot(state.x - own.x, state.y - own.y)
-                if d < best_d:
-                    best, best_d = state, d
-                rows.append(track.positions(times))
-            path = np.stack(rows)
-            if best is None or not _finite(best) or not np.isfinite(path).all():
-                continue
-            out[pid] = (best, path, known[1][0].model_margin(now))
+        others = {pid: s for pid, s in peers.items() if pid != self.own_id}
+        out = self._offboard.track(own, others, now, now + self._times, we, wn)
+        self.counters["offboard_loss_tracked"] += self._offboard.started - before
         return out
 
     def _apply_paths(self, a: _Assessment,
-                     tracked: Mapping[int, tuple[LocalState, FloatArray, float]],
+                     tracked: Mapping[int, TrackedPeer],
                      silent: list[bool]) -> None:
         """Zones of the peers tracked along a known path from their closest approach to this
         aircraft (flying straight on) over the horizon, not from a straight line through
@@ -424,9 +388,8 @@ class CollisionAvoidance:
         for i, pid in enumerate(a.ids):
             if pid not in tracked:
                 continue
-            _, path, extra = tracked[pid]
-            a.paths[i] = path
-            a.margin[i] += extra
+            path = a.paths[i] = tracked[pid].path
+            a.margin[i] += tracked[pid].margin
             dist = np.sqrt((path[:, :, 0] - ox) ** 2 + (path[:, :, 1] - oy) ** 2
                            + (path[:, :, 2] - oz) ** 2).min(axis=0)  # (K,)
             k = int(np.argmin(dist))
@@ -474,9 +437,8 @@ class CollisionAvoidance:
         silent: list[bool] = []
         if self._silent or self._dropped:
             self._forget_absent(peers)
-        tracked = (self._offboard_paths(own_now, peers, now, wind)
-                   if self.offboard_losses else {})
-        fallbacks = {pid: entry[0] for pid, entry in tracked.items()}
+        tracked = self._tracked(own_now, peers, now, wind)
+        fallbacks = {pid: tp.state for pid, tp in tracked.items()}
         for pid, s in peers.items():
             if pid == self.own_id:
                 continue
