@@ -502,6 +502,9 @@ class Bench:
                 if d.is_leader:  # the leader flying legs announces its turns
                     sup.intent_source = intent_source(self.autopilots[i],
                                                       scenario.leader_intent)
+                # one flying a mission route announces its own (honestly: "lie" is the
+                # legs' test of distrust)
+                sup.announce_route = scenario.leader_intent != "off"
                 if log_dir is not None:
                     rec = BenchBus(channel)
                     log_dir.mkdir(parents=True, exist_ok=True)

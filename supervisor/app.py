@@ -68,6 +68,7 @@ from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.guidance import clamp_speed, loiter_radius
 from supervisor.navigation.plan import Home, LoiterSpec, Mission
+from supervisor.navigation.route_intent import TURN_EPS, route_intent
 from supervisor.navigation.virtual_leader import VirtualLeader
 from supervisor.periodic import Periodic
 from supervisor.rules import (
@@ -224,6 +225,14 @@ class Supervisor:
         #: what this aircraft is about to do, for its ``SUP_OwnIntent`` (None: nothing
         #: announced): given its own state, the intent valid at that state's time
         self.intent_source: Callable[[LocalState], Intent | None] | None = None
+        #: where ``intent_source`` has nothing to say, a leader flying its mission route
+        #: announces its turns itself (``_route_intent``)
+        self.announce_route = True
+        self._route_target: tuple[float, float | None] | None = None  # route's course, speed
+        self._route_rate: float | None = None  # the course rate the route's turns are flown at
+        self._route_xtrack = 0.0  # m off the route's leg, as its guidance saw it
+        self._route_passed = 0  # waypoints passed, as last seen
+        self._route_turning = False  # onto a new leg, not yet rolled out on it
         if gcs is not None:
             gcs.attach_route(self)
             gcs.attach_settings(self)
@@ -347,7 +356,13 @@ class Supervisor:
                 proposals[Module.COLLISION_AVOIDANCE] = av.proposal
             nav = None
             if self.route is not None and self.role in ("leader", "none"):
-                nav = self.route.update(own_now, now).proposal
+                self._route_rate = self._course_limit(own_now, wind)
+                out = self.route.update(own_now, now, turn_rate=self._route_rate)
+                nav = out.proposal
+                self._route_xtrack = out.cross_track_error
+                if len(self.route.passed) != self._route_passed:  # onto a new leg: a turn
+                    self._route_passed = len(self.route.passed)
+                    self._route_turning = True
             elif self._lead_hold is not None and self.role == "leader":
                 nav = self._lead_hold
             if nav is not None:
@@ -694,14 +709,11 @@ class Supervisor:
         if w_speed > self._turn_limit_wind or w_speed < self._turn_limit_wind - 1.5:
             self._turn_limit_wind = math.ceil(w_speed)
             self._refresh_leading()
-        limit = self._turn_limit
+        limit = self._course_limit(own, wind)
         if limit is None or nav.heading is None:
             self._paced_heading = None
+            self._route_target = None
             return nav
-        # the limit is of the air heading; the route is a ground course
-        telem = self.state.own
-        limit = course_rate_limit(limit, own.course, telem.airspeed if telem is not None
-                                  else self.config.limits.cruise_speed, wind)
         prev = self._paced_heading
         last = self.last
         if (prev is None or self._last_tick is None or last is None
@@ -718,6 +730,7 @@ class Supervisor:
             if not lo <= speed <= hi:
                 self.counters["formation_speed_limited_ticks"] += 1
                 speed = min(max(speed, lo), hi)
+        self._route_target = (nav.heading, speed)
         return replace(nav, heading=heading, speed=speed)
 
     def _air_command(self, cmd: Command, wind: Wind | None, *,
@@ -940,8 +953,39 @@ class Supervisor:
             "GroundSpeed": g.ground_speed, "TimeOfValidity": own.gps_tow_ms % 65536,
         }))
         intent = self.intent_source(own.local) if self.intent_source is not None else None
+        if intent is None and self.announce_route:
+            intent = self._route_intent(own.local)
         if intent is not None and "SUP_OwnIntent" in self.io.contract.by_name:
             self.io.send("SUP_OwnIntent", intent_values(intent, own.gps_tow_ms))
+
+    def _course_limit(self, own: LocalState, wind: Wind | None) -> float | None:
+        """The ground-course rate (rad/s) a formation leader turns at: the formation's
+        air-heading limit on its course in the wind; None without followers."""
+        if self._turn_limit is None or self.role != "leader":
+            return None
+        telem = self.state.own
+        return course_rate_limit(self._turn_limit, own.course, telem.airspeed
+                                 if telem is not None else self.config.limits.cruise_speed,
+                                 wind)
+
+    def _route_intent(self, own: LocalState) -> Intent | None:
+        """What this aircraft, leading a formation along its mission route, is about to do
+        (``supervisor.navigation.route_intent``): only while navigation is what it flies,
+        paced at the formation's turn-rate limit."""
+        target, paced, last = self._route_target, self._paced_heading, self.last
+        if (self.role != "leader" or self.route is None or target is None or paced is None
+                or last is None or last.module is not Module.NAVIGATION):
+            self._route_turning = False
+            return None
+        leg = self.route.leg_course
+        if self._route_turning and (leg is None or abs(wrap_pi(leg - paced)) <= TURN_EPS):
+            self._route_turning = False  # rolled out on the leg
+        speed = target[1] if target[1] is not None else own.ground_speed
+        return route_intent(own, target[0], paced, speed, self._turn_limit,
+                            leg_course=leg, cross_track=self._route_xtrack,
+                            in_turn=self._route_turning,
+                            upcoming=self.route.upcoming_turn(own, self._route_rate),
+                            wind=self.wind.wind(own.t), limits=self.config.limits)
 
     def status_values(self, r: TickReport) -> dict[str, float]:
         """``SUP_Status`` signal values for tick report ``r`` and the current leader and

@@ -52,6 +52,9 @@ class GuidanceParams:
     predict_max_s: float = 2.0
     #: Urgency given to navigation proposals (navigation is the lowest-priority module).
     urgency: float = 0.2
+    #: Fly-by turns (``RouteFollower.update(turn_rate=...)``) are anticipated for a course
+    #: change of up to this much (rad); a sharper turn starts where this one would.
+    max_flyby: float = math.radians(120.0)
 
 
 DEFAULT_PARAMS = GuidanceParams()
@@ -211,8 +214,56 @@ class RouteFollower:
         else:
             self._prev, self._index = (b[0], b[1]), self._index + 1
 
-    def update(self, own: LocalState, now: float) -> NavOutput:
-        """Guidance for the aircraft state ``own`` at decision time ``now`` (s)."""
+    def _next_point(self, i: int) -> int | None:
+        """The waypoint after ``i`` (wrapping on a looped route), None at the end."""
+        if i + 1 < len(self.points):
+            return i + 1
+        return 0 if self.mission.loop and len(self.points) > 1 else None
+
+    @property
+    def leg_course(self) -> float | None:
+        """The ground course (rad) of the leg being flown (None before the first update
+        or after the end of the route)."""
+        if self._done or self._prev is None:
+            return None
+        ax, ay = self._prev
+        bx, by, _ = self.points[self._index]
+        if math.hypot(bx - ax, by - ay) < 1.0:
+            return None
+        return wrap_2pi(math.atan2(bx - ax, by - ay))
+
+    def switch_distance(self, own: LocalState, turn_rate: float | None = None) -> float:
+        """How far (m) from the active waypoint the route switches to the next leg: its
+        acceptance radius or, given the course rate ``turn_rate`` (rad/s) the aircraft turns
+        at, the fly-by distance ``R tan(dchi / 2)`` (``R = V / turn_rate``) where it must
+        start turning to roll out on the next leg instead of overshooting it (what
+        ArduPilot's and PX4's fly-by waypoints do), whichever is larger. Capped at half of
+        either leg, so no waypoint is skipped, and at ``max_flyby``'s turn."""
+        i = self._index
+        acc = self.mission.acceptance_of(i)
+        j = self._next_point(i)
+        if (turn_rate is None or not math.isfinite(turn_rate) or turn_rate <= 1e-6
+                or j is None or self._prev is None):
+            return acc
+        ax, ay = self._prev
+        bx, by, _ = self.points[i]
+        cx, cy, _ = self.points[j]
+        leg_in, leg_out = math.hypot(bx - ax, by - ay), math.hypot(cx - bx, cy - by)
+        if leg_in < 1.0 or leg_out < 1.0:
+            return acc
+        dchi = abs(math.remainder(math.atan2(cx - bx, cy - by) - math.atan2(bx - ax, by - ay),
+                                  2.0 * math.pi))
+        radius = max(own.ground_speed, 1.0) / turn_rate
+        lead = radius * math.tan(0.5 * min(dchi, self.params.max_flyby))
+        return max(acc, min(lead, 0.5 * leg_in, 0.5 * leg_out))
+
+    def update(self, own: LocalState, now: float, turn_rate: float | None = None) -> NavOutput:
+        """Guidance for the aircraft state ``own`` at decision time ``now`` (s).
+
+        ``turn_rate``: the course rate (rad/s) the aircraft turns at onto a new leg (a
+        formation leader paces its turns); the route then switches legs where a fly-by turn
+        at that rate rolls out on the next leg (:meth:`switch_distance`). None: at the
+        acceptance radius."""
         if not all(math.isfinite(v) for v in (own.x, own.y, own.course, own.ground_speed)):
             # Never turn garbage into a heading: hold the waypoint's altitude and speed only.
             i = len(self.points) - 1 if self._done else self._index
@@ -234,7 +285,7 @@ class RouteFollower:
             dist = math.hypot(bx - s.x, by - s.y)
             leg = math.hypot(bx - ax, by - ay)
             along = ((s.x - ax) * (bx - ax) + (s.y - ay) * (by - ay)) / leg if leg > 1e-6 else 0
-            if dist <= self.mission.acceptance_of(self._index):
+            if dist <= self.switch_distance(s, turn_rate):
                 self._advance(dist, "acceptance radius", now)
             elif leg > 1e-6 and along >= leg:
                 self._advance(dist, "passed", now)
@@ -264,6 +315,26 @@ class RouteFollower:
                         urgency=self.params.urgency, mode=Mode.NAVIGATION,
                         reason=f"waypoint {i + 1}/{n}: {dist:.0f} m, xtrack {xtrack:+.1f} m")
         return NavOutput(prop, i, xtrack, False, dist)
+
+    def upcoming_turn(self, own: LocalState, turn_rate: float | None = None
+                      ) -> tuple[float, float] | None:
+        """The next waypoint switch seen from ``own``: (distance to go before it, m; the
+        ground course of the leg after it, rad), or None at the end of a route that does
+        not loop (what follows is a loiter or a return home, not a leg). The switch comes
+        at :meth:`switch_distance` (``turn_rate`` as in :meth:`update`), so the turn onto
+        the next leg starts there."""
+        if self._done or not all(math.isfinite(v) for v in (own.x, own.y)):
+            return None
+        i = self._index
+        j = self._next_point(i)
+        if j is None or j == i:
+            return None
+        bx, by, _ = self.points[i]
+        cx, cy, _ = self.points[j]
+        if math.hypot(cx - bx, cy - by) < 1.0:
+            return None
+        dist = math.hypot(bx - own.x, by - own.y) - self.switch_distance(own, turn_rate)
+        return max(dist, 0.0), wrap_2pi(math.atan2(cx - bx, cy - by))
 
     def _end_output(self, s: LocalState) -> NavOutput:
         last = len(self.points) - 1
