@@ -379,8 +379,13 @@ class Supervisor:
         if own is not None and self._own_state_due.due(now):
             self._send_own_state(own)
         state = self._sup_state(decision, faults, own)
-        if not self.io.health.up:
+        health = self.io.health
+        if not health.up:
             faults.add("bus_down")
+        # held until a heartbeat carried it: a bus-off the controller restarts from in
+        # 100 ms still shows in one
+        if health.in_bus_off or health.bus_off > self.counters["bus_off_seen"]:
+            faults.add("bus_off")
         tx_failures = self.io.counters["tx_failures"]
         if tx_failures > self.counters["tx_failures_seen"]:
             faults.add("tx_failing")
@@ -403,6 +408,7 @@ class Supervisor:
                             faults)
         if self._heartbeat.due(now):
             self._send_status(report)
+            self.counters["bus_off_seen"] = health.bus_off
         if self._counters_due.due(now):
             self._send_counters()
         self._log_change(report)

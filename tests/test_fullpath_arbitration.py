@@ -913,3 +913,22 @@ def test_rules_reload_failed_while_the_last_reload_was_rejected(
     assert rig.sup.engine.reload()
     flight.run(1.0)
     assert not fault(flight.status(), "rules_reload_failed")
+
+
+def test_bus_off_sets_its_fault_until_a_heartbeat_carried_it_and_the_bus_is_back(
+        rig_factory: Any, v3: FormationSpec) -> None:
+    """A bus-off error frame (CAN_ERR_BUSOFF) raises FaultBusOff in the next heartbeat, even
+    when the controller restarts long before that heartbeat is due; it clears after."""
+    rig = rig_factory(formation=v3)
+    flight = in_formation_flight(rig)
+    flight.run(1.0)
+    assert not fault(flight.status(), "bus_off")
+    assert rig.bus is not None
+    rig.bus.send(can.Message(arbitration_id=0x40, data=bytes(8), is_error_frame=True))
+    rig.bus.send(can.Message(arbitration_id=0x100, data=bytes(8), is_error_frame=True))
+    frames = flight.run(0.6)  # at least one heartbeat (every 0.5 s)
+    beats = [f.status for _, f in frames if f.status is not None]
+    assert beats and fault(beats[0], "bus_off")
+    flight.run(1.0)
+    assert not fault(flight.status(), "bus_off")
+    assert rig.io.counters["rx_error_bus_off"] == 1

@@ -114,6 +114,8 @@ FAULTS = [
     ("AgentOff", "The operator's agent-off: control released"),
     ("NoGpsTime", "No GPS time yet: peer states cannot be dated"),
     ("PeerImplausible", "A peer's last states were all implausible and are not used"),
+    ("BusOff", "The CAN controller went bus-off since the last heartbeat, or has not "
+               "restarted since"),
 ]
 FAULT_CHOICES = {0: "OK", 1: "FAULT"}
 

@@ -30,12 +30,12 @@ from supervisor import lifecycle
 from supervisor.errors import BusError, ContractError, FrameError
 from supervisor.io.bus import BusConfig, open_bus
 from supervisor.io.contract import BAD_FRAME_KINDS, Contract
+from supervisor.io.errframes import CLASS_NAMES, ErrorFrameLog, decode_error_frame
 from supervisor.io.reconnect import Reconnect
 from supervisor.logs import RateLimitedLogger
 
 log = logging.getLogger("supervisor.io")
 
-CAN_ERR_BUSOFF = 0x40
 _BUS_DOWN_ERRNOS = {errno.ENETDOWN, errno.ENODEV, errno.ENXIO, errno.EBADF, errno.ENETUNREACH}
 EVENT_QUEUE_LEN = 64
 
@@ -67,6 +67,9 @@ class BusHealth:
     restarts: int
     bus_off: int
     last_error: str | None
+    #: the controller reported bus-off and has not restarted (no frame since, no restart
+    #: error frame)
+    in_bus_off: bool = False
 
 
 class _Listener(can.Listener):
@@ -133,6 +136,9 @@ class IOManager:
         self._worked_at = (0, 0)  # (rx, tx) frames when the bus was (re)opened
         # bad frames come in floods: one line per kind per 10 s, with the count suppressed
         self._limited = RateLimitedLogger(log, interval_s=10.0)
+        # error frames: one line per class when first seen, then a summary every 30 s
+        self._errors = ErrorFrameLog(log)
+        self._in_bus_off = False
         self._lock = threading.Lock()
         self._closed = False
 
@@ -202,6 +208,7 @@ class IOManager:
         if self._closed:
             return
         now = self._clock() if now is None else now
+        self._errors.summarize(now)
         n = self._notifier
         if self._up and n is not None and n.exception is not None and n.stopped is False:
             threads = getattr(n, "_readers", [])
@@ -225,14 +232,17 @@ class IOManager:
     def health(self) -> BusHealth:
         """Whether the bus is up, how often it was reopened, and the last error."""
         return BusHealth(self._up, self._stats["bus_restarts"], self._stats["bus_off"],
-                         self._last_error)
+                         self._last_error, self._in_bus_off)
 
     @property
     def counters(self) -> dict[str, int]:
-        """Receive/transmit statistics; rejected frames as ``rx_bad_<kind>``."""
+        """Receive/transmit statistics; rejected frames as ``rx_bad_<kind>``, error frames
+        also per class as ``rx_error_<class>`` (``rx_error_bus_off``, ...)."""
         out = {"rx_frames": sum(self._seq.values()), **self._stats}
         out.update({f"rx_bad_{k}": v for k, v in self._bad.items()})
         out["rx_bad_total"] = sum(self._bad.values())
+        counts = self._errors.counts.copy()
+        out.update({f"rx_error_{k}": counts[k] for k in (*CLASS_NAMES, *counts)})
         return out
 
     # -- receive ----------------------------------------------------------------------
@@ -265,6 +275,8 @@ class IOManager:
         except FrameError as exc:
             self._reject(msg, exc)
             return
+        if self._in_bus_off:
+            self._in_bus_off = False  # a controller that receives is on the bus again
         name = spec.name
         seq = self._seq[name] + 1
         self._seq[name] = seq
@@ -278,10 +290,21 @@ class IOManager:
 
     def _reject(self, msg: can.Message, exc: FrameError) -> None:
         self._bad[exc.kind] += 1
-        if exc.kind == "error_frame" and msg.arbitration_id & CAN_ERR_BUSOFF:
+        if exc.kind == "error_frame":
+            self._error_frame(msg)
+        else:
+            self._warn(exc.kind, str(exc))
+
+    def _error_frame(self, msg: can.Message) -> None:
+        """Count an error frame per class, log it without flooding, track bus-off."""
+        frame = decode_error_frame(msg.arbitration_id, msg.data)
+        if "bus_off" in frame.classes:
             self._stats["bus_off"] += 1
             self._last_error = "bus-off"
-        self._warn(exc.kind, str(exc))
+            self._in_bus_off = True
+        elif "restarted" in frame.classes:
+            self._in_bus_off = False
+        self._errors.record(frame, self._clock())
 
     def latest(self, name: str) -> Received | None:
         """The last accepted frame called ``name``, or None if none arrived yet."""
