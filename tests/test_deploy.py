@@ -432,6 +432,39 @@ def test_on_failure_reports_the_main_process_exit_and_the_watchdog(tmp_path: Pat
     out = _run_on_failure(tmp_path, {
         "Result": "exit-code", "ExecMainCode": "1", "ExecMainStatus": "1", "NRestarts": "5",
         "InvocationID": "ff", "ExecStartPre": "{ path=x ; code=exited ; status=0 }"})
-    assert "failed: the supervisor exited with status 1 (" in out
+    assert ("failed: the supervisor exited with status 1: an unexpected error (its Python "
+            "traceback is in the journal) (result=exit-code code=1 status=1 restarts=5)") in out
     out = _run_on_failure(tmp_path / "w", {"Result": "watchdog", "ExecMainStatus": "6"})
     assert "stopped pinging the watchdog" in out and "--unit=uav-supervisor.service" in out
+
+
+def test_on_failure_after_the_start_limit_gives_the_last_runs_exit(tmp_path: Path) -> None:
+    """start-limit-hit is why systemd gave up; how the last run ended is why it failed."""
+    out = _run_on_failure(tmp_path, {
+        "Result": "start-limit-hit", "ExecMainCode": "1", "ExecMainStatus": "1",
+        "NRestarts": "4", "InvocationID": "ab"})
+    assert ("failed: it failed too often in a row and systemd stopped restarting it; the "
+            "last run: the supervisor exited with status 1: an unexpected error") in out
+    out = _run_on_failure(tmp_path / "pre", {
+        "Result": "start-limit-hit", "ExecMainCode": "0", "ExecMainStatus": "0",
+        "InvocationID": "ab", "ExecStartPre": "{ path=x ; pid=9 ; code=exited ; status=2 }"})
+    assert ("the last run: its start check (ExecStartPre) exited with status 2: a config, "
+            "formation or rule file is invalid") in out and "status=2 " in out
+    out = _run_on_failure(tmp_path / "sig", {
+        "Result": "start-limit-hit", "ExecMainCode": "2", "ExecMainStatus": "9"})
+    assert "the last run: the supervisor was killed by signal 9 (SIGKILL)" in out
+    out = _run_on_failure(tmp_path / "dump", {"Result": "core-dump", "ExecMainCode": "3",
+                                              "ExecMainStatus": "11"})
+    assert "failed: the supervisor crashed (core dump, signal 11 (SIGSEGV))" in out
+
+
+def test_on_failure_without_an_invocation_id_reads_the_journal_since_the_last_start(
+        tmp_path: Path) -> None:
+    out = _run_on_failure(tmp_path, {
+        "Result": "exit-code", "ExecMainCode": "1", "ExecMainStatus": "2",
+        "InactiveExitTimestamp": "Tue 2026-12-22 15:12:22 UTC",
+        "ExecMainStartTimestamp": "Tue 2026-12-22 15:12:23 UTC"})
+    assert "exited with status 2: a config, formation or rule file is invalid" in out
+    assert ("last warning: journalctl --no-pager --unit=uav-supervisor.service "
+            "--since=Tue 2026-12-22 15:12:22 UTC --priority=warning") in out
+    assert "--boot" not in out
