@@ -8,8 +8,6 @@ field or frame) so a user can act on them; causes are chained with ``raise ... f
 
 from __future__ import annotations
 
-import os
-
 
 class SupervisorError(Exception):
     """Base class of every error the supervisor raises on purpose."""
@@ -79,9 +77,13 @@ class GroundLinkError(SupervisorError, OSError):
 
 def os_error_text(exc: OSError) -> str:
     """``exc`` as a user reads it: a permission error met by a user other than root says
-    what to do (the installed files belong to root and the service user)."""
+    what keeps them out and what to do, e.g. ``Permission denied: needs root or membership
+    of group 'uav-supervisor' (/etc/uav-supervisor is group uav-supervisor's, mode 0750);
+    run: sudo /opt/uav-supervisor/venv/bin/supervisor check --config ...``."""
+    from supervisor.privilege import denied_cause, needs_root, running_as_root
+
     text = exc.strerror or str(exc)
-    if isinstance(exc, PermissionError) and hasattr(os, "geteuid") and os.geteuid() != 0:
-        return (f"{text} (the installed files are readable by root and the service user "
-                "only: run this with sudo)")
+    denied = denied_cause(exc)
+    if denied is not None and not running_as_root():
+        return f"{text}: {needs_root(denied.filename)}"
     return text

@@ -256,8 +256,8 @@ def test_a_permission_error_off_root_says_to_use_sudo(monkeypatch: pytest.Monkey
 
     denied = PermissionError(13, "Permission denied")
     monkeypatch.setattr(os, "geteuid", lambda: 1000)
-    assert os_error_text(denied).startswith("Permission denied (the installed files")
-    assert "sudo" in os_error_text(denied)
+    assert os_error_text(denied).startswith("Permission denied: needs root")
+    assert "; run: sudo " in os_error_text(denied)
     monkeypatch.setattr(os, "geteuid", lambda: 0)
     assert os_error_text(denied) == "Permission denied"
     assert os_error_text(FileNotFoundError(2, "No such file")) == "No such file"

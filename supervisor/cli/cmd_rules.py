@@ -20,7 +20,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from supervisor.errors import RuleError
+from supervisor.errors import ConfigError, RuleError, os_error_text
 from supervisor.rules.authoring import TestReport, check_rules, run_rule_test_report
 from supervisor.rules.facts import HOST_TEMPLATES
 
@@ -117,7 +117,7 @@ def service_rules(args: argparse.Namespace) -> Path | list[Path]:
     from supervisor.config import load_config
 
     config = args.config
-    if config is None and SERVICE_CONFIG.exists():
+    if config is None and _service_config_exists():
         config = SERVICE_CONFIG
     if config is None:
         print(f"rules: {SHIPPED_RULES} (the shipped rules; no {SERVICE_CONFIG})",
@@ -126,6 +126,17 @@ def service_rules(args: argparse.Namespace) -> Path | list[Path]:
     found = rules_dir(load_config(config))
     print(f"rules: {found} (the rules {config} runs with)", file=sys.stderr)
     return found
+
+
+def _service_config_exists() -> bool:
+    """Whether the installed service's config is there. Its directory is root's and the
+    service group's only: a user outside both cannot even tell, and is told to use sudo
+    (a ``ConfigError``) rather than silently given the shipped rules."""
+    try:
+        return SERVICE_CONFIG.exists()
+    except PermissionError as exc:
+        raise ConfigError(f"cannot tell which rules the service runs with: "
+                          f"{os_error_text(exc)}", str(SERVICE_CONFIG)) from exc
 
 
 def run_check(args: argparse.Namespace) -> int:

@@ -53,8 +53,27 @@ def dispatch(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int
     except SupervisorError as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as exc:
+        # a root-only file or device met outside the paths that say so themselves
+        from supervisor.privilege import denied_cause
+
+        if denied_cause(exc) is None:
+            raise
+        print(f"{parser.prog}: error: {permission_line(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return 130
+
+
+def permission_line(exc: OSError) -> str:
+    """One line for a permission error: what was tried, that it needs root or a group, and
+    the command to run with sudo."""
+    from supervisor.errors import os_error_text
+    from supervisor.privilege import denied_cause
+
+    denied = denied_cause(exc) or exc
+    what = f"cannot access {denied.filename}" if denied.filename else "permission denied"
+    return f"{what}: {os_error_text(denied)}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

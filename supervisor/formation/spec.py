@@ -24,7 +24,7 @@ from os import PathLike
 from pathlib import Path
 from typing import Any
 
-from supervisor.errors import FormationError
+from supervisor.errors import FormationError, os_error_text
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.model import OFFBOARD_LOSS_ACTIONS, OffboardLoss
 
@@ -373,7 +373,7 @@ def load_formation(path: str | PathLike[str]) -> FormationSpec:
     try:
         raw = Path(path).read_bytes()
     except OSError as exc:
-        raise FormationSpecError([f"{source}: cannot read: {exc.strerror or exc}"],
+        raise FormationSpecError([f"{source}: cannot read: {os_error_text(exc)}"],
                                  source) from exc
     try:
         text = raw.decode("utf-8-sig")

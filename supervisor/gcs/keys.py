@@ -11,7 +11,7 @@ import secrets
 import stat
 from pathlib import Path
 
-from supervisor.errors import ConfigError
+from supervisor.errors import ConfigError, os_error_text
 
 KEY_BYTES = 32
 
@@ -22,7 +22,10 @@ def load(path: Path, source: str = "gcs.key_file") -> bytes:
     try:
         mode = path.stat().st_mode
         text = path.read_text(encoding="ascii").strip()
-    except (OSError, UnicodeDecodeError) as exc:
+    except OSError as exc:
+        raise ConfigError(f"cannot read signing key {path}: {os_error_text(exc)}",
+                          source) from exc
+    except UnicodeDecodeError as exc:
         raise ConfigError(f"cannot read signing key {path}: {exc}", source) from exc
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
         raise ConfigError(f"signing key {path} has mode {stat.S_IMODE(mode):04o}: must be 0600 "

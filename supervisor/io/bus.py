@@ -98,5 +98,19 @@ def open_bus(config: BusConfig, frame_ids: Iterable[int] | None = None, *,
         return can.Bus(interface=config.interface, channel=config.channel, **kwargs)
     except (can.CanError, OSError, ValueError, ImportError) as exc:
         raise BusError(
-            f"cannot open CAN interface {config.interface!r} channel {config.channel!r}: {exc}"
+            f"cannot open CAN interface {config.interface!r} channel {config.channel!r}: "
+            f"{_open_error_text(exc, config.channel)}"
         ) from exc
+
+
+def _open_error_text(exc: BaseException, channel: str) -> str:
+    """Why the bus did not open; a permission error (a serial adapter's device node is
+    root:dialout) says which group it needs and the command to run with sudo."""
+    from supervisor.privilege import denied_cause, needs_root, running_as_root
+
+    denied = denied_cause(exc)
+    if denied is None or running_as_root():
+        return str(exc)
+    device = denied.filename or channel.split("@", 1)[0]
+    return (f"permission denied opening {device}: "
+            f"{needs_root(device if str(device).startswith('/') else None)}")

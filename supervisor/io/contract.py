@@ -32,7 +32,7 @@ import cantools
 from cantools.database.can import Database, Message, Signal
 from cantools.database.conversion import BaseConversion, IdentityConversion
 
-from supervisor.errors import ContractError, FrameError
+from supervisor.errors import ContractError, FrameError, os_error_text
 from supervisor.io import e2e
 
 #: The kinds under which a rejected frame is counted.
@@ -376,6 +376,8 @@ class Contract:
             db = _parse_dbc(p)
         except FileNotFoundError as exc:
             raise ContractError(f"{p}: DBC file not found") from exc
+        except OSError as exc:
+            raise ContractError(f"{p}: cannot read DBC: {os_error_text(exc)}") from exc
         except Exception as exc:  # cantools raises many parser-specific types
             raise ContractError(f"{p}: cannot load DBC: {exc}") from exc
         if not isinstance(db, Database):

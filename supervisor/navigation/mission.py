@@ -23,6 +23,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from supervisor.errors import os_error_text
 from supervisor.navigation.plan import (
     ALT_RANGE_M,
     DEFAULT_ACCEPTANCE_RADIUS_M,
@@ -237,7 +238,7 @@ def load_toml_mission(path: str | Path) -> Mission:
     try:
         raw = Path(path).read_bytes()
     except OSError as exc:
-        raise MissionFileError([f"{src}: cannot read: {exc.strerror or exc}"]) from exc
+        raise MissionFileError([f"{src}: cannot read: {os_error_text(exc)}"]) from exc
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:

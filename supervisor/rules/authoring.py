@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from supervisor.errors import RuleError
+from supervisor.errors import RuleError, os_error_text
 from supervisor.model import Mode, Module, Proposal
 from supervisor.rules.decision import Decision
 from supervisor.rules.engine import RuleEngine, RulesPath
@@ -170,7 +170,7 @@ def read_cases(path: Path) -> list[tuple[int, dict[str, Any]]]:
     except tomllib.TOMLDecodeError as exc:
         raise RuleError(f"{path}: {exc}") from exc
     except OSError as exc:
-        raise RuleError(f"{path}: cannot read: {exc}") from exc
+        raise RuleError(f"{path}: cannot read: {os_error_text(exc)}") from exc
     cases = data.get("case", [])
     if not isinstance(cases, list):
         raise RuleError(f"{path}: 'case' must be an array of tables ([[case]])")
