@@ -13,7 +13,8 @@
 #   /opt/NAME/venv                      Python venv with the supervisor (pip install of --source)
 #   /opt/NAME/libexec/NAME-on-failure   OnFailure= reporter
 #   /opt/NAME/share/doc/README.md       deploy/README.md
-#   /etc/NAME/supervisor.toml           configuration (+ formations/, rules/ when shipped)
+#   /etc/NAME/supervisor.toml           configuration (+ formations/, rules/ and their
+#                                       test cases rules/tests/ when shipped)
 #   /etc/systemd/system/NAME.service, NAME-failure@.service
 #   /etc/systemd/network/79-can0-restart.network   can0 on a HAT, restarts after bus-off
 #   /etc/systemd/network/80-can0.network   can0 at 500 kbit/s via systemd-networkd
@@ -197,6 +198,13 @@ if [ -d "$SOURCE/rules" ] && compgen -G "$SOURCE/rules/*.clp" >/dev/null; then
     for f in "$SOURCE"/rules/*.clp; do
         put_config "$f" "$CONFDIR/rules/$(basename "$f")" 0640
     done
+    # Their test cases beside them, so 'supervisor rules test' has cases for a config that
+    # runs these (dir = "rules"); kept when edited, like the rules.
+    if compgen -G "$SOURCE/rules/tests/*.toml" >/dev/null; then
+        for f in "$SOURCE"/rules/tests/*.toml; do
+            put_config "$f" "$CONFDIR/rules/tests/$(basename "$f")" 0640
+        done
+    fi
 fi
 if compgen -G "$SOURCE/supervisor/data/formations/*.json" >/dev/null; then
     for f in "$SOURCE"/supervisor/data/formations/*.json; do

@@ -468,3 +468,25 @@ def test_on_failure_without_an_invocation_id_reads_the_journal_since_the_last_st
     assert ("last warning: journalctl --no-pager --unit=uav-supervisor.service "
             "--since=Tue 2026-12-22 15:12:22 UTC --priority=warning") in out
     assert "--boot" not in out
+
+
+def test_installed_rules_come_with_their_test_cases(tmp_path: Path) -> None:
+    """A config that runs the installed copy of the rules (dir = "rules") has cases for
+    'supervisor rules test', which without a directory takes the config's rules and says so."""
+    import sys
+
+    root = tmp_path / "root"
+    install(root, "--no-venv")
+    rules = root / "etc/uav-supervisor/rules"
+    shipped = sorted(p.name for p in (REPO / "rules" / "tests").glob("*.toml"))
+    assert shipped and sorted(p.name for p in (rules / "tests").glob("*.toml")) == shipped
+    conf = root / "etc/uav-supervisor/supervisor.toml"
+    text = conf.read_text()
+    assert '# dir = "rules"' in text
+    conf.write_text(text.replace('# dir = "rules"', 'dir = "rules"'))
+    proc = subprocess.run([sys.executable, "-m", "supervisor.cli.main", "rules", "test", "-q",
+                           "--config", str(conf)], capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert f"rules: {rules} (the rules {conf} runs with)" in proc.stderr
+    assert " cases passed" in proc.stdout and "no test case files" not in proc.stdout
