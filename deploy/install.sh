@@ -162,6 +162,19 @@ replace_if_shipped() {
     done
 }
 
+# The .network files an administrator put in for links other than can0 (ours are
+# 79-can0-restart and 80-can0; the vendor's in /usr/lib match only containers and VMs), as
+# " FILE..." ; empty when networkd runs only can0. A file masked to /dev/null does not count.
+networkd_other_links() {
+    local f
+    for f in "$ROOT"/etc/systemd/network/*.network "$ROOT"/run/systemd/network/*.network; do
+        [ -e "$f" ] || continue
+        case "$(basename "$f")" in 79-can0-restart.network|80-can0.network) continue ;; esac
+        [ "$(readlink -- "$f" 2>/dev/null)" != /dev/null ] || continue
+        printf ' %s' "${f#"$ROOT"}"
+    done
+}
+
 say "installing $NAME into ${DESTDIR:-/} (prefix $PREFIX, config $CONFDIR)"
 
 # 1. The service user (system user, no login, no home of its own besides the state dir).
@@ -242,9 +255,19 @@ host systemctl daemon-reload
 if [ "$ENABLE" = 1 ]; then
     host systemctl enable "$NAME.service"
     host systemctl enable --now systemd-networkd.service
-    # Enabling networkd also enables its wait-online service, which would hold up
-    # network-online.target for two minutes on a Pi whose other links NetworkManager runs.
-    if [ "$HOST" = 0 ] || systemctl is-enabled --quiet NetworkManager.service 2>/dev/null; then
+    # Enabling networkd also enables its wait-online service (Also=), which waits until a
+    # link networkd runs is online: can0 never is (RequiredForOnline=no, no address), so
+    # where networkd runs nothing else it would hold network-online.target for two minutes.
+    others=$(networkd_other_links)
+    if [ "$HOST" = 1 ] && systemctl is-enabled --quiet NetworkManager.service 2>/dev/null; then
+        say "NetworkManager runs the other links: systemd-networkd-wait-online is not needed"
+        host systemctl disable systemd-networkd-wait-online.service
+    elif [ -n "$others" ]; then
+        say "kept: systemd-networkd-wait-online (networkd also runs$others; can0 is" \
+            "RequiredForOnline=no)"
+    else
+        say "networkd runs only can0, which is never 'online': disabling" \
+            "systemd-networkd-wait-online (it would hold network-online.target for 2 minutes)"
         host systemctl disable systemd-networkd-wait-online.service
     fi
     host networkctl reload

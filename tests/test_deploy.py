@@ -490,3 +490,27 @@ def test_installed_rules_come_with_their_test_cases(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert f"rules: {rules} (the rules {conf} runs with)" in proc.stderr
     assert " cases passed" in proc.stdout and "no test case files" not in proc.stdout
+
+
+def test_wait_online_is_disabled_unless_networkd_runs_other_links(tmp_path: Path) -> None:
+    """Where networkd runs only can0 (never 'online': no address, RequiredForOnline=no),
+    systemd-networkd-wait-online would hold network-online.target for its 2 minute timeout,
+    NetworkManager or not; where an administrator has networkd run other links it waits for
+    those and stays. On the host, NetworkManager running the other links also disables it."""
+    root = tmp_path / "root"
+    out = install(root, "--no-venv")
+    assert "networkd runs only can0" in out
+    assert "skip (destdir): systemctl disable systemd-networkd-wait-online.service" in out
+    net = root / "etc/systemd/network"
+    (net / "10-eth0.network").write_text("[Match]\nName=eth0\n\n[Network]\nDHCP=yes\n")
+    (net / "20-masked.network").symlink_to("/dev/null")
+    out = install(root, "--no-venv")
+    assert ("kept: systemd-networkd-wait-online (networkd also runs "
+            "/etc/systemd/network/10-eth0.network; can0 is RequiredForOnline=no)") in out
+    assert "disable systemd-networkd-wait-online" not in out
+    # our own links never count as online, and NetworkManager is asked about on the host
+    for name in ("79-can0-restart.network", "80-can0.network"):
+        assert values(unit_items(net / name), "Link",
+                      "RequiredForOnline") == ["no"]
+    script = INSTALL.read_text()
+    assert "systemctl is-enabled --quiet NetworkManager.service" in script
