@@ -114,6 +114,10 @@ def test_the_rejected_frames_summary_names_each_kind() -> None:
                              "rx_bad_total": 43, "rx_bad_counter": 0},
                             {"peer_position_jump": 5})
     assert line == "rejected frames: 48 (unknown_id 40, peer_position_jump 5, crc 3)"
+    line = rejected_summary({"rx_bad_error_frame": 12, "rx_error_bus_error": 11,
+                             "rx_error_bus_off": 1, "rx_error_no_ack": 0}, {})
+    assert line == ("rejected frames: 12 (error_frame 12); error frames by class: "
+                    "bus_error 11, bus_off 1")
 
 
 def test_sighup_reloads_rules_and_does_not_kill_it(

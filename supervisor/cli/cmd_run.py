@@ -31,14 +31,24 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def rejected_summary(io_counters: Mapping[str, int], state_counters: Mapping[str, int]) -> str:
     """One line: the frames rejected by the IO manager and the data rejected by the state
-    manager during the run, by kind, most first (``none`` if nothing was)."""
+    manager during the run, by kind, most first (``none`` if nothing was), then the CAN
+    error frames by class (``rx_error_<class>``) if there were any."""
     kinds = {k.removeprefix("rx_bad_"): v for k, v in io_counters.items()
              if k.startswith("rx_bad_") and k != "rx_bad_total" and v}
     kinds.update({k: v for k, v in state_counters.items() if v})
+    classes = {k.removeprefix("rx_error_"): v for k, v in io_counters.items()
+               if k.startswith("rx_error_") and v}
     if not kinds:
         return "rejected frames: none"
-    parts = ", ".join(f"{k} {v}" for k, v in sorted(kinds.items(), key=lambda kv: -kv[1]))
-    return f"rejected frames: {sum(kinds.values())} ({parts})"
+    line = f"rejected frames: {sum(kinds.values())} ({_most_first(kinds)})"
+    if classes:
+        line += f"; error frames by class: {_most_first(classes)}"
+    return line
+
+
+def _most_first(counts: Mapping[str, int]) -> str:
+    """``a 40, b 5``: the counts, largest first."""
+    return ", ".join(f"{k} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1]))
 
 
 def run(args: argparse.Namespace) -> int:
