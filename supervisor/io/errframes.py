@@ -172,6 +172,11 @@ class ErrorFrameLog:
                               "counted and summarized every %.0f s)", frame.describe(name),
                               extra, self.summary_interval_s)
 
+    def snapshot(self) -> dict[str, int]:
+        """The counts per class so far (every class, 0 for those not seen)."""
+        with self._lock:
+            return dict(self.counts)
+
     def summarize(self, now: float) -> str | None:
         """Log (and return) the counts since the last summary, once ``summary_interval_s``
         has passed since the first of them; None when nothing is due."""

@@ -30,7 +30,7 @@ from supervisor import lifecycle
 from supervisor.errors import BusError, ContractError, FrameError
 from supervisor.io.bus import BusConfig, open_bus
 from supervisor.io.contract import BAD_FRAME_KINDS, Contract
-from supervisor.io.errframes import CLASS_NAMES, ErrorFrameLog, decode_error_frame
+from supervisor.io.errframes import ErrorFrameLog, decode_error_frame
 from supervisor.io.reconnect import Reconnect
 from supervisor.logs import RateLimitedLogger
 
@@ -241,8 +241,7 @@ class IOManager:
         out = {"rx_frames": sum(self._seq.values()), **self._stats}
         out.update({f"rx_bad_{k}": v for k, v in self._bad.items()})
         out["rx_bad_total"] = sum(self._bad.values())
-        counts = self._errors.counts.copy()
-        out.update({f"rx_error_{k}": counts[k] for k in (*CLASS_NAMES, *counts)})
+        out.update({f"rx_error_{k}": n for k, n in self._errors.snapshot().items()})
         return out
 
     # -- receive ----------------------------------------------------------------------
