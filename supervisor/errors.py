@@ -78,7 +78,7 @@ class GroundLinkError(SupervisorError, OSError):
 def os_error_text(exc: OSError) -> str:
     """``exc`` as a user reads it: a permission error met by a user other than root says
     what keeps them out and what to do, e.g. ``Permission denied: needs root or membership
-    of group 'uav-supervisor' (/etc/uav-supervisor is group uav-supervisor's, mode 0750);
+    of group 'uav-supervisor' (/etc/uav-supervisor is root:uav-supervisor, mode 0750);
     run: sudo /opt/uav-supervisor/venv/bin/supervisor check --config ...``."""
     from supervisor.privilege import denied_cause, needs_root, running_as_root
 

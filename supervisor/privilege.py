@@ -13,10 +13,12 @@ from __future__ import annotations
 import errno
 import grp
 import os
+import pwd
 import shlex
 import stat
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 _DENIED = (errno.EACCES, errno.EPERM)
@@ -44,11 +46,40 @@ def _group_name(gid: int) -> str:
         return str(gid)
 
 
-def guard(path: str | os.PathLike[str]) -> tuple[Path, str, int] | None:
+def _user_name(uid: int) -> str:
+    try:
+        return pwd.getpwuid(uid).pw_name
+    except KeyError:
+        return str(uid)
+
+
+@dataclass(frozen=True, slots=True)
+class Guard:
+    """The path that keeps a user out, its owner, group and mode, and whether its group
+    may pass (so that joining the group would help)."""
+
+    path: Path
+    owner: str
+    group: str
+    mode: int
+    group_may: bool
+
+    def __str__(self) -> str:
+        return f"{self.path} is {self.owner}:{self.group}, mode {self.mode:04o}"
+
+
+def _guard_of(p: Path, st: os.stat_result, want: int) -> Guard:
+    bits = {os.R_OK: stat.S_IRGRP, os.W_OK: stat.S_IWGRP, os.X_OK: stat.S_IXGRP}
+    group_may = all(st.st_mode & g for w, g in bits.items() if want & w)
+    return Guard(p, _user_name(st.st_uid), _group_name(st.st_gid), stat.S_IMODE(st.st_mode),
+                 group_may)
+
+
+def guard(path: str | os.PathLike[str]) -> Guard | None:
     """The first path on the way to ``path`` this user may not pass (a directory it cannot
-    enter, or ``path`` itself if it cannot read or write it), with that path's group name
-    and mode; None when none is found (it vanished, or access is refused for another
-    reason such as a sandbox)."""
+    enter, or ``path`` itself if it cannot read it, or read and write a device node); None
+    when none is found (it vanished, or access is refused for another reason such as a
+    sandbox)."""
     target = Path(os.path.abspath(path))
     for p in [*reversed(target.parents), target]:
         try:
@@ -56,14 +87,15 @@ def guard(path: str | os.PathLike[str]) -> tuple[Path, str, int] | None:
         except OSError:
             return None
         is_dir = stat.S_ISDIR(st.st_mode)
-        if p != target and is_dir and not os.access(p, os.X_OK):
-            return p, _group_name(st.st_gid), stat.S_IMODE(st.st_mode)
-        if p == target:
-            want = os.R_OK | (os.X_OK if is_dir else 0)
-            if not is_dir and stat.S_ISCHR(st.st_mode):
-                want = os.R_OK | os.W_OK  # a device node: opened read-write
-            if not os.access(p, want):
-                return p, _group_name(st.st_gid), stat.S_IMODE(st.st_mode)
+        if p != target:
+            if is_dir and not os.access(p, os.X_OK):
+                return _guard_of(p, st, os.X_OK)
+            continue
+        want = os.R_OK | (os.X_OK if is_dir else 0)
+        if stat.S_ISCHR(st.st_mode):
+            want = os.R_OK | os.W_OK  # a device node: opened read-write
+        if not os.access(p, want):
+            return _guard_of(p, st, want)
     return None
 
 
@@ -83,14 +115,16 @@ def sudo_command(argv: Sequence[str] | None = None) -> str:
 
 def needs_root(path: str | os.PathLike[str] | None, *,
                argv: Sequence[str] | None = None) -> str:
-    """``needs root or membership of group 'G' (P is G's, mode 0750); run: sudo ...``."""
+    """``needs root or membership of group 'G' (P is root:G, mode 0750); run: sudo ...``;
+    ``needs root (P is root:root, mode 0600, not open to its group)`` when joining the
+    group would not help."""
     where = guard(path) if path is not None else None
     if where is None:
         who = "needs root"
+    elif where.group_may:
+        who = f"needs root or membership of group '{where.group}' ({where})"
     else:
-        p, group, mode = where
-        who = (f"needs root or membership of group '{group}' ({p} is group {group}'s, mode "
-               f"{mode:04o})")
+        who = f"needs root ({where}, not open to its group)"
     return f"{who}; run: {sudo_command(argv)}"
 
 

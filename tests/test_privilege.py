@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import grp
 import os
+import pwd
 from pathlib import Path
 
 import can
@@ -13,10 +14,11 @@ import pytest
 import serial
 
 from supervisor.cli.main import main
-from supervisor.privilege import denied_cause, guard, sudo_command
+from supervisor.privilege import denied_cause, guard, needs_root, sudo_command
 
 REPO = Path(__file__).resolve().parents[1]
 GROUP = grp.getgrgid(os.getgid()).gr_name
+OWNER = pwd.getpwuid(os.getuid()).pw_name
 
 
 @pytest.fixture
@@ -46,9 +48,18 @@ def deny(monkeypatch: pytest.MonkeyPatch, under: Path) -> None:
     monkeypatch.setattr(Path, "read_text", read_text)
 
 
-def test_the_guard_is_the_first_directory_the_user_cannot_enter(not_root: Path) -> None:
+def test_the_guard_is_the_first_directory_the_user_cannot_enter(
+        not_root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     where = guard(not_root / "supervisor.toml")
-    assert where == (not_root, GROUP, 0o750)
+    assert where is not None and where.path == not_root and where.group_may
+    assert str(where) == f"{not_root} is {OWNER}:{GROUP}, mode 0750"
+    private = not_root.parent / "private"
+    private.mkdir(mode=0o700)
+    private.chmod(0o700)
+    monkeypatch.setattr(os, "access", lambda p, mode, **kw: Path(p) != private)
+    assert needs_root(private / "key", argv=["supervisor", "check"]) == (
+        f"needs root ({private} is {OWNER}:{GROUP}, mode 0700, not open to its group); "
+        "run: sudo supervisor check")
     assert sudo_command(["/opt/x/venv/bin/supervisor", "rules", "test"]) == (
         "sudo /opt/x/venv/bin/supervisor rules test")
     wrapped = can.CanInitializationError("could not open")
@@ -70,7 +81,7 @@ def test_check_of_a_root_only_config_says_to_use_sudo(
     assert len(err) == 1, err
     assert err[0].endswith(
         f"{conf}: cannot read config file: Permission denied: needs root or membership of "
-        f"group '{GROUP}' ({not_root} is group {GROUP}'s, mode 0750); run: sudo "
+        f"group '{GROUP}' ({not_root} is {OWNER}:{GROUP}, mode 0750); run: sudo "
         f"/opt/uav-supervisor/venv/bin/supervisor check --config {conf}"), err
 
 
@@ -95,7 +106,7 @@ def test_rules_test_without_access_to_the_service_config_says_to_use_sudo(
     err = capsys.readouterr().err.strip()
     assert err == (f"supervisor: error: {conf}: cannot tell which rules the service runs "
                    f"with: Permission denied: needs root or membership of group '{GROUP}' "
-                   f"({not_root} is group {GROUP}'s, mode 0750); run: sudo "
+                   f"({not_root} is {OWNER}:{GROUP}, mode 0750); run: sudo "
                    "/opt/uav-supervisor/venv/bin/supervisor rules test")
 
 
@@ -120,8 +131,8 @@ def test_doctor_on_a_serial_adapter_it_may_not_open_names_the_group(
     line = next(x for x in out.splitlines() if "cannot open CAN interface" in x)
     assert line.endswith(
         f"cannot open CAN interface 'slcan' channel '{tty}@115200': permission denied "
-        f"opening {tty}: needs root or membership of group '{GROUP}' ({not_root} is group "
-        f"{GROUP}'s, mode 0750); run: sudo /opt/uav-supervisor/venv/bin/supervisor "
+        f"opening {tty}: needs root or membership of group '{GROUP}' ({not_root} is "
+        f"{OWNER}:{GROUP}, mode 0750); run: sudo /opt/uav-supervisor/venv/bin/supervisor "
         + " ".join(argv)), line
 
 
