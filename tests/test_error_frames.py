@@ -110,3 +110,17 @@ def test_io_manager_counts_per_class_and_tracks_bus_off(
     finally:
         m.shutdown()
         sender.shutdown()
+
+
+def test_the_controllers_states_are_each_told_once(caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.DEBUG, logger="t.ctrl")
+    log = ErrorFrameLog(logging.getLogger("t.ctrl"))
+    states = [0x04, 0x04, 0x10, 0x10, 0x40, 0x04, 0x10, 0x40] * 50  # warning, passive, active
+    for k, byte in enumerate(states):
+        log.record(decode_error_frame(CAN_ERR_CRTL, bytes([0, byte])), now=k * 0.01)
+    lines = [r.getMessage() for r in caplog.records]
+    assert [line.split(" (first")[0] for line in lines] == [
+        "CAN error frame: controller problem (RX error warning)",
+        "CAN error frame: controller problem (RX error-passive)",
+        "CAN error frame: controller problem (back to error-active)"]
+    assert log.counts["controller"] == len(states)

@@ -8,9 +8,10 @@ the transceiver's wiring fault, the error counters). python-can delivers them as
 ``Message(is_error_frame=True)`` with the class bits in ``arbitration_id``.
 
 A wiring fault produces thousands of them a second, so :class:`ErrorFrameLog` writes one
-line per class the first time it is seen (with its detail), then at most one summary line
-per interval with the counts since the last one, and keeps a count per class for the
-counters. A bus-off, the one class that stops the controller, gets its own ERROR line
+line per class the first time it is seen (with its detail; the controller's and the
+transceiver's per state: error-warning, error-passive, back to error-active), then at most
+one summary line per interval with the counts since the last one, and keeps a count per
+class for the counters. A bus-off, the one class that stops the controller, gets its own ERROR line
 (rate-limited too) and a restart after it a WARNING line.
 """
 
@@ -46,6 +47,8 @@ ERROR_CLASSES: tuple[tuple[int, str, str], ...] = (
     (CAN_ERR_BUSERROR, "bus_error", "bus error"),
     (CAN_ERR_RESTARTED, "restarted", "controller restarted"),
 )
+#: Classes whose first line is per state (their detail), not per class.
+_BY_STATE = frozenset({"controller", "transceiver"})
 _MEANING = {name: text for _, name, text in ERROR_CLASSES}
 #: Counter names of the classes, in bit order.
 CLASS_NAMES: tuple[str, ...] = tuple(name for _, name, _ in ERROR_CLASSES)
@@ -129,7 +132,8 @@ def decode_error_frame(arbitration_id: int, data: bytes | bytearray) -> ErrorFra
 class ErrorFrameLog:
     """Counts error frames per class and logs them without flooding the journal.
 
-    ``record`` logs a class's first occurrence as one WARNING line with its detail, each
+    ``record`` logs a class's first occurrence as one WARNING line with its detail (for
+    the controller and the transceiver: each state's first occurrence), each
     bus-off as an ERROR line (at most one per ``busoff_interval_s``, with the number held
     back) and a restart after it as a WARNING line; everything else is only counted.
     ``summarize`` (called from the control loop) writes one line per ``summary_interval_s``
@@ -144,13 +148,14 @@ class ErrorFrameLog:
         self.counts: Counter[str] = Counter({name: 0 for name in CLASS_NAMES})
         self._window: Counter[str] = Counter()
         self._summary_at: float | None = None
+        self._seen: set[tuple[str, str]] = set()
         self._busoff = RateLimitedLogger(logger, interval_s=busoff_interval_s)
         self._lock = threading.Lock()
 
     def record(self, frame: ErrorFrame, now: float) -> None:
         """Count ``frame``'s classes; log the first of each class, bus-off and restarts."""
         with self._lock:
-            first = [c for c in frame.classes if not self.counts[c]]
+            first = [c for c in frame.classes if self._first(frame, c)]
             self.counts.update(frame.classes)
             # a first occurrence has its own line: the summary counts only what follows
             self._window.update(c for c in frame.classes if c not in first)
@@ -171,6 +176,16 @@ class ErrorFrameLog:
             self._log.warning("CAN error frame: %s%s (first of its kind; further ones are "
                               "counted and summarized every %.0f s)", frame.describe(name),
                               extra, self.summary_interval_s)
+
+    def _first(self, frame: ErrorFrame, name: str) -> bool:
+        """Whether class ``name`` of ``frame`` is new: the class, or for the controller and
+        the transceiver (a handful of states each) the state, so that a controller going
+        from error-warning to error-passive and back to error-active says so once each."""
+        key = (name, frame.details.get(name, "")) if name in _BY_STATE else (name, "")
+        if key in self._seen:
+            return False
+        self._seen.add(key)
+        return True
 
     def snapshot(self) -> dict[str, int]:
         """The counts per class so far (every class, 0 for those not seen)."""
