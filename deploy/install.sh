@@ -13,7 +13,8 @@
 #   /opt/NAME/venv                      Python venv with the supervisor (pip install of --source)
 #   /opt/NAME/libexec/NAME-on-failure   OnFailure= reporter
 #   /opt/NAME/share/doc/README.md       deploy/README.md
-#   /etc/NAME/supervisor.toml           configuration (+ formations/, rules/ when shipped)
+#   /etc/NAME/supervisor.toml           configuration (+ formations/, rules/ and their
+#                                       test cases rules/tests/ when shipped)
 #   /etc/systemd/system/NAME.service, NAME-failure@.service
 #   /etc/systemd/network/79-can0-restart.network   can0 on a HAT, restarts after bus-off
 #   /etc/systemd/network/80-can0.network   can0 at 500 kbit/s via systemd-networkd
@@ -161,6 +162,19 @@ replace_if_shipped() {
     done
 }
 
+# The .network files an administrator put in for links other than can0 (ours are
+# 79-can0-restart and 80-can0; the vendor's in /usr/lib match only containers and VMs), as
+# " FILE..." ; empty when networkd runs only can0. A file masked to /dev/null does not count.
+networkd_other_links() {
+    local f
+    for f in "$ROOT"/etc/systemd/network/*.network "$ROOT"/run/systemd/network/*.network; do
+        [ -e "$f" ] || continue
+        case "$(basename "$f")" in 79-can0-restart.network|80-can0.network) continue ;; esac
+        [ "$(readlink -- "$f" 2>/dev/null)" != /dev/null ] || continue
+        printf ' %s' "${f#"$ROOT"}"
+    done
+}
+
 say "installing $NAME into ${DESTDIR:-/} (prefix $PREFIX, config $CONFDIR)"
 
 # 1. The service user (system user, no login, no home of its own besides the state dir).
@@ -197,6 +211,13 @@ if [ -d "$SOURCE/rules" ] && compgen -G "$SOURCE/rules/*.clp" >/dev/null; then
     for f in "$SOURCE"/rules/*.clp; do
         put_config "$f" "$CONFDIR/rules/$(basename "$f")" 0640
     done
+    # Their test cases beside them, so 'supervisor rules test' has cases for a config that
+    # runs these (dir = "rules"); kept when edited, like the rules.
+    if compgen -G "$SOURCE/rules/tests/*.toml" >/dev/null; then
+        for f in "$SOURCE"/rules/tests/*.toml; do
+            put_config "$f" "$CONFDIR/rules/tests/$(basename "$f")" 0640
+        done
+    fi
 fi
 if compgen -G "$SOURCE/supervisor/data/formations/*.json" >/dev/null; then
     for f in "$SOURCE"/supervisor/data/formations/*.json; do
@@ -234,9 +255,19 @@ host systemctl daemon-reload
 if [ "$ENABLE" = 1 ]; then
     host systemctl enable "$NAME.service"
     host systemctl enable --now systemd-networkd.service
-    # Enabling networkd also enables its wait-online service, which would hold up
-    # network-online.target for two minutes on a Pi whose other links NetworkManager runs.
-    if [ "$HOST" = 0 ] || systemctl is-enabled --quiet NetworkManager.service 2>/dev/null; then
+    # Enabling networkd also enables its wait-online service (Also=), which waits until a
+    # link networkd runs is online: can0 never is (RequiredForOnline=no, no address), so
+    # where networkd runs nothing else it would hold network-online.target for two minutes.
+    others=$(networkd_other_links)
+    if [ "$HOST" = 1 ] && systemctl is-enabled --quiet NetworkManager.service 2>/dev/null; then
+        say "NetworkManager runs the other links: systemd-networkd-wait-online is not needed"
+        host systemctl disable systemd-networkd-wait-online.service
+    elif [ -n "$others" ]; then
+        say "kept: systemd-networkd-wait-online (networkd also runs$others; can0 is" \
+            "RequiredForOnline=no)"
+    else
+        say "networkd runs only can0, which is never 'online': disabling" \
+            "systemd-networkd-wait-online (it would hold network-online.target for 2 minutes)"
         host systemctl disable systemd-networkd-wait-online.service
     fi
     host networkctl reload

@@ -432,6 +432,85 @@ def test_on_failure_reports_the_main_process_exit_and_the_watchdog(tmp_path: Pat
     out = _run_on_failure(tmp_path, {
         "Result": "exit-code", "ExecMainCode": "1", "ExecMainStatus": "1", "NRestarts": "5",
         "InvocationID": "ff", "ExecStartPre": "{ path=x ; code=exited ; status=0 }"})
-    assert "failed: the supervisor exited with status 1 (" in out
+    assert ("failed: the supervisor exited with status 1: an unexpected error (its Python "
+            "traceback is in the journal) (result=exit-code code=1 status=1 restarts=5)") in out
     out = _run_on_failure(tmp_path / "w", {"Result": "watchdog", "ExecMainStatus": "6"})
     assert "stopped pinging the watchdog" in out and "--unit=uav-supervisor.service" in out
+
+
+def test_on_failure_after_the_start_limit_gives_the_last_runs_exit(tmp_path: Path) -> None:
+    """start-limit-hit is why systemd gave up; how the last run ended is why it failed."""
+    out = _run_on_failure(tmp_path, {
+        "Result": "start-limit-hit", "ExecMainCode": "1", "ExecMainStatus": "1",
+        "NRestarts": "4", "InvocationID": "ab"})
+    assert ("failed: it failed too often in a row and systemd stopped restarting it; the "
+            "last run: the supervisor exited with status 1: an unexpected error") in out
+    out = _run_on_failure(tmp_path / "pre", {
+        "Result": "start-limit-hit", "ExecMainCode": "0", "ExecMainStatus": "0",
+        "InvocationID": "ab", "ExecStartPre": "{ path=x ; pid=9 ; code=exited ; status=2 }"})
+    assert ("the last run: its start check (ExecStartPre) exited with status 2: a config, "
+            "formation or rule file is invalid") in out and "status=2 " in out
+    out = _run_on_failure(tmp_path / "sig", {
+        "Result": "start-limit-hit", "ExecMainCode": "2", "ExecMainStatus": "9"})
+    assert "the last run: the supervisor was killed by signal 9 (SIGKILL)" in out
+    out = _run_on_failure(tmp_path / "dump", {"Result": "core-dump", "ExecMainCode": "3",
+                                              "ExecMainStatus": "11"})
+    assert "failed: the supervisor crashed (core dump, signal 11 (SIGSEGV))" in out
+
+
+def test_on_failure_without_an_invocation_id_reads_the_journal_since_the_last_start(
+        tmp_path: Path) -> None:
+    out = _run_on_failure(tmp_path, {
+        "Result": "exit-code", "ExecMainCode": "1", "ExecMainStatus": "2",
+        "InactiveExitTimestamp": "Tue 2026-12-22 15:12:22 UTC",
+        "ExecMainStartTimestamp": "Tue 2026-12-22 15:12:23 UTC"})
+    assert "exited with status 2: a config, formation or rule file is invalid" in out
+    assert ("last warning: journalctl --no-pager --unit=uav-supervisor.service "
+            "--since=Tue 2026-12-22 15:12:22 UTC --priority=warning") in out
+    assert "--boot" not in out
+
+
+def test_installed_rules_come_with_their_test_cases(tmp_path: Path) -> None:
+    """A config that runs the installed copy of the rules (dir = "rules") has cases for
+    'supervisor rules test', which without a directory takes the config's rules and says so."""
+    import sys
+
+    root = tmp_path / "root"
+    install(root, "--no-venv")
+    rules = root / "etc/uav-supervisor/rules"
+    shipped = sorted(p.name for p in (REPO / "rules" / "tests").glob("*.toml"))
+    assert shipped and sorted(p.name for p in (rules / "tests").glob("*.toml")) == shipped
+    conf = root / "etc/uav-supervisor/supervisor.toml"
+    text = conf.read_text()
+    assert '# dir = "rules"' in text
+    conf.write_text(text.replace('# dir = "rules"', 'dir = "rules"'))
+    proc = subprocess.run([sys.executable, "-m", "supervisor.cli.main", "rules", "test", "-q",
+                           "--config", str(conf)], capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert f"rules: {rules} (the rules {conf} runs with)" in proc.stderr
+    assert " cases passed" in proc.stdout and "no test case files" not in proc.stdout
+
+
+def test_wait_online_is_disabled_unless_networkd_runs_other_links(tmp_path: Path) -> None:
+    """Where networkd runs only can0 (never 'online': no address, RequiredForOnline=no),
+    systemd-networkd-wait-online would hold network-online.target for its 2 minute timeout,
+    NetworkManager or not; where an administrator has networkd run other links it waits for
+    those and stays. On the host, NetworkManager running the other links also disables it."""
+    root = tmp_path / "root"
+    out = install(root, "--no-venv")
+    assert "networkd runs only can0" in out
+    assert "skip (destdir): systemctl disable systemd-networkd-wait-online.service" in out
+    net = root / "etc/systemd/network"
+    (net / "10-eth0.network").write_text("[Match]\nName=eth0\n\n[Network]\nDHCP=yes\n")
+    (net / "20-masked.network").symlink_to("/dev/null")
+    out = install(root, "--no-venv")
+    assert ("kept: systemd-networkd-wait-online (networkd also runs "
+            "/etc/systemd/network/10-eth0.network; can0 is RequiredForOnline=no)") in out
+    assert "disable systemd-networkd-wait-online" not in out
+    # our own links never count as online, and NetworkManager is asked about on the host
+    for name in ("79-can0-restart.network", "80-can0.network"):
+        assert values(unit_items(net / name), "Link",
+                      "RequiredForOnline") == ["no"]
+    script = INSTALL.read_text()
+    assert "systemctl is-enabled --quiet NetworkManager.service" in script
