@@ -205,6 +205,7 @@ class Supervisor:
         self._wind_sample_t: float | None = None
         self._turn_limit: float | None = None
         self._turn_limit_wind = 0
+        self._turn_limit_speed = self.config.limits.cruise_speed  # m/s, half a m/s steps
         self._refresh_leading()
         self.last: TickReport | None = None
         self._changes = RateLimitedLogger(log, interval_s=10.0)
@@ -490,7 +491,8 @@ class Supervisor:
         conflicts with them to them and still reacts in emergency space: a leader that
         dodged its followers would move the very reference they dead-reckon), and the leader
         turns no faster than they can follow (``supervisor.formation.turns``: in the
-        wind estimate's speed, rounded up to whole m/s; recomputed when that changes).
+        wind estimate's speed, rounded up to whole m/s, at the speed its route is flown at,
+        to half a m/s; recomputed when either changes).
         Avoidance also learns what each drone's autopilot flies when its supervisor falls
         silent (the formation file's ``offboard_loss``)."""
         led = self.formation if self.role == "leader" else None
@@ -504,7 +506,7 @@ class Supervisor:
         if led is not None:
             try:
                 self._turn_limit = leader_turn_limit(led, self.config.limits,
-                                                     self.config.limits.cruise_speed,
+                                                     self._turn_limit_speed,
                                                      self._turn_limit_wind)
             except (KeyError, FormationError) as exc:
                 self.counters["slot_errors"] += 1
@@ -712,8 +714,20 @@ class Supervisor:
         w_speed = wind.speed if wind is not None else 0.0
         # planned for the wind rounded up; lowered only 1.5 m/s below (no recomputing
         # every tick for an estimate that hovers about a whole number)
+        refresh = False
         if w_speed > self._turn_limit_wind or w_speed < self._turn_limit_wind - 1.5:
             self._turn_limit_wind = math.ceil(w_speed)
+            refresh = True
+        # and at the speed the route is flown at (the survey planner sizes its turnarounds
+        # at the mission's speed: at cruise instead a V of 3 planned for 21.5 m/s turned at
+        # 3.8 deg/s, not 5.9, and overshot every lane end by up to 170 m)
+        if nav.speed is not None and math.isfinite(nav.speed) and \
+                abs(nav.speed - self._turn_limit_speed) > 0.25:
+            self._turn_limit_speed = min(max(round(2.0 * nav.speed) / 2.0,
+                                             self.config.limits.min_speed),
+                                         self.config.limits.max_speed)
+            refresh = True
+        if refresh:
             self._refresh_leading()
         limit = self._course_limit(own, wind)
         if limit is None or nav.heading is None:
