@@ -190,3 +190,26 @@ def test_a_leader_on_a_route_announces_its_turn_and_is_believed(tmp_path: Path) 
         assert on[i].get("intent_contradicted", 0) == 0
         assert off[i].get("intent_pairs", 0) == 0
         assert rms_on[i] < 0.95 * rms_off[i]
+
+
+def test_the_leader_paces_its_turns_for_the_speed_it_flies(tmp_path: Path) -> None:
+    """The formation's turn-rate limit depends on speed (outer slot under the top speed,
+    inner above the stall margin); the survey planner sizes turnarounds at the mission's
+    speed, so the leader must pace at it too, not at cruise: a V of 3 at 40 m turns at a
+    different rate at 21.5 m/s than at 20."""
+    from supervisor.formation.turns import leader_turn_limit
+
+    mission = tmp_path / "fast.toml"
+    mission.write_text(ROUTE.replace("default_speed = 20.0", "default_speed = 21.5"))
+    sc = load_scenario("v3").with_(fdm="pointmass", duration_s=20.0, start_error_m=0.0,
+                                   join_s=0.0, mission_file=mission)
+    with Bench(sc) as bench:
+        bench.run()
+        lead = bench.supervisors[bench.leader_id]
+        limits = lead.config.limits
+        wind = lead._turn_limit_wind
+        at_route = leader_turn_limit(bench.formation, limits, 21.5, wind)
+        at_cruise = leader_turn_limit(bench.formation, limits, limits.cruise_speed, wind)
+        assert at_route is not None and at_cruise is not None
+        assert abs(at_route - at_cruise) > math.radians(0.5)  # the test can tell them apart
+        assert lead._turn_limit == pytest.approx(at_route)
