@@ -388,16 +388,21 @@ def test_follower_in_its_slot_maintains_leader_heading_and_speed(rig_factory: An
 WAYPOINT = (1000.0, 3000.0)  # east, north (m) of home
 
 
+#: The speed ``_mission`` is flown at: the leader paces its turns at the formation's limit
+#: for it (the limit depends on speed).
+MISSION_SPEED = 22.0
+
+
 def _turn_limit(formation: FormationSpec) -> float:
     slots = [formation.slot_geometry(d.name) for d in formation.followers()]
-    return formation_turn_rate(slots, AircraftLimits(), AircraftLimits().cruise_speed)
+    return formation_turn_rate(slots, AircraftLimits(), MISSION_SPEED)
 
 
 def _mission() -> Mission:
     frame = LocalFrame(*HOME)
     lat, lon, _ = frame.to_lla(WAYPOINT[0], WAYPOINT[1], 0.0)
     return parse_mission({
-        "name": "north-north-east", "default_speed": 22.0,
+        "name": "north-north-east", "default_speed": MISSION_SPEED,
         "home": {"lat": HOME[0], "lon": HOME[1], "alt": HOME[2]},
         "waypoints": [{"lat": float(lat), "lon": float(lon), "alt": 350.0}],
     }, "<nne>")
@@ -603,7 +608,9 @@ def test_operator_change_leader_reforms_around_the_new_leader(rig_factory: Any,
 def test_operator_change_leader_to_self_takes_the_lead(rig_factory: Any,
                                                         v3: FormationSpec) -> None:
     rig = rig_factory(formation=v3, mission=_mission())
-    flight = in_formation_flight(rig)
+    # flying its commands (a leader that did not would drift off the route's first leg
+    # and be steered back across it)
+    flight = in_formation_flight(rig, follow_commands=True)
     flight.run(1.0)
     rig.operator(CHANGE_LEADER, argument=1)
     flight.run(15.0)  # turning onto the route at the formation's pace
