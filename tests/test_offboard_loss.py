@@ -17,6 +17,7 @@ import pytest
 
 from supervisor.avoidance import AvoidanceParams, CollisionAvoidance
 from supervisor.avoidance.fallback import (
+    CONTINUE_ERROR_MAX_M,
     ENTRY_LAGS_S,
     MODEL_ERROR_MAX_M,
     OffboardTrack,
@@ -92,6 +93,10 @@ def test_the_model_margin_grows_from_the_timeout_and_is_capped() -> None:
     assert track.model_margin(6.0) == 0.0
     assert 0.0 < track.model_margin(8.0) < track.model_margin(10.0)
     assert track.model_margin(600.0) == MODEL_ERROR_MAX_M
+    # holding the last targets: the commanded heading was never heard, so it grows too
+    (cont,) = offboard_tracks(report(t=5.0), OffboardLoss("continue", 1.0), LIMITS)
+    assert cont.model_margin(6.0) == 0.0 < cont.model_margin(8.0)
+    assert cont.model_margin(600.0) == CONTINUE_ERROR_MAX_M
 
 
 # ---------------------------------------------------------------------- the avoidance

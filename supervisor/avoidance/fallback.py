@@ -60,6 +60,13 @@ STEP_S = 0.25
 #: neighbours out of their slots more often.
 MODEL_ERROR_PER_S = 2.0
 MODEL_ERROR_MAX_M = 15.0
+#: The same margin's cap (m) for ``continue``: the autopilot holds its last *commanded*
+#: heading, which the others never heard; the reported course at the last report was a few
+#: degrees off it (formation keeping, turbulence), 49 m off after 28 s on the bench, where a
+#: follower that rejoined its slot across the dead aircraft's track came to 1.2 m of it
+#: (7.0 m before it was tracked at all). With this cap: 36.9-39.3 m in five flights; larger
+#: (40 m) pushed the follower behind it 258 m out of its slot in straight flight.
+CONTINUE_ERROR_MAX_M = 20.0
 
 
 class OffboardTrack:
@@ -98,11 +105,11 @@ class OffboardTrack:
 
     def model_margin(self, now: float) -> float:
         """The margin (m) the model's error may have grown to at ``now``: none before the
-        timeout or for ``continue`` (the last targets are exact; the age margin covers the
-        rest)."""
-        if not self.loiters:
-            return 0.0
+        timeout, then growing at ``MODEL_ERROR_PER_S`` up to ``MODEL_ERROR_MAX_M`` (a loiter)
+        or ``CONTINUE_ERROR_MAX_M`` (``continue``)."""
         since = now - (self.last.t + self.loss.timeout_s)
+        if not self.loiters:
+            return min(CONTINUE_ERROR_MAX_M, MODEL_ERROR_PER_S * max(0.0, since))
         return min(MODEL_ERROR_MAX_M, MODEL_ERROR_PER_S * max(0.0, since))
 
     def advance(self, t_end: float, wind_east: float = 0.0, wind_north: float = 0.0) -> None:
