@@ -50,12 +50,14 @@ def test_shipped_rule_cases_pass_and_cover_every_rule() -> None:
     ("(defrule r\n  (clock)\n  =>\n  (assert (request (kind change-leader) (valu 1))))\n",
      4, "Invalid slot 'valu'"),
     # unknown template
-    ("\n\n(defrule r\n  (nosuch 1)\n  =>)\n", 3, "unknown template 'nosuch'"),
+    # (at the pattern that uses it, not at the rule)
+    ("\n\n(defrule r\n  (nosuch 1)\n  =>)\n", 4, "defrule r: unknown template 'nosuch'"),
     # wrong type
     ("(defrule r\n  (own (role wingman))\n  =>)\n", 2, "[CSTRNCHK1]"),
     # unbalanced
     ("(defrule r (own) => ))\n", 1, "unbalanced ')'"),
-    ("(defrule r (own)\n  =>\n", 1, "never closed"),
+    # (at the end of its last line, where the ')' goes, not where it starts)
+    ("(defrule r (own)\n  =>\n", 2, "never closed"),
     ("(defrule r (own) =>)\nstray\n", 2, "'stray' outside any construct"),
     ('(defrule r (own) => (printout t "unterminated))\n', 1, "unterminated string"),
     # not a construct
@@ -81,7 +83,7 @@ def test_check_reports_file_line_and_message(rules_copy: Path, text: str, line: 
     assert mine, problems
     assert mine[0].line == line, mine
     assert message in mine[0].message
-    assert str(mine[0]).startswith(f"{bad}:{line}: ")
+    assert re.match(rf"{re.escape(str(bad))}:{line}(:[1-9][0-9]*)?: ", str(mine[0])), mine[0]
 
 
 def test_check_reports_every_problem_not_just_the_first(tmp_path: Path) -> None:
@@ -144,7 +146,8 @@ def test_cli_check(rules_copy: Path, capsys: pytest.CaptureFixture[str]) -> None
     (rules_copy / "zz-user.clp").write_text("(defrule r\n  (own (colour red))\n  =>)\n")
     assert main(["rules", "check", str(rules_copy)]) == 2
     err = capsys.readouterr().err
-    assert f"{rules_copy / 'zz-user.clp'}:2: [TMPLTDEF1] Invalid slot 'colour'" in err
+    assert (f"{rules_copy / 'zz-user.clp'}:2:9: defrule r: [TMPLTDEF1] Invalid slot 'colour'"
+            in err)
 
 
 def test_cli_test(rules_copy: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -269,9 +272,10 @@ def test_a_missing_parenthesis_is_reported_where_it_went_missing_and_the_rest_is
         "(defrule a\n  (own (id ?i))\n  =>\n  (printout t ?i crlf)\n\n"
         "(defrule b (own (idd ?j)) => (printout t ?j crlf))\n")
     problems = check_rules(tmp_path)
-    assert [(p.line, p.message.split(":")[0]) for p in problems] == [
-        (4, "defrule a"), (6, "[TMPLTDEF1] Invalid slot 'idd' not defined in corresponding "
-                              "deftemplate 'own'.")]
+    assert [(p.line, p.col, p.message.split(": ", 1)) for p in problems] == [
+        (4, 23, ["defrule a", problems[0].message.split(": ", 1)[1]]),
+        (6, 18, ["defrule b", "[TMPLTDEF1] Invalid slot 'idd' not defined in corresponding "
+                              "deftemplate 'own'."])]
     assert "missing ')': still open when '(defrule' starts on line 6" in problems[0].message
 
 
@@ -280,7 +284,7 @@ def test_an_unknown_template_with_slots_is_named(tmp_path: Path) -> None:
         "(defrule c\n  (own (id ?i))\n  (nosuch (speed 3))\n  =>\n  (printout t ?i crlf))\n")
     problems = check_rules(tmp_path)
     assert [str(p) for p in problems] == [
-        f"{tmp_path / 'a.clp'}:3: defrule c: unknown template 'nosuch' (no deftemplate "
+        f"{tmp_path / 'a.clp'}:3:4: defrule c: unknown template 'nosuch' (no deftemplate "
         "defines it; see the templates in rules/README.md)"]
 
 

@@ -231,7 +231,8 @@ def test_fault_clears_when_the_rules_recover(rules_copy: Path) -> None:
 
 @pytest.mark.parametrize(("text", "expect"), [
     ("(defrule r (own (id ?i)) =>\n  (printout t (+ ?i 1) crlf)\n", "never closed"),
-    ("(defrule r\n  (own (id ?i) (colour red))\n  =>)\n", "zz-bad.clp:2: [TMPLTDEF1]"),
+    ("(defrule r\n  (own (id ?i) (colour red))\n  =>)\n",
+     "zz-bad.clp:2:17: defrule r: [TMPLTDEF1]"),
     ("(defrule follower-formation (own) =>)\n", "override: follower-formation"),
 ])
 def test_refuses_to_start_on_rules_that_do_not_check(rules_copy: Path, text: str,

@@ -1,8 +1,10 @@
 """``supervisor rules``: check and test rule files, show the templates they can use.
 
 * ``supervisor rules check [DIR...]``: load the files into a scratch engine and print every
-  problem as ``FILE:LINE: message`` (CLIPS's own message for syntax errors and unknown
-  slots); exit 2 when there is any. Without DIR: the rules the service runs (``--config``,
+  problem as ``FILE:LINE:COL: message`` (``FILE:LINE: message`` where the column is not
+  known), naming the construct (CLIPS's own message for syntax errors and unknown slots);
+  exit 2 when there is any. A file that defines nothing gets a ``note:`` line (not a
+  problem). Without DIR: the rules the service runs (``--config``,
   else ``/etc/uav-supervisor/supervisor.toml``, else the shipped rules).
 * ``supervisor rules test [DIR...]``: run the cases in ``DIR/tests/*.toml``, one line per case;
   exit 1 when a case fails or a rule is fired by no case; ``--coverage`` adds, per rule, how
@@ -23,6 +25,7 @@ from pathlib import Path
 from supervisor.errors import RuleError
 from supervisor.rules.authoring import TestReport, check_rules, run_rule_test_report
 from supervisor.rules.facts import HOST_TEMPLATES
+from supervisor.rules.source import empty_file_notes
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -43,8 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     check = sub.add_parser("check", help="report every problem in the rule files (exit 2)",
                            description="Load rule files into a scratch engine and report "
-                                       "every syntax error, unknown template or slot, and "
-                                       "unmarked redefinition as FILE:LINE: message.")
+                                       "every syntax error, unknown template, slot or "
+                                       "function, and unmarked redefinition as "
+                                       "FILE:LINE:COL: message.")
     check.add_argument("dirs", nargs="*", type=Path, metavar="DIR",
                        help="rule directory (its *.clp files, in name order) or a .clp file "
                             "(default: the rules the service runs, see --config)")
@@ -130,7 +134,10 @@ def service_rules(args: argparse.Namespace) -> Path | list[Path]:
 
 def run_check(args: argparse.Namespace) -> int:
     """Print every problem; exit 2 if any."""
-    problems = check_rules(service_rules(args), allow_override=args.allow_override)
+    rules = service_rules(args)
+    problems = check_rules(rules, allow_override=args.allow_override)
+    for note in empty_file_notes(rules):
+        print(note, file=sys.stderr)
     for p in problems:
         print(p, file=sys.stderr)
     if problems:

@@ -13,23 +13,48 @@ __all__ = ["Construct", "RuleProblem", "Token"]
 
 @dataclass(frozen=True, slots=True)
 class RuleProblem:
-    """One thing wrong with the rule files, shown as ``FILE:LINE: message``."""
+    """One thing wrong with the rule files, shown as ``FILE:LINE:COL: message``.
+
+    ``col`` is 1-based; 0 when the column is not known, and the problem then reads
+    ``FILE:LINE: message`` (the form editors and CI annotators parse either way).
+    """
 
     file: str
     line: int
     message: str
+    col: int = 0
 
     def __str__(self) -> str:
-        return f"{self.file}:{self.line}: {self.message}"
+        where = f"{self.line}:{self.col}" if self.col > 0 else f"{self.line}"
+        return f"{self.file}:{where}: {self.message}"
 
 
 @dataclass(frozen=True, slots=True)
 class Token:
-    """A parenthesis, string or atom of CLIPS source, and its line."""
+    """A parenthesis, string or atom of CLIPS source: its line, offset and column.
+
+    ``pos`` is the offset of its first character in the source text, ``col`` the 1-based
+    column of that character on its line (0 when not known).
+    """
 
     text: str
     line: int
     pos: int = 0
+    col: int = 0
+    #: A string whose closing quote is missing (taken to end at the end of its line).
+    broken: bool = False
+
+    @property
+    def end_line(self) -> int:
+        """The line of its last character (a string may span lines)."""
+        return self.line + self.text.count("\n")
+
+    @property
+    def end_col(self) -> int:
+        """The 1-based column just after its last character (where a missing ``)`` goes)."""
+        if "\n" in self.text:
+            return len(self.text) - self.text.rfind("\n")
+        return self.col + len(self.text) if self.col else 0
 
 
 @dataclass(slots=True)
@@ -42,3 +67,11 @@ class Construct:
     name: str
     text: str
     tokens: list[Token] = field(default_factory=list)
+    #: True when the tokenizer already reported it broken (an unterminated string in it):
+    #: it is not built, so that one mistake is not reported twice.
+    broken: bool = False
+
+    @property
+    def label(self) -> str:
+        """How a message names it: ``defrule NAME`` (or the kind alone without a name)."""
+        return f"{self.kind} {self.name}".strip() or "construct"
