@@ -251,3 +251,17 @@ def test_a_stray_run_of_words_is_one_problem() -> None:
     assert [str(p) for p in source.problems] == [
         "x.clp:2:1: 'this' outside any construct (expected '(defrule ...' or another "
         "construct)"]
+
+
+def test_the_readme_example_of_rules_check_output_is_what_it_says(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    readme = (Path(__file__).resolve().parents[1] / "rules" / "README.md").read_text()
+    section = readme.split("### What `rules check` says", 1)[1]
+    source = section.split("```lisp\n", 1)[1].split("```", 1)[0]
+    shown = section.split("```text\n", 1)[1].split("```", 1)[0]
+    (tmp_path / "site").mkdir()
+    (tmp_path / "site" / "lead.clp").write_text(source)
+    monkeypatch.chdir(tmp_path)
+    assert main(["rules", "check", "site/"]) == 2
+    assert capsys.readouterr().err == shown
