@@ -201,8 +201,11 @@ def test_a_construct_after_a_broken_one_is_still_checked_with_what_was_built(
     (b"x" * 1_000_000, "1:1: 'xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx...' outside any "
                        "construct"),
     (b"(" * 1_000_000, "1:1000001: construct: missing ')': the '(' of line 1 is never closed"),
-    (b"(defrule a " + b"(not " * 3000 + b"(own)" + b")" * 3000 + b" => (nofn))",
+    (b"(defrule a " + b"(not " * 400 + b"(own)" + b")" * 400 + b" => (nofn))",
      "defrule a: "),
+    # CLIPS's parser would crash the process (a segmentation fault) on this one
+    (b"(defrule a (own) => " + b"(+ 1 " * 200_000 + b"1" + b")" * 200_001,
+     "1:2516: defrule a: nested more than 500 parentheses deep (not given to CLIPS"),
 ])
 def test_bad_input_is_one_clear_line(tmp_path: Path, data: bytes, expect: str,
                                      capsys: pytest.CaptureFixture[str]) -> None:
@@ -265,3 +268,20 @@ def test_the_readme_example_of_rules_check_output_is_what_it_says(
     monkeypatch.chdir(tmp_path)
     assert main(["rules", "check", "site/"]) == 2
     assert capsys.readouterr().err == shown
+
+
+def test_the_lint_finds_nothing_in_the_shipped_rules() -> None:
+    # every construct CLIPS builds must also pass the lint, or a refused rule would get
+    # problems that are not there (special forms taken for unknown functions, ...)
+    from supervisor.rules.lint import construct_problems
+    from supervisor.rules.source import function_checker, load_rules, new_environment
+
+    env, router = new_environment()
+    loaded = load_rules(env, router, Path(__file__).resolve().parents[1] / "rules")
+    assert loaded.problems == []
+    templates = {t.name: frozenset(s.name for s in t.slots) for t in env.templates()
+                 if not t.implied}
+    is_function = function_checker(env, router)
+    assert len(loaded.constructs) > 30
+    for c in loaded.constructs:
+        assert construct_problems(c, templates, is_function) == [], c.name

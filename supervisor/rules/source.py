@@ -54,6 +54,8 @@ CONSTRUCTS = frozenset({
 
 _OVERRIDE_RE = re.compile(r";+\s*override:\s*([^\s;]+(?:[\s,]+[^\s;,]+)*)", re.IGNORECASE)
 _CODE_RE = re.compile(r"\[[A-Z]+[0-9]+\]")
+#: Deepest nesting of parentheses given to CLIPS (real rules stay far below it).
+MAX_NESTING = 500
 #: A name that can be passed to a CLIPS function as a symbol.
 _SYMBOL_RE = re.compile(r"[^\s()\";&|~?$][^\s()\";&|~]*")
 
@@ -646,6 +648,11 @@ def _precheck(c: Construct, defined: dict[tuple[str, str], Construct],
                                            f"{shown!r}")
     if not c.name:
         return RuleProblem(c.file, c.line, f"{c.kind} without a name")
+    too_deep = nesting_beyond(c.tokens, MAX_NESTING)
+    if too_deep is not None:
+        return RuleProblem(c.file, too_deep.line, (
+            f"{c.label}: nested more than {MAX_NESTING} parentheses deep (not given to CLIPS, "
+            "whose parser would run out of stack)"), too_deep.col)
     if c.kind == "deftemplate" and c.name in HOST_TEMPLATE_NAMES:
         return RuleProblem(c.file, c.line, f"deftemplate '{c.name}' is defined by the "
                                            "supervisor and cannot be redefined (see "
@@ -669,6 +676,21 @@ def _precheck(c: Construct, defined: dict[tuple[str, str], Construct],
         return RuleProblem(c.file, c.line, (
             f"rule '{c.name}' asserts a claim without a (logical ...) condition; the claim "
             "would outlive its reason (see rules/README.md)"))
+    return None
+
+
+def nesting_beyond(tokens: Iterable[Token], limit: int) -> Token | None:
+    """The first ``(`` nested deeper than ``limit`` levels, if any (CLIPS parses forms by
+    recursion in C: a deep enough nest, e.g. a 1 MB file of ``(+ 1 (+ 1 ...``, crashes the
+    process instead of failing)."""
+    depth = 0
+    for tok in tokens:
+        if tok.text == "(":
+            depth += 1
+            if depth > limit:
+                return tok
+        elif tok.text == ")":
+            depth -= 1
     return None
 
 
