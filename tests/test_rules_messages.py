@@ -203,6 +203,11 @@ def test_a_construct_after_a_broken_one_is_still_checked_with_what_was_built(
     (b"(" * 1_000_000, "1:1000001: construct: missing ')': the '(' of line 1 is never closed"),
     (b"(defrule a " + b"(not " * 400 + b"(own)" + b")" * 400 + b" => (nofn))",
      "defrule a: "),
+    # CLIPS takes seconds per megabyte of one word (12 s for this one)
+    (b"(defrule a (own) => (" + b"x" * 1_000_000 + b"))",
+     "1:22: defrule a: a word of 1000000 characters (more than 65536 is not given to CLIPS"),
+    (b"(defrule " + b"x" * 1_000_000 + b" (own) =>)",
+     "1:10: defrule " + "x" * 160 + "...x: a word of 1000000 characters"),
     # CLIPS's parser would crash the process (a segmentation fault) on this one
     (b"(defrule a (own) => " + b"(+ 1 " * 200_000 + b"1" + b")" * 200_001,
      "1:2516: defrule a: nested more than 500 parentheses deep (not given to CLIPS"),

@@ -56,6 +56,8 @@ _OVERRIDE_RE = re.compile(r";+\s*override:\s*([^\s;]+(?:[\s,]+[^\s;,]+)*)", re.I
 _CODE_RE = re.compile(r"\[[A-Z]+[0-9]+\]")
 #: Deepest nesting of parentheses given to CLIPS (real rules stay far below it).
 MAX_NESTING = 500
+#: Longest word or string given to CLIPS.
+MAX_TOKEN = 65536
 #: A name that can be passed to a CLIPS function as a symbol.
 _SYMBOL_RE = re.compile(r"[^\s()\";&|~?$][^\s()\";&|~]*")
 
@@ -402,7 +404,7 @@ def _function_exists(env: clips.Environment, name: str) -> bool:
         with contextlib.suppress(LookupError, clips.CLIPSError):
             find(name)
             return True
-    if not _SYMBOL_RE.fullmatch(name):
+    if len(name) > 256 or not _SYMBOL_RE.fullmatch(name):
         return False
     try:
         env.eval(f"(get-function-restrictions {name})")  # built-ins only
@@ -648,6 +650,13 @@ def _precheck(c: Construct, defined: dict[tuple[str, str], Construct],
                                            f"{shown!r}")
     if not c.name:
         return RuleProblem(c.file, c.line, f"{c.kind} without a name")
+    too_long = next((t for t in c.tokens if len(t.text) > MAX_TOKEN), None)
+    if too_long is not None:
+        what = "string" if too_long.text.startswith('"') else "word"
+        return RuleProblem(c.file, too_long.line, (
+            f"{c.label}: a {what} of {len(too_long.text)} characters (more than {MAX_TOKEN} "
+            "is not given to CLIPS: no rule needs one, and CLIPS takes seconds per megabyte)"),
+            too_long.col)
     too_deep = nesting_beyond(c.tokens, MAX_NESTING)
     if too_deep is not None:
         return RuleProblem(c.file, too_deep.line, (

@@ -6,9 +6,20 @@ them (:mod:`supervisor.rules.lint`) need not import the loader.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 __all__ = ["Construct", "RuleProblem", "Token"]
+
+#: A word of a message longer than this is cut (see :meth:`RuleProblem.__post_init__`).
+MAX_WORD = 200
+_LONG_WORD = re.compile(rf"\S{{{MAX_WORD + 1},}}")
+
+
+def _cut(m: re.Match[str]) -> str:
+    """A long word as its start, ``...`` and its last two characters (a closing quote)."""
+    word = m.group(0)
+    return f"{word[:MAX_WORD - 40]}...{word[-2:]}"
 
 
 @dataclass(frozen=True, slots=True)
@@ -23,6 +34,10 @@ class RuleProblem:
     line: int
     message: str
     col: int = 0
+
+    def __post_init__(self) -> None:
+        # a message quotes source (names, CLIPS's echo): a 1 MB word must not make a 1 MB line
+        object.__setattr__(self, "message", _LONG_WORD.sub(_cut, self.message))
 
     def __str__(self) -> str:
         where = f"{self.line}:{self.col}" if self.col > 0 else f"{self.line}"
