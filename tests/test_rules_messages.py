@@ -177,8 +177,8 @@ def test_a_use_of_a_refused_construct_says_so(tmp_path: Path) -> None:
         "1:31: deffunction twice: [EXPRNPSR3] Missing function declaration for 'helper'.",
         "2:18: defrule r: [TMPLTDEF1] Invalid slot 'colour' not defined in corresponding "
         "deftemplate 'own'.",
-        "2:46: defrule r: unknown function 'twice' (no built-in function, deffunction or "
-        "defgeneric of that name); its deffunction at line 1 was refused (see there)"]
+        "2:46: defrule r: unknown function 'twice': its deffunction at line 1 was refused "
+        "(see there)"]
 
 
 def test_a_construct_after_a_broken_one_is_still_checked_with_what_was_built(
@@ -290,3 +290,12 @@ def test_the_lint_finds_nothing_in_the_shipped_rules() -> None:
     assert len(loaded.constructs) > 30
     for c in loaded.constructs:
         assert construct_problems(c, templates, is_function) == [], c.name
+
+
+def test_uses_of_a_refused_template_say_so(tmp_path: Path) -> None:
+    out = _check(tmp_path, "(deftemplate site (slot zone) (slot zone))\n"
+                           "(defrule a (site) =>)\n(defrule b (site (zone 1)) =>)\n")
+    assert [o.split(": ")[:2] for o in out] == [["1:37", "deftemplate site"],
+                                                ["2:13", "defrule a"], ["3:13", "defrule b"]]
+    assert out[1:] == [f"{at}: unknown template 'site': its deftemplate at line 1 was "
+                       "refused (see there)" for at in ("2:13: defrule a", "3:13: defrule b")]

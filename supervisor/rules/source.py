@@ -561,7 +561,7 @@ def load_rules(env: clips.Environment, router: CaptureRouter,
             for name in sorted(new):
                 tpl = env.find_template(name)
                 if tpl.implied:
-                    problems.append(_implied_problem(c, name))
+                    problems.append(refused_note(_implied_problem(c, name), refused))
             templates |= new
         for name, line in source.overrides.items():
             if name not in used_overrides and not any(
@@ -591,9 +591,10 @@ def refused_note(problem: RuleProblem, refused: Mapping[str, Construct]) -> Rule
         c = refused.get(name)
         if c is not None:
             where = f"line {c.line}" if c.file == problem.file else f"{c.file}:{c.line}"
+            base = re.sub(r" \(no [^()]*\)$", "", problem.message)  # "(no deftemplate...)"
             return RuleProblem(problem.file, problem.line,
-                               f"{problem.message}; its {c.kind} at {where} was refused (see "
-                               "there)", problem.col)
+                               f"{base}: its {c.kind} at {where} was refused (see there)",
+                               problem.col)
     return problem
 
 
