@@ -299,3 +299,13 @@ def test_uses_of_a_refused_template_say_so(tmp_path: Path) -> None:
                                                 ["2:13", "defrule a"], ["3:13", "defrule b"]]
     assert out[1:] == [f"{at}: unknown template 'site': its deftemplate at line 1 was "
                        "refused (see there)" for at in ("2:13: defrule a", "3:13: defrule b")]
+
+
+def test_every_bad_slot_of_a_modify_is_named(tmp_path: Path) -> None:
+    # CLIPS: only 'bogus'
+    out = _check(tmp_path, "(defrule m\n  (logical ?f <- (request (kind ?k)))\n  =>\n"
+                           "  (modify ?f (bogus 1) (value 2) (wrong 3)))\n")
+    assert [o.split(": ", 2)[:2] for o in out] == [["4:15", "defrule m"],
+                                                   ["4:35", "defrule m"]]
+    assert "Invalid slot 'bogus'" in out[0]
+    assert "template 'request' has no slot 'wrong'" in out[1]

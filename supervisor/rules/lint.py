@@ -161,12 +161,13 @@ def construct_problems(construct: Construct, templates: Mapping[str, frozenset[s
     root = _tree(construct.tokens)
     if root is None:
         return []
-    known = _Known(templates, is_function, construct.name if construct.kind in (
-        "deffunction", "defgeneric") else "")
+    own = construct.name if construct.kind in ("deffunction", "defgeneric") else ""
+    known = _Known(templates, is_function, own, {})
     problems: list[RuleProblem] = []
     if construct.kind == "defrule":
         problems.extend(pattern_problems(construct, templates))
         lhs, rhs = _sides(root)
+        known = _Known(templates, is_function, own, fact_bindings(root))
         for node in lhs:
             _lhs_calls(construct, node, known, problems)
         for node in rhs:
@@ -189,6 +190,7 @@ class _Known:
     templates: Mapping[str, frozenset[str]]
     is_function: Callable[[str], bool]
     own: str
+    bindings: Mapping[str, str]  # ?f -> the template of the pattern ?f <- (...)
 
     def function(self, name: str) -> bool:
         return name == self.own or self.is_function(name)
@@ -257,6 +259,12 @@ def _calls(c: Construct, node: _Node, known: _Known, problems: list[RuleProblem]
         problems.append(RuleProblem(
             c.file, at.line, f"{c.label}: unknown function '{head}' (no built-in "
             "function, deffunction or defgeneric of that name)", at.col))
+    if head in ("modify", "duplicate") and len(node.items) > 1:
+        target = node.items[1]
+        template = known.bindings.get(target.text) if isinstance(target, Token) else None
+        if template is not None:
+            _slot_names(c, template, [i for i in node.items[2:] if isinstance(i, _Node)],
+                        known, problems)
     skip = _SLOT_ARGS.get(head or "")
     for k, item in enumerate(node.items[1:]):
         if not isinstance(item, _Node):
@@ -287,14 +295,45 @@ def _fact(c: Construct, fact: _Node, known: _Known, problems: list[RuleProblem],
         for form in forms:
             _calls(c, form, known, problems, depth + 1)
         return
+    _slot_names(c, head, forms, known, problems)
+    for form in forms:
+        for value in form.items[1:]:
+            if isinstance(value, _Node):
+                _calls(c, value, known, problems, depth + 2)
+
+
+def _slot_names(c: Construct, template: str, forms: list[_Node], known: _Known,
+                problems: list[RuleProblem]) -> None:
+    """Each ``(slot ...)`` form naming a slot ``template`` (a known one) lacks."""
+    slots = known.templates.get(template)
+    if slots is None:
+        return
     for form in forms:
         name = form.head
         if name is not None and name not in slots:
             shown = ", ".join(sorted(slots)) or "none"
             at = _name_token(form)
             problems.append(RuleProblem(
-                c.file, at.line, f"{c.label}: template '{head}' has no slot "
+                c.file, at.line, f"{c.label}: template '{template}' has no slot "
                 f"'{name}' (its slots: {shown})", at.col))
-        for value in form.items[1:]:
-            if isinstance(value, _Node):
-                _calls(c, value, known, problems, depth + 2)
+
+
+def fact_bindings(rule: _Node) -> dict[str, str]:
+    """The fact-address variables of a rule and their patterns' templates
+    (``?f <- (request ...)`` -> ``{"?f": "request"}``), also inside ``logical`` and the
+    like, so a ``modify ?f`` can be checked against its template. (``<-`` appears in
+    conditions only.)"""
+    out: dict[str, str] = {}
+    todo = [rule]
+    while todo:
+        items = todo.pop().items
+        for k, item in enumerate(items):
+            if isinstance(item, _Node):
+                todo.append(item)
+                continue
+            var = items[k - 1] if k > 0 else None
+            pattern = items[k + 1] if k + 1 < len(items) else None
+            if (item.text == "<-" and isinstance(var, Token) and isinstance(pattern, _Node)
+                    and pattern.head is not None):
+                out[var.text] = pattern.head
+    return out
