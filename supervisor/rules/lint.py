@@ -113,15 +113,19 @@ def _element(c: Construct, node: _Node, templates: Mapping[str, frozenset[str]],
         if slots:  # an ordered fact cannot have (slot ...) fields
             problems.append(_unknown_template(c, node, head))
         return
-    for form in slots:
-        name = form.head
-        if name is not None and name not in known:
-            shown = ", ".join(sorted(known)) or "none"
-            at = _name_token(form)
-            problems.append(RuleProblem(
-                c.file, at.line,
-                f"{c.label}: template '{head}' has no slot '{name}' (its slots: "
-                f"{shown})", at.col))
+    problems.extend(p for p in (_missing_slot(c, head, known, f) for f in slots) if p)
+
+
+def _missing_slot(c: Construct, template: str, slots: frozenset[str],
+                  form: _Node) -> RuleProblem | None:
+    """The problem of a ``(slot ...)`` form naming a slot ``template`` lacks, if it does."""
+    name = form.head
+    if name is None or name in slots:
+        return None
+    at = _name_token(form)
+    shown = ", ".join(sorted(slots)) or "none"
+    return RuleProblem(c.file, at.line, f"{c.label}: template '{template}' has no slot "
+                                        f"'{name}' (its slots: {shown})", at.col)
 
 
 def _slot_forms(node: _Node) -> list[_Node]:
@@ -306,16 +310,8 @@ def _slot_names(c: Construct, template: str, forms: list[_Node], known: _Known,
                 problems: list[RuleProblem]) -> None:
     """Each ``(slot ...)`` form naming a slot ``template`` (a known one) lacks."""
     slots = known.templates.get(template)
-    if slots is None:
-        return
-    for form in forms:
-        name = form.head
-        if name is not None and name not in slots:
-            shown = ", ".join(sorted(slots)) or "none"
-            at = _name_token(form)
-            problems.append(RuleProblem(
-                c.file, at.line, f"{c.label}: template '{template}' has no slot "
-                f"'{name}' (its slots: {shown})", at.col))
+    if slots is not None:
+        problems.extend(p for p in (_missing_slot(c, template, slots, f) for f in forms) if p)
 
 
 def fact_bindings(rule: _Node) -> dict[str, str]:
