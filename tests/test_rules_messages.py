@@ -309,3 +309,12 @@ def test_every_bad_slot_of_a_modify_is_named(tmp_path: Path) -> None:
                                                    ["4:35", "defrule m"]]
     assert "Invalid slot 'bogus'" in out[0]
     assert "template 'request' has no slot 'wrong'" in out[1]
+
+
+def test_a_use_of_a_construct_refused_before_clips_says_so(tmp_path: Path) -> None:
+    deep = "(+ 1 " * 600 + "1" + ")" * 600
+    out = _check(tmp_path, f"(deffunction f (?x) {deep})\n(defrule r (own (colour ?c)) => (f 1))\n")
+    assert len(out) == 3
+    assert "nested more than 500" in out[0]
+    assert out[2] == "2:34: defrule r: unknown function 'f': its deffunction at line 1 was " \
+                     "refused (see there)"

@@ -544,6 +544,9 @@ def load_rules(env: clips.Environment, router: CaptureRouter,
             problem = _precheck(c, defined, source.overrides, allow_override, used_overrides)
             if problem is not None:
                 problems.append(problem)
+                if c.kind in _DEPENDED_ON and (_namespace(c.kind), c.name.lower()) not in (
+                        defined) and c.name not in HOST_TEMPLATE_NAMES:
+                    refused.setdefault(c.name, c)
                 continue
             try:
                 env.build(c.text)
