@@ -318,3 +318,25 @@ def test_a_use_of_a_construct_refused_before_clips_says_so(tmp_path: Path) -> No
     assert "nested more than 500" in out[0]
     assert out[2] == "2:34: defrule r: unknown function 'f': its deffunction at line 1 was " \
                      "refused (see there)"
+
+
+def test_a_use_before_its_definition_says_where_the_definition_is(tmp_path: Path) -> None:
+    (tmp_path / "00-use.clp").write_text("(defrule a (site (zone ?z)) => (twice 1))\n")
+    (tmp_path / "10-defs.clp").write_text("(deftemplate site (slot zone))\n"
+                                          "(deffunction twice (?x) (* 2 ?x))\n")
+    problems = [str(p) for p in check_rules(tmp_path)]
+    defs = tmp_path / "10-defs.clp"
+    assert problems == [
+        f"{tmp_path / '00-use.clp'}:1:13: defrule a: unknown template 'site': its deftemplate "
+        f"comes later, at {defs}:1 (files load in name order, constructs from the top: "
+        "define it before its first use)",
+        f"{tmp_path / '00-use.clp'}:1:33: defrule a: unknown function 'twice': its "
+        f"deffunction comes later, at {defs}:2 (files load in name order, constructs from the "
+        "top: define it before its first use)"]
+
+
+def test_a_use_above_its_definition_in_one_file_says_so(tmp_path: Path) -> None:
+    out = _check(tmp_path, "(defrule a (own) => (twice 1))\n(deffunction twice (?x) ?x)\n")
+    assert out == ["1:22: defrule a: [EXPRNPSR3] Missing function declaration for 'twice': "
+                   "its deffunction comes later, at line 2 (files load in name order, "
+                   "constructs from the top: define it before its first use)"]

@@ -529,16 +529,22 @@ def load_rules(env: clips.Environment, router: CaptureRouter,
     templates = {t.name for t in env.templates()}
     is_function = function_checker(env, router)
     refused: dict[str, Construct] = {}  # templates and functions CLIPS did not build
+    sources: list[tuple[Path, SourceFile | None]] = []
     for path in files:
         text, unread = read_rule_text(path)
         if text is None:
             problems.extend([unread] if unread is not None else [])
+        sources.append((path, None if text is None else split_constructs(text, str(path))))
+    ahead = definitions(s for _, s in sources if s is not None)
+    for path, source in sources:
+        if source is None:
             continue
-        source = split_constructs(text, str(path))
         file_start = len(problems)
         problems.extend(source.problems)
         used_overrides: set[str] = set()
         for c in source.constructs:
+            if ahead.get(c.name) is c:
+                del ahead[c.name]  # from here on it is not "later"
             if c.broken:
                 continue  # reported by the tokenizer
             problem = _precheck(c, defined, source.overrides, allow_override, used_overrides)
@@ -553,7 +559,7 @@ def load_rules(env: clips.Environment, router: CaptureRouter,
             except clips.CLIPSError:
                 first = clips_problem(c, router.take_errors())
                 found = _with_lint_problems(first, c, env, is_function)
-                problems.extend(refused_note(p, refused) for p in found)
+                problems.extend(later_note(refused_note(p, refused), ahead) for p in found)
                 if c.kind in _DEPENDED_ON:
                     refused.setdefault(c.name, c)
                 continue
@@ -564,7 +570,8 @@ def load_rules(env: clips.Environment, router: CaptureRouter,
             for name in sorted(new):
                 tpl = env.find_template(name)
                 if tpl.implied:
-                    problems.append(refused_note(_implied_problem(c, name), refused))
+                    problems.append(later_note(refused_note(_implied_problem(c, name), refused),
+                                               ahead))
             templates |= new
         for name, line in source.overrides.items():
             if name not in used_overrides and not any(
@@ -587,17 +594,53 @@ def load_rules(env: clips.Environment, router: CaptureRouter,
 _DEPENDED_ON = frozenset({"deftemplate", "deffunction", "defgeneric"})
 
 
+def definitions(sources: Iterable[SourceFile]) -> dict[str, Construct]:
+    """The first template, function and generic of each name in ``sources`` (load order):
+    what a construct may use by name once it is built."""
+    out: dict[str, Construct] = {}
+    for source in sources:
+        for c in source.constructs:
+            if c.kind in _DEPENDED_ON and c.name:
+                out.setdefault(c.name, c)
+    return out
+
+
+def later_note(problem: RuleProblem, ahead: Mapping[str, Construct]) -> RuleProblem:
+    """``problem`` with a note when the unknown name it is about is defined further on (in
+    a later file, or lower in this one): CLIPS builds in load order, so a use must come
+    after its definition."""
+    if "unknown " not in problem.message and "Missing function declaration" not in (
+            problem.message):
+        return problem
+    for name in re.findall(r"'([^']+)'", problem.message):
+        c = ahead.get(name)
+        if c is not None:
+            return _with_note(problem, (
+                f"its {c.kind} comes later, at {_where(c, problem)} (files load in name "
+                "order, constructs from the top: define it before its first use)"))
+    return problem
+
+
+def _where(c: Construct, problem: RuleProblem) -> str:
+    """Where ``c`` is, as ``problem``'s message says it: its line, with its file if other."""
+    return f"line {c.line}" if c.file == problem.file else f"{c.file}:{c.line}"
+
+
+def _with_note(problem: RuleProblem, note: str) -> RuleProblem:
+    """``problem`` ending in ``note``, which replaces its generic "(no deftemplate ...)"
+    explanation (the note says more) and follows CLIPS's full stop."""
+    base = re.sub(r" \(no [^()]*\)$", "", problem.message).rstrip(".")
+    return RuleProblem(problem.file, problem.line, f"{base}: {note}", problem.col)
+
+
 def refused_note(problem: RuleProblem, refused: Mapping[str, Construct]) -> RuleProblem:
     """``problem`` with a note when the name it is about belongs to a construct refused
     earlier: the author fixes that one, not this use of it (one mistake, cascading)."""
     for name in re.findall(r"'([^']+)'", problem.message):
         c = refused.get(name)
         if c is not None:
-            where = f"line {c.line}" if c.file == problem.file else f"{c.file}:{c.line}"
-            base = re.sub(r" \(no [^()]*\)$", "", problem.message)  # "(no deftemplate...)"
-            return RuleProblem(problem.file, problem.line,
-                               f"{base}: its {c.kind} at {where} was refused (see there)",
-                               problem.col)
+            return _with_note(problem, f"its {c.kind} at {_where(c, problem)} was refused "
+                                       "(see there)")
     return problem
 
 
