@@ -132,6 +132,16 @@ def test_a_silent_loitering_peer_is_tracked_only_while_another_is_heard() -> Non
     th = {t.peer_id: t for t in ca.assess(own, both_old, 8.0)}
     assert th[2].distance == pytest.approx(straight)
     assert ca.counters["offboard_loss_tracked"] == 0
+    # on a slow link every age carries its latency: others 1.2 s old (more than the 1 s
+    # timeout) are still heard, and a peer silent 8 s is still the dead one
+    slow = {2: dead, 3: report(-60.0, 100.0, t=6.8)}
+    ca = _ca()
+    th = {t.peer_id: t for t in ca.assess(own, slow, 8.0)}
+    assert th[2].distance < straight - 30.0 and ca.counters["offboard_loss_tracked"] == 1
+    # but one only a little staler than the others (a few lost frames) is not
+    ca = _ca()
+    ca.assess(own, {2: report(t=5.5), 3: report(-60.0, 100.0, t=6.8)}, 8.0)
+    assert ca.counters["offboard_loss_tracked"] == 0
     # unknown autopilots, and own_plan, keep the straight track too
     th = {t.peer_id: t for t in _ca(known=False).assess(own, {2: dead, 3: live}, 8.0)}
     assert th[2].distance == pytest.approx(straight)

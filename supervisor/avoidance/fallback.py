@@ -216,9 +216,11 @@ class OffboardTracker:
 
     ``losses`` is what each peer's autopilot does (the formation file's ``offboard_loss``).
     A peer is tracked once it has been silent for longer than its command timeout plus
-    :data:`OFFBOARD_LOSS_GRACE_S` while another peer was heard within that timeout: when
-    every peer is silent at once, it is the own radio that failed and the others fly on in
-    formation, so their straight tracks stand. ``own_plan`` (a route only that aircraft
+    :data:`OFFBOARD_LOSS_GRACE_S` more than the freshest other peer (ages carry the link's
+    latency alike: on a 0.9 s link no peer is ever fresher than the 1 s timeout, and a
+    dead follower went untracked into a neighbour at 1.6 m): when every peer is silent at
+    once, it is the own radio that failed and the others fly on in formation, so their
+    straight tracks stand. ``own_plan`` (a route only that aircraft
     knows) is never tracked. ``started`` counts the silences tracked (a newer report ends
     one). The tracks are kept between calls and integrated on incrementally.
     """
@@ -248,7 +250,10 @@ class OffboardTracker:
             loss = self.losses.get(pid)
             if loss is None or age <= loss.timeout_s + OFFBOARD_LOSS_GRACE_S:
                 continue
-            if not any(a <= loss.timeout_s for q, a in ages.items() if q != pid):
+            # silent that much longer than the freshest other peer: the link's latency is
+            # in every age alike, and when the own radio fails they all grow together
+            fresh = min((a for q, a in ages.items() if q != pid), default=math.inf)
+            if age - fresh <= loss.timeout_s + OFFBOARD_LOSS_GRACE_S:
                 continue
             last = peers[pid]
             known = self._tracks.get(pid)
