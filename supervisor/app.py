@@ -393,7 +393,7 @@ class Supervisor:
             cmd = Command.release()
         self.io.send("SUP_Command", cmdlib.command_values(cmd))
         if own is not None and self._own_state_due.due(now):
-            self._send_own_state(own)
+            self._send_own_state(own, wind)
         state = self._sup_state(decision, faults, own)
         health = self.io.health
         if not health.up:
@@ -965,7 +965,7 @@ class Supervisor:
         return SupState.ACTIVE
 
     # -- frames out --------------------------------------------------------------------
-    def _send_own_state(self, own: OwnTelemetry) -> None:
+    def _send_own_state(self, own: OwnTelemetry, wind: Wind | None) -> None:
         g = own.geo
         self.io.send("SUP_OwnPosition", {"Latitude": g.lat_deg, "Longitude": g.lon_deg})
         self.io.send("SUP_OwnMotion", self.io.contract.clamp("SUP_OwnMotion", {
@@ -974,7 +974,7 @@ class Supervisor:
         }))
         intent = self.intent_source(own.local) if self.intent_source is not None else None
         if intent is None and self.announce_route:
-            intent = self._route_intent(own.local)
+            intent = self._route_intent(own.local, wind)
         if intent is not None and "SUP_OwnIntent" in self.io.contract.by_name:
             self.io.send("SUP_OwnIntent", intent_values(intent, own.gps_tow_ms))
 
@@ -988,10 +988,10 @@ class Supervisor:
                                  if telem is not None else self.config.limits.cruise_speed,
                                  wind)
 
-    def _route_intent(self, own: LocalState) -> Intent | None:
+    def _route_intent(self, own: LocalState, wind: Wind | None) -> Intent | None:
         """What this aircraft, leading a formation along its mission route, is about to do
         (``supervisor.navigation.route_intent``): only while navigation is what it flies,
-        paced at the formation's turn-rate limit."""
+        paced at the formation's turn-rate limit; ``wind`` is this tick's estimate."""
         target, paced, last = self._route_target, self._paced_heading, self.last
         if (self.role != "leader" or self.route is None or target is None or paced is None
                 or last is None or last.module is not Module.NAVIGATION):
@@ -1005,7 +1005,7 @@ class Supervisor:
                             leg_course=leg, cross_track=self._route_xtrack,
                             in_turn=self._route_turning,
                             upcoming=self.route.upcoming_turn(own, self._route_rate),
-                            wind=self.wind.wind(own.t), limits=self.config.limits)
+                            wind=wind, limits=self.config.limits)
 
     def status_values(self, r: TickReport) -> dict[str, float]:
         """``SUP_Status`` signal values for tick report ``r`` and the current leader and

@@ -100,6 +100,12 @@ class LocalState:
     t: float
     turn_rate: float = 0.0
 
+    def is_finite(self) -> bool:
+        """Whether every field is a finite number (a state fit to compute with)."""
+        return all(math.isfinite(v) for v in (self.x, self.y, self.z, self.ground_speed,
+                                              self.course, self.vertical_speed, self.t,
+                                              self.turn_rate))
+
     @property
     def ve(self) -> float:
         """East velocity (m/s)."""

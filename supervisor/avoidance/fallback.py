@@ -108,9 +108,8 @@ class OffboardTrack:
         timeout, then growing at ``MODEL_ERROR_PER_S`` up to ``MODEL_ERROR_MAX_M`` (a loiter)
         or ``CONTINUE_ERROR_MAX_M`` (``continue``)."""
         since = now - (self.last.t + self.loss.timeout_s)
-        if not self.loiters:
-            return min(CONTINUE_ERROR_MAX_M, MODEL_ERROR_PER_S * max(0.0, since))
-        return min(MODEL_ERROR_MAX_M, MODEL_ERROR_PER_S * max(0.0, since))
+        cap = MODEL_ERROR_MAX_M if self.loiters else CONTINUE_ERROR_MAX_M
+        return min(cap, MODEL_ERROR_PER_S * max(0.0, since))
 
     def advance(self, t_end: float, wind_east: float = 0.0, wind_north: float = 0.0) -> None:
         """Integrate the loiter on to ``t_end`` in the wind (east, north, m/s) given."""
@@ -207,10 +206,6 @@ class TrackedPeer:
     margin: float
 
 
-def _finite(s: LocalState) -> bool:
-    return all(math.isfinite(v) for v in (s.x, s.y, s.z, s.ground_speed, s.course, s.t))
-
-
 class OffboardTracker:
     """Which silent peers fly their autopilot's offboard-loss action, and where.
 
@@ -240,7 +235,7 @@ class OffboardTracker:
               ) -> dict[int, TrackedPeer]:
         """The peers of ``peers`` (their last reports; ``own``'s id must not be among them)
         tracked at ``now``, with their paths at ``times`` (absolute, s) in the wind given."""
-        ages = {pid: now - s.t for pid, s in peers.items() if _finite(s)}
+        ages = {pid: now - s.t for pid, s in peers.items() if s.is_finite()}
         for pid in [k for k in self._tracks if k not in ages]:
             del self._tracks[pid]
         out: dict[int, TrackedPeer] = {}
@@ -274,7 +269,7 @@ class OffboardTracker:
                     best, best_d = state, d
                 rows.append(tr.positions(times))
             path = np.stack(rows)
-            if best is None or not _finite(best) or not np.isfinite(path).all():
+            if best is None or not best.is_finite() or not np.isfinite(path).all():
                 continue
             out[pid] = TrackedPeer(best, path, known[1][0].model_margin(now))
         return out

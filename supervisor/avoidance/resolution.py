@@ -174,13 +174,6 @@ def _ranked(threats: Iterable[Threat]) -> list[Threat]:
     return sorted(threats, key=lambda th: (_ZONE_RANK[th.zone], th.distance, th.peer_id))
 
 
-def _finite(s: LocalState) -> bool:
-    return all(
-        math.isfinite(v)
-        for v in (s.x, s.y, s.z, s.ground_speed, s.course, s.vertical_speed, s.t, s.turn_rate)
-    )
-
-
 def _ground_bounds(
     headings: FloatArray, wind: Wind | None, lim: AircraftLimits
 ) -> tuple[FloatArray, FloatArray]:
@@ -253,7 +246,7 @@ class CollisionAvoidance:
     def offboard_losses(self) -> Mapping[int, OffboardLoss]:
         """What each peer's autopilot does when its supervisor falls silent (the formation
         file's ``offboard_loss``): a peer silent for longer than its command timeout plus
-        ``fallback.OFFBOARD_LOSS_GRACE_S`` while other peers are still heard (so it is that
+        ``fallback.OFFBOARD_LOSS_GRACE_S`` more than the freshest other peer (so it is that
         aircraft, not this one's radio) is tracked flying it, along its whole predicted
         path (``supervisor.avoidance.fallback``)."""
         return self._offboard.losses
@@ -421,7 +414,7 @@ class CollisionAvoidance:
         estimates: Mapping[int, LocalState] | None = None,
         wind: Wind | None = None,
     ) -> _Assessment | None:
-        if not _finite(own) or not math.isfinite(now):
+        if not own.is_finite() or not math.isfinite(now):
             self.counters["rejected_own"] += 1
             return None
         self._expire(now)
@@ -442,7 +435,7 @@ class CollisionAvoidance:
         for pid, s in peers.items():
             if pid == self.own_id:
                 continue
-            if not _finite(s):
+            if not s.is_finite():
                 self.counters["rejected_peer"] += 1
                 continue
             age = now - s.t  # of the data as received: the margin grows with it
@@ -459,7 +452,7 @@ class CollisionAvoidance:
                 self._silent.pop(pid, None)
                 self._dropped.pop(pid, None)
             better = fallbacks.get(pid) or (estimates.get(pid) if estimates else None)
-            if better is not None and _finite(better):
+            if better is not None and better.is_finite():
                 s = better  # already projected by a better model: keep the data's age
             elif s.turn_rate != 0.0 and age > turn_cap:
                 s = replace(s.predict(s.t + turn_cap), turn_rate=0.0)

@@ -125,14 +125,6 @@ class FormationController(ABC):
 # --------------------------------------------------------------------------- helpers
 
 
-def state_is_finite(s: LocalState) -> bool:
-    """True when every number of ``s`` is finite."""
-    return all(
-        math.isfinite(v)
-        for v in (s.x, s.y, s.z, s.ground_speed, s.course, s.vertical_speed, s.t, s.turn_rate)
-    )
-
-
 def slot_is_finite(slot: SlotGeometry) -> bool:
     """True when every number of ``slot`` is finite."""
     return all(

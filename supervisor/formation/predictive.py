@@ -56,7 +56,6 @@ from supervisor.formation.base import (
     require,
     slot_errors,
     slot_is_finite,
-    state_is_finite,
 )
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.intent import AnnouncedPath, within
@@ -298,14 +297,14 @@ class PredictiveController(FormationController):
     def update(self, own: LocalState, leader: LocalState | None, slot: SlotGeometry,
                now: float, *, wind: Wind | None = None) -> FormationOutput:
         p, lim = self.params, self.limits
-        if not (state_is_finite(own) and slot_is_finite(slot) and math.isfinite(now)):
+        if not (own.is_finite() and slot_is_finite(slot) and math.isfinite(now)):
             self._mode = Mode.UNATTENDED
             return no_targets(Mode.UNATTENDED, "non-finite own state, slot or time")
         if leader is None:
             self._mode = Mode.UNATTENDED
             return no_targets(Mode.UNATTENDED, "no leader data")
         self._record_gust(now, wind)
-        if state_is_finite(leader):
+        if leader.is_finite():
             self._ingest(leader, wind)
         if self._last is None:
             self._mode = Mode.UNATTENDED

@@ -46,7 +46,6 @@ from supervisor.formation.base import (
     require,
     slot_errors,
     slot_is_finite,
-    state_is_finite,
 )
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.model import AircraftLimits, LocalState, Mode, Module, Proposal, wrap_2pi
@@ -139,7 +138,7 @@ class ThesisController(FormationController):
                now: float, *, wind: Wind | None = None) -> FormationOutput:
         if leader is None:
             return no_targets(Mode.UNATTENDED, "no leader data")
-        if not (state_is_finite(leader) and state_is_finite(own) and slot_is_finite(slot)
+        if not (leader.is_finite() and own.is_finite() and slot_is_finite(slot)
                 and math.isfinite(now)):
             return no_targets(Mode.UNATTENDED, "non-finite input ignored")
         self._remember(leader)
