@@ -412,6 +412,24 @@ def gps_error(sc: Scenario, index: int, aircraft_id: int) -> GpsError:
                     at_s=f.at_s, until_s=f.until_s, seed=rng.random(), fault_index=index)
 
 
+def deployed_formation(sc: Scenario, formation: FormationSpec, aircraft_id: int
+                       ) -> FormationSpec:
+    """The formation aircraft ``aircraft_id``'s supervisor is started with: the scenario's,
+    or under a ``config_mismatch`` fault the same slots at ``value`` times the spacing (the
+    file of an earlier deployment), which its ``SUP_OwnConfig`` tells the others."""
+    f = next((f for f in sc.faults if f.kind == "config_mismatch"
+              and f.aircraft == aircraft_id), None)
+    if f is None:
+        return formation
+    k = f.value
+    slots = {n: replace(s, along=s.along * k, cross=s.cross * k,
+                                    desired_distance=s.desired_distance * k,
+                                    distance_min=s.distance_min * k,
+                                    distance_max=s.distance_max * k)
+             for n, s in formation.slots.items()}
+    return replace(formation, slots=slots)
+
+
 def apply_radio_faults(radio: RadioLink, sc: Scenario, leader_id: int) -> None:
     """The scenario's radio faults (blackouts, silenced aircraft) on ``radio``."""
     for f in sc.faults:
@@ -491,11 +509,13 @@ class Bench:
                 plan = make_plan(scenario, self.formation, limits, geo.alt_m, rates)
                 self.autopilots[i] = make_autopilot(scenario, ac, ap_io, i, plan)
                 radio_io[i] = self._io(channel, ("SUP_OwnPosition", "SUP_OwnMotion",
-                                                 "SUP_OwnIntent"))
+                                                 "SUP_OwnIntent", "SUP_OwnConfig"))
                 sio = self._io(channel)
                 self.sup_io[i] = sio
                 cfg = supervisor_config(scenario, d.name, i, channel, self.algorithm)
-                sup = Supervisor(cfg, sio, formation=self.formation, mission=self.mission,
+                sup = Supervisor(cfg, sio, formation=deployed_formation(scenario,
+                                                                         self.formation, i),
+                                 mission=self.mission,
                                  gcs=self._ground_station(i, cfg.loop_hz))
                 self._closers.append(sup.shutdown)
                 self.supervisors[i] = sup
@@ -660,7 +680,8 @@ class Bench:
                            wall_s, dict(self.radio.stats),
                            [self.log_dir / f"can-{n}.log" for n in self.names.values()]
                            if self.log_dir else [],
-                           {i: {**s.io.counters, **s.intents.counters}
+                           {i: {**s.io.counters, **s.intents.counters,
+                                **s.config_watch.counters}
                             for i, s in self.supervisors.items()})
 
     def _enu(self, s: Any) -> tuple[float, float, float]:

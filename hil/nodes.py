@@ -321,6 +321,7 @@ class _Pending:
     position: dict[str, float] = field(compare=False)
     motion: dict[str, float] = field(compare=False)
     intent: dict[str, float] | None = field(compare=False, default=None)
+    config: dict[str, float] | None = field(compare=False, default=None)
 
 
 class RadioLink:
@@ -329,7 +330,8 @@ class RadioLink:
     Every new ``SUP_OwnPosition``/``SUP_OwnMotion`` pair on aircraft ``i``'s bus is delivered
     to every other bus as ``RADIO_PeerPosition<i>``/``RADIO_PeerMotion<i>`` (with its
     ``SUP_OwnIntent`` of the same time of validity, if one was sent, as
-    ``RADIO_PeerIntent<i>``, protected again by the radio) after
+    ``RADIO_PeerIntent<i>``, protected again by the radio; and a new ``SUP_OwnConfig``, sent
+    once a second, with the next state as ``RADIO_PeerConfig<i>``) after
     ``latency + U(0, jitter)`` seconds, unless lost (probability ``loss``), out of range, or
     inside a blackout, or its sender was cut off (leader lost: ``silenced`` holds, per
     aircraft, the intervals ``[from, until)`` its radio is silent; several are allowed).
@@ -347,6 +349,7 @@ class RadioLink:
         self.silenced: dict[int, list[tuple[float, float]]] = {}  # id -> [(from, until)]
         self._seen: dict[int, int] = {}
         self._seen_intent: dict[int, int] = {}
+        self._seen_config: dict[int, int] = {}
         self._queue: list[_Pending] = []
         self._order = 0
         self.stats = {"sent": 0, "delivered": 0, "lost": 0, "out_of_range": 0, "blackout": 0}
@@ -379,6 +382,12 @@ class RadioLink:
                 intent = None
             if intent is not None:
                 self._seen_intent[src] = intent.seq
+            # the configuration rides with the next state: the same loss, latency and range
+            config = io.latest("SUP_OwnConfig")
+            if config is not None and config.seq == self._seen_config.get(src):
+                config = None
+            if config is not None:
+                self._seen_config[src] = config.seq
             self.stats["sent"] += 1
             for dest in self.nodes:
                 if dest == src:
@@ -395,7 +404,8 @@ class RadioLink:
                 self._order += 1
                 heapq.heappush(self._queue, _Pending(
                     due, self._order, dest, src, dict(pos.values), dict(mot.values),
-                    _payload(intent.values) if intent is not None else None))
+                    _payload(intent.values) if intent is not None else None,
+                    _payload(config.values) if config is not None else None))
         while self._queue and self._queue[0].due <= now + 1e-9:
             p = heapq.heappop(self._queue)
             if self._blacked_out(p.due):
@@ -407,6 +417,8 @@ class RadioLink:
             io.send(mot_name, p.motion)
             if p.intent is not None:
                 io.send(f"RADIO_PeerIntent{p.source:02d}", p.intent)
+            if p.config is not None:
+                io.send(f"RADIO_PeerConfig{p.source:02d}", p.config)
             self.stats["delivered"] += 1
 
 

@@ -94,7 +94,10 @@ class Fault:
     ``bias_north_m``/``bias_east_m``; a random walk of ``random_walk`` m/sqrt(s); white noise
     of sigma ``noise`` m), ``battery_drain`` (the reported battery falls ``value`` percent per
     second more than the flight model's until ``until_s``), ``gps_fix_loss`` (no GPS fix
-    reported until ``until_s``). ``aircraft`` None: every aircraft. Each kind honours the
+    reported until ``until_s``), ``config_mismatch`` (aircraft ``aircraft``'s supervisor is
+    started with the formation at ``value`` times its spacing, default 1.25: a bundle left from
+    another deployment; ``at_s`` must be 0). ``aircraft`` None: every aircraft. Each kind
+    honours the
     keys of ``FAULT_KEYS`` and refuses the others."""
 
     kind: str
@@ -208,9 +211,11 @@ FAULT_KEYS: dict[str, frozenset[str]] = {
     "gps_error": frozenset({"until_s", "aircraft"} | _GPS_ERROR_KEYS),
     "battery_drain": frozenset({"until_s", "aircraft", "value"}),
     "gps_fix_loss": frozenset({"until_s", "aircraft"}),
+    "config_mismatch": frozenset({"aircraft", "value"}),
 }
 REQUIRED_FAULT_KEYS: dict[str, tuple[str, ...]] = {
     "gps_noise": ("value",), "kill_supervisor": ("aircraft",), "battery_drain": ("value",),
+    "config_mismatch": ("aircraft",),
 }
 FAULT_KINDS = tuple(FAULT_KEYS)
 TEMPLATES = ("line_astern", "v", "box", "finger_right", "finger_left", "echelon_right",
@@ -445,6 +450,13 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
         value = p.num(t, "value", w, 0.0, 0)
         if k in ("gps_noise", "battery_drain") and "value" in t and value <= 0.0:
             p.problems.append(f"{w}.value: must be > 0")
+        if k == "config_mismatch":
+            value = p.num(t, "value", w, 1.25, 0.5, 2.0)
+            if value == 1.0:
+                p.problems.append(f"{w}.value: 1 would be the same formation")
+            if at != 0.0:
+                p.problems.append(f"{w}.at_s: a supervisor's configuration is what it starts "
+                                  f"with: at_s must be 0, got {at:g}")
         faults.append(Fault(str(k), at, until, int(ac) if isinstance(ac, int) else None,
                             value, bias, bias_n, bias_e, walk, noise))
     north, east = p.wind(wind, "wind")

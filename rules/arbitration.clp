@@ -6,7 +6,8 @@
 ;;;   1000 operator agent off      900 own telemetry stale     800 emergency space
 ;;;    750 personal space homeward  700 return home      650 elected leader (self)
 ;;;    600 stale-leader chain
-;;;    500 personal space blend     300 formation                200 navigation
+;;;    500 personal space blend     350 configuration mismatch   300 formation
+;;;    200 navigation
 ;;;      0 nothing to do (release)
 
 (defrule emergency-collision-avoidance
@@ -67,6 +68,33 @@
                  (module collision_avoidance) (mode collision_avoidance) (in-control TRUE)
                  (w-collision-avoidance 1.0)
                  (reason "peer in personal space: collision avoidance"))))
+
+(defrule config-mismatch-no-join
+  "A follower whose leader flies another formation or mission does not join: it loiters
+   where it is, out of the slots the others fly, and says so; avoidance still outranks it,
+   and the operator can bring it home or switch the agent off."
+  (logical
+    (own (role follower))
+    (leader (id ?l&~31))
+    (heard (id ?l) (config different)))
+  =>
+  (assert (claim (priority 350) (source config-mismatch-no-join)
+                 (module failsafe) (mode failsafe) (in-control TRUE) (action loiter)
+                 (reason (str-cat "leader " ?l " flies another formation or mission: "
+                                  "not joining, loitering")))))
+
+(defrule config-mismatch-virtual-no-join
+  "In a virtual-leader formation (leader id 31) every aircraft computes the leader from its
+   own mission: with a peer on another configuration nobody can tell whose is right, so this
+   aircraft does not join either."
+  (logical
+    (own (role follower))
+    (leader (id 31))
+    (exists (heard (config different))))
+  =>
+  (assert (claim (priority 350) (source config-mismatch-virtual-no-join)
+                 (module failsafe) (mode failsafe) (in-control TRUE) (action loiter)
+                 (reason "a peer flies another formation or mission: not joining the virtual-leader formation, loitering"))))
 
 (defrule follower-formation
   "Follower in synchronization or maintain mode: the formation module flies."

@@ -32,6 +32,7 @@ from supervisor.avoidance import CollisionAvoidance, Threat
 from supervisor.config import Config
 from supervisor.errors import FormationError
 from supervisor.faults import fault_signals, fault_values
+from supervisor.fleet.identity import ConfigId, ConfigWatch
 from supervisor.formation import templates
 from supervisor.formation.base import FormationOutput
 from supervisor.formation.geometry import SlotGeometry
@@ -189,6 +190,12 @@ class Supervisor:
         self._heartbeat = Periodic(1.0 / config.heartbeat_hz)
         self._counters_due = Periodic(1.0)
         self._own_state_due = Periodic(1.0 / config.own_state_hz)
+        #: which formation and mission this aircraft was started with, broadcast as
+        #: ``SUP_OwnConfig``, and the peers that fly others (``supervisor.fleet.identity``)
+        self.config_id = ConfigId.of(self._plan, self.mission)
+        self.config_watch = ConfigWatch(self.config_id, config.aircraft_id)
+        self._config_due = Periodic(1.0) if "SUP_OwnConfig" in io.contract.by_name else None
+        self._config_mismatch: set[int] = set()
         self._last_tick: float | None = None
         self._loiter_center: tuple[float, float] | None = None
         self._loiter_direction = 1  # of the failsafe loiter under way (_break_away)
@@ -295,6 +302,11 @@ class Supervisor:
         self._frame_ready()
         own = self.state.own
         faults: set[str] = set()
+        self._config_mismatch = self.config_watch.update(
+            {pid: c for pid, c in self.state.configs.items() if pid in self.state.peers})
+        if self._config_mismatch:
+            faults.add("config_mismatch")
+        self.counters["config_mismatch_seen"] = self.config_watch.counters["config_mismatch_seen"]
         own_age = self.state.own_age(now)
         if own_age > self.config.timeouts.telemetry_stale_s:
             faults.add("telemetry_stale")
@@ -394,6 +406,8 @@ class Supervisor:
         self.io.send("SUP_Command", cmdlib.command_values(cmd))
         if own is not None and self._own_state_due.due(now):
             self._send_own_state(own, wind)
+        if self._config_due is not None and self._config_due.due(now):
+            self.io.send("SUP_OwnConfig", self.config_id.values())
         state = self._sup_state(decision, faults, own)
         health = self.io.health
         if not health.up:
@@ -551,7 +565,8 @@ class Supervisor:
                 speed=leader.ground_speed if leader else math.nan)
         peer_facts = [PeerFacts(id=t.peer_id, distance=t.distance, zone=t.zone, tcpa=t.tcpa,
                                 dcpa=t.dcpa, age=t.age) for t in threats]
-        heard = [HeardFacts(pid, now - p.local.t) for pid, p in self.state.peers.items()]
+        heard = [HeardFacts(pid, now - p.local.t, self.config_watch.verdict(pid))
+                 for pid, p in self.state.peers.items()]
         ages = [now - p.local.t for p in self.state.peers.values()]
         link = LinkFacts(peers_heard=len(self.state.peers),
                          worst_age=max(ages) if ages else BIG,

@@ -25,6 +25,7 @@ import math
 from collections import Counter
 from dataclasses import dataclass
 
+from supervisor.fleet.identity import ConfigId
 from supervisor.formation.intent import Intent, intent_from_values
 from supervisor.geodesy import LocalFrame
 from supervisor.home import MAX_HOME_DISTANCE_M, HomeStore
@@ -127,6 +128,12 @@ class StateManager:
         self._intent_names = {pid: f"RADIO_PeerIntent{pid:02d}" for pid in self._peer_names
                               if f"RADIO_PeerIntent{pid:02d}" in io.contract.by_name}
         self._intent_seq: dict[int, int] = {}
+        #: each peer's last heard configuration identity (``RADIO_PeerConfig<kk>``): which
+        #: formation and mission it flies (``supervisor.fleet.identity``)
+        self.configs: dict[int, ConfigId] = {}
+        self._config_names = {pid: f"RADIO_PeerConfig{pid:02d}" for pid in self._peer_names
+                              if f"RADIO_PeerConfig{pid:02d}" in io.contract.by_name}
+        self._config_seq: dict[int, int] = {}
 
     # -- time -------------------------------------------------------------------------
     def gps_time_ms(self, now: float) -> float | None:
@@ -167,6 +174,12 @@ class StateManager:
                 continue
             self._intent_seq[peer_id] = frame.seq
             self._take_intent(peer_id, frame)
+        for peer_id, name in self._config_names.items():
+            frame = self.io.latest(name)
+            if frame is None or frame.seq == self._config_seq.get(peer_id):
+                continue
+            self._config_seq[peer_id] = frame.seq
+            self.configs[peer_id] = ConfigId.from_values(frame.values)
 
     def _valid_time(self, tov_ms: int, received_at: float) -> float | None:
         """Supervisor time of a peer frame's ``TimeOfValidity`` (ms mod 65536) received at

@@ -154,7 +154,7 @@ def test_cli_test(rules_copy: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["rules", "test", "--coverage", str(RULES)]) == 0
     out = capsys.readouterr().out
     assert "PASS emergency space: collision avoidance alone" in out
-    assert "coverage: 39/39 rules (100 %) fired by the cases" in out
+    assert "coverage: 41/41 rules (100 %) fired by the cases" in out
     assert "no case reaches it" not in out
     (rules_copy / "tests" / "zz-wrong.toml").write_text(
         '[[case]]\nname = "wrong"\n[case.expect]\nin_control = true\n')
@@ -206,7 +206,7 @@ def test_cli_test_coverage_lists_the_rules_no_case_reaches(
     assert rows["nothing-to-do"][:2] == ["1", "1"]
     assert rows["agent-off"][:2] == ["0", "0"] and "reaches" in " ".join(rows["agent-off"])
     assert "FAIL rule 'agent-off' is fired by no test case" in out
-    assert "coverage: " in out and "/39 rules" in out
+    assert "coverage: " in out and "/41 rules" in out
 
 
 def test_readme_walk_through_site_rule_checks_and_its_case_passes(tmp_path: Path) -> None:

@@ -19,6 +19,7 @@ MAX_PEERS = 16
 PEER_POSITION_BASE = 0x200
 PEER_MOTION_BASE = 0x220
 PEER_INTENT_BASE = 0x240
+PEER_CONFIG_BASE = 0x260
 
 # name, start, length, signed, scale, offset, min, max, unit, comment, choices
 S = tuple
@@ -85,6 +86,18 @@ def intent(receivers):
     ]
 
 
+def config_id(receivers):
+    """Which formation and mission a supervisor flies (can_dbc/README.md, "Configuration")."""
+    return e2e(receivers) + [
+        sig("FormationHash", 16, 24, lo=0, hi=16777215, comment="First 24 bits of the SHA-256 "
+            "of the formation the supervisor was started with (its canonical form, not the "
+            "file's bytes); 0: no formation", receivers=receivers),
+        sig("MissionHash", 40, 24, lo=0, hi=16777215, comment="First 24 bits of the SHA-256 "
+            "of the mission it was started with (canonical form); 0: no mission",
+            receivers=receivers),
+    ]
+
+
 MODE_CHOICES = {0: "UNKNOWN", 1: "MANUAL", 2: "STABILIZE", 3: "MISSION", 4: "GUIDED",
                 5: "LOITER", 6: "RETURN_HOME", 7: "FAILSAFE"}
 SUP_STATE = {0: "INIT", 1: "STANDBY", 2: "ACTIVE", 3: "FAILSAFE", 4: "AGENT_OFF", 5: "FAULT"}
@@ -116,6 +129,8 @@ FAULTS = [
     ("PeerImplausible", "A peer's last states were all implausible and are not used"),
     ("BusOff", "The CAN controller went bus-off since the last heartbeat, or has not "
                "restarted since"),
+    ("ConfigMismatch", "A peer heard on the radio flies another formation or mission (its "
+                       "RADIO_PeerConfig hashes differ from this aircraft's SUP_OwnConfig)"),
 ]
 FAULT_CHOICES = {0: "OK", 1: "FAULT"}
 
@@ -201,6 +216,8 @@ def build() -> Database:
         msg(0x1F2, "SUP_OwnIntent", sup, intent(radio), 100,
             "Own intent for the radio: the command now and the next turn, valid with the "
             "SUP_OwnMotion of the same TimeOfValidity"),
+        msg(0x1F3, "SUP_OwnConfig", sup, config_id(radio), 1000,
+            "Own configuration identity for the radio: the formation and mission flown"),
     ]
     for k in range(MAX_PEERS):
         messages.append(msg(PEER_POSITION_BASE + k, f"RADIO_PeerPosition{k:02d}", radio,
@@ -210,6 +227,10 @@ def build() -> Database:
         messages.append(msg(PEER_INTENT_BASE + k, f"RADIO_PeerIntent{k:02d}", radio,
                             intent(sup), 100, f"Intent of peer aircraft {k} from the radio "
                             "(its SUP_OwnIntent, re-protected by the radio)"))
+        messages.append(msg(PEER_CONFIG_BASE + k, f"RADIO_PeerConfig{k:02d}", radio,
+                            config_id(sup), 1000, f"Configuration identity of peer aircraft "
+                            f"{k} from the radio (its SUP_OwnConfig, re-protected by the "
+                            "radio)"))
     messages.sort(key=lambda m: m.frame_id)
     nodes = [Node("AP", "Aircraft autopilot"), Node("SUP", "Mission supervisor (Raspberry Pi)"),
              Node("RADIO", "Inter-aircraft radio modem and ground link")]

@@ -118,7 +118,9 @@ HOST_TEMPLATES = r"""
 
 (deftemplate heard "An aircraft heard on the radio, however long ago (coasted peers too)."
   (slot id (type INTEGER))
-  (slot age (type FLOAT)))                ; s since its last broadcast
+  (slot age (type FLOAT))                 ; s since its last broadcast
+  (slot config (type SYMBOL) (allowed-symbols unknown same different) (default unknown)))
+                                          ; its formation and mission against this aircraft's
 
 (deftemplate link "Health of the radio link and the CAN bus."
   (slot peers-heard (type INTEGER))
@@ -295,6 +297,9 @@ class HeardFacts:
 
     id: int
     age: float
+    #: its formation and mission against this aircraft's (``SUP_OwnConfig``):
+    #: ``unknown`` (not heard yet), ``same`` or ``different``
+    config: str = "unknown"
 
 
 @dataclass(frozen=True, slots=True)
@@ -440,7 +445,11 @@ class Sanitiser:
 
     def heard(self, heard: HeardFacts) -> dict[str, object]:
         """Slots of a ``heard`` fact."""
-        return {"id": int(heard.id), "age": self.age(heard.age, "heard.age")}
+        config = str(heard.config)
+        if config not in _CONFIG_VERDICTS:
+            raise RuleError(f"heard {heard.id}: unknown config verdict {config!r}")
+        return {"id": int(heard.id), "age": self.age(heard.age, "heard.age"),
+                "config": _sym(config)}
 
     def link(self, link: LinkFacts) -> dict[str, object]:
         """Slots of the ``link`` fact."""
@@ -518,6 +527,7 @@ def _sym(text: str) -> object:
     return sym
 
 
+_CONFIG_VERDICTS = ("unknown", "same", "different")
 _TRUE = clips.Symbol("TRUE")
 _FALSE = clips.Symbol("FALSE")
 
