@@ -14,6 +14,7 @@ import time
 from hil.bench import Bench
 from hil.metrics import compute_metrics
 from hil.scenario import load_scenario
+from supervisor.errors import MissionError
 from supervisor.formation.templates import make_formation
 from supervisor.model import AircraftLimits
 from supervisor.navigation.area import load_area
@@ -31,8 +32,13 @@ def main(name: str = "survey_v3") -> int:
     poly = area.local_polygon()
     assert sc.formation_kind is not None
     formation = make_formation(sc.formation_kind, sc.count, sc.spacing)
-    plan = plan_survey(poly, sweep_of(formation, limits, speed, sc.swath_m))
+    sweep = sweep_of(formation, limits, speed, sc.swath_m)
+    try:  # as the mission was planned: skipping lanes, else with bulb turns
+        plan = plan_survey(poly, sweep)
+    except MissionError:
+        plan = plan_survey(poly, sweep, turns="bulb")
     single = plan_survey(poly, sweep_of(None, limits, speed, sc.swath_m))
+    overhead = (plan.length() - plan.lane_length()) / speed
     t0 = time.perf_counter()
     with Bench(sc) as bench:
         res = bench.run()
@@ -43,8 +49,9 @@ def main(name: str = "survey_v3") -> int:
     print(f"scenario {sc.name}: {n} aircraft, wall {time.perf_counter() - t0:.0f} s")
     print(f"coverage {mm['coverage_percent']:.2f} % (target 98 %), time to cover "
           f"{mm['time_to_cover_s']} s")
-    print(f"planned: formation route {plan.length() / speed:.0f} s; one aircraft "
-          f"{t1:.0f} s, 1/{n} of it {t1 / n:.0f} s")
+    print(f"planned: formation route {plan.length() / speed:.0f} s ({plan.turns} turns); one "
+          f"aircraft {t1:.0f} s, 1/{n} of it {t1 / n:.0f} s, plus the formation's turns, "
+          f"transits and lead-ins {overhead:.0f} s: {t1 / n + overhead:.0f} s")
     print(f"min separation while covering {mm.get('min_separation_while_covering_m')} m; "
           f"whole flight {m['min_separation_m']:.1f} m; personal space {sc.personal_space:g} m")
     for k, a in mm["aircraft"].items():

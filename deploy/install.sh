@@ -3,6 +3,7 @@
 #
 #   sudo deploy/install.sh                      # install, enable (does not start)
 #   deploy/install.sh --destdir /tmp/root       # stage into a root; touches nothing on the host
+#   sudo deploy/install.sh --bundle fleet/aircraft-alpha   # and deploy this aircraft's bundle
 #
 # Idempotent: running it again upgrades the program and the units and leaves every
 # configuration file (supervisor.toml, formations, rules, the can0 .network file) alone once it
@@ -34,6 +35,7 @@ MAKE_VENV=1
 ENABLE=1
 PYTHON=${PYTHON:-python3}
 PIP_ARGS=()
+BUNDLE=
 HERE=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 SOURCE=$(cd "$HERE/.." && pwd)
 
@@ -48,6 +50,9 @@ usage: $0 [options]
   --pip-arg ARG     extra argument for pip install (repeatable), e.g. --pip-arg=--no-index
   --no-venv         do not create or update the venv
   --no-enable       install units but do not enable them
+  --bundle DIR      deploy one aircraft's bundle from 'supervisor fleet plan' (DIR =
+                    fleet/aircraft-NAME): it is checked first, then replaces the config,
+                    formation, mission and rules; the replaced ones go to CONFDIR/previous/
   -h, --help        this help
 EOF
 }
@@ -71,6 +76,8 @@ while [ $# -gt 0 ]; do
         --pip-arg=*) PIP_ARGS+=("${1#*=}"); shift ;;
         --no-venv) MAKE_VENV=0; shift ;;
         --no-enable) ENABLE=0; shift ;;
+        --bundle) BUNDLE=${2:?--bundle needs a directory}; shift 2 ;;
+        --bundle=*) BUNDLE=${1#*=}; shift ;;
         -h|--help) usage; exit 0 ;;
         *) usage >&2; die "unknown option: $1" ;;
     esac
@@ -78,6 +85,11 @@ done
 
 [[ $NAME =~ ^[a-z][a-z0-9-]{0,30}$ ]] || die "--name '$NAME': use lower-case letters, digits and '-'"
 PREFIX=${PREFIX:-/opt/$NAME}
+if [ -n "$BUNDLE" ]; then
+    [ -f "$BUNDLE/supervisor.toml" ] ||
+        die "--bundle '$BUNDLE': no supervisor.toml there (a fleet/aircraft-NAME directory that 'supervisor fleet plan' wrote)"
+    BUNDLE=$(cd "$BUNDLE" && pwd)
+fi
 [[ $PREFIX == /* ]] || die "--prefix '$PREFIX' must be an absolute path"
 [[ $PREFIX =~ ^[A-Za-z0-9/._-]+$ ]] || die "--prefix '$PREFIX': only letters, digits and / . _ -"
 PREFIX=${PREFIX%/}
@@ -223,6 +235,49 @@ if compgen -G "$SOURCE/supervisor/data/formations/*.json" >/dev/null; then
     for f in "$SOURCE"/supervisor/data/formations/*.json; do
         put_config "$f" "$CONFDIR/formations/$(basename "$f")" 0640
     done
+fi
+# 4b. One aircraft's bundle (supervisor fleet plan): a deployment, so unlike the shipped
+# defaults it replaces what is there (the replaced files are kept in CONFDIR/previous/). It is
+# checked before anything is touched: a bundle that does not check installs nothing.
+if [ -n "$BUNDLE" ]; then
+    checker=
+    if [ -x "$VENV/bin/supervisor" ]; then checker=$VENV/bin/supervisor
+    elif command -v supervisor >/dev/null; then checker=$(command -v supervisor)
+    fi
+    if [ -n "$checker" ]; then
+        "$checker" check --config "$BUNDLE/supervisor.toml" >&2 ||
+            die "bundle $BUNDLE does not check (above): nothing of it installed"
+        say "checked: bundle $BUNDLE"
+    else
+        say "warning: no supervisor to check bundle $BUNDLE with (--no-venv, none on PATH):" \
+            "run 'supervisor check --config $CONFDIR/supervisor.toml' on the aircraft"
+    fi
+    prev=$ROOT$CONFDIR/previous
+    rm -rf "$prev.new"
+    mkdir -p "$prev.new"
+    for f in supervisor.toml formation.json mission.toml fleet.json rules; do
+        [ -e "$ROOT$CONFDIR/$f" ] && cp -a "$ROOT$CONFDIR/$f" "$prev.new/"
+    done
+    rm -rf "$prev" && mv "$prev.new" "$prev"
+    say "kept the replaced configuration in $CONFDIR/previous/"
+    for f in "$BUNDLE"/*; do
+        [ -f "$f" ] || continue
+        dst=$ROOT$CONFDIR/$(basename "$f")
+        install -m 0640 "$f" "$dst.tmp.$$" && mv -f "$dst.tmp.$$" "$dst"
+        say "deployed: $CONFDIR/$(basename "$f")"
+    done
+    # the fleet's manifest beside it: which fleet, formation and mission hashes
+    if [ -f "$BUNDLE/../fleet.json" ]; then
+        install -m 0640 "$BUNDLE/../fleet.json" "$ROOT$CONFDIR/fleet.json"
+        say "deployed: $CONFDIR/fleet.json"
+    fi
+    if [ -d "$BUNDLE/rules" ]; then
+        rm -rf "$ROOT$CONFDIR/rules.new"
+        cp -a "$BUNDLE/rules" "$ROOT$CONFDIR/rules.new"
+        find "$ROOT$CONFDIR/rules.new" -type f -exec chmod 0640 {} +
+        rm -rf "$ROOT$CONFDIR/rules" && mv "$ROOT$CONFDIR/rules.new" "$ROOT$CONFDIR/rules"
+        say "deployed: $CONFDIR/rules/ ($(find "$BUNDLE/rules" -name '*.clp' | wc -l) rule files)"
+    fi
 fi
 if [ "$HOST" = 1 ]; then
     # Readable by the service's group, writable only by root.

@@ -15,6 +15,7 @@ import contextlib
 import math
 import random
 import time
+import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from itertools import count
@@ -257,9 +258,40 @@ def supervisor_config_data(sc: Scenario, name: str, aircraft_id: int, channel: s
 
 def supervisor_config(sc: Scenario, name: str, aircraft_id: int, channel: str,
                       algorithm: str) -> Config:
-    """The config a bench aircraft's supervisor runs with."""
+    """The config a bench aircraft's supervisor runs with: the bench's, or with a
+    ``[fleet] dir`` the aircraft's own bundle (:func:`fleet_config`)."""
+    if sc.fleet_dir is not None:
+        return fleet_config(sc, name, aircraft_id, channel, algorithm)
     return parse_config(supervisor_config_data(sc, name, aircraft_id, channel, algorithm),
                         Path(f"<bench {name}>"))
+
+
+def fleet_config(sc: Scenario, name: str, aircraft_id: int, channel: str,
+                 algorithm: str) -> Config:
+    """Aircraft ``name``'s bundle config from the scenario's fleet directory, as
+    ``supervisor fleet plan`` wrote it (its id, home, formation, mission and rules files),
+    on the bench's bus and loop: only ``[can]``, ``[loop]`` and the formation algorithm's
+    parameters are the bench's. A bundle that is missing, does not load or names another
+    aircraft is a :class:`ScenarioError`."""
+    assert sc.fleet_dir is not None
+    path = sc.fleet_dir / f"aircraft-{name}" / "supervisor.toml"
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ScenarioError(f"fleet.dir: {path}: {exc}", sc.source) from exc
+    bench = supervisor_config_data(sc, name, aircraft_id, channel, algorithm)
+    data["can"] = bench["can"]
+    data["loop"] = bench["loop"]
+    data.setdefault("formation", {}).update(bench["formation"])
+    try:
+        cfg = parse_config(data, path)
+    except ConfigError as exc:
+        raise ScenarioError(f"fleet.dir: {exc}", sc.source) from exc
+    if cfg.aircraft_id != aircraft_id or cfg.formation_drone != name:
+        raise ScenarioError(f"fleet.dir: {path} is aircraft {cfg.formation_drone!r} id "
+                            f"{cfg.aircraft_id}, the formation's {name!r} is id {aircraft_id}",
+                            sc.source)
+    return cfg
 
 
 def slot_error(own: tuple[float, float, float], leader: tuple[float, float, float],
@@ -458,6 +490,12 @@ class Bench:
         self.pace = gcs is not None if pace is None else pace
         self.algorithm = algorithm or scenario.algorithm
         self.log_dir = log_dir
+        if scenario.fleet_dir is not None:
+            from supervisor.fleet.check import check_fleet
+
+            problems = check_fleet(scenario.fleet_dir)
+            if problems:  # the fleet would not be deployed like this: nor flown
+                raise ScenarioError("fleet.dir: " + "; ".join(problems), scenario.source)
         self.formation = build_formation(scenario)
         self.frame = LocalFrame(scenario.lat, scenario.lon, scenario.alt)
         self.t = 0.0
@@ -513,9 +551,11 @@ class Bench:
                 sio = self._io(channel)
                 self.sup_io[i] = sio
                 cfg = supervisor_config(scenario, d.name, i, channel, self.algorithm)
-                sup = Supervisor(cfg, sio, formation=deployed_formation(scenario,
-                                                                         self.formation, i),
-                                 mission=self.mission,
+                # a fleet's supervisors load their bundles' own files, as on the aircraft
+                fleet = scenario.fleet_dir is not None
+                sup = Supervisor(cfg, sio, formation=None if fleet else deployed_formation(
+                                     scenario, self.formation, i),
+                                 mission=None if fleet else self.mission,
                                  gcs=self._ground_station(i, cfg.loop_hz))
                 self._closers.append(sup.shutdown)
                 self.supervisors[i] = sup

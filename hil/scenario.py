@@ -168,6 +168,10 @@ class Scenario:
     swath_m: float | None = None
     #: ``[[operator]]``: the operator's commands, in time order
     operator: tuple[OperatorEvent, ...] = ()
+    #: ``[fleet] dir``: a fleet directory (``supervisor fleet plan``): each aircraft's
+    #: supervisor runs with its bundle (``aircraft-<name>/supervisor.toml``: its formation,
+    #: mission and rules files) instead of the bench's own config
+    fleet_dir: Path | None = None
 
     def with_(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (``compare`` swaps the algorithm)."""
@@ -177,7 +181,7 @@ class Scenario:
 
 
 _TOP = {"name", "duration_s", "seed", "algorithm", "fdm", "join_s", "formation", "start",
-        "leader", "link", "wind", "faults", "autopilot", "mission", "operator"}
+        "leader", "link", "wind", "faults", "autopilot", "mission", "operator", "fleet"}
 _OPERATOR = {"at_s", "command", "formation", "aircraft"}
 OPERATOR_COMMANDS = ("agent-on", "agent-off", "return-home", "change-formation",
                      "change-leader", "resume", "loiter-here")
@@ -219,7 +223,7 @@ REQUIRED_FAULT_KEYS: dict[str, tuple[str, ...]] = {
 }
 FAULT_KINDS = tuple(FAULT_KEYS)
 TEMPLATES = ("line_astern", "v", "box", "finger_right", "finger_left", "echelon_right",
-             "echelon_left")
+             "echelon_left", "line_abreast")
 
 
 class _P:
@@ -312,6 +316,23 @@ def _mission_table(p: _P, table: Any, source: str
         p.problems.append("mission: give area and swath_m together (the coverage metric "
                           "needs both)")
     return paths[0], paths[1], swath
+
+
+def _fleet_dir(p: _P, raw: Any, source: str) -> Path | None:
+    """``[fleet] dir``: a directory ``supervisor fleet plan`` wrote (it has ``fleet.json``)."""
+    if raw is None:
+        return None
+    t = p.keys(raw, {"dir"}, "fleet")
+    v = t.get("dir")
+    if not isinstance(v, str):
+        p.problems.append(f"fleet.dir: must be a directory name, got {v!r}")
+        return None
+    path = Path(v) if Path(v).is_absolute() else Path(source).parent / v
+    if not (path / "fleet.json").is_file():
+        p.problems.append(f"fleet.dir: {path} is not a fleet directory (no fleet.json: "
+                          "write one with supervisor fleet plan)")
+        return None
+    return path
 
 
 def _operator_events(p: _P, raw: Any) -> tuple[OperatorEvent, ...]:
@@ -551,6 +572,7 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
                                   TURBULENCE_MODELS) or "field",
         autopilot=autopilot, virtual_leader=virtual,
         mission_file=mission_file, area_file=area_file, swath_m=swath_m,
+        fleet_dir=_fleet_dir(p, data.get("fleet"), source),
         operator=_operator_events(p, data.get("operator")),
     )
     if virtual:
@@ -564,10 +586,16 @@ def parse_scenario(data: dict[str, Any], source: str) -> Scenario:
 
 
 def resolve_scenario(name_or_path: str | Path) -> Path:
-    """A scenario path, or the name of a shipped one (``v3`` → hil/scenarios/v3.toml)."""
+    """A scenario path, a fleet directory (its ``bench.toml``, as ``supervisor fleet plan``
+    writes it), or the name of a shipped one (``v3`` → hil/scenarios/v3.toml)."""
     p = Path(name_or_path)
     if p.is_file():
         return p
+    if p.is_dir():
+        if (p / "bench.toml").is_file():
+            return p / "bench.toml"
+        raise ScenarioError(f"{p}: a directory but not a fleet directory (no bench.toml: "
+                            "write one with supervisor fleet plan)")
     shipped = SCENARIO_DIR / f"{name_or_path}.toml"
     if shipped.is_file():
         return shipped

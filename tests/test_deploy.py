@@ -514,3 +514,62 @@ def test_wait_online_is_disabled_unless_networkd_runs_other_links(tmp_path: Path
                       "RequiredForOnline") == ["no"]
     script = INSTALL.read_text()
     assert "systemctl is-enabled --quiet NetworkManager.service" in script
+
+
+def _fleet(tmp_path: Path) -> Path:
+    """A planned fleet directory (supervisor fleet plan) of three aircraft."""
+    from supervisor.cli.main import main
+
+    shutil.copy(REPO / "hil/scenarios/missions/field_1km2.toml", tmp_path / "field.toml")
+    (tmp_path / "fleet.toml").write_text(
+        'name = "north"\n[formation]\nkind = "v"\n[survey]\narea = "field.toml"\n'
+        "alt = 300.0\nswath = 40.0\n"
+        + "".join(f'[[aircraft]]\nid = {i}\nname = "{n}"\n'
+                  for i, n in enumerate(("alpha", "bravo", "charlie"))))
+    out = tmp_path / "fleet"
+    assert main(["fleet", "plan", str(tmp_path / "fleet.toml"), "--out", str(out)]) == 0
+    return out
+
+
+def test_install_bundle_deploys_one_aircraft_and_keeps_the_replaced_config(
+        tmp_path: Path) -> None:
+    """``--bundle fleet/aircraft-NAME``: checked with the supervisor on PATH, then its
+    config, formation, mission and rules replace the installed ones (kept in previous/)."""
+    import sys
+
+    fleet = _fleet(tmp_path)
+    root = tmp_path / "root"
+    conf = root / "etc/uav-supervisor"
+    env_path = f"{Path(sys.executable).parent}:{os.environ.get('PATH', '')}"
+    run = subprocess.run(["bash", str(INSTALL), "--destdir", str(root), "--no-venv",
+                          "--bundle", str(fleet / "aircraft-bravo")], capture_output=True,
+                         text=True, timeout=300, env=dict(os.environ, PATH=env_path))
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert f"checked: bundle {fleet / 'aircraft-bravo'}" in run.stdout
+    cfg = load_config(conf / "supervisor.toml")
+    assert cfg.aircraft_id == 1 and cfg.formation_drone == "bravo"
+    assert cfg.formation_file == conf / "formation.json" and cfg.mission_file is not None
+    assert (conf / "fleet.json").is_file() and (conf / "rules/failsafe.clp").is_file()
+    assert sorted(p.name for p in (conf / "rules/tests").glob("*.toml")) == \
+        sorted(p.name for p in (REPO / "rules/tests").glob("*.toml"))
+    # the shipped default it replaced is kept
+    assert "[aircraft]" in (conf / "previous/supervisor.toml").read_text()
+    # the deployed copy checks where it was installed
+    chk = subprocess.run([sys.executable, "-m", "supervisor.cli.main", "check", "--config",
+                          str(conf / "supervisor.toml")], capture_output=True, text=True,
+                         timeout=300, env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert chk.returncode == 0, chk.stdout + chk.stderr
+
+    # a broken bundle: nothing of it is installed, the deployed one stays
+    (fleet / "aircraft-charlie/formation.json").write_text("{ not json")
+    before = (conf / "supervisor.toml").read_text()
+    bad = subprocess.run(["bash", str(INSTALL), "--destdir", str(root), "--no-venv",
+                          "--bundle", str(fleet / "aircraft-charlie")], capture_output=True,
+                         text=True, timeout=300, env=dict(os.environ, PATH=env_path))
+    assert bad.returncode != 0
+    assert "does not check" in bad.stderr and "nothing of it installed" in bad.stderr
+    assert "formation.json" in bad.stderr
+    assert (conf / "supervisor.toml").read_text() == before
+    missing = sh("bash", INSTALL, "--destdir", root, "--no-venv", "--bundle", tmp_path,
+                 check=False)
+    assert missing.returncode != 0 and "no supervisor.toml there" in missing.stderr

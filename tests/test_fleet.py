@@ -11,6 +11,7 @@ import pytest
 
 from supervisor.cli.main import main
 from supervisor.config import load_config
+from supervisor.fleet.identity import ConfigId
 from supervisor.formation.spec import load_formation
 from supervisor.navigation.mission import load_mission
 
@@ -67,6 +68,12 @@ def test_plan_writes_consistent_bundles_that_check_ok(
     assert load_formation(out / "aircraft-bravo/formation.json").leader_name == "alpha"
     manifest = json.loads((out / "fleet.json").read_text())
     assert [a["name"] for a in manifest["aircraft"]] == ["alpha", "bravo", "charlie"]
+    # the identity each supervisor will broadcast is the one the plan wrote down
+    want = ConfigId.of(load_formation(out / "aircraft-alpha/formation.json"),
+                       load_mission(out / "aircraft-alpha/mission.toml"))
+    assert manifest["config_id"] == {"formation": f"{want.formation:06x}",
+                                     "mission": f"{want.mission:06x}"}
+    assert f"SUP_OwnConfig says {want}" in text
     rc, text, _ = run(capsys, "fleet", "check", str(out))
     assert rc == 0 and text.strip().endswith(": ok")
 

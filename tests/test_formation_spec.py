@@ -467,7 +467,8 @@ def test_templates_are_valid_for_many_counts(kind: str) -> None:
                 assert math.dist(pos[a], pos[b]) > 15.0, (kind, count, a, b)
         for f in spec.followers():
             g = spec.slot_geometry(f.name)
-            assert g.along < 0.0  # everyone behind the leader
+            # everyone behind the leader (a line abreast: abeam of it)
+            assert g.along < 0.0 or (kind == "line_abreast" and g.along == 0.0)
             assert g.distance_min <= g.horizontal_distance <= g.distance_max
         again = parse_formation(spec.to_json())
         assert again == spec

@@ -265,3 +265,58 @@ def test_cli_square_orbit_racetrack(tmp_path: Path, capsys: pytest.CaptureFixtur
     rc, _, err = run(tmp_path, capsys, "mission", "orbit", *common, "--kind", "v",
                      "--spacing", "40", "--radius", "50", "--out", str(tmp_path / "x.toml"))
     assert rc == 2 and "tighter" in err and not (tmp_path / "x.toml").exists()
+
+
+def _abreast5_sweep():
+    f = make_formation("line_abreast", 5, slot_spacing_for(FOOTPRINT, OVERLAP,
+                                                           "line_abreast"))
+    return sweep_of(f, LIMITS, SPEED, FOOTPRINT)
+
+
+def test_line_abreast_template_puts_the_leader_in_the_middle() -> None:
+    f = make_formation("line_abreast", 5, 32.0)
+    geo = {d.name: f.slot_geometry(d.name) for d in f.followers()}
+    assert sorted(g.cross for g in geo.values()) == [-64.0, -32.0, 32.0, 64.0]
+    assert all(g.along == 0.0 for g in geo.values())
+    assert slot_spacing_for(40.0, 0.2, "line_abreast") == pytest.approx(32.0)
+    sw = _abreast5_sweep()
+    assert sw.width == pytest.approx(4 * 32.0 + 40.0) and sw.count == 5
+
+
+def test_bulb_turns_fly_every_lane_where_skipping_cannot() -> None:
+    sw = _abreast5_sweep()
+    with pytest.raises(MissionError, match="--turns bulb"):
+        plan_survey(SQUARE, sw, side_overlap=OVERLAP)  # 7 lanes, U-turns need 787 m
+    plan = plan_survey(SQUARE, sw, side_overlap=OVERLAP, turns="bulb")
+    assert plan.turns == "bulb" and covered(plan, SQUARE) >= 0.999
+    assert all(abs(b.lane - a.lane) == 1 for a, b in itertools.pairwise(plan.passes))
+    assert max(leader_steps(plan)) < 2 * sw.turn_radius  # every turn is a bulb
+    # the route is smooth at the turn radius: every waypoint triple turns no tighter than
+    # the radius (a chord's circumradius), and the turns reach beyond the pass ends only as
+    # far as turn_extent says
+    route = plan.route()
+    r = sw.turn_radius
+    for a, b, c in zip(route, route[1:], route[2:], strict=False):
+        ab, bc, ca = math.dist(a, b), math.dist(b, c), math.dist(c, a)
+        area2 = abs((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+        if area2 > 1e-6 and min(ab, bc) > 1.0:
+            assert ab * bc * ca / (2.0 * area2) >= 0.95 * r
+    ends = max(abs(x - 500.0) for x, _ in route) - 500.0
+    assert ends <= plan.turn_extent() - sw.outer + 1.0
+    with pytest.raises(MissionError, match="turns"):
+        plan_survey(SQUARE, sw, turns="loop")
+
+
+def test_cli_survey_with_bulb_turns_writes_a_mission_that_checks(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    area = tmp_path / "field.toml"
+    area.write_text(FIELD)
+    out = tmp_path / "m.toml"
+    rc, text, err = run(tmp_path, capsys, "mission", "survey", str(area), "--kind",
+                        "line_abreast", "--count", "5", "--swath", "40", "--alt", "190",
+                        "--turns", "bulb", "--out", str(out))
+    assert rc == 0, err
+    assert "bulb turns between close lanes" in text and "1/5 of it" in text
+    assert "turns, transits and lead-ins" in text
+    rc, text, _ = run(tmp_path, capsys, "mission", "check", str(out))
+    assert rc == 0, text

@@ -58,6 +58,9 @@ def register(sub: Any, limit_args: Callable[[argparse.ArgumentParser], None]) ->
     survey.add_argument("area", metavar="AREA", help="area TOML file (polygon, ground_alt)")
     survey.add_argument("--angle", type=float, metavar="DEG",
                         help="lanes' course, degrees (default: fewest turns)")
+    survey.add_argument("--turns", choices=("skip", "bulb"), default="skip",
+                        help="between lanes closer than two turn radii: skip lanes "
+                             "(default), or fly each lane in turn with bulb turns")
     survey.add_argument("--lead-in", type=float, metavar="M",
                         help="straight flown before each lane (default: two turn radii)")
     square = sub.add_parser("square", help="expanding-square search, first leg into the wind")
@@ -144,7 +147,7 @@ def _formation(args: argparse.Namespace, footprint: float | None, overlap: float
         if footprint is None:
             raise MissionError("--spacing is needed with --kind for a pattern without a "
                                "sensor")
-        spacing = slot_spacing_for(footprint, overlap)
+        spacing = slot_spacing_for(footprint, overlap, args.kind)
     return make_formation(args.kind, args.count, spacing)
 
 
@@ -202,7 +205,8 @@ def run_survey(args: argparse.Namespace) -> int:
                         side_overlap=args.overlap, angle_deg=args.angle,
                         speed=_speed(args, limits), wind_speed=args.wind_speed,
                         lead_in=args.lead_in, fence_margin=args.fence_margin,
-                        floor=args.floor, ceiling=args.ceiling, out_name=args.out)
+                        floor=args.floor, ceiling=args.ceiling, out_name=args.out,
+                        turns=args.turns)
     return _write(args, pm, f"survey of {args.area} (supervisor mission survey)")
 
 

@@ -34,16 +34,19 @@ from supervisor.formation.spec import (
     parse_formation,
 )
 
-#: Template kinds, in the thesis's order.
+#: Template kinds, in the thesis's order, then the line abreast (a survey's widest swath);
+#: the operator's "change formation" names one by its index here.
 KINDS: tuple[str, ...] = (
     "line_astern", "v", "box", "finger_right", "finger_left", "echelon_right", "echelon_left",
+    "line_abreast",
 )
 DEFAULT_PERSONAL_SPACE = 15.0  # m
 DEFAULT_EMERGENCY_SPACE = 5.0  # m
 
 _C45 = math.cos(math.radians(45.0))
 
-# A slot as (drone index, index it is relative to, side): side -1 left, 0 astern, +1 right.
+# A slot as (drone index, index it is relative to, side): side -1 left, 0 astern, +1 right
+# (at 45 degrees behind), -2 / +2 abeam on the left / right.
 _Layout = list[tuple[int, int, int]]
 
 
@@ -65,6 +68,12 @@ def _v(n: int) -> _Layout:
         side = 1 if i % 2 == 1 else -1
         out.append((i, 0 if i <= 2 else i - 2, side))
     return out
+
+
+def _line_abreast(n: int) -> _Layout:
+    # The leader in the middle (it turns the formation both ways alike): 2 abeam on its right,
+    # 3 on its left, then each further one abeam outboard of the one two places ahead of it.
+    return [(i, 0 if i <= 2 else i - 2, 2 if i % 2 == 1 else -2) for i in range(1, n)]
 
 
 def _box(n: int) -> _Layout:
@@ -99,6 +108,7 @@ _LAYOUTS: dict[str, Callable[[int], _Layout]] = {
     "finger_left": _finger(-1),
     "echelon_right": _echelon(1),
     "echelon_left": _echelon(-1),
+    "line_abreast": _line_abreast,
 }
 
 
@@ -150,13 +160,16 @@ def formation_document(kind: str, count: int, spacing: float, *, altitude_step: 
     for who, rel, side in layout:
         if side == 0:
             along, cross = -spacing, 0.0
+        elif abs(side) == 2:
+            along, cross = 0.0, math.copysign(spacing, side)
         else:
             along, cross = -spacing * _C45, side * spacing * _C45
         geometry.append({
             "drone_name": names[who],
             "relative_to": names[rel],
             "offset": {"along": along, "cross": cross, "up": altitude_step},
-            "distance": [altitude_step, side * DEFAULT_STEERING_FACTOR, spacing],
+            "distance": [altitude_step, ((side > 0) - (side < 0)) * DEFAULT_STEERING_FACTOR,
+                         spacing],
             "distance_range": [lo, hi],
         })
     return {

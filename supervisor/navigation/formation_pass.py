@@ -43,10 +43,12 @@ def sweep_of(formation: FormationSpec | None, limits: AircraftLimits, speed: flo
                            formation_turn_radius(formation, limits, speed, wind_speed))
 
 
-def slot_spacing_for(footprint: float, side_overlap: float) -> float:
-    """The wing-step spacing (m) of a V or echelon template whose slots sit one footprint
-    less the overlap apart across the track (45 degree wing line)."""
-    return footprint * (1.0 - side_overlap) / math.cos(math.radians(45.0))
+def slot_spacing_for(footprint: float, side_overlap: float, kind: str = "v") -> float:
+    """The spacing (m) of a template ``kind`` whose slots sit one footprint less the overlap
+    apart across the track: along the 45 degree wing line of a V, echelon, box or finger, or
+    abeam in a line abreast."""
+    across = footprint * (1.0 - side_overlap)
+    return across if kind == "line_abreast" else across / math.cos(math.radians(45.0))
 
 
 __all__ = ["SPEED_RESERVE", "formation_turn_radius", "pattern_speed", "slot_spacing_for",

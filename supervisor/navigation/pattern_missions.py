@@ -83,8 +83,9 @@ def survey_mission(area: Area, formation: FormationSpec | None, limits: Aircraft
                    angle_deg: float | None = None, speed: float, wind_speed: float = 0.0,
                    lead_in: float | None = None, fence_margin: float = FENCE_MARGIN_M,
                    floor: float | None = None, ceiling: float | None = None,
-                   out_name: str = "mission.toml") -> PatternMission:
-    """The survey of ``area`` by ``formation`` (None: one aircraft) flying ``alt_m`` AMSL.
+                   out_name: str = "mission.toml", turns: str = "skip") -> PatternMission:
+    """The survey of ``area`` by ``formation`` (None: one aircraft) flying ``alt_m`` AMSL;
+    ``turns`` between close lanes: ``skip`` or ``bulb`` (``plan_survey``).
 
     The fence is the area's own (its file's ``[geofence]``) or, without one, the area
     grown by the outer slot's turn extent plus ``fence_margin``, with ``floor`` and
@@ -99,7 +100,8 @@ def survey_mission(area: Area, formation: FormationSpec | None, limits: Aircraft
         sweep = sweep_of(formation, limits, speed, across, wind_speed)
         poly = area.local_polygon(frame)
         plan = plan_survey(poly, sweep, side_overlap=side_overlap, angle_deg=angle_deg,
-                           lead_in=lead_in, footprint_along=along, start=(0.0, 0.0))
+                           lead_in=lead_in, footprint_along=along, start=(0.0, 0.0),
+                           turns=turns)
     except MissionError as exc:
         raise MissionError(str(exc), src) from exc
     if area.geofence is not None:
@@ -136,8 +138,10 @@ def survey_mission(area: Area, formation: FormationSpec | None, limits: Aircraft
         f"formation of {n}: swath {sweep.width:.0f} m, turn radius {sweep.turn_radius:.0f} m "
         f"at {speed:g} m/s (outer slot {sweep.turn_radius + sweep.outer:.0f} m)",
         f"lanes: course {plan.angle_deg:.0f} deg, spacing {plan.lane_spacing:.0f} m, "
-        f"{len(plan.passes)} passes in {plan.cells} cell(s), skipping up to {plan.skip - 1} "
-        f"lane(s), lead-in {plan.lead_in:.0f} m",
+        f"{len(plan.passes)} passes in {plan.cells} cell(s), "
+        + (f"skipping up to {plan.skip - 1} lane(s)" if plan.turns == "skip" else
+           "bulb turns between close lanes")
+        + f", lead-in {plan.lead_in:.0f} m",
     ]
     extra = {"time_s": t_f}
     try:
@@ -149,11 +153,17 @@ def survey_mission(area: Area, formation: FormationSpec | None, limits: Aircraft
                        f"could not fly it: {exc}")
     else:
         t_1 = single.length() / speed
+        # the formation's own turns, transits, lead-ins and run-outs: its route less its
+        # lanes over the area
+        t_turns = (length - plan.lane_length()) / speed
         extra["single_time_s"] = t_1
+        extra["turn_overhead_s"] = t_turns
         summary.append(
             f"route {length / 1000:.2f} km, {t_f / 60:.1f} min; one aircraft: "
             f"{len(single.passes)} passes, {single.length() / 1000:.2f} km, "
-            f"{t_1 / 60:.1f} min (1/{n} of it: {t_1 / n / 60:.1f} min)")
+            f"{t_1 / 60:.1f} min (1/{n} of it: {t_1 / n / 60:.1f} min; with the "
+            f"formation's {t_turns / 60:.1f} min of turns, transits and lead-ins: "
+            f"{(t_1 / n + t_turns) / 60:.1f} min)")
     return PatternMission(data, mission, summary, plan, poly, (across, along), extra)
 
 

@@ -47,6 +47,11 @@ ORDER_SEARCH_BUDGET = 50_000
 APPROACH_RADII = 2.0
 #: Waypoints on a U-turn's half circle (besides its ends).
 ARC_POINTS = 3
+#: Waypoints on a bulb turn's big arc, and on each of its two side arcs.
+BULB_POINTS = 9
+BULB_SIDE_POINTS = 2
+#: How a survey turns between passes closer than two turn radii (``plan_survey(turns=)``).
+TURNS = ("skip", "bulb")
 _MIN_PIECE_AREA_M2 = 1.0
 
 
@@ -128,6 +133,8 @@ class SurveyPlan:
     sweep: FormationSweep
     lead_in: float
     run_out: float
+    #: how it turns between lanes closer than two turn radii: ``skip`` or ``bulb``
+    turns: str = "skip"
 
     def route(self) -> list[tuple[float, float]]:
         """The leader's waypoints (x, y): the approach point, then each pass's start and
@@ -141,7 +148,7 @@ class SurveyPlan:
                                            first.start[1] - back * u[1])]
         for a, b in itertools.pairwise(self.passes):
             out.extend((a.start, a.end))
-            out.extend(_u_turn(a, b))
+            out.extend(_u_turn(a, b, self.sweep.turn_radius))
         out.extend((self.passes[-1].start, self.passes[-1].end))
         return out
 
@@ -155,10 +162,18 @@ class SurveyPlan:
 
     def turn_extent(self) -> float:
         """How far (m) beyond the area the outer slot's turn reaches: the widest U-turn's
-        radius beyond the farther of lead-in and run-out, plus the outer slot's offset."""
-        widest = max([0.5 * self.sweep.turn_radius * 2,
-                      *(0.5 * math.dist(a.end, b.start)
-                        for a, b in itertools.pairwise(self.passes))])
+        radius beyond the farther of lead-in and run-out (a bulb turn's reach beyond the
+        pass end), plus the outer slot's offset."""
+        r = self.sweep.turn_radius
+
+        def reach(a: Pass, b: Pass) -> float:
+            half = 0.5 * math.dist(a.end, b.start)
+            if half >= r:
+                return half
+            ca = min(1.0, (half + r) / (2.0 * r))
+            return 2.0 * r * math.sqrt(1.0 - ca * ca) + r
+
+        widest = max([r, *(reach(a, b) for a, b in itertools.pairwise(self.passes))])
         return max(self.lead_in, self.run_out) + widest + self.sweep.outer
 
 
@@ -167,10 +182,11 @@ def _unit(a: tuple[float, float], b: tuple[float, float]) -> tuple[float, float]
     return ((b[0] - a[0]) / n, (b[1] - a[1]) / n) if n > 0 else (1.0, 0.0)
 
 
-def _u_turn(a: Pass, b: Pass) -> list[tuple[float, float]]:
+def _u_turn(a: Pass, b: Pass, radius: float = 0.0) -> list[tuple[float, float]]:
     """Waypoints from the end of pass ``a`` to the start of pass ``b`` when ``b`` is
     flown the other way: the nearer end padded level with the farther, then a half circle
-    bulging outwards. Passes flown the same way: none (a straight transit)."""
+    bulging outwards; when the tracks are closer than two turn radii (``radius``), a bulb
+    turn (:func:`_bulb`) instead. Passes flown the same way: none (a straight transit)."""
     u = _unit(a.start, a.end)
     v = _unit(b.start, b.end)
     if u[0] * v[0] + u[1] * v[1] >= 0.0:
@@ -182,7 +198,9 @@ def _u_turn(a: Pass, b: Pass) -> list[tuple[float, float]]:
     c = (0.5 * (e[0] + s[0]), 0.5 * (e[1] + s[1]))
     r = 0.5 * math.dist(e, s)
     out: list[tuple[float, float]] = [e] if t > 1.0 else []
-    if r > 0:
+    if 0 < r < radius - 1e-6:
+        out.extend(_bulb(e, s, u, radius))
+    elif r > 0:
         w = ((e[0] - c[0]) / r, (e[1] - c[1]) / r)
         for k in range(1, ARC_POINTS + 1):
             th = math.pi * k / (ARC_POINTS + 1)
@@ -190,6 +208,38 @@ def _u_turn(a: Pass, b: Pass) -> list[tuple[float, float]]:
                         c[1] + r * (math.cos(th) * w[1] + math.sin(th) * u[1])))
     if t - da > 1.0:
         out.append(s)
+    return out
+
+
+def _bulb(e: tuple[float, float], s: tuple[float, float], u: tuple[float, float],
+          radius: float) -> list[tuple[float, float]]:
+    """The waypoints of a bulb (omega) turn from ``e`` (heading ``u``) onto the parallel
+    track through ``s`` flown the other way, closer than ``2 radius``: turn away from it by
+    ``a``, turn towards it by ``180 deg + 2 a``, turn away by ``a`` onto it, every arc at
+    ``radius`` (the three circles tangent), as spraying aircraft turn between adjacent
+    swaths. ``cos a = (d / 2 + r) / 2 r`` for tracks ``d`` apart."""
+    d = math.dist(e, s)
+    n = ((s[0] - e[0]) / d, (s[1] - e[1]) / d)  # across, towards the next track
+    r = radius
+    ca = (0.5 * d + r) / (2.0 * r)
+    a = math.acos(min(1.0, ca))
+    yc = 2.0 * r * math.sin(a)
+
+    def at(x: float, y: float) -> tuple[float, float]:
+        return (e[0] + x * n[0] + y * u[0], e[1] + x * n[1] + y * u[1])
+
+    out: list[tuple[float, float]] = []
+    for k in range(1, BULB_SIDE_POINTS + 1):  # away, round (-r, 0)
+        th = a * k / BULB_SIDE_POINTS
+        out.append(at(-r + r * math.cos(th), r * math.sin(th)))
+    big = math.pi + 2.0 * a  # towards, round (d/2, yc), clockwise as seen from P1
+    start = math.atan2(-0.5 * yc, -0.5 * d - r)  # P1 seen from the big circle's centre
+    for k in range(1, BULB_POINTS + 1):
+        th = start - big * k / (BULB_POINTS + 1)
+        out.append(at(0.5 * d + r * math.cos(th), yc + r * math.sin(th)))
+    for k in range(0, BULB_SIDE_POINTS):  # away again, round (d + r, 0), onto the track
+        th = a * (BULB_SIDE_POINTS - k) / BULB_SIDE_POINTS
+        out.append(at(d + r - r * math.cos(th), r * math.sin(th)))
     return out
 
 
@@ -407,7 +457,7 @@ def check_area(area: BaseGeometry, what: str = "area") -> Polygon:
 def plan_survey(area: Polygon, sweep: FormationSweep, *, side_overlap: float = 0.2,
                 angle_deg: float | None = None, lead_in: float | None = None,
                 run_out: float | None = None, footprint_along: float | None = None,
-                start: tuple[float, float] = (0.0, 0.0)) -> SurveyPlan:
+                start: tuple[float, float] = (0.0, 0.0), turns: str = "skip") -> SurveyPlan:
     """Plan the survey of ``area`` (local metres) by a formation with ``sweep``.
 
     ``side_overlap`` in [0, 1): fraction of a footprint neighbouring passes share;
@@ -415,13 +465,18 @@ def plan_survey(area: Polygon, sweep: FormationSweep, *, side_overlap: float = 0
     turn radii, at least 50 m) and ``run_out`` (m, default: the lead-in) extend each
     pass before and after the area;
     ``footprint_along`` (m) with the across footprint checks the footprint is smaller than
-    the area; ``start`` is where the aircraft come from (the first cell is the nearest).
+    the area; ``start`` is where the aircraft come from (the first cell is the nearest);
+    ``turns``: ``skip`` skips lanes closer than two turn radii (Mission Planner's way),
+    ``bulb`` flies every lane in turn and turns between lanes that close in a bulb turn
+    (:func:`_bulb`: longer turns, no transits; any lane spacing can be flown).
 
     Raises :class:`MissionError` for an empty or self-intersecting polygon, a footprint
     covering the whole area, an overlap out of range, or lanes the formation cannot turn
     between even skipping lanes.
     """
     area = check_area(area)
+    if turns not in TURNS:
+        raise MissionError(f"turns {turns!r} is not one of {', '.join(TURNS)}")
     if not (math.isfinite(side_overlap) and 0.0 <= side_overlap < 1.0):
         raise MissionError(f"side overlap must be in [0, 1), not {side_overlap!r}")
     rect = area.minimum_rotated_rectangle
@@ -442,7 +497,8 @@ def plan_survey(area: Polygon, sweep: FormationSweep, *, side_overlap: float = 0
         raise MissionError(f"lead-in and run-out must be >= 0 m, not {lead!r}, {run_out!r}")
     lanes = _lanes(_rotated(area, angle), sweep, spacing)
     cells = _cells(lanes)
-    need = 2.0 * sweep.turn_radius
+    # the lateral step two consecutive passes need: two turn radii, or none with bulb turns
+    need = 2.0 * sweep.turn_radius if turns == "skip" else 0.0
     ux, uy = _course_vectors(angle)
 
     def world(x: float, y: float) -> tuple[float, float]:
@@ -490,11 +546,12 @@ def plan_survey(area: Polygon, sweep: FormationSweep, *, side_overlap: float = 0
                 f"lane spacing {spacing:.0f} m: the formation cannot turn between the "
                 f"{n} passes even skipping lanes (its U-turn needs {need:.0f} m between "
                 f"tracks at turn radius {sweep.turn_radius:.0f} m); fly a tighter "
-                f"formation, slower, or a larger area")
+                f"formation, slower, a larger area, or bulb turns (--turns bulb)")
         passes = [pass_of(ci, i, d) for ci, i, d in glob]
     skip = max([1, *(abs(b.lane - a.lane) for a, b in itertools.pairwise(passes)
                      if a.cell == b.cell)])
-    return SurveyPlan(tuple(passes), angle, spacing, skip, len(cells), sweep, lead, run_out)
+    return SurveyPlan(tuple(passes), angle, spacing, skip, len(cells), sweep, lead, run_out,
+                      turns)
 
 
 def swath_strips(tracks: Sequence[Sequence[tuple[float, float]]], width: float
