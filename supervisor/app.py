@@ -88,6 +88,7 @@ from supervisor.state import OwnTelemetry, StateManager
 from supervisor.wind import Wind, WindEstimator, air_targets, ground_speed_bounds
 
 if TYPE_CHECKING:  # pymavlink is imported only when a ground link is configured
+    from supervisor.gcs.route_store import RouteStore
     from supervisor.gcs.station import GroundStation
     from supervisor.gcs.telemetry import Snapshot
 
@@ -185,6 +186,13 @@ class Supervisor:
         self.leader_id: int | None = self._initial_leader()
         self.agent_enabled = True
         self.counters: Counter[str] = Counter()
+        #: where an uploaded route is kept across a restart (``[state] dir`` with a ground
+        #: link: :mod:`supervisor.gcs.route_store`), and what identifies the mission file
+        #: it replaces; at start a kept route that still checks replaces the file's
+        self._route_store: RouteStore | None = None
+        self._mission_identity = ""
+        if config.gcs.enabled and config.state_dir is not None:
+            self._restore_route(config, from_file=mission is None)
         # each frame at its own rate, scheduled from its previous target (supervisor.periodic)
         self._heartbeat = Periodic(1.0 / config.heartbeat_hz)
         self._counters_due = Periodic(1.0)
@@ -238,6 +246,27 @@ class Supervisor:
             gcs.attach_route(self)
             gcs.attach_settings(self)
             gcs.attach_loiter(self)
+
+    def _restore_route(self, config: Config, *, from_file: bool) -> None:
+        """Open the route store and fly a route kept there instead of the mission file's,
+        if it was uploaded over the same mission and still checks against it (else one log
+        line and a counter: :meth:`RouteStore.load`). ``from_file``: the mission came from
+        ``config.mission_file`` (its bytes identify it), not given directly."""
+        from supervisor.gcs.route_store import RouteStore, mission_identity
+
+        assert config.state_dir is not None
+        store = RouteStore(config.state_dir)
+        self._route_store = store
+        self._mission_identity = mission_identity(
+            self.mission, config.mission_file if from_file else None)
+        if self.virtual:
+            return  # every aircraft flies the fleet's mission file: nothing was uploaded
+        restored = store.load(self.mission, self._mission_identity)
+        self.counters.update({k: v for k, v in store.counters.items()
+                              if k in ("route_restored", "route_restore_refused",
+                                       "route_file_corrupt")})
+        if restored is not None:
+            self.mission = restored
 
     # -- formation bookkeeping ---------------------------------------------------------
     def _me(self) -> DroneSpec | None:
@@ -1096,12 +1125,19 @@ class Supervisor:
             return "a virtual leader flies the fleet's mission file"
         return None
 
-    def replace_route(self, mission: Mission) -> None:
-        """Fly ``mission`` (validated) from the next tick, from waypoint 0."""
+    def replace_route(self, mission: Mission) -> str | None:
+        """Fly ``mission`` (validated) from the next tick, from waypoint 0, and keep it in
+        the state directory for a restart; why it will not survive one (None: kept)."""
         self.mission = mission
         self.route = None
         self.geofence = None
         self._frame_ready()
+        if self._route_store is None:
+            return "not kept across a restart: no state directory"
+        why = self._route_store.save(mission, self._mission_identity)
+        if why is not None:
+            self.counters["route_not_saved"] += 1
+        return why
 
     def route_index(self) -> int | None:
         """The waypoint flown towards (None: no route yet)."""

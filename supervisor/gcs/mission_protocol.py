@@ -62,8 +62,9 @@ class RouteHost(Protocol):
     def upload_refused(self) -> str | None:
         """Why no route may be uploaded now (None: it may)."""
 
-    def replace_route(self, mission: Mission) -> None:
-        """Fly ``mission`` from now on (already validated)."""
+    def replace_route(self, mission: Mission) -> str | None:
+        """Fly ``mission`` from now on (already validated); why it will not survive a
+        restart (None: it is kept)."""
 
     def route_index(self) -> int | None:
         """The waypoint flown towards (None: no route yet)."""
@@ -215,13 +216,15 @@ class MissionProtocol:
             self._ack(up.station, mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_INVALID)
             self._text(mav.MAV_SEVERITY_WARNING, f"route refused: {first}")
             return
-        self.host.replace_route(route)
+        unkept = self.host.replace_route(route)
         self._download = []  # a download from now on is of the new route
         self.counters["mission_accepted"] += 1
         log.info("ground link: new route of %d waypoints from system %d (end %s)",
                  len(route.waypoints), up.station[0], route.end)
         self._ack(up.station, mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_ACCEPTED)
-        self._text(mav.MAV_SEVERITY_INFO, f"new route: {len(route.waypoints)} waypoints")
+        self._text(mav.MAV_SEVERITY_INFO if unkept is None else mav.MAV_SEVERITY_WARNING,
+                   f"new route: {len(route.waypoints)} waypoints"
+                   + (f" ({unkept})" if unkept is not None else ""))
 
     def set_current(self, seq: int, now: float) -> str | None:
         """Fly towards item ``seq``'s waypoint (MISSION_SET_CURRENT, or the command
