@@ -67,7 +67,7 @@ from supervisor.model import (
 from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.guidance import clamp_speed, loiter_radius
-from supervisor.navigation.plan import Home, LoiterSpec, Mission
+from supervisor.navigation.plan import GeofenceSpec, Home, LoiterSpec, Mission
 from supervisor.navigation.route_intent import TURN_EPS, route_intent
 from supervisor.navigation.virtual_leader import VirtualLeader
 from supervisor.periodic import Periodic
@@ -191,6 +191,8 @@ class Supervisor:
         #: it replaces; at start a kept route that still checks replaces the file's
         self._route_store: RouteStore | None = None
         self._mission_identity = ""
+        #: the parts of the mission uploaded from the ground (route, fence, rally)
+        self._uploaded: frozenset[str] = frozenset()
         if config.gcs.enabled and config.state_dir is not None:
             self._restore_route(config, from_file=mission is None)
         # each frame at its own rate, scheduled from its previous target (supervisor.periodic)
@@ -266,7 +268,7 @@ class Supervisor:
                               if k in ("route_restored", "route_restore_refused",
                                        "route_file_corrupt")})
         if restored is not None:
-            self.mission = restored
+            self.mission, self._uploaded = restored
 
     # -- formation bookkeeping ---------------------------------------------------------
     def _me(self) -> DroneSpec | None:
@@ -1132,9 +1134,39 @@ class Supervisor:
         self.route = None
         self.geofence = None
         self._frame_ready()
-        if self._route_store is None:
+        return self._keep("route")
+
+    def replace_fence(self, fence: GeofenceSpec) -> str | None:
+        """Keep the aircraft inside ``fence`` (validated against the route and home) from
+        the next tick: the geofence check, loiter centres and later uploads use it; the
+        route flown goes on where it is. Kept for a restart as :meth:`replace_route`."""
+        if self.mission is None:
+            return "no mission"  # (the protocol refuses a fence upload without one)
+        self.mission = replace(self.mission, geofence=fence)
+        frame = self.state.frame
+        if frame is not None:
+            self.geofence = Geofence.from_mission(self.mission, frame)
+        log.warning("aircraft %d: new geofence of %d vertices from the ground",
+                    self.config.aircraft_id, len(fence.polygon))
+        return self._keep("fence")
+
+    def replace_rally(self, points: tuple[tuple[float, float, float], ...]) -> str | None:
+        """Return home to the nearest of ``points`` (validated; none: home) from the next
+        return home on. Kept for a restart as :meth:`replace_route`."""
+        if self.mission is None:
+            return "no mission"
+        self.mission = replace(self.mission, rally_points=points)
+        log.info("aircraft %d: %d rally points from the ground", self.config.aircraft_id,
+                 len(points))
+        return self._keep("rally")
+
+    def _keep(self, part: str) -> str | None:
+        """Write the uploaded parts of the mission (now with ``part``) to the state
+        directory; why they will not survive a restart, or None."""
+        self._uploaded = self._uploaded | {part}
+        if self._route_store is None or self.mission is None:
             return "not kept across a restart: no state directory"
-        why = self._route_store.save(mission, self._mission_identity)
+        why = self._route_store.save(self.mission, self._mission_identity, self._uploaded)
         if why is not None:
             self.counters["route_not_saved"] += 1
         return why

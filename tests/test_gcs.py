@@ -503,7 +503,8 @@ def test_parameters_list_and_set_with_range_checks_and_autopilot_version(
         (version,) = [m for m in got if m.get_type() == "AUTOPILOT_VERSION"]
         assert version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
         assert version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # QGC: use _INT
-        assert not version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+        assert version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE  # both ways
+        assert version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
         assert version.uid == sysid
 
         def set_(station: Ground, name: str, value: float) -> list[Any]:

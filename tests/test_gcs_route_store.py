@@ -28,6 +28,7 @@ from supervisor.gcs import route_store as rs
 from supervisor.navigation.plan import GeofenceSpec
 
 LAT, LON, ALT = HOME
+ROUTE = frozenset({"route"})
 
 
 def uploaded() -> Any:
@@ -53,19 +54,20 @@ def test_a_saved_route_comes_back_the_same_and_the_file_is_replaced_atomically(
     store = rs.RouteStore(tmp_path)
     ident = rs.mission_identity(FENCED)
     route = uploaded()
-    assert store.save(route, ident) is None
+    assert store.save(route, ident, ROUTE) is None
     assert sorted(p.name for p in tmp_path.iterdir()) == [rs.FILE_NAME]  # no temp file left
     doc = json.loads((tmp_path / rs.FILE_NAME).read_text())
     assert doc["replaces"] == ident and doc["home"] == list(HOME)
-    back = rs.RouteStore(tmp_path).load(FENCED, ident)
-    assert back is not None
+    loaded = rs.RouteStore(tmp_path).load(FENCED, ident)
+    assert loaded is not None and loaded[1] == ROUTE
+    back = loaded[0]
     assert back.waypoints == route.waypoints and back.end == route.end == "return_home"
     assert back.geofence == FENCED.geofence and back.home == FENCED.home
     # a second upload replaces the first
     shorter = replace(route, waypoints=route.waypoints[:1], end="loiter")
-    assert store.save(shorter, ident) is None
+    assert store.save(shorter, ident, ROUTE) is None
     again = store.load(FENCED, ident)
-    assert again is not None and again.waypoints == route.waypoints[:1]
+    assert again is not None and again[0].waypoints == route.waypoints[:1]
     assert store.counters["route_saved"] == 2 and store.counters["route_restored"] == 1
 
 
@@ -97,7 +99,7 @@ def test_a_kept_route_that_no_longer_fits_its_mission_is_not_flown(
     store = rs.RouteStore(tmp_path)
     current = small_fence() if mission == "small" else FENCED
     ident = rs.mission_identity(current)
-    assert store.save(uploaded(), ident if same_identity else "sha256:other") is None
+    assert store.save(uploaded(), ident if same_identity else "sha256:other", ROUTE) is None
     caplog.set_level(logging.WARNING, logger="supervisor.gcs")
     assert store.load(current, ident) is None
     assert why in one_error(caplog, store.path)
@@ -108,9 +110,9 @@ def test_a_kept_altitude_out_of_range_is_refused(tmp_path: Path,
                                                  caplog: pytest.LogCaptureFixture) -> None:
     store = rs.RouteStore(tmp_path)
     ident = rs.mission_identity(FENCED)
-    store.save(uploaded(), ident)
+    store.save(uploaded(), ident, ROUTE)
     doc = json.loads(store.path.read_text())
-    doc["items"][0][8] = 20_000.0  # z of the first waypoint
+    doc["route"][0][8] = 20_000.0  # z of the first waypoint
     store.path.write_text(json.dumps(doc))
     caplog.set_level(logging.WARNING, logger="supervisor.gcs")
     assert store.load(FENCED, ident) is None
@@ -122,8 +124,9 @@ def test_a_kept_altitude_out_of_range_is_refused(tmp_path: Path,
     lambda text: "",
     lambda text: "\x00\xff garbage",
     lambda text: json.dumps({"version": 1, "replaces": "x", "home": [1, 2, 3]}),
+    lambda text: text.replace('"route": [', '"route": 5, "x": ['),
     lambda text: json.dumps({"version": 7}),
-    lambda text: text.replace('"items": [[', '"items": [["three", '),
+    lambda text: text.replace('"route": [[', '"route": [["three", '),
     lambda text: text.replace("[[", "[[1.5, ", 1),
     lambda text: json.dumps([1, 2, 3]),
     lambda text: text.replace('"home": [', '"home": ["north", '),
@@ -132,7 +135,7 @@ def test_a_corrupt_or_truncated_file_is_one_error_and_ignored(
         tmp_path: Path, caplog: pytest.LogCaptureFixture, damage: Any) -> None:
     store = rs.RouteStore(tmp_path)
     ident = rs.mission_identity(FENCED)
-    store.save(uploaded(), ident)
+    store.save(uploaded(), ident, ROUTE)
     store.path.write_text(damage(store.path.read_text()))
     caplog.set_level(logging.WARNING, logger="supervisor.gcs")
     assert store.load(FENCED, ident) is None
@@ -151,7 +154,7 @@ def test_bytes_that_are_not_utf8_or_a_directory_in_its_place_are_ignored(
     assert store.load(FENCED, "x") is None
     assert store.counters["route_file_corrupt"] == 2
     # and saving over a directory is a counted error, not a crash
-    assert store.save(uploaded(), "x") is not None
+    assert store.save(uploaded(), "x", ROUTE) is not None
     assert store.counters["route_not_saved"] == 1
 
 

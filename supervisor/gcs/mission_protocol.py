@@ -16,11 +16,20 @@ last item the whole route is checked (:func:`supervisor.gcs.mission_items.route_
 the mission loader's checks and the geofence) and only then replaces the route. A refused
 upload is a MISSION_ACK error, a STATUSTEXT and a log line; the old route stays.
 
-MISSION_CLEAR_ALL of the route is DENIED (a leader without a route has nothing to fly: upload
-another); fence and rally lists are not kept separately (the fence is the mission's): their
-uploads are UNSUPPORTED, their downloads empty. MISSION_SET_CURRENT makes the route fly
-towards that item's waypoint and is answered with MISSION_CURRENT, which also goes out with
-every heartbeat. Which messages need a signature is the station's business. Time is passed in.
+The fence and rally lists (``mission_type`` FENCE, RALLY) go the same way, with their own
+items (:func:`supervisor.gcs.mission_items.fence_items`, ``rally_items``): a download gives
+the mission's geofence polygon and its rally points (home when it has none); an upload is
+checked whole after its last item (``fence_from_items``: one simple inclusion polygon or
+circle with home and the current route inside it, floor and ceiling kept;
+``rally_from_items``) and then replaces the mission's fence or rally points, which the
+geofence check and a return home use from the next tick. One upload at a time, of any type.
+
+MISSION_CLEAR_ALL of the route, the fence or all is DENIED (a leader without a route has
+nothing to fly, an aircraft without a fence nothing to keep it in: upload another); of the
+rally points it is accepted (a return home then goes home). MISSION_SET_CURRENT makes the
+route fly towards that item's waypoint and is answered with MISSION_CURRENT, which also goes
+out with every heartbeat. Which messages need a signature is the station's business. Time is
+passed in.
 """
 
 from __future__ import annotations
@@ -35,7 +44,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from supervisor.gcs import mission_items as mi
 from supervisor.logs import RateLimitedLogger
-from supervisor.navigation.plan import Home, Mission, MissionFileError
+from supervisor.navigation.plan import GeofenceSpec, Home, Mission, MissionFileError
 
 log = logging.getLogger("supervisor.gcs")
 
@@ -48,6 +57,11 @@ READS = frozenset({"MISSION_REQUEST_LIST", "MISSION_REQUEST_INT", "MISSION_REQUE
                    "MISSION_ACK"})
 WRITES = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_CLEAR_ALL",
                     "MISSION_SET_CURRENT"})
+MISSION = mav.MAV_MISSION_TYPE_MISSION
+FENCE = mav.MAV_MISSION_TYPE_FENCE
+RALLY = mav.MAV_MISSION_TYPE_RALLY
+#: The lists this protocol serves, by mission type, and what each is called in texts.
+TYPES = {MISSION: "route", FENCE: "fence", RALLY: "rally points"}
 
 
 class RouteHost(Protocol):
@@ -72,12 +86,21 @@ class RouteHost(Protocol):
     def set_route_index(self, index: int) -> str | None:
         """Fly towards waypoint ``index`` now; why not, or None once done."""
 
+    def replace_fence(self, fence: GeofenceSpec) -> str | None:
+        """Keep the aircraft inside ``fence`` from now on (already validated against the
+        route and home); why it will not survive a restart (None: it is kept)."""
+
+    def replace_rally(self, points: tuple[tuple[float, float, float], ...]) -> str | None:
+        """Return home to ``points`` (lat, lon, alt AMSL; validated) from now on; why it
+        will not survive a restart (None: it is kept)."""
+
 
 @dataclass
 class _Upload:
     """An upload under way."""
 
     station: tuple[int, int]
+    mtype: int
     count: int
     started: float
     last_rx: float
@@ -96,7 +119,7 @@ class MissionProtocol:
         self._text = text
         self.counters: Counter[str] = Counter()
         self._upload: _Upload | None = None
-        self._download: list[mi.Item] = []
+        self._download: dict[int, list[mi.Item]] = {}
         self._cache: tuple[Mission | None, list[mi.Item]] = (None, [])
         self._limited = RateLimitedLogger(log, interval_s=10.0)
 
@@ -105,8 +128,14 @@ class MissionProtocol:
         """Whether an upload is under way."""
         return self._upload is not None
 
-    def _items(self) -> list[mi.Item]:
+    def _items(self, mtype: int = MISSION) -> list[mi.Item]:
+        """The items of list ``mtype`` now (the route's cached per mission)."""
         mission = self.host.route_mission() if self.host is not None else None
+        if mtype == FENCE:
+            return mi.fence_items(mission)
+        if mtype == RALLY:
+            return mi.rally_items(mission, self.host.route_home()
+                                  if self.host is not None else None)
         if mission is not self._cache[0] or mission is None:
             self._cache = (mission, mi.items_of(mission))
         return self._cache[1]
@@ -118,9 +147,10 @@ class MissionProtocol:
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         mtype = int(getattr(msg, "mission_type", mav.MAV_MISSION_TYPE_MISSION))
         if kind == "MISSION_REQUEST_LIST":
-            self._download = self._items() if mtype == mav.MAV_MISSION_TYPE_MISSION else []
+            items = self._items(mtype) if mtype in TYPES else []
+            self._download[mtype] = items
             self.counters["mission_downloads"] += 1
-            self._send(mav.MAVLink_mission_count_message(*src, len(self._download), mtype))
+            self._send(mav.MAVLink_mission_count_message(*src, len(items), mtype))
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             self._request(msg, src, mtype, kind == "MISSION_REQUEST_INT")
         elif kind == "MISSION_ACK":
@@ -130,58 +160,79 @@ class MissionProtocol:
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             self._item(msg, src, mtype, now)
         elif kind == "MISSION_CLEAR_ALL":
-            if mtype in (mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_TYPE_ALL):
-                self._refuse(src, mtype, mav.MAV_MISSION_DENIED,
-                             "route clear refused: upload a new route", now)
-            else:
-                self._ack(src, mtype, mav.MAV_MISSION_UNSUPPORTED)
+            self._clear(src, mtype, now)
         elif kind == "MISSION_SET_CURRENT":
             self.set_current(int(msg.seq), now)
 
+    def _clear(self, src: tuple[int, int], mtype: int, now: float) -> None:
+        """MISSION_CLEAR_ALL: of the rally points accepted, of anything else refused."""
+        if mtype == RALLY and self.host is not None and self.host.route_mission() is not None:
+            unkept = self.host.replace_rally(())
+            self._download.pop(RALLY, None)
+            self.counters["rally_cleared"] += 1
+            log.info("ground link: rally points cleared by system %d", src[0])
+            self._ack(src, mtype, mav.MAV_MISSION_ACCEPTED)
+            self._text(mav.MAV_SEVERITY_INFO, "rally points cleared: return home goes home"
+                       + (f" ({unkept})" if unkept is not None else ""))
+        elif mtype in (MISSION, FENCE, mav.MAV_MISSION_TYPE_ALL):
+            what = "fence" if mtype == FENCE else "route"
+            self._refuse(src, mtype, mav.MAV_MISSION_DENIED,
+                         f"{what} clear refused: upload a new {what}", now)
+        else:
+            self._ack(src, mtype, mav.MAV_MISSION_UNSUPPORTED)
+
     def _request(self, msg: Any, src: tuple[int, int], mtype: int, as_int: bool) -> None:
         seq = int(msg.seq)
-        items = self._download if self._download else self._items()
-        if mtype != mav.MAV_MISSION_TYPE_MISSION or not 0 <= seq < len(items):
+        items = self._download.get(mtype) or self._items(mtype) if mtype in TYPES else []
+        if not 0 <= seq < len(items):
             self.counters["mission_bad_request"] += 1
             self._ack(src, mtype, mav.MAV_MISSION_INVALID_SEQUENCE)
             return
-        self._send(mi.item_message(items[seq], *src, as_int=as_int))
+        self._send(mi.item_message(items[seq], *src, as_int=as_int, mission_type=mtype))
 
     def _count(self, msg: Any, src: tuple[int, int], mtype: int, now: float) -> None:
         count = int(msg.count)
         up = self._upload
+        what = TYPES.get(mtype, "list")
         if up is not None and up.station != src:
             self._refuse(src, mtype, mav.MAV_MISSION_DENIED,
-                         f"route upload from {src[0]} refused: another under way", now)
+                         f"{what} upload from {src[0]} refused: another under way", now)
             return
         self._upload = None  # the same station starting again
-        if mtype != mav.MAV_MISSION_TYPE_MISSION:
+        if mtype not in TYPES:
             self._ack(src, mtype, mav.MAV_MISSION_UNSUPPORTED)
             return
-        refused = "no route here" if self.host is None else self.host.upload_refused()
+        current = self.host.route_mission() if self.host is not None else None
+        if mtype == MISSION:
+            refused = "no route here" if self.host is None else self.host.upload_refused()
+        else:  # a fence or rally points belong to a mission: there must be one
+            refused = (f"no mission to hold the {what} (upload a route first)"
+                       if current is None else None)
         home = self.host.route_home() if self.host is not None else None
         if refused is None and home is None:
             refused = "no home known yet"
         if refused is not None:
-            self._refuse(src, mtype, mav.MAV_MISSION_DENIED, f"route upload refused: {refused}",
+            self._refuse(src, mtype, mav.MAV_MISSION_DENIED, f"{what} upload refused: {refused}",
                          now)
         elif count > mi.MAX_ITEMS:
             self._refuse(src, mtype, mav.MAV_MISSION_NO_SPACE,
-                         f"route of {count} items refused: at most {mi.MAX_ITEMS}", now)
+                         f"{what} of {count} items refused: at most {mi.MAX_ITEMS}", now)
+        elif count == 0 and mtype == RALLY:
+            self._clear(src, mtype, now)  # QGroundControl sends no rally points as a count of 0
         elif count == 0:
             self._refuse(src, mtype, mav.MAV_MISSION_DENIED,
-                         "empty route refused: the route stays", now)
+                         f"empty {what} refused: the {what} stays", now)
         else:
-            current = self.host.route_mission() if self.host is not None else None
-            mi.prepare(current)  # the fence's cost now, not with the whole route's check
-            self._upload = _Upload(src, count, now, now, now)
-            self.counters["mission_uploads"] += 1
-            log.info("ground link: route upload of %d items from system %d", count, src[0])
+            if mtype == MISSION:
+                mi.prepare(current)  # the fence's cost now, not with the whole route's check
+            self._upload = _Upload(src, mtype, count, now, now, now)
+            self.counters["mission_uploads" if mtype == MISSION else f"{what}_uploads"] += 1
+            log.info("ground link: %s upload of %d items from system %d", what, count, src[0])
             self._ask(0, now)
 
     def _item(self, msg: Any, src: tuple[int, int], mtype: int, now: float) -> None:
         up = self._upload
-        if up is None or up.station != src or mtype != mav.MAV_MISSION_TYPE_MISSION:
+        if up is None or up.station != src or mtype != up.mtype:
             self.counters["mission_item_unexpected"] += 1
             return
         item = mi.item_from_message(msg)
@@ -192,7 +243,7 @@ class MissionProtocol:
         problem = mi.item_problem(item)
         if problem is not None:
             self._upload = None
-            self._refuse(src, mtype, problem[0], f"route refused: {problem[1]}", now)
+            self._refuse(src, mtype, problem[0], f"{TYPES[mtype]} refused: {problem[1]}", now)
             return
         up.items.append(item)
         if len(up.items) < up.count:
@@ -204,27 +255,52 @@ class MissionProtocol:
     def _finish(self, up: _Upload, now: float) -> None:
         assert self.host is not None  # an upload starts only with a host
         home = self.host.route_home()
+        current = self.host.route_mission()
+        what = TYPES[up.mtype]
         try:
             if home is None:
                 raise MissionFileError([f"{mi.SOURCE}: no home known"])
-            route = mi.route_from_items(up.items, self.host.route_mission(), home)
+            if up.mtype == MISSION:
+                route = mi.route_from_items(up.items, current, home)
+            elif current is None:
+                raise MissionFileError([f"{mi.SOURCE}: no mission to hold the {what}"])
+            elif up.mtype == FENCE:
+                fence = mi.fence_from_items(up.items, current)
+            else:
+                rally = mi.rally_from_items(up.items, current, home)
         except MissionFileError as exc:
             self.counters["mission_refused"] += 1
-            log.warning("ground link: route upload from system %d refused, the route stays: "
-                        "%s", up.station[0], "; ".join(exc.problems))
-            first = exc.problems[0].removeprefix(f"{mi.SOURCE}: ")
-            self._ack(up.station, mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_INVALID)
-            self._text(mav.MAV_SEVERITY_WARNING, f"route refused: {first}")
+            log.warning("ground link: %s upload from system %d refused, the %s stays: %s",
+                        what, up.station[0], what, "; ".join(exc.problems))
+            first = exc.problems[0]
+            for prefix in (mi.SOURCE, mi.FENCE_SOURCE, mi.RALLY_SOURCE):
+                first = first.removeprefix(f"{prefix}: ")
+            self._ack(up.station, up.mtype, mav.MAV_MISSION_INVALID)
+            self._text(mav.MAV_SEVERITY_WARNING, f"{what} refused: {first}")
             return
-        unkept = self.host.replace_route(route)
-        self._download = []  # a download from now on is of the new route
-        self.counters["mission_accepted"] += 1
-        log.info("ground link: new route of %d waypoints from system %d (end %s)",
-                 len(route.waypoints), up.station[0], route.end)
-        self._ack(up.station, mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_ACCEPTED)
+        self._download.pop(up.mtype, None)  # a download from now on is of the new list
+        if up.mtype == MISSION:
+            unkept = self.host.replace_route(route)
+            self.counters["mission_accepted"] += 1
+            log.info("ground link: new route of %d waypoints from system %d (end %s)",
+                     len(route.waypoints), up.station[0], route.end)
+            said = f"new route: {len(route.waypoints)} waypoints"
+        elif up.mtype == FENCE:
+            unkept = self.host.replace_fence(fence)
+            self.counters["fence_accepted"] += 1
+            log.info("ground link: new geofence of %d vertices from system %d",
+                     len(fence.polygon), up.station[0])
+            said = f"new fence: {len(fence.polygon)} vertices"
+        else:
+            unkept = self.host.replace_rally(rally)
+            self.counters["rally_accepted"] += 1
+            log.info("ground link: %d rally points from system %d", len(rally),
+                     up.station[0])
+            said = f"new rally points: {len(rally)}" if rally else \
+                "rally points cleared: return home goes home"
+        self._ack(up.station, up.mtype, mav.MAV_MISSION_ACCEPTED)
         self._text(mav.MAV_SEVERITY_INFO if unkept is None else mav.MAV_SEVERITY_WARNING,
-                   f"new route: {len(route.waypoints)} waypoints"
-                   + (f" ({unkept})" if unkept is not None else ""))
+                   said + (f" ({unkept})" if unkept is not None else ""))
 
     def set_current(self, seq: int, now: float) -> str | None:
         """Fly towards item ``seq``'s waypoint (MISSION_SET_CURRENT, or the command
@@ -256,10 +332,10 @@ class MissionProtocol:
         if now - up.last_rx > UPLOAD_TIMEOUT_S:
             self._upload = None
             self.counters["mission_timeouts"] += 1
-            self._refuse(up.station, mav.MAV_MISSION_TYPE_MISSION,
-                         mav.MAV_MISSION_OPERATION_CANCELLED,
-                         f"route upload timed out at item {len(up.items)} of {up.count}: "
-                         "the route stays", now)
+            what = TYPES[up.mtype]
+            self._refuse(up.station, up.mtype, mav.MAV_MISSION_OPERATION_CANCELLED,
+                         f"{what} upload timed out at item {len(up.items)} of {up.count}: "
+                         f"the {what} stays", now)
         elif now - up.last_request >= RESEND_S:
             self.counters["mission_resends"] += 1
             self._ask(len(up.items), now)
@@ -279,8 +355,7 @@ class MissionProtocol:
         up = self._upload
         assert up is not None
         up.last_request = now
-        self._send(mav.MAVLink_mission_request_int_message(*up.station, seq,
-                                                           mav.MAV_MISSION_TYPE_MISSION))
+        self._send(mav.MAVLink_mission_request_int_message(*up.station, seq, up.mtype))
 
     def _ack(self, station: tuple[int, int], mtype: int, result: int) -> None:
         self._send(mav.MAVLink_mission_ack_message(*station, result, mtype))

@@ -68,10 +68,13 @@ READ_ONLY_COMMANDS = frozenset({mav.MAV_CMD_REQUEST_MESSAGE,
                                 mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
                                 mav.MAV_CMD_GET_HOME_POSITION})
 #: What AUTOPILOT_VERSION says the supervisor speaks: MISSION_INT makes QGroundControl use
-#: MISSION_ITEM_INT; COMMAND_INT; no fence or rally protocol (the fence is the mission's).
+#: MISSION_ITEM_INT; COMMAND_INT; the fence and rally mission protocols (upload and
+#: download: :mod:`supervisor.gcs.mission_protocol`).
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-                | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
+                | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+                | mav.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
 #: Telemetry builders by rate key (``GcsSettings.rates``), sent in this order.
 BUILDERS: dict[str, Callable[[tm.Snapshot], Any]] = {
     "heartbeat": tm.heartbeat,
