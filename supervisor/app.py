@@ -303,7 +303,7 @@ class Supervisor:
         frame = self.state.frame
         if frame is not None and self.mission is not None and self.route is None:
             self.route = RouteFollower(self.mission, frame, self.config.limits)
-            self.geofence = Geofence.from_mission(self.mission, frame)
+            self.geofence = Geofence.from_mission(self.mission, frame, z_amsl=True)
             if self.virtual and self._plan is not None:
                 self._virtual_leader = make_virtual_leader(self.mission, self._plan,
                                                            self.config.limits, frame)
@@ -1145,7 +1145,7 @@ class Supervisor:
         self.mission = replace(self.mission, geofence=fence)
         frame = self.state.frame
         if frame is not None:
-            self.geofence = Geofence.from_mission(self.mission, frame)
+            self.geofence = Geofence.from_mission(self.mission, frame, z_amsl=True)
         log.warning("aircraft %d: new geofence of %d vertices from the ground",
                     self.config.aircraft_id, len(fence.polygon))
         return self._keep("fence")

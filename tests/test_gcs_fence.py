@@ -285,3 +285,23 @@ def test_clearing_the_fence_is_refused_and_clearing_rally_points_goes_home(
     finally:
         r.close()
         g.close()
+
+
+@pytest.mark.parametrize(("alt", "fault"), [(ALT, False), (ALT + 310.0, True),
+                                            (ALT - 60.0, True)])
+def test_the_fence_floor_and_ceiling_are_altitudes_amsl_with_home_above_sea_level(
+        v3: FormationSpec, alt: float, fault: bool) -> None:
+    """Home at 300 m AMSL, floor 250 m, ceiling 600 m AMSL: at 300 m the aircraft is inside
+    (the supervisor's states carry the altitude itself; the check once added home's altitude
+    again and saw 600 m), at 610 m above the ceiling, at 240 m below the floor."""
+    fenced = replace(FENCED, geofence=replace(FENCED.geofence, floor_m=250.0,
+                                              ceiling_m=600.0))
+    r = Rig(formation=v3, mission=fenced)
+    try:
+        flight = in_formation_flight(r)
+        flight.own.alt = alt
+        flight.run(0.5)
+        assert r.sup is not None and r.sup.last is not None
+        assert ("geofence" in r.sup.last.faults) is fault, r.sup.last.decision
+    finally:
+        r.close()

@@ -178,13 +178,17 @@ class Geofence:
     """An inclusion polygon (local ENU metres) with optional floor and ceiling (m AMSL).
 
     ``alt0_m`` is the altitude of the local frame's origin, so local ``z`` can be turned back
-    into altitude. Raises :class:`MissionError` for an invalid polygon or floor above ceiling.
+    into altitude. ``z_amsl``: the points checked carry the altitude itself (m AMSL) as
+    their ``z``, as the supervisor's states do (``supervisor.state``), not local up; their
+    altitude is then ``z`` as it is. Raises :class:`MissionError` for an invalid polygon or
+    floor above ceiling.
     """
 
     polygon: tuple[Point, ...]
     floor_m: float | None = None
     ceiling_m: float | None = None
     alt0_m: float = 0.0
+    z_amsl: bool = False
 
     def __post_init__(self) -> None:
         pts = tuple(_open_ring(self.polygon))
@@ -202,26 +206,32 @@ class Geofence:
 
     @classmethod
     def from_latlon(cls, points: Sequence[tuple[float, float]], frame: LocalFrame,
-                    floor_m: float | None = None, ceiling_m: float | None = None) -> Geofence:
+                    floor_m: float | None = None, ceiling_m: float | None = None, *,
+                    z_amsl: bool = False) -> Geofence:
         """A fence from ``[(lat_deg, lon_deg), ...]`` expressed in ``frame``."""
         xy: list[Point] = []
         for lat, lon in points:
             e, n, _ = frame.to_enu(lat, lon, frame.alt0_m)
             xy.append((float(e), float(n)))
-        return cls(tuple(xy), floor_m, ceiling_m, frame.alt0_m)
+        return cls(tuple(xy), floor_m, ceiling_m, frame.alt0_m, z_amsl)
 
     @classmethod
-    def from_mission(cls, mission: Mission, frame: LocalFrame | None = None) -> Geofence | None:
-        """The mission's fence in ``frame`` (default: the mission's home frame), or None."""
+    def from_mission(cls, mission: Mission, frame: LocalFrame | None = None, *,
+                     z_amsl: bool = False) -> Geofence | None:
+        """The mission's fence in ``frame`` (default: the mission's home frame), or None;
+        ``z_amsl`` as the class says."""
         if mission.geofence is None:
             return None
         fr = frame or mission.frame()
         spec = mission.geofence
-        return cls.from_latlon(spec.polygon, fr, spec.floor_m, spec.ceiling_m)
+        return cls.from_latlon(spec.polygon, fr, spec.floor_m, spec.ceiling_m, z_amsl=z_amsl)
 
     # -- queries -----------------------------------------------------------------------
     def altitude(self, x: float, y: float, z: float) -> float:
-        """Altitude (m AMSL) of local point ``(x, y, z)``, corrected for Earth curvature."""
+        """Altitude (m AMSL) of local point ``(x, y, z)``, corrected for Earth curvature
+        (``z`` itself with ``z_amsl``)."""
+        if self.z_amsl:
+            return z
         return self.alt0_m + z + (x * x + y * y) / (2.0 * EARTH_RADIUS_M)
 
     def contains_xy(self, x: float, y: float) -> bool:
