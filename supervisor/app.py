@@ -67,7 +67,7 @@ from supervisor.model import (
 from supervisor.navigation import RouteFollower, loiter, return_home
 from supervisor.navigation.geofence import Geofence
 from supervisor.navigation.guidance import clamp_speed, loiter_radius
-from supervisor.navigation.plan import GeofenceSpec, Home, LoiterSpec, Mission
+from supervisor.navigation.plan import ALT_RANGE_M, GeofenceSpec, Home, LoiterSpec, Mission
 from supervisor.navigation.route_intent import TURN_EPS, route_intent
 from supervisor.navigation.virtual_leader import VirtualLeader
 from supervisor.periodic import Periodic
@@ -88,6 +88,7 @@ from supervisor.state import OwnTelemetry, StateManager
 from supervisor.wind import Wind, WindEstimator, air_targets, ground_speed_bounds
 
 if TYPE_CHECKING:  # pymavlink is imported only when a ground link is configured
+    from supervisor.gcs.commands import LoiterPlan, LoiterShape
     from supervisor.gcs.route_store import RouteStore
     from supervisor.gcs.station import GroundStation
     from supervisor.gcs.telemetry import Snapshot
@@ -206,6 +207,8 @@ class Supervisor:
         #: the operator's loiter here in force: its command's seq, centre (local m) and
         #: altitude (m), captured once per command (``_track_operator_loiter``)
         self._op_loiter: tuple[int, float, float, float] | None = None
+        #: and the radius (m) and direction a ground station gave it (None: the defaults)
+        self._op_loiter_shape: tuple[float | None, int | None] = (None, None)
         self._failsafe_alt: float | None = None
         self._home_target: tuple[float, float, float | None] | None = None
         self._hold: Proposal | None = None
@@ -261,9 +264,13 @@ class Supervisor:
         self._route_store = store
         self._mission_identity = mission_identity(
             self.mission, config.mission_file if from_file else None)
-        if self.virtual:
-            return  # every aircraft flies the fleet's mission file: nothing was uploaded
         restored = store.load(self.mission, self._mission_identity)
+        if restored is not None and self.virtual and "route" in restored[1]:
+            store.counters["route_restored"] -= 1
+            store.counters["route_restore_refused"] += 1
+            log.error("%s: uploads not flown again, flying the mission file: a virtual leader "
+                      "flies the fleet's mission file, not an uploaded route", store.path)
+            restored = None
         self.counters.update({k: v for k, v in store.counters.items()
                               if k in ("route_restored", "route_restore_refused",
                                        "route_file_corrupt")})
@@ -637,33 +644,108 @@ class Supervisor:
             return
         if own is None:
             return  # no position yet: captured at the first tick with one
-        given = next((op.center for op in ground_ops if op.seq == d.loiter_seq
-                      and op.command == "loiter-here" and op.center is not None), None)
+        op = next((op for op in ground_ops if op.seq == d.loiter_seq
+                   and op.command == "loiter-here"), None)
+        given = op.center if op is not None else None
+        radius, direction, alt = op.shape if op is not None and op.shape else (None, None,
+                                                                                None)
         x, y = given if given is not None else (own.x, own.y)
-        self._op_loiter = (d.loiter_seq, x, y, own.z)
-        log.info("aircraft %d: operator: loiter here round (%.0f, %.0f) m at %.0f m%s",
-                 self.config.aircraft_id, x, y, own.z,
+        z = alt if alt is not None else own.z
+        self._op_loiter = (d.loiter_seq, x, y, z)
+        self._op_loiter_shape = (radius, direction)
+        log.info("aircraft %d: operator: loiter here round (%.0f, %.0f) m at %.0f m%s%s",
+                 self.config.aircraft_id, x, y, z,
+                 f", radius {radius:.0f} m" if radius is not None else "",
                  "" if self.role != "follower" else ", leaving its formation slot")
 
-    def loiter_center(self, lat_deg: float, lon_deg: float) -> tuple[float, float] | str:
-        """A ground station's loiter centre in local metres, or why it is refused: it must
-        be finite, and the circle flown round it (the failsafe loiter's radius, raised to
-        the safe minimum) inside the mission's geofence; without a fence or a local frame
-        only "here" (no centre) is accepted."""
-        if not (math.isfinite(lat_deg) and math.isfinite(lon_deg)):
-            return f"loiter centre ({lat_deg!r}, {lon_deg!r}) is not finite"
+    def loiter_plan(self, center: tuple[float, float] | None,
+                    shape: LoiterShape | None) -> LoiterPlan | str:
+        """A ground station's loiter as it will be flown, or why it is refused.
+
+        ``center`` (latitude, longitude) must be finite, with the circle flown round it
+        inside the mission's geofence (without a fence or a local frame only "here", no
+        centre, is accepted). A radius (``shape.radius``) tighter than the minimum this
+        aircraft may fly (the airframe's safe turn, and for a formation leader, whose
+        followers keep formation on it, the formation's turn-rate limit) is raised to that
+        minimum, as ArduPilot flies the tightest circle it can, and ``note`` says so; a
+        radius given for "here" must fit inside the geofence round where the aircraft is.
+        An altitude (``shape.altitude``, above home when ``shape.relative``) must be in the
+        mission altitude range and between the fence's floor and ceiling."""
+        from supervisor.gcs.commands import LoiterPlan as Plan  # pymavlink: only with [gcs]
+
         frame = self._frame_ready()
-        if frame is None or self.geofence is None:
-            return "no geofence to check a loiter centre against: send 0 or NaN for here"
-        e, n, _ = frame.to_enu(lat_deg, lon_deg, frame.alt0_m)
-        x, y = float(e), float(n)
-        r = self._flown_loiter_radius(self._loiter_spec()[0])
-        margin = self.geofence.distance_to_boundary(x, y)
-        if margin < r:
-            where = "outside the geofence" if margin < 0 else \
-                f"{margin:.0f} m inside the geofence, less than the loiter radius {r:.0f} m"
-            return f"loiter centre {lat_deg:.7f}, {lon_deg:.7f} is {where}"
-        return x, y
+        default_r, _ = self._loiter_spec()
+        radius = shape.radius if shape is not None else None
+        note = ""
+        if radius is not None:
+            minimum, whose = self._loiter_minimum()
+            if radius < minimum:
+                note = (f"loiter: radius {radius:.0f} m raised to {minimum:.0f} m, "
+                        f"the {whose} minimum")
+                radius = minimum
+        altitude = None
+        if shape is not None and shape.altitude is not None:
+            home = self.route_home()
+            if shape.relative and home is None:
+                return "no home known yet for an altitude above home"
+            altitude = shape.altitude + (home.alt_m if shape.relative and home else 0.0)
+            if not ALT_RANGE_M[0] <= altitude <= ALT_RANGE_M[1]:
+                return (f"altitude {altitude:.0f} m AMSL is out of range "
+                        f"[{ALT_RANGE_M[0]:g}, {ALT_RANGE_M[1]:g}]")
+            fence = self.geofence
+            why = fence.altitude_violation(altitude) if fence is not None else None
+            if why is not None and fence is not None:
+                limit = fence.floor_m if why == "below floor" else fence.ceiling_m
+                return (f"altitude {altitude:.0f} m AMSL is {why} of the geofence "
+                        f"({limit:.0f} m)")
+        flown = self._flown_loiter_radius(radius if radius is not None else default_r)
+        xy: tuple[float, float] | None = None
+        if center is not None:
+            lat_deg, lon_deg = center
+            if not (math.isfinite(lat_deg) and math.isfinite(lon_deg)):
+                return f"loiter centre ({lat_deg!r}, {lon_deg!r}) is not finite"
+            if frame is None or self.geofence is None:
+                return "no geofence to check a loiter centre against: send 0 or NaN for here"
+            e, n, _ = frame.to_enu(lat_deg, lon_deg, frame.alt0_m)
+            xy = (float(e), float(n))
+            margin = self.geofence.distance_to_boundary(*xy)
+            if margin < flown:
+                where = "outside the geofence" if margin < 0 else \
+                    f"{margin:.0f} m inside the geofence, less than the loiter radius " \
+                    f"{flown:.0f} m"
+                return f"loiter centre {lat_deg:.7f}, {lon_deg:.7f} is {where}"
+        elif radius is not None and self.geofence is not None:
+            own = self.state.own
+            if own is not None:
+                margin = self.geofence.distance_to_boundary(own.local.x, own.local.y)
+                if margin < flown:
+                    return (f"a {flown:.0f} m circle here leaves the geofence (the aircraft "
+                            f"is {margin:.0f} m inside it)")
+        return Plan(xy, radius, shape.direction if shape is not None else None,
+                          altitude, note)
+
+    def loiter_center(self, lat_deg: float, lon_deg: float) -> tuple[float, float] | str:
+        """A ground station's loiter centre in local metres (the default radius), or why it
+        is refused (:meth:`loiter_plan`)."""
+        plan = self.loiter_plan((lat_deg, lon_deg), None)
+        if isinstance(plan, str):
+            return plan
+        assert plan.center is not None
+        return plan.center
+
+    def _loiter_minimum(self) -> tuple[float, str]:
+        """The tightest loiter radius (m) this aircraft may fly at cruise speed, and whose
+        limit it is: the airframe's safe turn
+        (:func:`supervisor.navigation.guidance.loiter_radius`), or, for a formation leader,
+        the formation's turn-rate limit if that is wider (its followers keep formation on
+        it: ``supervisor.formation.turns``)."""
+        lim = self.config.limits
+        v = clamp_speed(lim.cruise_speed, lim)
+        airframe = loiter_radius(0.0, v, lim)
+        rate = self._turn_limit
+        if self.role == "leader" and rate is not None and rate > 0.0 and v / rate > airframe:
+            return v / rate, "formation's"
+        return airframe, "airframe's"
 
     def _formation_for(self, leader_id: int) -> FormationSpec | None:
         """The plan's formation re-formed around ``leader_id``: the plan itself for its own
@@ -893,6 +975,9 @@ class Supervisor:
             self._failsafe_alt = self._home_target = self._loiter_center = None
             _, cx, cy, alt = self._op_loiter
             radius, direction = self._loiter_spec()
+            given_r, given_dir = self._op_loiter_shape
+            radius = given_r if given_r is not None else radius
+            direction = given_dir if given_dir is not None else direction
             return cmdlib.from_proposal(loiter(own, (cx, cy), radius, direction, alt,
                                                lim.cruise_speed, lim,
                                                reason="operator: loiter here"))

@@ -10,9 +10,11 @@ refused with the reason and counted.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +27,14 @@ from test_gcs import AIRCRAFT, Ground, acks, statustexts
 
 from supervisor.formation.spec import FormationSpec
 from supervisor.gcs import keys
-from supervisor.gcs.commands import CMD_RESUME, MODE_LOITER, map_loiter, map_mode
+from supervisor.gcs.commands import (
+    CMD_RESUME,
+    MODE_LOITER,
+    LoiterShape,
+    map_loiter,
+    map_loiter_message,
+    map_mode,
+)
 from supervisor.geodesy import LocalFrame
 from supervisor.model import Module
 from supervisor.navigation.mission import parse_mission
@@ -276,5 +285,149 @@ def test_set_mode_loiter_and_the_can_command_take_the_same_path(v3: FormationSpe
         flight.run(0.5)
         assert sup._op_loiter is None and sup.last is not None
         assert sup.last.module is Module.FORMATION
+    finally:
+        rig.close()
+
+
+# ================================================= radius, direction, altitude (param3, 7)
+def test_param3_is_the_radius_negative_counter_clockwise_and_param7_the_altitude() -> None:
+    m = map_loiter(math.nan, math.nan, -150.0, 80.0)
+    assert (m.command, m.center, m.shape) == ("loiter-here", None,
+                                              LoiterShape(150.0, -1, 80.0, True))
+    assert map_loiter(0.0, 0.0, 0.0, 0.0).shape is None  # the defaults, as before
+    assert map_loiter(0.0, 0.0, 200.0).shape == LoiterShape(200.0, 1, None, True)
+
+
+@pytest.mark.parametrize(("radius", "altitude", "why"), [
+    (math.inf, 0.0, "radius inf"), (-6000.0, 0.0, "up to 5000"),
+    (100.0, math.inf, "altitude inf"), (100.0, -math.inf, "not finite"),
+])
+def test_a_bad_radius_or_altitude_is_denied(radius: float, altitude: float,
+                                            why: str) -> None:
+    m = map_loiter(math.nan, math.nan, radius, altitude)
+    assert m.command is None and m.result == mav.MAV_RESULT_DENIED and why in m.reason
+
+
+def test_command_int_altitude_is_in_its_frame() -> None:
+    def cmd(frame: int, z: float) -> Any:
+        return mav.MAVLink_command_int_message(SYSTEM, 1, frame, LOITER, 0, 0, 0, 0, -90.0,
+                                               0, 0, 0, z)
+
+    amsl = map_loiter_message("COMMAND_INT", cmd(mav.MAV_FRAME_GLOBAL_INT, 450.0))
+    assert amsl.shape == LoiterShape(90.0, -1, 450.0, False)
+    rel = map_loiter_message("COMMAND_INT", cmd(mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 50.0))
+    assert rel.shape == LoiterShape(90.0, -1, 50.0, True)
+    terrain = map_loiter_message("COMMAND_INT", cmd(mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT, 50))
+    assert terrain.command is None and "AMSL" in terrain.reason
+
+
+def floored_mission() -> Mission:
+    m = fenced_mission()
+    assert m.geofence is not None
+    return replace(m, geofence=replace(m.geofence, floor_m=250.0, ceiling_m=600.0))
+
+
+def loiter_shaped(g: Ground, radius: float, altitude: float = 0.0) -> None:
+    g.conn.mav.command_long_send(SYSTEM, 1, LOITER, 0, 0, 0, radius, 0, math.nan, math.nan,
+                                 altitude)
+
+
+def test_a_loiter_here_with_radius_direction_and_altitude_is_flown_so(
+        v3: FormationSpec, ground: Ground) -> None:
+    """param3 -150 (counter-clockwise, 150 m), param7 80 m above home: the aircraft circles
+    where it was, counter-clockwise, about 150 m out, commanded at home + 80 m."""
+    rig = make_rig(v3, ground.port, None, floored_mission())
+    try:
+        flight = in_formation_flight(rig, follow_commands=True)
+        flight.run(0.6)
+        ground.drain()
+        loiter_shaped(ground, -150.0, 80.0)
+        until_decided(flight, "loiter_here")
+        sup = rig.sup
+        assert sup is not None and sup._op_loiter is not None
+        assert acks(ground.drain()) == [(LOITER, mav.MAV_RESULT_ACCEPTED)]
+        _, cx, cy, alt = sup._op_loiter
+        assert alt == HOME[2] + 80.0 and sup._op_loiter_shape == (150.0, -1)
+        angles: list[float] = []
+        dists: list[float] = []
+        for _ in range(600):  # 60 s: more than a lap at 20 m/s
+            flight.step()
+            assert sup.last is not None
+            if sup.last.decision.action == "loiter_here":
+                assert sup.last.command.altitude == pytest.approx(HOME[2] + 80.0)
+            angles.append(math.atan2(flight.own.y - cy, flight.own.x - cx))
+            dists.append(math.hypot(flight.own.x - cx, flight.own.y - cy))
+        turned = sum(math.remainder(b - a, math.tau)
+                     for a, b in itertools.pairwise(angles[200:]))
+        assert turned > math.pi  # counter-clockwise: the angle from east grows
+        assert 120.0 < sum(dists[300:]) / 300 < 180.0
+    finally:
+        rig.close()
+
+
+def test_a_radius_tighter_than_the_airframe_flies_is_raised_and_said(
+        v3: FormationSpec, ground: Ground) -> None:
+    rig = make_rig(v3, ground.port, None, floored_mission())
+    try:
+        flight = in_formation_flight(rig)
+        flight.run(0.6)
+        ground.drain()
+        loiter_shaped(ground, 10.0)
+        until_decided(flight, "loiter_here")
+        flight.run(0.3)
+        got = ground.drain()
+        sup = rig.sup
+        assert sup is not None
+        minimum, whose = sup._loiter_minimum()
+        assert whose == "airframe's" and minimum > 10.0
+        assert acks(got) == [(LOITER, mav.MAV_RESULT_ACCEPTED)]
+        assert sup._op_loiter_shape == (minimum, 1)
+        assert f"loiter: radius 10 m raised to {minimum:.0f} m, the airframe's minimum" in \
+            statustexts(got), statustexts(got)
+    finally:
+        rig.close()
+
+
+def test_a_formation_leader_may_not_loiter_tighter_than_its_followers_can_follow(
+        v3: FormationSpec) -> None:
+    rig = Rig(aircraft_id=0, formation=v3, mission=floored_mission(), extra={
+        "gcs": {"enabled": True, "url": "udpout:127.0.0.1:9"}})
+    try:
+        sup = rig.sup
+        assert sup is not None and sup.role == "leader" and sup._turn_limit is not None
+        minimum, whose = sup._loiter_minimum()
+        v = sup.config.limits.cruise_speed
+        assert whose == "formation's" and minimum == pytest.approx(v / sup._turn_limit)
+        plan = sup.loiter_plan(None, LoiterShape(50.0, -1, None))
+        assert not isinstance(plan, str)
+        assert plan.radius == pytest.approx(minimum) and plan.direction == -1
+        assert "the formation's minimum" in plan.note
+        wide = sup.loiter_plan(None, LoiterShape(minimum + 100.0, 1, None))
+        assert not isinstance(wide, str) and wide.radius == minimum + 100.0 and not wide.note
+    finally:
+        rig.close()
+
+
+@pytest.mark.parametrize(("radius", "altitude", "why"), [
+    (0.0, -60.0, "240 m AMSL is below floor of the geofence (250 m)"),
+    (0.0, 400.0, "700 m AMSL is above ceiling of the geofence (600 m)"),
+    (2000.0, 0.0, "a 2000 m circle here leaves the geofence"),
+])
+def test_an_altitude_outside_the_floor_or_ceiling_or_a_circle_leaving_the_fence_is_denied(
+        v3: FormationSpec, ground: Ground, radius: float, altitude: float, why: str) -> None:
+    rig = make_rig(v3, ground.port, None, floored_mission())
+    try:
+        flight = in_formation_flight(rig)
+        flight.run(0.6)
+        ground.drain()
+        loiter_shaped(ground, radius, altitude)
+        flight.run(0.6)
+        got = ground.drain()
+        assert acks(got) == [(LOITER, mav.MAV_RESULT_DENIED)]
+        assert any(t.startswith("refused: loiter: ") and why in t for t in statustexts(got)), \
+            statustexts(got)
+        sup = rig.sup
+        assert sup is not None and sup.gcs is not None and sup._op_loiter is None
+        assert sup.gcs.counters["loiter_refused"] == 1
     finally:
         rig.close()

@@ -33,6 +33,8 @@ from supervisor import __version__
 from supervisor.gcs import telemetry as tm
 from supervisor.gcs.commands import (
     CMD_LOITER,
+    LoiterPlan,
+    LoiterShape,
     Mapped,
     command_ack,
     map_command,
@@ -87,10 +89,13 @@ BUILDERS: dict[str, Callable[[tm.Snapshot], Any]] = {
 
 
 class LoiterHost(Protocol):
-    """What a loiter centre from the ground needs of the supervisor."""
+    """What a loiter centre, radius or altitude from the ground needs of the supervisor."""
 
-    def loiter_center(self, lat_deg: float, lon_deg: float) -> tuple[float, float] | str:
-        """The centre in local metres (east, north), or why it is refused."""
+    def loiter_plan(self, center: tuple[float, float] | None,
+                    shape: LoiterShape | None) -> LoiterPlan | str:
+        """The loiter round ``center`` (latitude, longitude; None: here) shaped ``shape``
+        as it will be flown (local metres, the radius raised to the minimum), or why it is
+        refused."""
 
 
 def _whole_or(value: float, default: int) -> int:
@@ -225,16 +230,21 @@ class GroundStation:
         return None
 
     def _loiter_here(self, kind: str, msg: Any) -> Mapped:
-        """MAV_CMD_NAV_LOITER_UNLIM: "here", or a given centre the supervisor finds inside
-        the geofence (converted to local metres); refusals counted as ``loiter_refused``."""
+        """MAV_CMD_NAV_LOITER_UNLIM: "here", or a given centre, radius, direction or
+        altitude the supervisor checks (the centre's circle inside the geofence, the radius
+        raised to what the airframe and the formation fly, the altitude between the fence's
+        floor and ceiling); refusals counted as ``loiter_refused``."""
         m = map_loiter_message(kind, msg)
-        if m.command is not None and m.center is not None:
-            found = (self._loiter.loiter_center(*m.center) if self._loiter is not None
-                     else "no supervisor to check a loiter centre: send 0 or NaN for here")
+        if m.command is not None and (m.center is not None or m.shape is not None):
+            found = (self._loiter.loiter_plan(m.center, m.shape) if self._loiter is not None
+                     else "no supervisor to check a loiter centre, radius or altitude: send "
+                          "0 or NaN for here and the defaults")
             if isinstance(found, str):
                 m = Mapped(None, 0, mav.MAV_RESULT_DENIED, f"loiter: {found}")
             else:
-                m = Mapped(m.command, 0, m.result, center=found)
+                m = Mapped(m.command, 0, m.result, found.note, center=found.center,
+                           shape=m.shape and LoiterShape(found.radius, found.direction,
+                                                         found.altitude, relative=False))
         if m.command is None:
             self.counters["loiter_refused"] += 1
         return m
@@ -284,10 +294,14 @@ class GroundStation:
             return None
         self.counters["commands"] += 1
         self._seq = (self._seq + 1) % 65536
-        log.info("ground link: %s (%d) from system %d", m.command, m.argument,
-                 msg.get_srcSystem())
+        log.info("ground link: %s (%d) from system %d%s", m.command, m.argument,
+                 msg.get_srcSystem(), f": {m.reason}" if m.reason else "")
+        if m.reason:  # accepted, with something changed (a loiter radius raised)
+            self._text(mav.MAV_SEVERITY_INFO, m.reason)
+        shape = ((m.shape.radius, m.shape.direction, m.shape.altitude)
+                 if m.shape is not None else None)
         return OperatorCommand(seq=self._seq, command=m.command, argument=m.argument,
-                               center=m.center)
+                               center=m.center, shape=shape)
 
     def _read_params(self, msg: Any, kind: str, now: float) -> None:
         """PARAM_REQUEST_LIST: every PARAM_VALUE; PARAM_REQUEST_READ: the one asked for."""

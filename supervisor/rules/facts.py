@@ -320,6 +320,9 @@ class OperatorCommand:
     command: str
     argument: int | float | None = None
     center: tuple[float, float] | None = None
+    #: for the host only too: a ground station's loiter radius (m), direction (+1
+    #: clockwise) and altitude (m AMSL), each None for the default (already checked)
+    shape: tuple[float | None, int | None, float | None] | None = None
 
 
 @dataclass(frozen=True, slots=True)
