@@ -6,7 +6,8 @@ The mapping (``docs/ground-station.md``); anything else is answered ``UNSUPPORTE
 =================================  ===========================================
 MAV_CMD_NAV_RETURN_TO_LAUNCH (20)  ``return-home``
 MAV_CMD_NAV_LOITER_UNLIM (17)      ``loiter-here``; param5/6 (COMMAND_INT: x/y) the centre,
-                                   0 or NaN (both): where the aircraft is
+                                   0 or NaN (both): where the aircraft is; param3 the
+                                   radius (< 0: counter-clockwise), param7 (z) the altitude
 MAV_CMD_USER_1 (31010)             param1 = 1: ``agent-on``; 0: ``agent-off``
 MAV_CMD_USER_2 (31011)             ``resume`` (clear a latched return home, a loiter)
 MAV_CMD_USER_3 (31012)             ``change-formation``, param1 = template index

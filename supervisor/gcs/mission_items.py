@@ -14,7 +14,12 @@ Download: each waypoint is a ``NAV_WAYPOINT`` in ``MAV_FRAME_GLOBAL`` (altitude 
 ``param2`` its own acceptance radius (0: the mission's), preceded by ``DO_CHANGE_SPEED``
 where its speed differs from the previous; the last is ``NAV_LAND`` for ``end = "land"``,
 followed by ``NAV_RETURN_TO_LAUNCH`` for ``end = "return_home"``. Downloaded and uploaded
-again, a route without a loop comes back the same. Pure functions.
+again, a route without a loop comes back the same.
+
+The fence and rally lists (mission types FENCE and RALLY): :func:`fence_items` /
+:func:`fence_from_items` (one inclusion polygon, or a circle made a 72-gon, checked against
+home and the route, floor and ceiling kept) and :func:`rally_items` /
+:func:`rally_from_items` (inside the fence, above home). Pure functions.
 """
 
 from __future__ import annotations
