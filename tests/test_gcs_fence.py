@@ -98,6 +98,8 @@ def test_a_circle_fence_becomes_the_72_gon_of_a_plan_and_floor_and_ceiling_are_k
      "5002 not supported"),
     ([fence_item(0, LAT, LON, 0, command=mi.FENCE_RETURN)], "5000 not supported"),
     ([], "no fence items"),
+    ([fence_item(0, LAT, LON, 1e9, command=mi.FENCE_CIRCLE)], "radius 1e\\+09 m is not in"),
+    ([fence_item(0, LAT, LON, math.nan, command=mi.FENCE_CIRCLE)], "radius nan m"),
 ])
 def test_a_bad_fence_is_refused_with_the_reason(msgs: list[Any], why: str) -> None:
     with pytest.raises(MissionFileError, match=why) as exc:
@@ -199,6 +201,9 @@ def test_fence_and_rally_round_trip_signed_only_checked_and_kept_across_a_restar
             5100, round(LAT * 1e7), round(LON * 1e7), 0.0)
         old_fence = sup.geofence
         assert old_fence is not None
+        # more vertices than the check may take in one tick: NO_SPACE at the count
+        assert typed_upload(g, target, [fence_item(0, LAT, LON, 101)] * 101, FENCE,
+                            step) == mav.MAV_MISSION_NO_SPACE
         # unsigned: DENIED at once, counted
         (addr,) = g.conn.clients
         stranger.conn.port.sendto(stranger.conn.mav.mission_count_encode(

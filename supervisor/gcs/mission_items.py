@@ -63,6 +63,11 @@ FENCE_VERTEX_EXCLUSION = mav.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION  # 5002
 FENCE_CIRCLE = mav.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION  # 5003
 FENCE_CIRCLE_EXCLUSION = mav.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION  # 5004
 RALLY_POINT = mav.MAV_CMD_NAV_RALLY_POINT  # 5100
+#: Fence items one upload may have at most: the polygon check is O(n^2), all in the tick of
+#: the last item (100 vertices about 65 ms here, 72, a QGroundControl circle, 35 ms).
+MAX_FENCE_ITEMS = 100
+#: A circle fence's radius may be at most this (m): the mission's range from home.
+MAX_FENCE_RADIUS_M = 100_000.0
 #: Commands whose x/y are a position (checked as each item arrives).
 POSITIONED = frozenset({NAV_WAYPOINT, NAV_LAND, FENCE_RETURN, FENCE_VERTEX,
                         FENCE_VERTEX_EXCLUSION, FENCE_CIRCLE, FENCE_CIRCLE_EXCLUSION,
@@ -248,8 +253,9 @@ def fence_spec(items: list[Item], current: Mission) -> GeofenceSpec:
         problems.append("more than one inclusion fence (only one is supported)")
     elif circles:
         c = circles[0]
-        if not (math.isfinite(c.params[0]) and c.params[0] > 0.0):
-            problems.append(f"item {c.seq}: circle radius {c.params[0]:g} is not positive")
+        if not (math.isfinite(c.params[0]) and 0.0 < c.params[0] <= MAX_FENCE_RADIUS_M):
+            problems.append(f"item {c.seq}: circle radius {c.params[0]:g} m is not in "
+                            f"(0, {MAX_FENCE_RADIUS_M:g}]")
         else:
             polygon = _circle(c.lat_deg, c.lon_deg, c.params[0])
     elif vertices:

@@ -214,9 +214,9 @@ class MissionProtocol:
         if refused is not None:
             self._refuse(src, mtype, mav.MAV_MISSION_DENIED, f"{what} upload refused: {refused}",
                          now)
-        elif count > mi.MAX_ITEMS:
+        elif count > (most := mi.MAX_FENCE_ITEMS if mtype == FENCE else mi.MAX_ITEMS):
             self._refuse(src, mtype, mav.MAV_MISSION_NO_SPACE,
-                         f"{what} of {count} items refused: at most {mi.MAX_ITEMS}", now)
+                         f"{what} of {count} items refused: at most {most}", now)
         elif count == 0 and mtype == RALLY:
             self._clear(src, mtype, now)  # QGroundControl sends no rally points as a count of 0
         elif count == 0:
