@@ -430,11 +430,14 @@ class Bench:
     (``udpout:127.0.0.1:14550``): every supervisor streams to it as its own MAVLink system
     (``aircraft id + 1``) and takes its commands, and ``run`` is paced to real time so a
     ground station watches the flight live (``pace`` False: as fast as it goes, for tests).
+    ``state_dir``: each supervisor's state directory is ``state_dir/aircraftN`` (made if
+    missing), where it keeps what is uploaded from the ground and takes it back at the next
+    bench run, as a restarted supervisor does (``supervisor.gcs.route_store``).
     """
 
     def __init__(self, scenario: Scenario, *, algorithm: str | None = None,
                  log_dir: Path | None = None, gcs: str | None = None,
-                 pace: bool | None = None) -> None:
+                 pace: bool | None = None, state_dir: Path | None = None) -> None:
         self.sc = scenario
         self.gcs_url = gcs
         self.pace = gcs is not None if pace is None else pace
@@ -495,6 +498,10 @@ class Bench:
                 sio = self._io(channel)
                 self.sup_io[i] = sio
                 cfg = supervisor_config(scenario, d.name, i, channel, self.algorithm)
+                if state_dir is not None:
+                    own_dir = state_dir / f"aircraft{i}"
+                    own_dir.mkdir(parents=True, exist_ok=True)
+                    cfg = replace(cfg, state_dir=own_dir)
                 sup = Supervisor(cfg, sio, formation=self.formation, mission=self.mission,
                                  gcs=self._ground_station(i, cfg.loop_hz))
                 self._closers.append(sup.shutdown)

@@ -194,7 +194,7 @@ class Supervisor:
         self._mission_identity = ""
         #: the parts of the mission uploaded from the ground (route, fence, rally)
         self._uploaded: frozenset[str] = frozenset()
-        if config.gcs.enabled and config.state_dir is not None:
+        if (config.gcs.enabled or gcs is not None) and config.state_dir is not None:
             self._restore_route(config, from_file=mission is None)
         # each frame at its own rate, scheduled from its previous target (supervisor.periodic)
         self._heartbeat = Periodic(1.0 / config.heartbeat_hz)

@@ -235,3 +235,42 @@ def test_without_a_state_directory_the_upload_says_it_is_not_kept(
     finally:
         r.close()
         g.close()
+
+
+def test_the_bench_keeps_an_upload_in_its_state_directory_for_the_next_run(
+        tmp_path: Path) -> None:
+    """``hil-bench fly --gcs URL --state-dir DIR``: a route uploaded to the bench's leader
+    is flown by the leader of the next run on the same directory (a restart), and only by
+    it."""
+    from hil.bench import Bench
+    from hil.scenario import load_scenario
+
+    sc = load_scenario("v3").with_(fdm="pointmass", duration_s=30.0)
+    g = Ground()
+    try:
+        with Bench(sc, gcs=f"udpout:127.0.0.1:{g.port}", pace=False,
+                   state_dir=tmp_path) as bench:
+            k = 0
+            samples: list[Any] = []
+
+            def step() -> None:
+                nonlocal k
+                bench.step(k, samples)
+                k += 1
+
+            for _ in range(10):
+                step()
+            leader = bench.leader_id
+            route = [item(0, sc.lat + 0.004, sc.lon + 0.004, 100.0),
+                     item(1, sc.lat + 0.008, sc.lon + 0.002, 120.0)]
+            assert upload(g, leader + 1, route, step)[0] == mav.MAV_MISSION_ACCEPTED
+            flown = bench.supervisors[leader].mission
+            assert flown is not None
+        assert (tmp_path / f"aircraft{leader}" / rs.FILE_NAME).is_file()
+        with Bench(sc, gcs=f"udpout:127.0.0.1:{g.port}", pace=False,
+                   state_dir=tmp_path) as again:
+            sup = again.supervisors[leader]
+            assert sup.mission is not None and sup.mission.waypoints == flown.waypoints
+            assert all(s.mission is None for i, s in again.supervisors.items() if i != leader)
+    finally:
+        g.close()

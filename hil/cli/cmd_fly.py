@@ -59,6 +59,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="inprocess: stream every aircraft to a MAVLink ground station "
                         "(udpout:127.0.0.1:14550 for QGroundControl; system id = aircraft "
                         "id + 1), paced to real time (docs/ground-station.md)")
+    p.add_argument("--state-dir", metavar="DIR",
+                   help="inprocess: each supervisor's state directory is DIR/aircraftN: "
+                        "what the ground uploads is kept there and flown again by the next "
+                        "run, as after a restart (default: none, uploads are not kept)")
     p.set_defaults(func=run)
 
 
@@ -76,7 +80,8 @@ def progress_bar(label: str) -> object:
 def fly(scenario: str, out: Path, *, algorithm: str | None = None, fdm: str | None = None,
         duration: float | None = None, plots: bool = True, quiet: bool = False,
         mode: str = "inprocess", channel_prefix: str = "vcan", channel_offset: int = 0,
-        gcs: str | None = None, intent: str | None = None) -> dict[str, Any]:
+        gcs: str | None = None, intent: str | None = None,
+        state_dir: Path | None = None) -> dict[str, Any]:
     """Fly and write everything; returns the metrics (``realtime`` mode adds a ``realtime``
     section: late and skipped steps, supervisor process health)."""
     from hil.scenario import load_scenario
@@ -92,21 +97,23 @@ def fly(scenario: str, out: Path, *, algorithm: str | None = None, fdm: str | No
     if changes:
         sc = sc.with_(**changes)
     return fly_scenario(sc, out, algorithm=algorithm, plots=plots, quiet=quiet, mode=mode,
-                        channel_prefix=channel_prefix, channel_offset=channel_offset, gcs=gcs)
+                        channel_prefix=channel_prefix, channel_offset=channel_offset, gcs=gcs,
+                        state_dir=state_dir)
 
 
 def fly_scenario(sc: Scenario, out: Path, *, algorithm: str | None = None,
                  plots: bool = True, quiet: bool = False, mode: str = "inprocess",
                  channel_prefix: str = "vcan", channel_offset: int = 0,
-                 gcs: str | None = None) -> dict[str, Any]:
+                 gcs: str | None = None, state_dir: Path | None = None) -> dict[str, Any]:
     """:func:`fly` for a scenario already loaded (and perhaps changed: ``hil.sweep``)."""
     from hil.bench import Bench, BenchResult
 
     if mode not in MODES:
         raise ValueError(f"mode {mode!r} is not one of {', '.join(MODES)}")
-    if gcs is not None and mode != "inprocess":
-        raise ConfigError("the bench's ground link is in-process only for now (realtime: "
-                          "set [gcs] in each supervisor's config)", "--gcs")
+    if (gcs is not None or state_dir is not None) and mode != "inprocess":
+        raise ConfigError("the bench's ground link and state directory are in-process only "
+                          "for now (realtime: set [gcs] and [state] in each supervisor's "
+                          "config)", "--gcs" if gcs is not None else "--state-dir")
     algo = algorithm or sc.algorithm
     show = None if quiet else progress_bar(f"{sc.name} ({algo}, {mode})")
     res: BenchResult
@@ -118,7 +125,7 @@ def fly_scenario(sc: Scenario, out: Path, *, algorithm: str | None = None,
             res = rt.run(show)  # type: ignore[arg-type]
         metrics = realtime_metrics(res)
     else:
-        with Bench(sc, algorithm=algo, log_dir=out, gcs=gcs) as bench:
+        with Bench(sc, algorithm=algo, log_dir=out, gcs=gcs, state_dir=state_dir) as bench:
             res = bench.run(show)  # type: ignore[arg-type]
         metrics = compute_metrics(res)
     write_outputs(res, metrics, out)
@@ -139,7 +146,8 @@ def run(args: argparse.Namespace) -> int:
     metrics = fly(args.scenario, out, algorithm=args.algorithm, fdm=args.fdm,
                   duration=args.duration, plots=not args.no_plots, mode=args.mode,
                   channel_prefix=args.channel_prefix, channel_offset=args.channel_offset,
-                  gcs=args.gcs, intent=args.intent)
+                  gcs=args.gcs, intent=args.intent,
+                  state_dir=Path(args.state_dir) if args.state_dir else None)
     print(summary_table(metrics))
     if "realtime" in metrics:
         print(realtime_summary(metrics["realtime"]))
