@@ -25,7 +25,7 @@ from supervisor.formation.spec import FormationSpec
 from supervisor.gcs import keys
 from supervisor.gcs import mission_items as mi
 from supervisor.gcs import route_store as rs
-from supervisor.navigation.plan import MissionFileError
+from supervisor.navigation.plan import Home, MissionFileError
 
 LAT, LON, ALT = HOME
 FENCE, RALLY = mav.MAV_MISSION_TYPE_FENCE, mav.MAV_MISSION_TYPE_RALLY
@@ -73,6 +73,12 @@ def test_the_fence_and_rally_points_download_as_their_items() -> None:
     assert mi.rally_from_items(mi.rally_items(rallied, rallied.home), rallied,
                                rallied.home) == rallied.rally_points
     assert mi.rally_from_items([home], FENCED, FENCED.home) == ()
+    # home as MISSION_ITEM_INT carries it (degE7): still "no rally points"
+    odd = replace(FENCED, home=Home(44.430012345678, 26.100098765432, 90.0))
+    (wire,) = mi.rally_items(odd, odd.home)
+    sent = mi.item_from_message(mi.item_message(wire, 255, 190, mission_type=RALLY))
+    assert sent.lat_deg != odd.home.lat_deg
+    assert mi.rally_from_items([sent], odd, odd.home) == ()
 
 
 def test_a_circle_fence_becomes_the_72_gon_of_a_plan_and_floor_and_ceiling_are_kept() -> None:

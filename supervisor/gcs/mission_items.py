@@ -309,7 +309,8 @@ def rally_from_items(items: list[Item], current: Mission,
     :class:`MissionFileError` with every problem, each ``rally upload: item 2: why``."""
     relative = {mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
     if (len(items) == 1 and items[0].frame in relative and items[0].z == 0.0
-            and (items[0].lat_deg, items[0].lon_deg) == (home.lat_deg, home.lon_deg)):
+            and abs(items[0].lat_deg - home.lat_deg) <= 1.5e-7  # degE7 rounding: 1 cm
+            and abs(items[0].lon_deg - home.lon_deg) <= 1.5e-7):
         return ()
     problems: list[str] = []
     fence = (Geofence.from_latlon(current.geofence.polygon, current.frame(),
