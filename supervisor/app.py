@@ -1132,9 +1132,14 @@ class Supervisor:
         if self._route_turning and (leg is None or abs(wrap_pi(leg - paced)) <= TURN_EPS):
             self._route_turning = False  # rolled out on the leg
         speed = target[1] if target[1] is not None else own.ground_speed
+        turn_end = None
+        if self._route_turning and leg is not None:
+            d = wrap_pi(leg - paced)
+            turn_end = self.route.turn_end_course(own, self._route_rate,
+                                                  math.copysign(1.0, d) if d else 0.0)
         return route_intent(own, target[0], paced, speed, self._turn_limit,
                             leg_course=leg, cross_track=self._route_xtrack,
-                            in_turn=self._route_turning,
+                            in_turn=self._route_turning, turn_end=turn_end,
                             upcoming=self.route.upcoming_turn(own, self._route_rate),
                             wind=wind, limits=self.config.limits)
 

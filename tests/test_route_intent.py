@@ -213,3 +213,41 @@ def test_the_leader_paces_its_turns_for_the_speed_it_flies(tmp_path: Path) -> No
         assert at_route is not None and at_cruise is not None
         assert abs(at_route - at_cruise) > math.radians(0.5)  # the test can tell them apart
         assert lead._turn_limit == pytest.approx(at_route)
+
+
+def _u_turn_route() -> RouteFollower:
+    """East 1000 m, then a half circle of radius 150 m left (north) in 4 chords, then west:
+    the survey planner's U-turn."""
+    r, cx, cy = 150.0, 1000.0, 150.0
+    arc = [(cx + r * math.sin(math.pi * k / 4), cy - r * math.cos(math.pi * k / 4))
+           for k in range(1, 4)]
+    return RouteFollower(_mission([(1000.0, 0.0), *arc, (1000.0, 300.0), (0.0, 300.0)]))
+
+
+def test_a_u_turn_through_chords_is_announced_to_its_end() -> None:
+    route = _u_turn_route()
+    route.update(_at(0.0, 0.0), 0.0)
+    nxt = route.upcoming_turn(_at(500.0, 0.0), RATE)
+    assert nxt is not None
+    # the turn at the lane's end goes on through the arc's chords onto the way back west
+    assert abs(math.remainder(nxt[1] - 1.5 * math.pi, math.tau)) < 0.05
+    # a route whose next leg is long enough to fly straight: that leg's course
+    plain = RouteFollower(_mission([(1000.0, 0.0), (1000.0, 1000.0), (0.0, 1000.0)]))
+    plain.update(_at(0.0, 0.0), 0.0)
+    nxt = plain.upcoming_turn(_at(500.0, 0.0), RATE)
+    assert nxt is not None and abs(math.remainder(nxt[1] - NORTH, math.tau)) < 0.01
+    # and an S-bend (the next turn the other way) is not run together
+    s_bend = RouteFollower(_mission([(1000.0, 0.0), (1040.0, 40.0), (1080.0, 0.0),
+                                     (2000.0, 0.0)]))
+    s_bend.update(_at(0.0, 0.0), 0.0)
+    nxt = s_bend.upcoming_turn(_at(500.0, 0.0), RATE)
+    assert nxt is not None and abs(math.remainder(nxt[1] - math.radians(45.0), math.tau)) < 0.05
+
+
+def test_the_turn_under_way_through_chords_ends_on_the_way_back() -> None:
+    route = _u_turn_route()
+    route.update(_at(0.0, 0.0), 0.0)
+    route.update(_at(990.0, 5.0, EAST, t=50.0), 50.0, turn_rate=RATE)  # onto the 1st chord
+    assert route.active_index == 1
+    end = route.turn_end_course(_at(990.0, 5.0, EAST, t=50.0), RATE, -1.0)
+    assert end is not None and abs(math.remainder(end - 1.5 * math.pi, math.tau)) < 0.05

@@ -192,6 +192,7 @@ class RouteFollower:
         self._index = index
         self._prev: tuple[float, float] | None = None
         self._done = False
+        self._switch_lead = 0.0  # m before the last waypoint passed that it switched
 
     @property
     def active_index(self) -> int:
@@ -285,9 +286,12 @@ class RouteFollower:
             dist = math.hypot(bx - s.x, by - s.y)
             leg = math.hypot(bx - ax, by - ay)
             along = ((s.x - ax) * (bx - ax) + (s.y - ay) * (by - ay)) / leg if leg > 1e-6 else 0
-            if dist <= self.switch_distance(s, turn_rate):
+            sd = self.switch_distance(s, turn_rate)
+            if dist <= sd:
+                self._switch_lead = sd
                 self._advance(dist, "acceptance radius", now)
             elif leg > 1e-6 and along >= leg:
+                self._switch_lead = 0.0
                 self._advance(dist, "passed", now)
             else:
                 break
@@ -319,7 +323,9 @@ class RouteFollower:
     def upcoming_turn(self, own: LocalState, turn_rate: float | None = None
                       ) -> tuple[float, float] | None:
         """The next waypoint switch seen from ``own``: (distance to go before it, m; the
-        ground course of the leg after it, rad), or None at the end of a route that does
+        ground course its turn ends on, rad: the leg after it, or the end of the chain of
+        legs too short to fly straight that it turns through, :meth:`arc_end_course`), or
+        None at the end of a route that does
         not loop (what follows is a loiter or a return home, not a leg). The switch comes
         at :meth:`switch_distance` (``turn_rate`` as in :meth:`update`), so the turn onto
         the next leg starts there."""
@@ -334,7 +340,78 @@ class RouteFollower:
         if math.hypot(cx - bx, cy - by) < 1.0:
             return None
         dist = math.hypot(bx - own.x, by - own.y) - self.switch_distance(own, turn_rate)
-        return max(dist, 0.0), wrap_2pi(math.atan2(cx - bx, cy - by))
+        lead = self.switch_distance(own, turn_rate)
+        first = math.remainder(math.atan2(cx - bx, cy - by) - self._leg_course_raw(),
+                               2.0 * math.pi)
+        course = self.arc_end_course((bx, by), j, own.ground_speed, turn_rate, lead_in=lead,
+                                     side=math.copysign(1.0, first) if first else 0.0)
+        return max(dist, 0.0), course
+
+    def _leg_course_raw(self) -> float:
+        """The course (rad) of the leg flown (``atan2`` of its ends; 0 before a leg)."""
+        if self._prev is None:
+            return 0.0
+        ax, ay = self._prev
+        bx, by, _ = self.points[self._index]
+        return math.atan2(bx - ax, by - ay)
+
+    def turn_end_course(self, own: LocalState, turn_rate: float | None,
+                        side: float) -> float | None:
+        """The ground course the turn under way onto the leg flown ends on (the turn to the
+        ``side`` of the sign given: :meth:`arc_end_course` from the waypoint it switched
+        at); None before the first leg or after the route."""
+        if self._done or self._prev is None:
+            return None
+        return self.arc_end_course(self._prev, self._index, own.ground_speed, turn_rate,
+                                   lead_in=self._switch_lead, side=side)
+
+    def _lead(self, a: tuple[float, float], b: tuple[float, float],
+              c: tuple[float, float], radius: float) -> float:
+        """The fly-by lead (m) at ``b`` between legs ``a``-``b`` and ``b``-``c`` at turn
+        ``radius`` (as :meth:`switch_distance`, without its acceptance radius)."""
+        leg_in, leg_out = math.dist(a, b), math.dist(b, c)
+        if leg_in < 1.0 or leg_out < 1.0:
+            return 0.0
+        dchi = abs(math.remainder(math.atan2(c[0] - b[0], c[1] - b[1])
+                                  - math.atan2(b[0] - a[0], b[1] - a[1]), 2.0 * math.pi))
+        lead = radius * math.tan(0.5 * min(dchi, self.params.max_flyby))
+        return min(lead, 0.5 * leg_in, 0.5 * leg_out)
+
+    def arc_end_course(self, start: tuple[float, float], index: int, speed: float,
+                       turn_rate: float | None, *, lead_in: float = 0.0,
+                       side: float = 0.0) -> float:
+        """The ground course the turn onto the leg ``start`` -> waypoint ``index`` ends on.
+
+        That leg's own course, unless the leg is too short to fly straight on at all (its
+        fly-by leads, ``lead_in`` at ``start`` and the next one at ``index``, cover it) and
+        the turn at ``index`` goes the same way: then the turn goes on onto the next leg,
+        and so on, as through the chords of a survey's U-turn. Announcing only the first
+        chord's course would tell followers of a turn that ends seconds before it does.
+        """
+        a = start
+        b = (self.points[index][0], self.points[index][1])
+        course = math.atan2(b[0] - a[0], b[1] - a[1])
+        if turn_rate is None or not math.isfinite(turn_rate) or turn_rate <= 1e-6:
+            return wrap_2pi(course)
+        radius = max(speed, 1.0) / turn_rate
+        i = index
+        for _ in range(len(self.points)):
+            j = self._next_point(i)
+            if j is None or j == i:
+                break
+            c = (self.points[j][0], self.points[j][1])
+            if math.dist(b, c) < 1.0:
+                break
+            d = math.remainder(math.atan2(c[0] - b[0], c[1] - b[1]) - course, 2.0 * math.pi)
+            if abs(d) < 1e-3 or (side and math.copysign(1.0, d) != side):
+                break
+            lead_b = self._lead(a, b, c, radius)
+            if math.dist(a, b) > lead_in + lead_b + 1.0:
+                break  # the aircraft flies this leg straight for a while: the turn ends on it
+            side = math.copysign(1.0, d)
+            a, b, i, lead_in = b, c, j, lead_b
+            course = math.atan2(b[0] - a[0], b[1] - a[1])
+        return wrap_2pi(course)
 
     def _end_output(self, s: LocalState) -> NavOutput:
         last = len(self.points) - 1

@@ -42,6 +42,7 @@ def route_intent(
     upcoming: tuple[float, float] | None,
     wind: Wind | None,
     limits: AircraftLimits,
+    turn_end: float | None = None,
 ) -> Intent | None:
     """The intent at ``own``'s time of validity of a leader flying its route, or None when
     it cannot tell (nothing is sent).
@@ -52,8 +53,10 @@ def route_intent(
     rate to announce); ``speed`` its ground-speed command; ``leg_course`` the course of
     the leg it flies and ``cross_track`` its distance off it (m); ``in_turn``: it switched
     onto this leg and has not yet rolled out on it (its fly-by turn is under way, announced
-    as starting now: the receiver keeps the start it was told before); ``upcoming`` the
-    route's next switch (distance to go, next leg's course). A turn further ahead than the
+    as starting now: the receiver keeps the start it was told before) and ``turn_end`` the
+    course it ends on (default: the leg's; further on when the legs after it are too short
+    to fly straight, ``RouteFollower.turn_end_course``); ``upcoming`` the route's next
+    switch (distance to go, the course its turn ends on). A turn further ahead than the
     frame carries (``MAX_TURN_IN_S``) is not announced.
     """
     if turn_limit is None or not math.isfinite(turn_limit) or turn_limit <= 0.0:
@@ -73,7 +76,8 @@ def route_intent(
         d = wrap_pi(leg_course - paced_course)
         if abs(d) > TURN_EPS:  # the fly-by turn onto this leg, under way
             rate = math.copysign(turn_limit, d)
-            return Intent(t, rate, cmd_speed, AnnouncedTurn(t, rate, end_heading(leg_course)))
+            end = leg_course if turn_end is None or not math.isfinite(turn_end) else turn_end
+            return Intent(t, rate, cmd_speed, AnnouncedTurn(t, rate, end_heading(end)))
     if abs(cross_track) > ON_LEG_M or abs(wrap_pi(target_course - paced_course)) > TURN_EPS:
         return None  # joining the leg: nothing it can foretell
     if upcoming is None:
