@@ -33,7 +33,8 @@ BULKY = ("trajectories.csv", "can-*.log")
 
 @dataclass(frozen=True, slots=True)
 class RunTask:
-    """What a worker needs to fly one run (picklable, small)."""
+    """What a worker needs to fly one run (picklable, small). Its paths are absolute: a
+    Ray worker's working directory is not the driver's."""
 
     index: int
     name: str
@@ -114,7 +115,7 @@ def prepare(spec: CampaignSpec, out: Path, *, keep_logs: bool = False) -> list[R
     state.write_text(json.dumps(mine, indent=2) + "\n", encoding="utf-8")
     tasks = []
     for plan in plans:
-        run_dir = out / "runs" / plan.name
+        run_dir = out.resolve() / "runs" / plan.name
         run_dir.mkdir(parents=True, exist_ok=True)
         path = run_dir / SCENARIO_FILE
         comment = (f"run {plan.index} of campaign {spec.name} ({spec.source}, seed "

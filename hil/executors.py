@@ -12,12 +12,15 @@ same seeds give the same results on every backend.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
+import socket
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 from types import ModuleType, TracebackType
 from typing import Any, TypeVar
 
@@ -124,20 +127,82 @@ def import_ray() -> ModuleType:
     return ray
 
 
+#: seconds to wait for a cluster's port to accept a connection before calling it unreachable
+PROBE_TIMEOUT_S = 3.0
+#: the port of a ``ray://`` (Ray Client) address that names none
+RAY_CLIENT_PORT = 10001
+
+
+def check_address(address: str, timeout_s: float = PROBE_TIMEOUT_S) -> None:
+    """Refuse, in one line, a Ray address nothing listens on.
+
+    ``ray.init`` retries an unreachable cluster for minutes, logging as it goes, so a
+    mistyped ``--ray`` would hang the campaign before it starts; a TCP connect to the
+    cluster's port (its GCS, or its Ray Client server for ``ray://``) tells in at most
+    ``timeout_s``. ``auto`` is not probed: it connects to the cluster ``ray start`` runs on
+    this machine or starts one here."""
+    if address == "auto":
+        return
+    rest = address.removeprefix("ray://")
+    host, sep, port_text = rest.rpartition(":")
+    if not sep:
+        host, port_text = rest, str(RAY_CLIENT_PORT) if rest != address else ""
+    host = host.strip("[]")
+    try:
+        port = int(port_text)
+        if not host or not 0 < port < 65536:
+            raise ValueError
+    except ValueError:
+        raise ExecutorError(f"--ray {address}: not auto nor HOST:PORT") from None
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise ExecutorError(f"--ray {address}: cannot connect to a Ray cluster (nothing "
+                            f"answers on {host}:{port}: {reason})") from None
+
+
+def code_runtime_env() -> dict[str, Any]:
+    """The Ray runtime environment that gives every worker this driver's ``hil`` and
+    ``supervisor`` packages (uploaded to the cluster as ``py_modules``, package data
+    included), so a cluster runs the code the campaign was started with, not whatever
+    version its nodes have installed (or none). Their third-party dependencies (JSBSim,
+    clipspy, ...) must be installed on every node."""
+    import hil
+    import supervisor
+
+    return {"py_modules": [str(Path(m.__file__).resolve().parent)  # type: ignore[arg-type]
+                           for m in (hil, supervisor)],
+            "excludes": ["__pycache__", "*.pyc"]}
+
+
 class RayExecutor(Executor):
     """Batches of tasks as Ray tasks on a cluster, collected with ``ray.wait`` as they finish.
 
-    ``address``: ``auto`` (the cluster ``ray start`` runs on this machine) or ``HOST:PORT``.
-    ``batch``: tasks per Ray task (0: enough batches for four per cluster CPU, at most 16
-    runs each). At most two batches per CPU are in flight. ``ray_module`` replaces the real
-    module (tests)."""
+    ``address``: ``auto`` (the cluster ``ray start`` runs on this machine or that
+    ``RAY_ADDRESS`` names, else a Ray instance started here for the campaign) or
+    ``HOST:PORT`` (probed first: :func:`check_address`). Workers get this driver's code
+    (:func:`code_runtime_env`); run files are read and written at the driver's absolute
+    paths, so on a cluster of several machines the campaign directory must be on a
+    filesystem they share. ``batch``: tasks per Ray task (0: enough batches for four per
+    cluster CPU, at most 16 runs each). At most two batches per CPU are in flight and each
+    result is handed on as soon as its batch is done, so memory holds at most those.
+    ``ray_module`` and ``probe`` replace the real module and the address check (tests)."""
 
     name = "ray"
 
-    def __init__(self, address: str, batch: int = 0, ray_module: Any = None) -> None:
+    def __init__(self, address: str, batch: int = 0, ray_module: Any = None,
+                 probe: Callable[[str], None] = check_address,
+                 runtime_env: dict[str, Any] | None = None) -> None:
         self._ray = ray_module if ray_module is not None else import_ray()
+        probe(address)
         try:
-            self._ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+            self._ray.init(address=None if address == "auto" else address,
+                           runtime_env=code_runtime_env() if runtime_env is None
+                           else runtime_env,
+                           ignore_reinit_error=True, log_to_driver=False,
+                           logging_level=logging.WARNING)
         except Exception as exc:  # ray raises ConnectionError and others
             first = (str(exc).splitlines() or [type(exc).__name__])[0]
             raise ExecutorError(f"--ray {address}: cannot connect to a Ray cluster "
@@ -197,4 +262,4 @@ def make_executor(backend: str = "local", *, workers: int | None = None,
 
 
 __all__ = ["BACKENDS", "Executor", "LocalPoolExecutor", "RayExecutor", "SerialExecutor",
-           "import_ray", "make_executor"]
+           "check_address", "code_runtime_env", "import_ray", "make_executor"]

@@ -1,14 +1,16 @@
 """Campaigns (issue 14): reproducible sampling, bad specs, resume, raising runs, reproducers,
-and the executors (local pool, serial, and Ray's batching and collection on a fake module:
-ray is an optional extra and is not installed on the bench machine)."""
+and the executors (local pool, serial, and Ray's batching, bounds and collection on a fake
+module, where a real cluster cannot show them; the real cluster is tests/test_campaign_ray.py)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
+import re
 import shlex
 import shutil
+import socket
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
@@ -21,7 +23,7 @@ from hil.campaign_report import summarise, text, wilson
 from hil.campaign_run import RESULTS_FILE, read_results, run_campaign
 from hil.cli.main import main
 from hil.errors import CampaignError, ExecutorError
-from hil.executors import Executor, LocalPoolExecutor, RayExecutor, SerialExecutor
+from hil.executors import Executor, LocalPoolExecutor, RayExecutor, SerialExecutor, check_address
 from hil.scenario import load_scenario
 
 T = TypeVar("T")
@@ -103,15 +105,32 @@ def test_a_bad_spec_is_one_line_naming_file_and_key_exit_2_nothing_started(
     assert not out.exists()
 
 
-@pytest.mark.skipif(importlib.util.find_spec("ray") is not None, reason="ray is installed")
-def test_ray_not_installed_is_one_line_exit_2(tmp_path: Path,
+def test_ray_not_installed_is_one_line_exit_2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                               capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
     out = tmp_path / "out"
     assert main(["campaign", str(write_spec(tmp_path)), "--out", str(out), "--ray",
                  "auto"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "ray is not installed" in err
     assert not out.exists()
+
+
+def test_a_ray_address_is_probed_before_ray_is_asked_to_connect() -> None:
+    with socket.socket() as listening:  # a port that answers: passes
+        listening.bind(("127.0.0.1", 0))
+        listening.listen()
+        port = listening.getsockname()[1]
+        check_address(f"127.0.0.1:{port}")
+        check_address(f"ray://127.0.0.1:{port}")
+    check_address("auto")  # never probed: ray.init starts or finds the local one
+    for bad in ("127.0.0.1", "host:port", ":6379", "127.0.0.1:70000"):
+        with pytest.raises(ExecutorError, match=f"--ray {re.escape(bad)}: not auto nor HOST"):
+            check_address(bad)
+    with pytest.raises(ExecutorError, match=rf"127\.0\.0\.1:{port}: cannot connect .*"
+                                            rf"nothing answers on 127\.0\.0\.1:{port}") as e:
+        check_address(f"127.0.0.1:{port}", timeout_s=1.0)
+    assert "\n" not in str(e.value)
 
 
 class FakeRay:
@@ -125,7 +144,7 @@ class FakeRay:
         self.most_in_flight = 0
         self.shut = False
 
-    def init(self, address: str, **_: Any) -> None:
+    def init(self, address: str | None, **_: Any) -> None:
         if self.refuse:
             raise ConnectionError(f"Could not find any running Ray instance at {address}.\n"
                                   "more text")
@@ -159,22 +178,23 @@ class FakeRay:
 
 def test_ray_backend_batches_bounds_in_flight_and_collects_everything() -> None:
     fake = FakeRay(cpus=1)
-    with RayExecutor("auto", batch=2, ray_module=fake) as ex:
+    with RayExecutor("auto", batch=2, ray_module=fake, runtime_env={}) as ex:
         got = list(ex.map_unordered(lambda x: x * 10, list(range(7)), lambda t, e: -1))
     assert sorted(got) == [x * 10 for x in range(7)] and got != sorted(got)
     assert [len(b) for b in fake.batches] == [2, 2, 2, 1] and fake.most_in_flight <= 2
     assert fake.shut
-    auto = RayExecutor("auto", ray_module=FakeRay(cpus=4))
+    auto = RayExecutor("auto", ray_module=FakeRay(cpus=4), runtime_env={})
     assert auto.batch_size(10) == 1 and auto.batch_size(1000) == 16
     with pytest.raises(ExecutorError, match=r"--ray 10\.0\.0\.9:6379: cannot connect") as e:
-        RayExecutor("10.0.0.9:6379", ray_module=FakeRay(refuse=True))
+        RayExecutor("10.0.0.9:6379", ray_module=FakeRay(refuse=True), probe=lambda a: None,
+                    runtime_env={})
     assert "\n" not in str(e.value)
 
 
 def test_ray_backend_records_a_failed_batch_for_each_of_its_runs() -> None:
     def boom(x: int) -> int:
         raise OSError("node lost")
-    with RayExecutor("auto", batch=3, ray_module=FakeRay()) as ex:
+    with RayExecutor("auto", batch=3, ray_module=FakeRay(), runtime_env={}) as ex:
         got = list(ex.map_unordered(boom, [1, 2, 3, 4], lambda t, e: (t, str(e))))
     assert sorted(got) == [(1, "node lost"), (2, "node lost"), (3, "node lost"),
                            (4, "node lost")]
@@ -221,17 +241,6 @@ def test_the_printed_command_reproduces_a_runs_metrics(
         del m["wall_s"], m["real_time_factor"]
     assert again == mine
     shutil.rmtree(repro)
-
-
-def test_ray_backend_gives_the_local_pools_results_for_the_same_seeds(
-        flown: tuple[Path, Path], tmp_path: Path) -> None:
-    spec, out = flown
-    with RayExecutor("auto", batch=2, ray_module=FakeRay(cpus=1)) as ex:
-        rows = run_campaign(load_spec(spec), tmp_path / "ray", ex)
-    def by_run(rs: list[dict[str, Any]]) -> str:  # as JSON: NaN equals NaN there
-        return json.dumps({r["run"]: r["row"] for r in rs}, sort_keys=True)
-    assert by_run(rows) == by_run(read_results(out))
-    assert all(r["status"] == "ok" for r in rows)
 
 
 class Recording(Executor):
