@@ -3,8 +3,12 @@
 A run fails when a formation was lost, when two aircraft came closer than emergency space
 after the join, or when the fleet split. Rates carry a 95 % Wilson interval (honest with
 few runs and with zero failures); each algorithm flown gets its own line; the worst runs
-(closest approach first) are listed with the command that flies each again. Pure functions
-over the rows of ``results.jsonl``.
+(closest approach first) are listed with the command that flies each again. Percentiles
+(p50/p95/p99/max) of the worst follower's RMS, of the closest approach and of the re-form
+time: how long after the radio came back (``hil.sweep.row``'s ``one_formation_after_s``, the
+worst split of a run) the fleet was one formation again, over the runs that split, a run
+that never re-formed counting as infinite (so p99 or max reads "never", not a flattering
+figure from the runs that did). Pure functions over the rows of ``results.jsonl``.
 """
 
 from __future__ import annotations
@@ -47,17 +51,34 @@ def failures(row: dict[str, Any]) -> list[str]:
     return [name for name, test in FAILURES.items() if test(row["row"], es)]
 
 
-def _pct(values: list[float], q: float) -> float:
-    v = sorted(x for x in values if math.isfinite(x))
+def _pct(values: list[float], q: float, keep_inf: bool = False) -> float:
+    """The nearest-rank ``q`` quantile of ``values``, NaN left out (and infinities too
+    unless ``keep_inf``); NaN if none is left."""
+    v = sorted(x for x in values if math.isfinite(x) or (keep_inf and not math.isnan(x)))
     if not v:
         return math.nan
     return v[min(len(v) - 1, max(0, math.ceil(q * len(v)) - 1))]
 
 
+def reform_times(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Re-form times (s) over the runs that split: how many split, how many never
+    re-formed, and p50/p95/p99/max with never-re-formed runs as infinite."""
+    vals = [_num(r["row"].get("one_formation_after_s")) for r in rows
+            if r["row"].get("one_formation_after_s") is not None]
+    out: dict[str, Any] = {q: _pct(vals, f, keep_inf=True)
+                           for q, f in (("p50", 0.5), ("p95", 0.95), ("p99", 0.99), ("max", 1.0))}
+    out.update(runs=len(vals), never=sum(1 for v in vals if math.isinf(v)))
+    return out
+
+
+def _secs(v: float) -> str:
+    return "never" if math.isinf(v) else "-" if math.isnan(v) else f"{v:.1f}"
+
+
 def summarise(rows: list[dict[str, Any]], out: Path, worst: int = 5) -> dict[str, Any]:
     """The summary as data: counts, failure rates with intervals per algorithm, percentiles
-    of the worst follower's RMS and of the closest approach, the worst and the errored
-    runs with their reproducer commands."""
+    of the worst follower's RMS, of the closest approach and of the re-form time
+    (:func:`reform_times`), the worst and the errored runs with their reproducer commands."""
     ok = [r for r in rows if r.get("status") == "ok"]
     errors = [r for r in rows if r.get("status") != "ok"]
     groups: dict[str, list[dict[str, Any]]] = {"all": ok}
@@ -80,6 +101,7 @@ def summarise(rows: list[dict[str, Any]], out: Path, worst: int = 5) -> dict[str
         dist[key] = {"p50": _pct(vals, 0.5), "p95": _pct(vals, 0.95), "p99": _pct(vals, 0.99),
                      "max": _pct(vals, 1.0), "min": min((v for v in vals if math.isfinite(v)),
                                                         default=math.nan)}
+    reform = reform_times(ok)
     by_factor = {key: breakdown(ok, key) for key in _varied(ok)}
     ranked = sorted(ok, key=lambda r: (-len(failures(r)), _num(r["row"]["min_sep_after_join"])))
 
@@ -90,7 +112,7 @@ def summarise(rows: list[dict[str, Any]], out: Path, worst: int = 5) -> dict[str
 
     return {
         "runs": len(rows), "ok": len(ok), "errors": len(errors), "rates": rates,
-        "distributions": dist, "by_factor": by_factor,
+        "distributions": dist, "reform_s": reform, "by_factor": by_factor,
         "worst": [{**brief(r), "failures": failures(r),
                    "min_sep_after_join": r["row"]["min_sep_after_join"],
                    "losses": r["row"]["losses"], "splits": r["row"]["splits"]}
@@ -150,6 +172,12 @@ def text(summary: dict[str, Any], name: str) -> str:
     for key, d in summary["distributions"].items():
         lines.append(f"  {key} (m): p50 {d['p50']:.1f}, p95 {d['p95']:.1f}, p99 {d['p99']:.1f}, "
                      f"max {d['max']:.1f}, min {d['min']:.1f}")
+    rf = summary.get("reform_s")
+    if rf is not None:
+        lines.append("  re-form after a split (s from the radio back): " + (
+            f"{rf['runs']} of {summary['ok']} runs split, {rf['never']} never re-formed; "
+            + ", ".join(f"{q} {_secs(rf[q])}" for q in ("p50", "p95", "p99", "max"))
+            if rf["runs"] else "no run split"))
     for key, groups in summary.get("by_factor", {}).items():
         lines.append(f"  failed by {key}: " + "; ".join(
             f"{g['band']} {g['failed']}/{g['runs']}" for g in groups))
@@ -195,7 +223,11 @@ def compare_text(named: list[tuple[str, dict[str, Any]]]) -> str:
         for q in ("p50", "p95", "max") if key != "min_sep_after_join" else ("min", "p50"):
             lines.append(f"{key + ' ' + q + ' (m)':<34}" + "".join(
                 f"{s['distributions'][key][q]:>{width}.1f}" for _, s in named))
+    for q in ("p50", "p95", "max"):
+        lines.append(f"{'re-form ' + q + ' (s)':<34}" + "".join(
+            f"{_secs(s.get('reform_s', {}).get(q, math.nan)):>{width}}" for _, s in named))
     return "\n".join(lines)
 
 
-__all__ = ["FAILURES", "breakdown", "compare_text", "failures", "summarise", "text", "wilson"]
+__all__ = ["FAILURES", "breakdown", "compare_text", "failures", "reform_times", "summarise",
+           "text", "wilson"]

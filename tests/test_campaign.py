@@ -318,6 +318,29 @@ def test_the_summary_counts_failures_with_intervals_and_lists_the_worst_first() 
     assert s["distributions"]["straight_rms"]["max"] == 4.0
 
 
+def test_the_summary_gives_re_form_time_percentiles_a_run_never_re_formed_counting() -> None:
+    def r(i: int, after: float | None) -> dict[str, Any]:
+        return {"run": i, "name": f"t-{i:05d}", "status": "ok", "scenario": f"s{i}.toml",
+                "emergency_space": 10.0, "values": {},
+                "row": {"algorithm": "predictive", "losses": 0, "min_sep_after_join": 30.0,
+                        "splits": int(after is not None), "straight_rms": 1.0,
+                        "turn_rms": 2.0, "one_formation_after_s": after}}
+    # 20 runs that split and re-formed 1..20 s after the radio came back, 5 that never split
+    rows = [r(i, float(i)) for i in range(1, 21)] + [r(i, None) for i in range(21, 26)]
+    rf = summarise(rows, Path("d"))["reform_s"]
+    assert (rf["runs"], rf["never"]) == (20, 0)
+    assert (rf["p50"], rf["p95"], rf["p99"], rf["max"]) == (10.0, 19.0, 20.0, 20.0)
+    # one that never re-formed is the worst, not left out
+    never = summarise([*rows, r(26, math.inf)], Path("d"))
+    rf = never["reform_s"]
+    assert (rf["runs"], rf["never"], rf["p50"], rf["p95"]) == (21, 1, 11.0, 20.0)
+    assert math.isinf(rf["p99"]) and math.isinf(rf["max"])
+    assert ("re-form after a split (s from the radio back): 21 of 26 runs split, 1 never "
+            "re-formed; p50 11.0, p95 20.0, p99 never, max never") in text(never, "t")
+    calm = summarise([r(0, None)], Path("d"))
+    assert calm["reform_s"]["runs"] == 0 and "no run split" in text(calm, "t")
+
+
 @pytest.mark.parametrize("name", ["thesis_widened", "weather_faults"])
 def test_shipped_campaigns_load_and_every_run_is_flyable(name: str) -> None:
     from hil.campaign import resolve_campaign
