@@ -31,9 +31,11 @@ import pytest
 from hil.campaign_run import read_results
 from hil.cli.main import main
 
+#: one xdist worker for the lot (tools/test.sh runs --dist loadgroup): one cluster, one pool run
+pytestmark = pytest.mark.xdist_group("ray")
 _TRUE = {"1", "true", "yes", "on"}
 ROOT = Path(__file__).resolve().parents[1]
-#: a tiny campaign: four 20 s point-mass flights, both algorithms, a blackout each
+#: a tiny campaign: four 12 s point-mass flights, both algorithms, a blackout each
 SPEC = """[campaign]
 name = "tiny"
 scenario = "v3_weather_faults"
@@ -42,16 +44,16 @@ seed = 7
 
 [factors]
 fdm = "pointmass"
-duration_s = 20
-join_s = 8
+duration_s = 12
+join_s = 6
 "formation.count" = 3
 "wind.speed" = {{ uniform = [0, 8] }}
 "wind.from_deg" = {{ uniform = [0, 360] }}
 "link.latency_s" = {{ uniform = [0, 1] }}
 "link.loss" = {{ uniform = [0, 0.3] }}
 algorithm = {{ choice = ["thesis", "predictive"] }}
-"faults[1].at_s" = {{ uniform = [10, 14] }}
-"faults[1].duration_s" = {{ uniform = [1, 4] }}
+"faults[1].at_s" = {{ uniform = [7, 9] }}
+"faults[1].duration_s" = {{ uniform = [1, 2] }}
 """
 
 

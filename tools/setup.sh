@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Idempotent set-up for a fresh Debian 12 / Raspberry Pi OS Bookworm machine:
-# system packages (as root, only those missing), a venv in .venv, the project in it.
+# system packages (as root, only those missing), a venv in .venv, the project in it (with the
+# bench, the development tools and Ray, for the campaign tests on a real local Ray cluster).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 APT_PACKAGES=(python3-venv user-mode-linux kmod can-utils iproute2 systemd gcc libc6-dev)
@@ -20,9 +21,11 @@ fi
 if [[ ! -x .venv/bin/python ]]; then
   python3 -m venv .venv
 fi
-stamp=.venv/.installed-$(sha1sum pyproject.toml | cut -c1-12)
+extras=hil,dev,ray
+# reinstalled when pyproject.toml or the extras change
+stamp=.venv/.installed-$( (cat pyproject.toml; echo "$extras") | sha1sum | cut -c1-12)
 if [[ ! -f $stamp ]]; then
   .venv/bin/pip install -q --upgrade pip >/dev/null 2>&1 || true
-  .venv/bin/pip install -q -e '.[hil,dev]'
+  .venv/bin/pip install -q -e ".[$extras]"
   rm -f .venv/.installed-* && touch "$stamp"
 fi

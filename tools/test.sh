@@ -24,12 +24,16 @@ failed=()
 # Two pytest runs. First the vcan tests alone (one User-Mode Linux boot where the kernel has no
 # CAN): their real-time bench must have the machine to itself, or its step overruns and a
 # restarted supervisor's start-up measure the load, not the code. Then everything else on
-# every core (pytest-xdist; PYTEST_WORKERS=0 runs in this process). Extra arguments go to both.
+# every core (pytest-xdist; PYTEST_WORKERS=0 runs in this process; --dist loadgroup keeps the
+# tests of one xdist_group, such as the real Ray cluster's, on one worker so its cluster and
+# fixtures start once). Extra arguments go to both.
 vcan=0
 .venv/bin/python -m pytest -q -p no:cacheprovider -m vcan "$@" || vcan=$?
 rest=0
+dist=()
+[[ ${PYTEST_WORKERS:-auto} == 0 ]] || dist=(--dist loadgroup)
 .venv/bin/python -m pytest -q -p no:cacheprovider -m "not vcan" -n "${PYTEST_WORKERS:-auto}" \
-  "$@" || rest=$?
+  "${dist[@]}" "$@" || rest=$?
 if [[ $vcan -eq 5 && $rest -eq 5 ]]; then
   echo "test.sh: pytest collected no tests" >&2; failed+=("pytest (no tests)")
 else
