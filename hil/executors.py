@@ -112,9 +112,13 @@ class LocalPoolExecutor(Executor):
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _run_batch(fn: Callable[[Any], Any], tasks: list[Any]) -> list[Any]:
-    """A Ray task: several runs, so a worker's start-up is paid once per batch."""
-    return [fn(t) for t in tasks]
+def _run_batch(fn: Callable[[Any], Any], tasks: list[Any]) -> Iterator[Any]:
+    """A Ray task: several runs, so the per-task cost (scheduling, a worker lease, the
+    function's transfer) is paid once per batch; a generator (a Ray streaming task), so each
+    run's result reaches the driver, and the disk, as soon as it is flown, not when the
+    whole batch is."""
+    for t in tasks:
+        yield fn(t)
 
 
 def import_ray() -> ModuleType:
@@ -187,7 +191,8 @@ class RayExecutor(Executor):
     paths, so on a cluster of several machines the campaign directory must be on a
     filesystem they share. ``batch``: tasks per Ray task (0: enough batches for four per
     cluster CPU, at most 16 runs each). At most two batches per CPU are in flight and each
-    result is handed on as soon as its batch is done, so memory holds at most those.
+    run's result is handed on as soon as it is flown (:func:`_run_batch` streams them), so
+    memory holds at most those and an interruption loses only the runs in flight.
     ``ray_module`` and ``probe`` replace the real module and the address check (tests)."""
 
     name = "ray"
@@ -210,7 +215,7 @@ class RayExecutor(Executor):
         cpus = self._ray.cluster_resources().get("CPU", 1)
         self.workers = max(1, int(cpus))
         self.batch = batch
-        self._remote = self._ray.remote(_run_batch)
+        self._remote = self._ray.remote(num_returns="streaming")(_run_batch)
 
     def batch_size(self, n: int) -> int:
         """Tasks per Ray task for ``n`` tasks."""
@@ -222,7 +227,7 @@ class RayExecutor(Executor):
                       on_error: Callable[[T, BaseException], R]) -> Iterator[R]:
         size = self.batch_size(len(tasks))
         batches = (list(tasks[i:i + size]) for i in range(0, len(tasks), size))
-        running: dict[Any, list[T]] = {}
+        running: dict[Any, list[T]] = {}  # a batch's result generator: its runs not yet back
 
         def fill() -> None:
             while len(running) < 2 * self.workers:
@@ -234,13 +239,18 @@ class RayExecutor(Executor):
         fill()
         while running:
             ready, _ = self._ray.wait(list(running), num_returns=1)
-            for ref in ready:
-                b = running.pop(ref)
+            for gen in ready:  # its next result is there, or it has ended
+                left = running.pop(gen)
                 try:
-                    results = self._ray.get(ref)
-                except Exception as exc:  # the batch's worker failed
-                    results = [on_error(t, exc) for t in b]
-                yield from results
+                    result = self._ray.get(next(gen))
+                except StopIteration:
+                    continue
+                except Exception as exc:  # its worker failed: the runs it had not flown
+                    for t in left:
+                        yield on_error(t, exc)
+                    continue
+                running[gen] = left[1:]
+                yield result
             fill()
 
     def close(self) -> None:

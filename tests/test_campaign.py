@@ -134,12 +134,13 @@ def test_a_ray_address_is_probed_before_ray_is_asked_to_connect() -> None:
 
 
 class FakeRay:
-    """Just enough of ``ray`` to drive :class:`RayExecutor`: remote tasks run when got,
-    ``wait`` returns the newest first (so collection is out of order)."""
+    """Just enough of ``ray`` to drive :class:`RayExecutor`: a streaming remote task is a
+    generator run a step at a time as the driver takes its next result; ``wait`` returns the
+    newest first (so collection is out of order)."""
 
     def __init__(self, cpus: int = 1, refuse: bool = False) -> None:
         self.cpus, self.refuse = cpus, refuse
-        self.pending: dict[object, tuple[Callable[..., Any], tuple[Any, ...]]] = {}
+        self.live: list[Any] = []
         self.batches: list[list[Any]] = []
         self.most_in_flight = 0
         self.shut = False
@@ -152,25 +153,44 @@ class FakeRay:
     def cluster_resources(self) -> dict[str, float]:
         return {"CPU": float(self.cpus)}
 
-    def remote(self, fn: Callable[..., Any]) -> Any:
+    def remote(self, **options: Any) -> Callable[[Callable[..., Any]], Any]:
+        assert options == {"num_returns": "streaming"}
         fake = self
 
-        class Remote:
-            def remote(self, *args: Any) -> object:
-                ref = object()
-                fake.pending[ref] = (fn, args)
-                fake.batches.append(list(args[1]))
-                fake.most_in_flight = max(fake.most_in_flight, len(fake.pending))
-                return ref
-        return Remote()
+        class Gen:
+            def __init__(self, it: Iterator[Any]) -> None:
+                self.it = it
 
-    def wait(self, refs: list[object], num_returns: int) -> tuple[list[object], list[object]]:
+            def __next__(self) -> tuple[str, Any]:
+                try:
+                    return ("ok", next(self.it))
+                except StopIteration:
+                    fake.live.remove(self)
+                    raise
+                except Exception as exc:  # the task failed: its next ref holds the error
+                    fake.live.remove(self)
+                    return ("error", exc)
+
+        def wrap(fn: Callable[..., Any]) -> Any:
+            class Remote:
+                def remote(self, *args: Any) -> Gen:
+                    fake.batches.append(list(args[1]))
+                    gen = Gen(fn(*args))
+                    fake.live.append(gen)
+                    fake.most_in_flight = max(fake.most_in_flight, len(fake.live))
+                    return gen
+            return Remote()
+        return wrap
+
+    def wait(self, refs: list[Any], num_returns: int) -> tuple[list[Any], list[Any]]:
         assert num_returns == 1
         return [refs[-1]], refs[:-1]
 
-    def get(self, ref: object) -> Any:
-        fn, args = self.pending.pop(ref)
-        return fn(*args)
+    def get(self, ref: tuple[str, Any]) -> Any:
+        kind, value = ref
+        if kind == "error":
+            raise value
+        return value
 
     def shutdown(self) -> None:
         self.shut = True
@@ -183,6 +203,12 @@ def test_ray_backend_batches_bounds_in_flight_and_collects_everything() -> None:
     assert sorted(got) == [x * 10 for x in range(7)] and got != sorted(got)
     assert [len(b) for b in fake.batches] == [2, 2, 2, 1] and fake.most_in_flight <= 2
     assert fake.shut
+    flown: list[int] = []  # each run is handed on as it is flown, not with its batch
+    with RayExecutor("auto", batch=4, ray_module=FakeRay(cpus=1), runtime_env={}) as ex:
+        results = ex.map_unordered(lambda x: flown.append(x) or x, list(range(8)),
+                                   lambda t, e: -1)
+        assert next(results) == 4 and flown == [4]
+        assert sorted([4, *results]) == list(range(8))
     auto = RayExecutor("auto", ray_module=FakeRay(cpus=4), runtime_env={})
     assert auto.batch_size(10) == 1 and auto.batch_size(1000) == 16
     with pytest.raises(ExecutorError, match=r"--ray 10\.0\.0\.9:6379: cannot connect") as e:
@@ -191,13 +217,15 @@ def test_ray_backend_batches_bounds_in_flight_and_collects_everything() -> None:
     assert "\n" not in str(e.value)
 
 
-def test_ray_backend_records_a_failed_batch_for_each_of_its_runs() -> None:
+def test_ray_backend_records_the_runs_a_failed_batch_had_not_flown() -> None:
     def boom(x: int) -> int:
-        raise OSError("node lost")
+        if x in (2, 4):
+            raise OSError("node lost")
+        return x
     with RayExecutor("auto", batch=3, ray_module=FakeRay(), runtime_env={}) as ex:
         got = list(ex.map_unordered(boom, [1, 2, 3, 4], lambda t, e: (t, str(e))))
-    assert sorted(got) == [(1, "node lost"), (2, "node lost"), (3, "node lost"),
-                           (4, "node lost")]
+    assert sorted(got, key=str) == sorted([1, (2, "node lost"), (3, "node lost"),
+                                           (4, "node lost")], key=str)
 
 
 @pytest.fixture(scope="module")
