@@ -143,27 +143,31 @@ def check_address(address: str, timeout_s: float = PROBE_TIMEOUT_S) -> None:
     ``ray.init`` retries an unreachable cluster for minutes, logging as it goes, so a
     mistyped ``--ray`` would hang the campaign before it starts; a TCP connect to the
     cluster's port (its GCS, or its Ray Client server for ``ray://``) tells in at most
-    ``timeout_s``. ``auto`` is not probed: it connects to the cluster ``ray start`` runs on
-    this machine or starts one here."""
+    ``timeout_s``. ``auto`` is probed only when ``RAY_ADDRESS`` names a cluster (else it
+    connects to the cluster ``ray start`` runs on this machine, or starts one here)."""
+    target, label = address, address
     if address == "auto":
-        return
-    rest = address.removeprefix("ray://")
+        target = os.environ.get("RAY_ADDRESS", "")
+        if target in ("", "auto", "local"):
+            return
+        label = f"auto (RAY_ADDRESS={target})"
+    rest = target.removeprefix("ray://")
     host, sep, port_text = rest.rpartition(":")
     if not sep:
-        host, port_text = rest, str(RAY_CLIENT_PORT) if rest != address else ""
+        host, port_text = rest, str(RAY_CLIENT_PORT) if rest != target else ""
     host = host.strip("[]")
     try:
         port = int(port_text)
         if not host or not 0 < port < 65536:
             raise ValueError
     except ValueError:
-        raise ExecutorError(f"--ray {address}: not auto nor HOST:PORT") from None
+        raise ExecutorError(f"--ray {label}: not auto nor HOST:PORT") from None
     try:
         with socket.create_connection((host, port), timeout=timeout_s):
             pass
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__
-        raise ExecutorError(f"--ray {address}: cannot connect to a Ray cluster (nothing "
+        raise ExecutorError(f"--ray {label}: cannot connect to a Ray cluster (nothing "
                             f"answers on {host}:{port}: {reason})") from None
 
 

@@ -116,7 +116,9 @@ def test_ray_not_installed_is_one_line_exit_2(tmp_path: Path, monkeypatch: pytes
     assert not out.exists()
 
 
-def test_a_ray_address_is_probed_before_ray_is_asked_to_connect() -> None:
+def test_a_ray_address_is_probed_before_ray_is_asked_to_connect(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
     with socket.socket() as listening:  # a port that answers: passes
         listening.bind(("127.0.0.1", 0))
         listening.listen()
@@ -131,6 +133,10 @@ def test_a_ray_address_is_probed_before_ray_is_asked_to_connect() -> None:
                                             rf"nothing answers on 127\.0\.0\.1:{port}") as e:
         check_address(f"127.0.0.1:{port}", timeout_s=1.0)
     assert "\n" not in str(e.value)
+    monkeypatch.setenv("RAY_ADDRESS", f"127.0.0.1:{port}")  # what auto would connect to
+    with pytest.raises(ExecutorError, match=rf"--ray auto \(RAY_ADDRESS=127\.0\.0\.1:{port}\): "
+                                            "cannot connect"):
+        check_address("auto", timeout_s=1.0)
 
 
 class FakeRay:

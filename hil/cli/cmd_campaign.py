@@ -33,8 +33,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with report or compare: campaign directories")
     p.add_argument("--out", "-o", help="campaign directory (default: out/campaign-NAME)")
     p.add_argument("--workers", "-j", type=int, help="local pool: processes (default: cores)")
-    p.add_argument("--ray", metavar="auto|ADDRESS",
-                   help="fly on a Ray cluster (needs the 'ray' extra)")
+    p.add_argument("--ray", metavar="auto|HOST:PORT",
+                   help="fly on a Ray cluster (needs the 'ray' extra): auto is the one "
+                        "'ray start' runs here (or RAY_ADDRESS names), else one started for "
+                        "the campaign; HOST:PORT a cluster's head (its port is probed first)")
     p.add_argument("--batch", type=int, default=0,
                    help="Ray: runs per Ray task (default: chosen from runs and CPUs)")
     p.add_argument("--serial", action="store_true", help="fly in this process, one by one")
