@@ -21,11 +21,16 @@ fi
 if [[ ! -x .venv/bin/python ]]; then
   python3 -m venv .venv
 fi
+# Ray (the 'ray' extra) only for campaigns on a Ray cluster and their tests: where it has no
+# wheel (an odd platform) the rest still installs, and those tests skip (CI fails: .ci/run).
 extras=hil,dev,ray
 # reinstalled when pyproject.toml or the extras change
 stamp=.venv/.installed-$( (cat pyproject.toml; echo "$extras") | sha1sum | cut -c1-12)
 if [[ ! -f $stamp ]]; then
   .venv/bin/pip install -q --upgrade pip >/dev/null 2>&1 || true
-  .venv/bin/pip install -q -e ".[$extras]"
+  if ! .venv/bin/pip install -q -e ".[$extras]"; then
+    echo "setup: ray did not install: installing without it (the Ray campaign tests skip)" >&2
+    .venv/bin/pip install -q -e ".[hil,dev]"
+  fi
   rm -f .venv/.installed-* && touch "$stamp"
 fi
