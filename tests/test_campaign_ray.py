@@ -73,6 +73,12 @@ def need_ray() -> None:
     pytest.skip(why)
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _ray_or_skip() -> None:
+    """Every test here needs Ray: tell before any fixture flies a campaign."""
+    need_ray()
+
+
 def free_port() -> int:
     """A TCP port nothing listens on right now."""
     with socket.socket() as s:
@@ -102,7 +108,6 @@ def ray_cluster() -> Iterator[tuple[str, dict[str, str]]]:
     with ``--block`` in a session of its own and stopped by signalling that one process (not
     ``ray stop``, which stops every Ray on the machine), its process group killed if it
     lingers."""
-    need_ray()
     temp = short_tmp()
     env = ray_env(temp)
     port = free_port()
@@ -168,7 +173,6 @@ def local_flown(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[in
 
 def test_an_unreachable_ray_address_is_one_line_exit_2_nothing_started(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    need_ray()
     spec = tmp_path / "tiny.toml"
     spec.write_text(SPEC.format(runs=2), encoding="utf-8")
     out = tmp_path / "out"
@@ -184,7 +188,6 @@ def test_an_unreachable_ray_address_is_one_line_exit_2_nothing_started(
 
 def test_ray_auto_starts_a_ray_instance_of_its_own_and_gives_the_same_results(
         local_flown: tuple[Path, dict[int, Any]], tmp_path: Path) -> None:
-    need_ray()
     _, local = local_flown
     spec = tmp_path / "tiny.toml"
     spec.write_text(SPEC.format(runs=2), encoding="utf-8")  # a run does not depend on runs
