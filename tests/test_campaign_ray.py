@@ -10,7 +10,6 @@ both executors, not pass by skipping one (as the vcan plugin does for SocketCAN)
 
 from __future__ import annotations
 
-import contextlib
 import importlib.util
 import json
 import os
@@ -93,8 +92,9 @@ def short_tmp() -> Path:
 
 def ray_env(temp: Path) -> dict[str, str]:
     """The environment of the cluster and of the campaigns flown on it: a throwaway auth
-    token (Ray 2.5x+ wants one; never the user's ~/.ray one), Ray's files under ``temp``,
-    no draining on SIGTERM (so ``ray start --block`` stops in seconds), this checkout's code."""
+    token (recent Ray, 2.61 here, wants one; never the user's ~/.ray one), Ray's files under
+    ``temp``, no draining on SIGTERM (so ``ray start --block`` stops in seconds), this
+    checkout's code."""
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
     env.update(RAY_AUTH_TOKEN=secrets.token_hex(32), RAY_TMPDIR=str(temp),
                RAY_GRACEFUL_SHUTDOWN_DRAIN_TIMEOUT_S="0", RAY_USAGE_STATS_ENABLED="0",
@@ -107,7 +107,7 @@ def ray_cluster() -> Iterator[tuple[str, dict[str, str]]]:
     """A one-node Ray cluster on 127.0.0.1 (2 CPUs), its address and environment. Started
     with ``--block`` in a session of its own and stopped by signalling that one process (not
     ``ray stop``, which stops every Ray on the machine), its process group killed if it
-    lingers."""
+    does not exit."""
     temp = short_tmp()
     env = ray_env(temp)
     port = free_port()
@@ -126,12 +126,12 @@ def ray_cluster() -> Iterator[tuple[str, dict[str, str]]]:
             time.sleep(0.2)
         yield f"127.0.0.1:{port}", env
     finally:
-        proc.send_signal(signal.SIGTERM)
-        with contextlib.suppress(subprocess.TimeoutExpired):
+        proc.send_signal(signal.SIGTERM)  # ray start stops what it started, then exits
+        try:
             proc.wait(timeout=30)
-        with contextlib.suppress(ProcessLookupError):  # what outlived its parent
+        except subprocess.TimeoutExpired:  # its group is surely still ours: kill it all
             os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
+            proc.wait()
         log.close()
         shutil.rmtree(temp, ignore_errors=True)
 
