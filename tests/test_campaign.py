@@ -1,14 +1,16 @@
 """Campaigns (issue 14): reproducible sampling, bad specs, resume, raising runs, reproducers,
-and the executors (local pool, serial, and Ray's batching and collection on a fake module:
-ray is an optional extra and is not installed on the bench machine)."""
+and the executors (local pool, serial, and Ray's batching, bounds and collection on a fake
+module, where a real cluster cannot show them; the real cluster is tests/test_campaign_ray.py)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
+import re
 import shlex
 import shutil
+import socket
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
@@ -21,7 +23,7 @@ from hil.campaign_report import summarise, text, wilson
 from hil.campaign_run import RESULTS_FILE, read_results, run_campaign
 from hil.cli.main import main
 from hil.errors import CampaignError, ExecutorError
-from hil.executors import Executor, LocalPoolExecutor, RayExecutor, SerialExecutor
+from hil.executors import Executor, LocalPoolExecutor, RayExecutor, SerialExecutor, check_address
 from hil.scenario import load_scenario
 
 T = TypeVar("T")
@@ -103,9 +105,9 @@ def test_a_bad_spec_is_one_line_naming_file_and_key_exit_2_nothing_started(
     assert not out.exists()
 
 
-@pytest.mark.skipif(importlib.util.find_spec("ray") is not None, reason="ray is installed")
-def test_ray_not_installed_is_one_line_exit_2(tmp_path: Path,
+def test_ray_not_installed_is_one_line_exit_2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                               capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
     out = tmp_path / "out"
     assert main(["campaign", str(write_spec(tmp_path)), "--out", str(out), "--ray",
                  "auto"]) == 2
@@ -114,18 +116,42 @@ def test_ray_not_installed_is_one_line_exit_2(tmp_path: Path,
     assert not out.exists()
 
 
+def test_a_ray_address_is_probed_before_ray_is_asked_to_connect(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    with socket.socket() as listening:  # a port that answers: passes
+        listening.bind(("127.0.0.1", 0))
+        listening.listen()
+        port = listening.getsockname()[1]
+        check_address(f"127.0.0.1:{port}")
+        check_address(f"ray://127.0.0.1:{port}")
+    check_address("auto")  # never probed: ray.init starts or finds the local one
+    for bad in ("127.0.0.1", "host:port", ":6379", "127.0.0.1:70000"):
+        with pytest.raises(ExecutorError, match=f"--ray {re.escape(bad)}: not auto nor HOST"):
+            check_address(bad)
+    with pytest.raises(ExecutorError, match=rf"127\.0\.0\.1:{port}: cannot connect .*"
+                                            rf"nothing answers on 127\.0\.0\.1:{port}") as e:
+        check_address(f"127.0.0.1:{port}", timeout_s=1.0)
+    assert "\n" not in str(e.value)
+    monkeypatch.setenv("RAY_ADDRESS", f"127.0.0.1:{port}")  # what auto would connect to
+    with pytest.raises(ExecutorError, match=rf"--ray auto \(RAY_ADDRESS=127\.0\.0\.1:{port}\): "
+                                            "cannot connect"):
+        check_address("auto", timeout_s=1.0)
+
+
 class FakeRay:
-    """Just enough of ``ray`` to drive :class:`RayExecutor`: remote tasks run when got,
-    ``wait`` returns the newest first (so collection is out of order)."""
+    """Just enough of ``ray`` to drive :class:`RayExecutor`: a streaming remote task is a
+    generator run a step at a time as the driver takes its next result; ``wait`` returns the
+    newest first (so collection is out of order)."""
 
     def __init__(self, cpus: int = 1, refuse: bool = False) -> None:
         self.cpus, self.refuse = cpus, refuse
-        self.pending: dict[object, tuple[Callable[..., Any], tuple[Any, ...]]] = {}
+        self.live: list[Any] = []
         self.batches: list[list[Any]] = []
         self.most_in_flight = 0
         self.shut = False
 
-    def init(self, address: str, **_: Any) -> None:
+    def init(self, address: str | None, **_: Any) -> None:
         if self.refuse:
             raise ConnectionError(f"Could not find any running Ray instance at {address}.\n"
                                   "more text")
@@ -133,25 +159,44 @@ class FakeRay:
     def cluster_resources(self) -> dict[str, float]:
         return {"CPU": float(self.cpus)}
 
-    def remote(self, fn: Callable[..., Any]) -> Any:
+    def remote(self, **options: Any) -> Callable[[Callable[..., Any]], Any]:
+        assert options == {"num_returns": "streaming"}
         fake = self
 
-        class Remote:
-            def remote(self, *args: Any) -> object:
-                ref = object()
-                fake.pending[ref] = (fn, args)
-                fake.batches.append(list(args[1]))
-                fake.most_in_flight = max(fake.most_in_flight, len(fake.pending))
-                return ref
-        return Remote()
+        class Gen:
+            def __init__(self, it: Iterator[Any]) -> None:
+                self.it = it
 
-    def wait(self, refs: list[object], num_returns: int) -> tuple[list[object], list[object]]:
+            def __next__(self) -> tuple[str, Any]:
+                try:
+                    return ("ok", next(self.it))
+                except StopIteration:
+                    fake.live.remove(self)
+                    raise
+                except Exception as exc:  # the task failed: its next ref holds the error
+                    fake.live.remove(self)
+                    return ("error", exc)
+
+        def wrap(fn: Callable[..., Any]) -> Any:
+            class Remote:
+                def remote(self, *args: Any) -> Gen:
+                    fake.batches.append(list(args[1]))
+                    gen = Gen(fn(*args))
+                    fake.live.append(gen)
+                    fake.most_in_flight = max(fake.most_in_flight, len(fake.live))
+                    return gen
+            return Remote()
+        return wrap
+
+    def wait(self, refs: list[Any], num_returns: int) -> tuple[list[Any], list[Any]]:
         assert num_returns == 1
         return [refs[-1]], refs[:-1]
 
-    def get(self, ref: object) -> Any:
-        fn, args = self.pending.pop(ref)
-        return fn(*args)
+    def get(self, ref: tuple[str, Any]) -> Any:
+        kind, value = ref
+        if kind == "error":
+            raise value
+        return value
 
     def shutdown(self) -> None:
         self.shut = True
@@ -159,25 +204,34 @@ class FakeRay:
 
 def test_ray_backend_batches_bounds_in_flight_and_collects_everything() -> None:
     fake = FakeRay(cpus=1)
-    with RayExecutor("auto", batch=2, ray_module=fake) as ex:
+    with RayExecutor("auto", batch=2, ray_module=fake, runtime_env={}) as ex:
         got = list(ex.map_unordered(lambda x: x * 10, list(range(7)), lambda t, e: -1))
     assert sorted(got) == [x * 10 for x in range(7)] and got != sorted(got)
     assert [len(b) for b in fake.batches] == [2, 2, 2, 1] and fake.most_in_flight <= 2
     assert fake.shut
-    auto = RayExecutor("auto", ray_module=FakeRay(cpus=4))
+    flown: list[int] = []  # each run is handed on as it is flown, not with its batch
+    with RayExecutor("auto", batch=4, ray_module=FakeRay(cpus=1), runtime_env={}) as ex:
+        results = ex.map_unordered(lambda x: flown.append(x) or x, list(range(8)),
+                                   lambda t, e: -1)
+        assert next(results) == 4 and flown == [4]
+        assert sorted([4, *results]) == list(range(8))
+    auto = RayExecutor("auto", ray_module=FakeRay(cpus=4), runtime_env={})
     assert auto.batch_size(10) == 1 and auto.batch_size(1000) == 16
     with pytest.raises(ExecutorError, match=r"--ray 10\.0\.0\.9:6379: cannot connect") as e:
-        RayExecutor("10.0.0.9:6379", ray_module=FakeRay(refuse=True))
+        RayExecutor("10.0.0.9:6379", ray_module=FakeRay(refuse=True), probe=lambda a: None,
+                    runtime_env={})
     assert "\n" not in str(e.value)
 
 
-def test_ray_backend_records_a_failed_batch_for_each_of_its_runs() -> None:
+def test_ray_backend_records_the_runs_a_failed_batch_had_not_flown() -> None:
     def boom(x: int) -> int:
-        raise OSError("node lost")
-    with RayExecutor("auto", batch=3, ray_module=FakeRay()) as ex:
+        if x in (2, 4):
+            raise OSError("node lost")
+        return x
+    with RayExecutor("auto", batch=3, ray_module=FakeRay(), runtime_env={}) as ex:
         got = list(ex.map_unordered(boom, [1, 2, 3, 4], lambda t, e: (t, str(e))))
-    assert sorted(got) == [(1, "node lost"), (2, "node lost"), (3, "node lost"),
-                           (4, "node lost")]
+    assert sorted(got, key=str) == sorted([1, (2, "node lost"), (3, "node lost"),
+                                           (4, "node lost")], key=str)
 
 
 @pytest.fixture(scope="module")
@@ -221,17 +275,6 @@ def test_the_printed_command_reproduces_a_runs_metrics(
         del m["wall_s"], m["real_time_factor"]
     assert again == mine
     shutil.rmtree(repro)
-
-
-def test_ray_backend_gives_the_local_pools_results_for_the_same_seeds(
-        flown: tuple[Path, Path], tmp_path: Path) -> None:
-    spec, out = flown
-    with RayExecutor("auto", batch=2, ray_module=FakeRay(cpus=1)) as ex:
-        rows = run_campaign(load_spec(spec), tmp_path / "ray", ex)
-    def by_run(rs: list[dict[str, Any]]) -> str:  # as JSON: NaN equals NaN there
-        return json.dumps({r["run"]: r["row"] for r in rs}, sort_keys=True)
-    assert by_run(rows) == by_run(read_results(out))
-    assert all(r["status"] == "ok" for r in rows)
 
 
 class Recording(Executor):
@@ -307,6 +350,29 @@ def test_the_summary_counts_failures_with_intervals_and_lists_the_worst_first() 
     lo, hi = wilson(0, 30)
     assert lo == 0.0 and 0.10 < hi < 0.12
     assert s["distributions"]["straight_rms"]["max"] == 4.0
+
+
+def test_the_summary_gives_re_form_time_percentiles_a_run_never_re_formed_counting() -> None:
+    def r(i: int, after: float | None) -> dict[str, Any]:
+        return {"run": i, "name": f"t-{i:05d}", "status": "ok", "scenario": f"s{i}.toml",
+                "emergency_space": 10.0, "values": {},
+                "row": {"algorithm": "predictive", "losses": 0, "min_sep_after_join": 30.0,
+                        "splits": int(after is not None), "straight_rms": 1.0,
+                        "turn_rms": 2.0, "one_formation_after_s": after}}
+    # 20 runs that split and re-formed 1..20 s after the radio came back, 5 that never split
+    rows = [r(i, float(i)) for i in range(1, 21)] + [r(i, None) for i in range(21, 26)]
+    rf = summarise(rows, Path("d"))["reform_s"]
+    assert (rf["runs"], rf["never"]) == (20, 0)
+    assert (rf["p50"], rf["p95"], rf["p99"], rf["max"]) == (10.0, 19.0, 20.0, 20.0)
+    # one that never re-formed is the worst, not left out
+    never = summarise([*rows, r(26, math.inf)], Path("d"))
+    rf = never["reform_s"]
+    assert (rf["runs"], rf["never"], rf["p50"], rf["p95"]) == (21, 1, 11.0, 20.0)
+    assert math.isinf(rf["p99"]) and math.isinf(rf["max"])
+    assert ("re-form after a split (s from the radio back): 21 of 26 runs split, 1 never "
+            "re-formed; p50 11.0, p95 20.0, p99 never, max never") in text(never, "t")
+    calm = summarise([r(0, None)], Path("d"))
+    assert calm["reform_s"]["runs"] == 0 and "no run split" in text(calm, "t")
 
 
 @pytest.mark.parametrize("name", ["thesis_widened", "weather_faults"])
