@@ -254,6 +254,7 @@ class Supervisor:
         self._route_xtrack = 0.0  # m off the route's leg, as its guidance saw it
         self._route_passed = 0  # waypoints passed, as last seen
         self._route_turning = False  # onto a new leg, not yet rolled out on it
+        self._route_turn_side = 0.0  # the sign of that turn, taken when it begins
         if gcs is not None:
             gcs.attach_route(self)
             gcs.attach_settings(self)
@@ -413,6 +414,8 @@ class Supervisor:
                 self._route_xtrack = out.cross_track_error
                 if len(self.route.passed) != self._route_passed:  # onto a new leg: a turn
                     self._route_passed = len(self.route.passed)
+                    if not self._route_turning:
+                        self._route_turn_side = 0.0  # a new turn: its side is taken anew
                     self._route_turning = True
             elif self._lead_hold is not None and self.role == "leader":
                 nav = self._lead_hold
@@ -1129,17 +1132,23 @@ class Supervisor:
             self._route_turning = False
             return None
         leg = self.route.leg_course
-        if self._route_turning and (leg is None or abs(wrap_pi(leg - paced)) <= TURN_EPS):
-            self._route_turning = False  # rolled out on the leg
-        speed = target[1] if target[1] is not None else own.ground_speed
-        turn_end = None
+        # the course the turn under way ends on: this leg's, or further on through legs too
+        # short to fly straight (a U-turn's chords), in the direction it was begun
+        turn_end = leg
         if self._route_turning and leg is not None:
-            d = wrap_pi(leg - paced)
+            if self._route_turn_side == 0.0:
+                d = wrap_pi(leg - paced)
+                self._route_turn_side = math.copysign(1.0, d) if d else 0.0
             turn_end = self.route.turn_end_course(own, self._route_rate,
-                                                  math.copysign(1.0, d) if d else 0.0)
+                                                  self._route_turn_side)
+        if self._route_turning and (turn_end is None
+                                    or abs(wrap_pi(turn_end - paced)) <= TURN_EPS):
+            self._route_turning = False  # rolled out on the leg (the chain's last)
+        speed = target[1] if target[1] is not None else own.ground_speed
         return route_intent(own, target[0], paced, speed, self._turn_limit,
                             leg_course=leg, cross_track=self._route_xtrack,
                             in_turn=self._route_turning, turn_end=turn_end,
+                            turn_side=self._route_turn_side,
                             upcoming=self.route.upcoming_turn(own, self._route_rate),
                             wind=wind, limits=self.config.limits)
 

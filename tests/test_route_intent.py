@@ -19,7 +19,7 @@ from supervisor.formation.intent import MAX_TURN_IN_S
 from supervisor.model import AircraftLimits, LocalState
 from supervisor.navigation import RouteFollower
 from supervisor.navigation.plan import Home, Mission, Waypoint
-from supervisor.navigation.route_intent import route_intent
+from supervisor.navigation.route_intent import route_intent, turn_to
 from supervisor.wind import Wind, air_targets
 
 LIMITS = AircraftLimits()
@@ -72,7 +72,8 @@ def test_a_sharp_turn_is_anticipated_no_more_than_max_flyby() -> None:
 def test_upcoming_turn_and_the_end_of_the_route() -> None:
     route = RouteFollower(_mission([(1000.0, 0.0), (1000.0, 1000.0)]))
     route.update(_at(0.0, 0.0), 0.0)
-    dist, course = route.upcoming_turn(_at(100.0, 0.0)) or (math.nan, math.nan)
+    dist, course, side = route.upcoming_turn(_at(100.0, 0.0)) or (math.nan, math.nan, 0.0)
+    assert side == -1.0  # east to north: a left turn
     # (waypoints placed on a flat-earth approximation: within a few metres)
     assert dist == pytest.approx(900.0 - route.mission.acceptance_of(0), abs=3.0)
     assert abs(math.remainder(course - NORTH, math.tau)) < 0.01
@@ -229,8 +230,14 @@ def test_a_u_turn_through_chords_is_announced_to_its_end() -> None:
     route.update(_at(0.0, 0.0), 0.0)
     nxt = route.upcoming_turn(_at(500.0, 0.0), RATE)
     assert nxt is not None
-    # the turn at the lane's end goes on through the arc's chords onto the way back west
-    assert abs(math.remainder(nxt[1] - 1.5 * math.pi, math.tau)) < 0.05
+    # the turn at the lane's end goes on through the arc's chords onto the way back west,
+    # to the left: 180 degrees away, where the short way would not say which
+    assert abs(math.remainder(nxt[1] - 1.5 * math.pi, math.tau)) < 0.05 and nxt[2] == -1.0
+    intent = _intent(upcoming=(200.0, nxt[1], nxt[2]))
+    assert intent.turn is not None and intent.turn.rate < 0.0  # type: ignore[attr-defined]
+    assert turn_to(math.pi, -1.0) == pytest.approx(-math.pi)
+    assert turn_to(math.pi, 1.0) == pytest.approx(math.pi)
+    assert turn_to(-0.1, 1.0) == 0.0  # passed it the short way: no turn round the clock
     # a route whose next leg is long enough to fly straight: that leg's course
     plain = RouteFollower(_mission([(1000.0, 0.0), (1000.0, 1000.0), (0.0, 1000.0)]))
     plain.update(_at(0.0, 0.0), 0.0)

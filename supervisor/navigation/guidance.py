@@ -32,6 +32,11 @@ from supervisor.model import AircraftLimits, G, LocalState, Mode, Module, Propos
 from supervisor.navigation.plan import Mission
 
 
+#: A leg flown straight for less than this (s) between two fly-by turns the same way is
+#: part of one turn (``RouteFollower.arc_end_course``): a survey U-turn's chords.
+ARC_STRAIGHT_S = 2.0
+
+
 @dataclass(frozen=True, slots=True)
 class GuidanceParams:
     """Tuning of route following and loiter (SI units, angles in rad)."""
@@ -321,11 +326,11 @@ class RouteFollower:
         return NavOutput(prop, i, xtrack, False, dist)
 
     def upcoming_turn(self, own: LocalState, turn_rate: float | None = None
-                      ) -> tuple[float, float] | None:
+                      ) -> tuple[float, float, float] | None:
         """The next waypoint switch seen from ``own``: (distance to go before it, m; the
         ground course its turn ends on, rad: the leg after it, or the end of the chain of
-        legs too short to fly straight that it turns through, :meth:`arc_end_course`), or
-        None at the end of a route that does
+        legs too short to fly straight that it turns through, :meth:`arc_end_course`; the
+        turn's side, +1 right, -1 left), or None at the end of a route that does
         not loop (what follows is a loiter or a return home, not a leg). The switch comes
         at :meth:`switch_distance` (``turn_rate`` as in :meth:`update`), so the turn onto
         the next leg starts there."""
@@ -343,9 +348,10 @@ class RouteFollower:
         lead = self.switch_distance(own, turn_rate)
         first = math.remainder(math.atan2(cx - bx, cy - by) - self._leg_course_raw(),
                                2.0 * math.pi)
+        side = math.copysign(1.0, first) if first else 0.0
         course = self.arc_end_course((bx, by), j, own.ground_speed, turn_rate, lead_in=lead,
-                                     side=math.copysign(1.0, first) if first else 0.0)
-        return max(dist, 0.0), course
+                                     side=side)
+        return max(dist, 0.0), course, side
 
     def _leg_course_raw(self) -> float:
         """The course (rad) of the leg flown (``atan2`` of its ends; 0 before a leg)."""
@@ -382,8 +388,9 @@ class RouteFollower:
                        side: float = 0.0) -> float:
         """The ground course the turn onto the leg ``start`` -> waypoint ``index`` ends on.
 
-        That leg's own course, unless the leg is too short to fly straight on at all (its
-        fly-by leads, ``lead_in`` at ``start`` and the next one at ``index``, cover it) and
+        That leg's own course, unless the leg is too short to fly straight on for
+        ``ARC_STRAIGHT_S`` (its fly-by leads, ``lead_in`` at ``start`` and the next one at
+        ``index``, leave less: the heading, a lag behind its command, never settles) and
         the turn at ``index`` goes the same way: then the turn goes on onto the next leg,
         and so on, as through the chords of a survey's U-turn. Announcing only the first
         chord's course would tell followers of a turn that ends seconds before it does.
@@ -406,7 +413,7 @@ class RouteFollower:
             if abs(d) < 1e-3 or (side and math.copysign(1.0, d) != side):
                 break
             lead_b = self._lead(a, b, c, radius)
-            if math.dist(a, b) > lead_in + lead_b + 1.0:
+            if math.dist(a, b) > lead_in + lead_b + speed * ARC_STRAIGHT_S:
                 break  # the aircraft flies this leg straight for a while: the turn ends on it
             side = math.copysign(1.0, d)
             a, b, i, lead_in = b, c, j, lead_b

@@ -29,6 +29,17 @@ TURN_EPS = math.radians(1.0)
 ON_LEG_M = 15.0
 
 
+def turn_to(delta: float, side: float) -> float:
+    """The signed turn (rad, positive right) through ``delta`` (a course difference) to the
+    ``side`` given (+1 right, -1 left; 0: the short way). Within ``TURN_EPS`` of none, or
+    more than 1.5 pi round (the course was passed the short way: an overshoot), 0."""
+    short = wrap_pi(delta)
+    if abs(short) <= TURN_EPS or side == 0.0:
+        return short if abs(short) > TURN_EPS else 0.0
+    d = delta % (2.0 * math.pi) if side > 0.0 else -((-delta) % (2.0 * math.pi))
+    return 0.0 if abs(d) > 1.5 * math.pi else d
+
+
 def route_intent(
     own: LocalState,
     target_course: float,
@@ -39,10 +50,11 @@ def route_intent(
     leg_course: float | None,
     cross_track: float,
     in_turn: bool,
-    upcoming: tuple[float, float] | None,
+    upcoming: tuple[float, float] | tuple[float, float, float] | None,
     wind: Wind | None,
     limits: AircraftLimits,
     turn_end: float | None = None,
+    turn_side: float = 0.0,
 ) -> Intent | None:
     """The intent at ``own``'s time of validity of a leader flying its route, or None when
     it cannot tell (nothing is sent).
@@ -55,9 +67,11 @@ def route_intent(
     onto this leg and has not yet rolled out on it (its fly-by turn is under way, announced
     as starting now: the receiver keeps the start it was told before) and ``turn_end`` the
     course it ends on (default: the leg's; further on when the legs after it are too short
-    to fly straight, ``RouteFollower.turn_end_course``); ``upcoming`` the route's next
-    switch (distance to go, the course its turn ends on). A turn further ahead than the
-    frame carries (``MAX_TURN_IN_S``) is not announced.
+    to fly straight, ``RouteFollower.turn_end_course``), turning to ``turn_side`` (+1
+    right, -1 left, 0: the short way; a U-turn through chords ends 180 deg away, where the
+    short way says nothing); ``upcoming`` the route's next switch (distance to go, the
+    course its turn ends on and, optionally, its side). A turn further ahead than the frame
+    carries (``MAX_TURN_IN_S``) is not announced.
     """
     if turn_limit is None or not math.isfinite(turn_limit) or turn_limit <= 0.0:
         return None
@@ -73,18 +87,18 @@ def route_intent(
         return air_targets(course, speed, wind, limits)[0]
 
     if in_turn:
-        d = wrap_pi(leg_course - paced_course)
+        end = leg_course if turn_end is None or not math.isfinite(turn_end) else turn_end
+        d = turn_to(end - paced_course, turn_side)
         if abs(d) > TURN_EPS:  # the fly-by turn onto this leg, under way
             rate = math.copysign(turn_limit, d)
-            end = leg_course if turn_end is None or not math.isfinite(turn_end) else turn_end
             return Intent(t, rate, cmd_speed, AnnouncedTurn(t, rate, end_heading(end)))
     if abs(cross_track) > ON_LEG_M or abs(wrap_pi(target_course - paced_course)) > TURN_EPS:
         return None  # joining the leg: nothing it can foretell
     if upcoming is None:
         return Intent(t, 0.0, cmd_speed, None)
-    dist, next_course = upcoming
+    dist, next_course = upcoming[0], upcoming[1]
     turn_in = dist / max(own.ground_speed, 1.0)
-    d2 = wrap_pi(next_course - leg_course)
+    d2 = turn_to(next_course - leg_course, upcoming[2] if len(upcoming) > 2 else 0.0)
     if turn_in > MAX_TURN_IN_S or abs(d2) <= TURN_EPS or not math.isfinite(turn_in):
         return Intent(t, 0.0, cmd_speed, None)
     rate = math.copysign(turn_limit, d2)
