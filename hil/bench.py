@@ -30,6 +30,7 @@ from hil.announce import intent_source
 from hil.benchbus import BenchBus
 from hil.fdm import AircraftTruth
 from hil.gps import GpsError
+from hil.groundlink import check_gcs_url, load_gcs_key, system_id
 from hil.nodes import AutopilotNode, OwnPlan, PlanLeg, RadioLink
 from hil.preflight import check_flyable
 from hil.runconfig import write_configs
@@ -480,6 +481,10 @@ class Bench:
     (``udpout:127.0.0.1:14550``): every supervisor streams to it as its own MAVLink system
     (``aircraft id + 1``) and takes its commands, and ``run`` is paced to real time so a
     ground station watches the flight live (``pace`` False: as fast as it goes, for tests).
+    ``gcs_key``: the fleet's signing key file (``supervisor gcs keygen``): commands,
+    parameter sets and uploads are then accepted only signed with it (without it: unsigned,
+    with a warning). A URL the aircraft cannot share (``udpin:``, a serial radio, with more
+    than one aircraft) is refused: ``hil.groundlink``.
     ``state_dir``: each supervisor's state directory is ``state_dir/aircraftN`` (made if
     missing), where it keeps what is uploaded from the ground and takes it back at the next
     bench run, as a restarted supervisor does (``supervisor.gcs.route_store``).
@@ -487,7 +492,8 @@ class Bench:
 
     def __init__(self, scenario: Scenario, *, algorithm: str | None = None,
                  log_dir: Path | None = None, gcs: str | None = None,
-                 pace: bool | None = None, state_dir: Path | None = None) -> None:
+                 pace: bool | None = None, state_dir: Path | None = None,
+                 gcs_key: Path | None = None) -> None:
         self.sc = scenario
         self.gcs_url = gcs
         self.pace = gcs is not None if pace is None else pace
@@ -500,6 +506,14 @@ class Bench:
             if problems:  # the fleet would not be deployed like this: nor flown
                 raise ScenarioError("fleet.dir: " + "; ".join(problems), scenario.source)
         self.formation = build_formation(scenario)
+        self.gcs_key_file = gcs_key
+        self._gcs_key: bytes | None = None
+        if gcs is not None:
+            check_gcs_url(gcs, len(self.formation.drones))
+            if gcs_key is not None:
+                self._gcs_key = load_gcs_key(gcs_key)
+        elif gcs_key is not None:
+            raise ConfigError("a signing key needs a ground link (--gcs URL)", "--gcs-key")
         self.frame = LocalFrame(scenario.lat, scenario.lon, scenario.alt)
         self.t = 0.0
         self.rng = random.Random(scenario.seed)
@@ -655,14 +669,13 @@ class Bench:
         """The ground link of aircraft ``aircraft_id`` when the bench has one (else None)."""
         if self.gcs_url is None:
             return None
-        from supervisor.gcs.settings import GcsSettings, check_url
+        from supervisor.gcs.settings import GcsSettings
         from supervisor.gcs.station import GroundStation
 
-        problem = check_url(self.gcs_url)
-        if problem is not None:
-            raise ConfigError(problem, "--gcs")
         return GroundStation(GcsSettings(enabled=True, url=self.gcs_url,
-                                         system_id=aircraft_id + 1, max_rate_hz=loop_hz))
+                                         system_id=system_id(aircraft_id),
+                                         key_file=self.gcs_key_file, max_rate_hz=loop_hz),
+                             key=self._gcs_key)
 
     def run(self, progress: Callable[[float], None] | None = None) -> BenchResult:
         """Fly the scenario to its end; returns the recorded samples. Paced to real time

@@ -28,7 +28,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -51,13 +51,15 @@ from hil.bench import (
     slot_error,
     start_state,
 )
+from hil.groundlink import check_gcs_url, gcs_section, load_gcs_key
 from hil.nodes import AutopilotNode, RadioLink
 from hil.preflight import check_flyable
+from hil.runconfig import to_toml
 from hil.scenario import Scenario
 from hil.weather import WindField
 from supervisor.app import NO_LEADER
 from supervisor.config import load_config
-from supervisor.errors import BusError, ScenarioError, SupervisorError
+from supervisor.errors import BusError, ConfigError, ScenarioError, SupervisorError
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.spec import FormationSpec
 from supervisor.geodesy import LocalFrame
@@ -115,10 +117,12 @@ def _toml_str(s: str) -> str:
 
 
 def supervisor_toml(sc: Scenario, name: str, aircraft_id: int, channel: str, algorithm: str,
-                    formation_file: str) -> str:
+                    formation_file: str, gcs: Mapping[str, Any] | None = None) -> str:
     """The ``supervisor run`` config of one bench aircraft: the settings of the in-process
     bench's ``supervisor_config`` (home, rates, algorithm) on a SocketCAN bus, with the
-    formation read from ``formation_file`` (relative to the config file)."""
+    formation read from ``formation_file`` (relative to the config file), and ``gcs`` as its
+    ``[gcs]`` section when the bench has a ground link (``hil.groundlink.gcs_section``)."""
+    extra = to_toml({"gcs": gcs}) if gcs else ""
     return "\n".join([
         f"# written by hil-bench (real-time mode) for scenario {sc.name}",
         "[aircraft]",
@@ -140,21 +144,26 @@ def supervisor_toml(sc: Scenario, name: str, aircraft_id: int, channel: str, alg
         "heartbeat_hz = 2.0",
         f"own_state_hz = {sc.radio_hz!r}",
         "",
-    ])
+    ]) + extra
 
 
 def write_run_dir(sc: Scenario, formation: FormationSpec, run_dir: Path,
-                  channels: dict[int, str], algorithm: str) -> dict[int, Path]:
+                  channels: dict[int, str], algorithm: str, *, gcs: str | None = None,
+                  gcs_key: Path | None = None) -> dict[int, Path]:
     """Write ``formation.json`` and one ``supervisor-NAME.toml`` per aircraft into
     ``run_dir``; each config is read back with the supervisor's own loader, so a config the
-    service would refuse fails here, with its message. Returns the config of each aircraft."""
+    service would refuse fails here, with its message. With a ground-link URL ``gcs`` each
+    config has a ``[gcs]`` section to it (its own system id, the key file ``gcs_key``): each
+    supervisor process opens its own link. Returns the config of each aircraft."""
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "formation.json").write_text(formation.to_json(), encoding="utf-8")
     out: dict[int, Path] = {}
     for d in formation.drones:
         path = run_dir / f"supervisor-{d.name}.toml"
+        section = None if gcs is None else gcs_section(gcs, d.aircraft_id, gcs_key)
         path.write_text(supervisor_toml(sc, d.name, d.aircraft_id, channels[d.aircraft_id],
-                                        algorithm, "formation.json"), encoding="utf-8")
+                                        algorithm, "formation.json", section),
+                        encoding="utf-8")
         load_config(path)
         out[d.aircraft_id] = path
     return out
@@ -431,13 +440,19 @@ class RealtimeBench:
     again at ``until_s`` (its start-up time is part of the outage). A process that exits
     unasked is a crash: counted, its exit status and last log line kept, and the flight goes
     on without it (its autopilot falls back after the command timeout).
+
+    ``gcs``: a ground-link URL (``udpout:127.0.0.1:14550``) written into each supervisor's
+    config as its ``[gcs]`` section, so each process streams to it as its own MAVLink system
+    (``aircraft id + 1``) and takes its commands, signed with ``gcs_key`` if given
+    (``hil.groundlink``: a URL several processes cannot share is refused first).
     """
 
     def __init__(self, scenario: Scenario, run_dir: Path, *, algorithm: str | None = None,
                  channel_prefix: str = "vcan", channel_offset: int = 0, log_can: bool = True,
                  command: Callable[[Path], list[str]] = supervisor_command,
                  startup_timeout_s: float = 90.0, term_timeout_s: float = TERM_TIMEOUT_S,
-                 restart_killed: bool = True) -> None:
+                 restart_killed: bool = True, gcs: str | None = None,
+                 gcs_key: Path | None = None) -> None:
         self.sc = scenario
         self.algorithm = algorithm or scenario.algorithm
         self.run_dir = Path(run_dir)
@@ -451,6 +466,13 @@ class RealtimeBench:
         lead = self.formation.leader()
         if lead is None:
             raise ValueError("the bench needs a formation with a leader")
+        if gcs is not None:  # refused before a process starts, not by each of them
+            check_gcs_url(gcs, len(self.formation.drones))
+            if gcs_key is not None:
+                load_gcs_key(gcs_key)
+        elif gcs_key is not None:
+            raise ConfigError("a signing key needs a ground link (--gcs URL)", "--gcs-key")
+        self.gcs, self.gcs_key = gcs, gcs_key
         self.leader_id = lead.aircraft_id
         self.names = {d.aircraft_id: d.name for d in self.formation.drones}
         ids = [d.aircraft_id for d in self.formation.drones]
@@ -471,7 +493,7 @@ class RealtimeBench:
         require_interfaces(chans)
         try:
             configs = write_run_dir(scenario, self.formation, self.run_dir, self.channels,
-                                    self.algorithm)
+                                    self.algorithm, gcs=gcs, gcs_key=gcs_key)
             self._build_aircraft()
             for i, path in configs.items():
                 self.procs[i] = SupervisorProcess(self.names[i], path, self.run_dir,

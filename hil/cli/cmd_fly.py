@@ -56,9 +56,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="override what the leader announces of its turns ([leader] intent: "
                         "on, off, or lie: each turn announced the other way round)")
     p.add_argument("--gcs", metavar="URL",
-                   help="inprocess: stream every aircraft to a MAVLink ground station "
-                        "(udpout:127.0.0.1:14550 for QGroundControl; system id = aircraft "
-                        "id + 1), paced to real time (docs/ground-station.md)")
+                   help="stream every aircraft to a MAVLink ground station and take its "
+                        "commands (udpout:127.0.0.1:14550 for QGroundControl; system id = "
+                        "aircraft id + 1); inprocess: paced to real time; realtime: each "
+                        "supervisor process gets its own link from a [gcs] section in its "
+                        "config (docs/ground-station.md)")
+    p.add_argument("--gcs-key", metavar="FILE",
+                   help="with --gcs: the fleet's signing key (supervisor gcs keygen FILE, "
+                        "mode 0600); commands, parameter sets and uploads are accepted only "
+                        "signed with it (default: unsigned, with a warning)")
     p.add_argument("--state-dir", metavar="DIR",
                    help="inprocess: each supervisor's state directory is DIR/aircraftN: "
                         "what the ground uploads is kept there and flown again by the next "
@@ -81,7 +87,7 @@ def fly(scenario: str, out: Path, *, algorithm: str | None = None, fdm: str | No
         duration: float | None = None, plots: bool = True, quiet: bool = False,
         mode: str = "inprocess", channel_prefix: str = "vcan", channel_offset: int = 0,
         gcs: str | None = None, intent: str | None = None,
-        state_dir: Path | None = None) -> dict[str, Any]:
+        state_dir: Path | None = None, gcs_key: Path | None = None) -> dict[str, Any]:
     """Fly and write everything; returns the metrics (``realtime`` mode adds a ``realtime``
     section: late and skipped steps, supervisor process health)."""
     from hil.scenario import load_scenario
@@ -98,22 +104,22 @@ def fly(scenario: str, out: Path, *, algorithm: str | None = None, fdm: str | No
         sc = sc.with_(**changes)
     return fly_scenario(sc, out, algorithm=algorithm, plots=plots, quiet=quiet, mode=mode,
                         channel_prefix=channel_prefix, channel_offset=channel_offset, gcs=gcs,
-                        state_dir=state_dir)
+                        state_dir=state_dir, gcs_key=gcs_key)
 
 
 def fly_scenario(sc: Scenario, out: Path, *, algorithm: str | None = None,
                  plots: bool = True, quiet: bool = False, mode: str = "inprocess",
                  channel_prefix: str = "vcan", channel_offset: int = 0,
-                 gcs: str | None = None, state_dir: Path | None = None) -> dict[str, Any]:
+                 gcs: str | None = None, state_dir: Path | None = None,
+                 gcs_key: Path | None = None) -> dict[str, Any]:
     """:func:`fly` for a scenario already loaded (and perhaps changed: ``hil.sweep``)."""
     from hil.bench import Bench, BenchResult
 
     if mode not in MODES:
         raise ValueError(f"mode {mode!r} is not one of {', '.join(MODES)}")
-    if (gcs is not None or state_dir is not None) and mode != "inprocess":
-        raise ConfigError("the bench's ground link and state directory are in-process only "
-                          "for now (realtime: set [gcs] and [state] in each supervisor's "
-                          "config)", "--gcs" if gcs is not None else "--state-dir")
+    if state_dir is not None and mode != "inprocess":
+        raise ConfigError("the bench's state directory is in-process only for now",
+                          "--state-dir")
     algo = algorithm or sc.algorithm
     show = None if quiet else progress_bar(f"{sc.name} ({algo}, {mode})")
     res: BenchResult
@@ -121,11 +127,12 @@ def fly_scenario(sc: Scenario, out: Path, *, algorithm: str | None = None,
         from hil.realtime import RealtimeBench, realtime_metrics
 
         with RealtimeBench(sc, out, algorithm=algo, channel_prefix=channel_prefix,
-                           channel_offset=channel_offset) as rt:
+                           channel_offset=channel_offset, gcs=gcs, gcs_key=gcs_key) as rt:
             res = rt.run(show)  # type: ignore[arg-type]
         metrics = realtime_metrics(res)
     else:
-        with Bench(sc, algorithm=algo, log_dir=out, gcs=gcs, state_dir=state_dir) as bench:
+        with Bench(sc, algorithm=algo, log_dir=out, gcs=gcs, state_dir=state_dir,
+                   gcs_key=gcs_key) as bench:
             res = bench.run(show)  # type: ignore[arg-type]
         metrics = compute_metrics(res)
     write_outputs(res, metrics, out)
@@ -147,7 +154,8 @@ def run(args: argparse.Namespace) -> int:
                   duration=args.duration, plots=not args.no_plots, mode=args.mode,
                   channel_prefix=args.channel_prefix, channel_offset=args.channel_offset,
                   gcs=args.gcs, intent=args.intent,
-                  state_dir=Path(args.state_dir) if args.state_dir else None)
+                  state_dir=Path(args.state_dir) if args.state_dir else None,
+                  gcs_key=Path(args.gcs_key) if args.gcs_key else None)
     print(summary_table(metrics))
     if "realtime" in metrics:
         print(realtime_summary(metrics["realtime"]))
