@@ -1,7 +1,7 @@
 """``hil-bench fly --gcs URL [--gcs-key FILE]`` in real-time mode, without SocketCAN: the
 ``[gcs]`` section written into each supervisor's config (read back with the supervisor's own
 loader and checked as ``supervisor run`` checks it), and the URLs and keys refused, in one
-line, before any process starts. The flight itself is ``tests/vcan/test_realtime_gcs.py``.
+line, before any process starts. The flight itself is ``tests/vcan/test_realtime_gcs_flight.py``.
 """
 
 from __future__ import annotations
