@@ -6,7 +6,8 @@ pymavlink ``udpin`` ground station on loopback, as QGroundControl listens on 145
 What it shows: the ground station sees every aircraft under its own system id (aircraft
 id + 1) with positions where the bench flies them; a command signed with the fleet's key,
 sent to one process through the shared port, is ACCEPTED by that aircraft alone and takes
-it home (the bench records its module as failsafe); an unsigned one to another is DENIED
+it home (the bench records its module as failsafe from then on, where collision
+avoidance does not override it); an unsigned one to another is DENIED
 (each process loaded the key file named in its config). A short flight (wall-clock time under
 User-Mode Linux), with the point mass and no leader intent as ``test_realtime_bench.py``.
 """
@@ -14,13 +15,19 @@ User-Mode Linux), with the point mass and no leader intent as ``test_realtime_be
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
+import traceback
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import pytest
+
+# before pymavlink is imported: a connection that started as MAVLink 1 would switch to 2 at
+# the first message by making a new parser, which has lost the signing key
+os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 from vcan_tools import require_interface
@@ -72,6 +79,7 @@ class GroundStation(threading.Thread):
                     self.sent_at = time.monotonic() - t_fly
         except BaseException as exc:  # shown by the test, not lost in the thread
             self.error = exc
+            traceback.print_exc()
 
     def _command(self, system: int, *, signed: bool) -> None:
         self.conn.mav.signing.sign_outgoing = signed
@@ -145,7 +153,10 @@ def test_every_supervisor_process_streams_to_one_ground_station_and_obeys_it(
                      mav.MAV_RESULT_ACCEPTED),
                     (UNSIGNED_TARGET + 1, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH,
                      mav.MAV_RESULT_DENIED)}, acks
-    final = {s.aircraft: s.module for s in res.samples if s.t == end}
-    assert final[SIGNED_TARGET] == "failsafe", final
-    assert all(m != "failsafe" for i, m in final.items() if i != SIGNED_TARGET), final
+    # the one commanded went home (a failsafe module: it may yield to collision avoidance
+    # on the way), the others never did
+    failsafe = {s.aircraft for s in res.samples if s.module == "failsafe"}
+    assert failsafe == {SIGNED_TARGET}, failsafe
+    assert min(s.t for s in res.samples
+               if s.aircraft == SIGNED_TARGET and s.module == "failsafe") > COMMAND_AT_S - 0.5
     assert all(math.isfinite(s.x) for s in res.samples)
