@@ -31,7 +31,6 @@ from supervisor.geodesy import LocalFrame
 from supervisor.model import AircraftLimits, G, LocalState, Mode, Module, Proposal, wrap_2pi
 from supervisor.navigation.plan import Mission
 
-
 #: A leg flown straight for less than this (s) between two fly-by turns the same way is
 #: part of one turn (``RouteFollower.arc_end_course``): a survey U-turn's chords.
 ARC_STRAIGHT_S = 2.0
