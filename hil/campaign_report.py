@@ -80,7 +80,11 @@ def summarise(rows: list[dict[str, Any]], out: Path, worst: int = 5) -> dict[str
     of the worst follower's RMS, of the closest approach and of the re-form time
     (:func:`reform_times`), the worst and the errored runs with their reproducer commands."""
     ok = [r for r in rows if r.get("status") == "ok"]
-    errors = [r for r in rows if r.get("status") != "ok"]
+    # refused before flight: the drawn conditions are ones the formation is not flown in
+    # (hil.preflight, as 'supervisor formation check' refuses them on the aircraft); counted
+    # apart, neither a failure of the flight nor a broken run
+    refused = [r for r in rows if r.get("status") == "refused"]
+    errors = [r for r in rows if r.get("status") not in ("ok", "refused")]
     groups: dict[str, list[dict[str, Any]]] = {"all": ok}
     algos = sorted({r["row"]["algorithm"] for r in ok})
     if len(algos) > 1:
@@ -111,13 +115,15 @@ def summarise(rows: list[dict[str, Any]], out: Path, worst: int = 5) -> dict[str
                                                out / "runs" / r["name"] / "repro")}
 
     return {
-        "runs": len(rows), "ok": len(ok), "errors": len(errors), "rates": rates,
+        "runs": len(rows), "ok": len(ok), "refused": len(refused), "errors": len(errors),
+        "rates": rates,
         "distributions": dist, "reform_s": reform, "by_factor": by_factor,
         "worst": [{**brief(r), "failures": failures(r),
                    "min_sep_after_join": r["row"]["min_sep_after_join"],
                    "losses": r["row"]["losses"], "splits": r["row"]["splits"]}
                   for r in ranked[:worst]],
         "errored": [{**brief(r), "error": r.get("error", "")} for r in errors[:worst]],
+        "refusals": [{**brief(r), "reason": r.get("error", "")} for r in refused[:worst]],
     }
 
 
@@ -159,8 +165,10 @@ def breakdown(rows: list[dict[str, Any]], key: str, bands: int = 4) -> list[dict
 
 def text(summary: dict[str, Any], name: str) -> str:
     """The summary as the lines ``hil-bench campaign`` prints and writes."""
+    refused = summary.get("refused", 0)
     lines = [f"campaign {name}: {summary['runs']} runs, {summary['ok']} flown, "
-             f"{summary['errors']} raised"]
+             + (f"{refused} refused before flight (the formation is not flown in their drawn "
+                "conditions), " if refused else "") + f"{summary['errors']} raised"]
     for g, e in summary["rates"].items():
         parts = []
         for kind in [*FAILURES, "any"]:
@@ -188,6 +196,10 @@ def text(summary: dict[str, Any], name: str) -> str:
                          f"{_num(w['min_sep_after_join']):.1f} m, losses {w['losses']}, "
                          f"splits {w['splits']}")
             lines.append(f"    {w['reproduce']}")
+    if summary.get("refusals"):
+        lines.append("runs refused before flight (the first; all in results.jsonl):")
+        for w in summary["refusals"]:
+            lines.append(f"  {w['name']}: {w['reason']}")
     if summary["errored"]:
         lines.append("runs that raised (traceback in results.jsonl):")
         for w in summary["errored"]:

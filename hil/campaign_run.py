@@ -21,7 +21,7 @@ from typing import Any
 
 from hil import tomltext
 from hil.campaign import CampaignSpec, sample_run
-from hil.errors import CampaignError
+from hil.errors import CampaignError, UnsafeScenario
 from hil.executors import Executor
 
 RESULTS_FILE = "results.jsonl"
@@ -51,7 +51,9 @@ def reproduce_command(scenario_file: str | Path, out: str | Path) -> str:
 
 
 def fly_task(task: RunTask) -> dict[str, Any]:
-    """Fly one run from its scenario file; its results row, or its error and traceback."""
+    """Fly one run from its scenario file; its results row, its refusal (``refused``: the
+    bench's preflight check found the formation unsafe in the drawn conditions, as
+    ``supervisor formation check`` would on the aircraft), or its error and traceback."""
     rec: dict[str, Any] = {"run": task.index, "name": task.name, "values": task.values,
                            "scenario": task.scenario_file}
     try:
@@ -68,6 +70,8 @@ def fly_task(task: RunTask) -> dict[str, Any]:
                     p.unlink()
         rec.update(status="ok", emergency_space=sc.emergency_space,
                    row=row(Variant(sc, sc.seed, None, sc.algorithm, out), metrics))
+    except UnsafeScenario as exc:  # drawn conditions the formation cannot be flown in
+        rec.update(status="refused", error=str(exc).splitlines()[0])
     except Exception as exc:  # a failed run is a result, the campaign goes on
         rec.update(status="error", error=f"{type(exc).__name__}: {exc}".splitlines()[0],
                    traceback=traceback.format_exc())
@@ -137,7 +141,7 @@ def run_campaign(spec: CampaignSpec, out: Path, executor: Executor, *,
     tasks = prepare(spec, out, keep_logs=keep_logs)
     rows = read_results(out)
     if retry_errors:
-        rows = [r for r in rows if r.get("status") == "ok"]
+        rows = [r for r in rows if r.get("status") in ("ok", "refused")]
     finished = {r["run"] for r in rows}
     todo = [t for t in tasks if t.index not in finished]
     done = len(tasks) - len(todo)

@@ -7,7 +7,7 @@ for callers who do not know the project's classes.
 
 from __future__ import annotations
 
-from supervisor.errors import ConfigError, SupervisorError
+from supervisor.errors import ConfigError, ScenarioError, SupervisorError
 
 
 class SimulationError(SupervisorError, RuntimeError):
@@ -33,3 +33,9 @@ class CampaignError(ConfigError):
 
 class ExecutorError(SupervisorError, RuntimeError):
     """A campaign executor cannot start: Ray is not installed or its cluster unreachable."""
+
+
+class UnsafeScenario(ScenarioError):
+    """The bench refuses to fly a scenario whose formation cannot be flown safely in its
+    link, wind and GPS conditions (:func:`hil.preflight.check_flyable`): a refusal the
+    supervisor's own ``formation check`` would give, not a broken file."""

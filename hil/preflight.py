@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 
+from hil.errors import UnsafeScenario
 from hil.scenario import Scenario
 from supervisor.errors import FormationError, ScenarioError
 from supervisor.formation.margins import Conditions, check_margins
@@ -90,7 +91,7 @@ def check_flyable(sc: Scenario, limits: AircraftLimits | None = None) -> None:
                     f"{limits.min_speed:g}-{limits.max_speed:g} m/s less its margin); it can "
                     f"turn at {flyable}")
     if problems:
-        raise ScenarioError("\n".join(f"{sc.source}: {p}" for p in problems))
+        raise UnsafeScenario("\n".join(f"{sc.source}: {p}" for p in problems))
 
 
 def _turnable_speeds(formation: FormationSpec, limits: AircraftLimits) -> str:

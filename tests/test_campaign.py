@@ -479,3 +479,27 @@ def test_compare_puts_campaigns_side_by_side(
     assert loss.split()[2] == "0.0" and loss.split()[5] == "33.3", loss
     assert main(["campaign", "compare", str(out)]) == 2
     assert "two or more" in capsys.readouterr().err
+
+
+def test_a_run_the_preflight_refuses_is_counted_apart_not_as_an_error(
+        tmp_path: Path) -> None:
+    """Drawn conditions the formation cannot be flown safely in (30 m slots in 10 m/s of
+    turbulent wind on a 1 s link) are refused before flight, as 'supervisor formation check'
+    would on the aircraft: a refusal row, no flight, neither an error nor a failure rate."""
+    factors = FACTORS.replace("duration_s = 20", "duration_s = 12") + (
+        '"formation.spacing" = { choice = [30.0, 60.0] }\n"link.latency_s" = 1.0\n'
+        '"faults[0].value" = 3.0\n')
+    factors = factors.replace('"link.latency_s" = { normal = [0.3, 0.2], min = 0, max = 1.5 }\n',
+                              "").replace('"wind.speed" = { uniform = [0, 8] }',
+                                          '"wind.speed" = 10.0\n"wind.turbulence" = 2.0')
+    rows = run_campaign(load_spec(write_spec(tmp_path, runs=4, factors=factors)),
+                        tmp_path / "out", SerialExecutor())
+    by = {r["values"]["formation.spacing"]: r["status"] for r in rows}
+    assert by == {30.0: "refused", 60.0: "ok"}, [(r["values"], r["status"]) for r in rows]
+    refused = next(r for r in rows if r["status"] == "refused")
+    assert "cannot be flown safely" in refused["error"] and "traceback" not in refused
+    assert not (tmp_path / "out" / "runs" / refused["name"] / "metrics.json").exists()
+    s = summarise(rows, tmp_path / "out")
+    assert s["refused"] == sum(r["status"] == "refused" for r in rows) and s["errors"] == 0
+    assert s["rates"]["all"]["runs"] == s["ok"]
+    assert "refused before flight" in text(s, "t") and refused["name"] in text(s, "t")

@@ -144,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
 
     def on_row(row: dict[str, Any], done: int, total: int) -> None:
         state["new"] += 1
-        state["errors"] += row.get("status") != "ok"
+        state["errors"] += row.get("status") not in ("ok", "refused")
         line = progress_line(done, total, state["new"], state["errors"], time.monotonic() - t0)
         sys.stderr.write(f"\r{spec.name}: {line}   ")
         sys.stderr.flush()
