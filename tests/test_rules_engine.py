@@ -22,6 +22,7 @@ from supervisor.rules import (
     TickInput,
 )
 from supervisor.rules.engine import UpdateStrategy, freeze_startup_objects
+from supervisor.rules.facts import GCS_SEQ_BASE
 
 RULES = Path(__file__).resolve().parents[1] / "rules"
 
@@ -137,6 +138,27 @@ def test_a_ground_station_that_restarted_its_numbering_is_heard() -> None:
         # a replay of the old session's agent-on is still refused
         d = engine.tick(tick_input(11.0, operator=[OperatorCommand(1, "agent-on")]))
         assert not d.agent_enabled and engine.faults.replayed_commands == 1
+
+
+def test_the_radio_and_the_ground_link_number_their_commands_apart(
+        caplog: pytest.LogCaptureFixture) -> None:
+    """The radio's GND_OperatorCommand and the MAVLink ground link each count from 1: one
+    filter for both took the ground link's agent-on 1 after the radio's agent-on 1 and
+    agent-off 2 for a replay, and every switch between them for a restarted station."""
+    with RuleEngine(RULES) as engine, caplog.at_level(logging.WARNING):
+        engine.tick(tick_input(0.0, operator=[OperatorCommand(1, "agent-on")]))
+        d = engine.tick(tick_input(1.0, operator=[OperatorCommand(2, "agent-off")]))
+        assert not d.agent_enabled
+        d = engine.tick(tick_input(2.0, operator=[
+            OperatorCommand(GCS_SEQ_BASE + 1, "agent-on", source="gcs")]))
+        assert d.agent_enabled and engine.faults.duplicate_commands == 0
+        d = engine.tick(tick_input(3.0, operator=[OperatorCommand(3, "agent-off")]))
+        assert not d.agent_enabled
+        assert not any("restarted its numbering" in r.getMessage() for r in caplog.records)
+        # each source still drops its own retransmission
+        d = engine.tick(tick_input(3.5, operator=[
+            OperatorCommand(GCS_SEQ_BASE + 1, "agent-on", source="gcs")]))
+        assert not d.agent_enabled and engine.faults.duplicate_commands == 1
 
 
 def test_post_from_another_thread_reaches_the_next_tick() -> None:

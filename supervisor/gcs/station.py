@@ -56,7 +56,7 @@ from supervisor.gcs.params import (
 from supervisor.gcs.settings import GcsSettings
 from supervisor.logs import RateLimitedLogger
 from supervisor.periodic import Periodic
-from supervisor.rules.facts import OperatorCommand
+from supervisor.rules.facts import GCS_SEQ_BASE, OperatorCommand
 
 log = logging.getLogger("supervisor.gcs")
 
@@ -300,8 +300,9 @@ class GroundStation:
             self._text(mav.MAV_SEVERITY_INFO, m.reason)
         shape = ((m.shape.radius, m.shape.direction, m.shape.altitude)
                  if m.shape is not None else None)
-        return OperatorCommand(seq=self._seq, command=m.command, argument=m.argument,
-                               center=m.center, shape=shape)
+        return OperatorCommand(seq=GCS_SEQ_BASE + self._seq, command=m.command,
+                               argument=m.argument, center=m.center, shape=shape,
+                               source="gcs")
 
     def _read_params(self, msg: Any, kind: str, now: float) -> None:
         """PARAM_REQUEST_LIST: every PARAM_VALUE; PARAM_REQUEST_READ: the one asked for."""

@@ -252,7 +252,8 @@ class RuleEngine:
         self._owner: int | None = None
         self._posted: queue.SimpleQueue[OperatorCommand] = queue.SimpleQueue()
         self._reload_requested = threading.Event()
-        self._commands = CommandFilter()
+        # one per source (radio, ground link): each numbers its commands on its own
+        self._commands: dict[str, CommandFilter] = {}
         self._prev_now: float | None = None
         self._tick_count = 0
         self._closed = False
@@ -502,7 +503,7 @@ class RuleEngine:
     def _assert_commands(self, s: _Session, commands: list[OperatorCommand],
                          san: Sanitiser, now: float) -> None:
         for cmd in commands:
-            verdict = self._commands.check(cmd, now)
+            verdict = self._commands.setdefault(cmd.source, CommandFilter()).check(cmd, now)
             if verdict != "accept":
                 self.faults.duplicate_commands += 1
                 if verdict == "replay":

@@ -315,10 +315,11 @@ class LinkFacts:
 class OperatorCommand:
     """A command from the ground station, received this tick.
 
-    ``seq`` identifies the command so a retransmission is acted on once. ``center`` is for
-    the host only, never asserted: the centre (local east, north, m) a ground station gave
-    a ``loiter-here`` (already checked inside the geofence); None: where the aircraft is
-    when the rules take the command.
+    ``seq`` identifies the command so a retransmission is acted on once (the ground link's
+    are numbered from ``GCS_SEQ_BASE`` up, apart from the radio's 16-bit sequence).
+    ``center`` is for the host only, never asserted: the centre (local east, north, m) a
+    ground station gave a ``loiter-here`` (already checked inside the geofence); None: where
+    the aircraft is when the rules take the command.
     """
 
     seq: int
@@ -328,6 +329,16 @@ class OperatorCommand:
     #: for the host only too: a ground station's loiter radius (m), direction (+1
     #: clockwise) and altitude (m AMSL), each None for the default (already checked)
     shape: tuple[float | None, int | None, float | None] | None = None
+    #: where it came from: ``radio`` (a ``GND_OperatorCommand`` frame) or ``gcs`` (the
+    #: MAVLink ground link): each source is numbered on its own, so each has its own
+    #: retransmission and replay bookkeeping (``supervisor.command_filter``); never asserted
+    source: str = "radio"
+
+
+#: The ground link's operator commands are numbered from here up, so that a rule telling
+#: commands apart by ``seq`` (the operator's loiter here re-centres on a new one) never takes
+#: one for a radio command of the same 16-bit number.
+GCS_SEQ_BASE = 65536
 
 
 @dataclass(frozen=True, slots=True)
