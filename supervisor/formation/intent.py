@@ -257,7 +257,7 @@ class IntentParams:
     min_rate_fraction: float = 0.2
     min_check_turn: float = math.radians(4.0)
     use_before_s: float = 2.0
-    settle_lags: float = 3.0
+    settle_lags: float = 1.5
 
 
 @dataclass(slots=True)

@@ -176,7 +176,11 @@ class PredictiveController(FormationController):
         if math.hypot(here.x - lead.x, here.y - lead.y) > 0.5:
             return w  # the path was held to the reports: its rate ahead is not believed
         ahead = path.state_at(now + lag, self._wind)
-        return wrap_pi(ahead.course - here.course) / lag
+        r = wrap_pi(ahead.course - here.course) / lag
+        # the roll-in is anticipated, the roll-out not: the leader's heading settles onto
+        # its new course a lag behind its command, which the follower's own heading lead
+        # already allows for (rolling out early leaves it off its slot, slowly recovered)
+        return r if abs(r) >= abs(w) or r * w < 0.0 else w
 
     @property
     def turn_rate_estimate(self) -> float:
