@@ -9,7 +9,8 @@ this module only fixes the conventions (degrees at the edge, metres inside) and 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -18,6 +19,12 @@ import pymap3d
 from supervisor.model import GeoState, LocalState
 
 _ELL = pymap3d.Ellipsoid.from_name("wgs84")
+# pymap3d's geodetic2ecef terms, as it computes them
+_A = _ELL.semimajor_axis
+_B = _ELL.semiminor_axis
+_A2 = _ELL.semimajor_axis**2
+_B_OVER_A2 = (_ELL.semiminor_axis / _ELL.semimajor_axis) ** 2
+_radians, _cos, _sin, _hypot = np.radians, np.cos, np.sin, np.hypot
 
 FloatOrArray = float | npt.NDArray[np.float64]
 
@@ -63,6 +70,11 @@ class LocalFrame:
     lat0_deg: float
     lon0_deg: float
     alt0_m: float = 0.0
+    #: what :meth:`to_enu`'s scalar path reuses: the reference point's ECEF position and
+    #: the sines and cosines of its latitude and longitude, and the last point converted
+    #: (the state manager converts the same fix twice). Same values as pymap3d computes.
+    _ref: tuple[Any, ...] = field(init=False, repr=False, compare=False, hash=False)
+    _last: list[Any] = field(init=False, repr=False, compare=False, hash=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.lat0_deg) and -90.0 <= self.lat0_deg <= 90.0):
@@ -71,13 +83,55 @@ class LocalFrame:
             raise ValueError(f"reference longitude {self.lon0_deg!r} is not in [-180, 180] deg")
         if not math.isfinite(self.alt0_m):
             raise ValueError(f"reference altitude {self.alt0_m!r} is not finite")
+        x0, y0, z0 = pymap3d.geodetic2ecef(self.lat0_deg, self.lon0_deg, self.alt0_m,
+                                           ell=_ELL, deg=True)
+        lat0, lon0 = np.radians(self.lat0_deg), np.radians(self.lon0_deg)
+        object.__setattr__(self, "_ref", (x0, y0, z0, np.cos(lat0), np.sin(lat0),
+                                          np.cos(lon0), np.sin(lon0)))
+        object.__setattr__(self, "_last", [None])
+
+    def __getstate__(self) -> tuple[float, float, float]:
+        return (self.lat0_deg, self.lon0_deg, self.alt0_m)
+
+    def __setstate__(self, state: tuple[float, float, float]) -> None:
+        for name, value in zip(("lat0_deg", "lon0_deg", "alt0_m"), state, strict=True):
+            object.__setattr__(self, name, value)
+        self.__post_init__()
 
     def to_enu(self, lat_deg: FloatOrArray, lon_deg: FloatOrArray, alt_m: FloatOrArray
                ) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
         """Geodetic (deg, deg, m) to local (east, north, up) metres; arrays broadcast."""
+        if type(lat_deg) is float and type(lon_deg) is float and type(alt_m) is float:
+            return self._scalar_enu(lat_deg, lon_deg, alt_m)
         return pymap3d.geodetic2enu(
             lat_deg, lon_deg, alt_m, self.lat0_deg, self.lon0_deg, self.alt0_m, ell=_ELL, deg=True
         )
+
+    def _scalar_enu(self, lat_deg: float, lon_deg: float, alt_m: float
+                    ) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
+        """:meth:`to_enu` of one point: pymap3d's ``geodetic2enu`` step for step (the same
+        numpy functions on the same values, so the same bits), with the reference point's
+        part computed once per frame and the last answer reused for the same point."""
+        last = self._last[0]  # one tuple, replaced whole (atomic for other threads)
+        if last is not None and last[0] is lat_deg and last[1] is lon_deg \
+                and last[2] is alt_m:  # the very same floats: the same answer
+            return last[3]  # type: ignore[no-any-return]
+        x0, y0, z0, cos_lat0, sin_lat0, cos_lon0, sin_lon0 = self._ref
+        lat = _radians(lat_deg)
+        lon = _radians(lon_deg)
+        cos_lat = _cos(lat)
+        sin_lat = _sin(lat)
+        n = _A2 / _hypot(_A * cos_lat, _B * sin_lat)
+        u = (n + alt_m) * cos_lat * _cos(lon) - x0
+        v = (n + alt_m) * cos_lat * _sin(lon) - y0
+        w = (n * _B_OVER_A2 + alt_m) * sin_lat - z0
+        t = cos_lon0 * u + sin_lon0 * v
+        east = -sin_lon0 * u + cos_lon0 * v
+        up = cos_lat0 * t + sin_lat0 * w
+        north = -sin_lat0 * t + cos_lat0 * w
+        out = (east, north, up)
+        self._last[0] = (lat_deg, lon_deg, alt_m, out)
+        return out
 
     def to_lla(self, east: FloatOrArray, north: FloatOrArray, up: FloatOrArray
                ) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
