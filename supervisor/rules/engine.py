@@ -189,6 +189,9 @@ class _Session:
         # symbols read back, by their bytes: decoding and interning each one every tick
         # costs more than the lookup
         self.symbols: dict[bytes, clips.Symbol] = {}
+        # the RuleConfig object the ``config`` fact was last written from (frozen: the
+        # same object gives the same slots, so a ``modify`` tick need not rebuild them)
+        self.config_src: object = None
 
     def close(self) -> None:
         # Fact handles reference the environment's memory: drop them before it goes.
@@ -439,10 +442,11 @@ class RuleEngine:
         if entry is not None:
             fact, last = entry
             if self.update == "modify":
-                if slots == last and all(type(v) is type(last[n]) for n, v in slots.items()):
-                    return
+                # what differs in value or in type (1 and 1.0, a symbol and a string are
+                # equal in Python, not in CLIPS); nothing: the fact stays as it is
+                get = last.get
                 changed = {n: v for n, v in slots.items()
-                           if type(last.get(n)) is not type(v) or last.get(n) != v}
+                           if type(o := get(n)) is not type(v) or o != v}
                 if changed:
                     _modify(s, template, fact, changed)
                     table[key] = (fact, slots)
@@ -460,7 +464,10 @@ class RuleEngine:
         dt = 0.0 if self._prev_now is None else max(0.0, now - self._prev_now)
         self._prev_now = now
         self._set(s, s.single, "clock", "clock", {"now": now, "dt": dt, "tick": self._tick_count})
-        self._set(s, s.single, "config", "config", san.config(inp.config))
+        if inp.config is not s.config_src or self.update != "modify" \
+                or "config" not in s.single:
+            self._set(s, s.single, "config", "config", san.config(inp.config))
+            s.config_src = inp.config
         self._set(s, s.single, "own", "own", san.own(inp.own))
         self._set(s, s.single, "link", "link", san.link(inp.link))
         self._set(s, s.single, "succession", "succession",
