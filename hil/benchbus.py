@@ -15,12 +15,15 @@ other's frames, never their own.
 
 from __future__ import annotations
 
+import logging
 from collections import deque
 from typing import Any, ClassVar
 
 import can
 
 from supervisor import lifecycle
+
+_LOG = logging.getLogger("can.bus")  # python-can's BusABC logs received frames here
 
 
 class BenchBus(can.BusABC):
@@ -45,6 +48,24 @@ class BenchBus(can.BusABC):
         for peer in self._peers:
             if peer is not self:
                 peer._queue.append(msg)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """``BusABC.recv`` without its loop and clock reads at ``timeout=0`` (the bench's
+        poll): the next frame that passes the filters, or None. Like ``BusABC.recv`` at
+        timeout 0, a frame without data (``can.Message`` is falsy then) ends the poll."""
+        if timeout != 0.0:
+            return super().recv(timeout)
+        queue = self._queue
+        filters = self._filters
+        while queue:
+            msg = queue.popleft()
+            if filters is None or self._matches_filters(msg):
+                if not msg:
+                    return None
+                if _LOG.isEnabledFor(self.RECV_LOGGING_LEVEL):
+                    _LOG.log(self.RECV_LOGGING_LEVEL, "Received: %s", msg)
+                return msg
+        return None
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         # filter here: BusABC.recv gives up after one non-matching frame at timeout 0
