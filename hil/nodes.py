@@ -352,6 +352,8 @@ class RadioLink:
         self._seen_config: dict[int, int] = {}
         self._queue: list[_Pending] = []
         self._order = 0
+        # each source's RADIO_ frame names (position, motion, intent, config)
+        self._names: dict[int, tuple[str, str, str, str]] = {}
         self.stats = {"sent": 0, "delivered": 0, "lost": 0, "out_of_range": 0, "blackout": 0}
 
     def silence(self, aircraft_id: int, start: float, until: float = math.inf) -> None:
@@ -389,6 +391,10 @@ class RadioLink:
             if config is not None:
                 self._seen_config[src] = config.seq
             self.stats["sent"] += 1
+            # one copy of each payload for every destination: nobody mutates a pending one
+            position, motion = dict(pos.values), dict(mot.values)
+            intent_values = _payload(intent.values) if intent is not None else None
+            config_values = _payload(config.values) if config is not None else None
             for dest in self.nodes:
                 if dest == src:
                     continue
@@ -403,22 +409,25 @@ class RadioLink:
                                               if self.jitter_s else 0.0)
                 self._order += 1
                 heapq.heappush(self._queue, _Pending(
-                    due, self._order, dest, src, dict(pos.values), dict(mot.values),
-                    _payload(intent.values) if intent is not None else None,
-                    _payload(config.values) if config is not None else None))
+                    due, self._order, dest, src, position, motion, intent_values,
+                    config_values))
         while self._queue and self._queue[0].due <= now + 1e-9:
             p = heapq.heappop(self._queue)
             if self._blacked_out(p.due):
                 self.stats["blackout"] += 1
                 continue
             io = self.nodes[p.dest]
-            pos_name, mot_name = io.contract.peer_frame_names(p.source)
-            io.send(pos_name, p.position)
-            io.send(mot_name, p.motion)
+            names = self._names.get(p.source)
+            if names is None:
+                names = self._names[p.source] = (
+                    *io.contract.peer_frame_names(p.source),
+                    f"RADIO_PeerIntent{p.source:02d}", f"RADIO_PeerConfig{p.source:02d}")
+            io.send(names[0], p.position)
+            io.send(names[1], p.motion)
             if p.intent is not None:
-                io.send(f"RADIO_PeerIntent{p.source:02d}", p.intent)
+                io.send(names[2], p.intent)
             if p.config is not None:
-                io.send(f"RADIO_PeerConfig{p.source:02d}", p.config)
+                io.send(names[3], p.config)
             self.stats["delivered"] += 1
 
 
