@@ -10,7 +10,7 @@ so the bench can run lock-step and deterministic.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 
 TWO_PI = 2.0 * math.pi
@@ -102,9 +102,10 @@ class LocalState:
 
     def is_finite(self) -> bool:
         """Whether every field is a finite number (a state fit to compute with)."""
-        return all(math.isfinite(v) for v in (self.x, self.y, self.z, self.ground_speed,
-                                              self.course, self.vertical_speed, self.t,
-                                              self.turn_rate))
+        f = math.isfinite
+        return (f(self.x) and f(self.y) and f(self.z) and f(self.ground_speed)
+                and f(self.course) and f(self.vertical_speed) and f(self.t)
+                and f(self.turn_rate))
 
     @property
     def ve(self) -> float:
@@ -133,14 +134,9 @@ class LocalState:
             c2 = c + w * dt
             dx = v / w * (math.cos(c) - math.cos(c2))
             dy = v / w * (math.sin(c2) - math.sin(c))
-        return replace(
-            self,
-            x=self.x + dx,
-            y=self.y + dy,
-            z=self.z + self.vertical_speed * dt,
-            course=wrap_2pi(c2),
-            t=t,
-        )
+        # what dataclasses.replace(x=, y=, z=, course=, t=) makes, without its field walk
+        return type(self)(self.x + dx, self.y + dy, self.z + self.vertical_speed * dt,
+                          v, wrap_2pi(c2), self.vertical_speed, t, w)
 
 
 @dataclass(frozen=True, slots=True)
