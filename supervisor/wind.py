@@ -16,7 +16,7 @@ and airspeed that fly them in that wind. Pure computation; time is passed in.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from supervisor.model import AircraftLimits, LocalState, wrap_2pi, wrap_pi
 from supervisor.navigation.guidance import clamp_speed
@@ -228,7 +228,8 @@ def predict_in_wind(s: LocalState, heading_rate: float, wind: Wind, t: float) ->
     # d(course)/dt from the air velocity's rotation: (gy * dgx - gx * dgy) / |g|^2
     dgx, dgy = w * va * math.cos(psi2), -w * va * math.sin(psi2)
     course_rate = (gy * dgx - gx * dgy) / g2 if g2 > 1e-6 else 0.0
-    return replace(s, x=s.x + ax + wind.east * dt, y=s.y + ay + wind.north * dt,
-                   z=s.z + s.vertical_speed * dt, ground_speed=math.sqrt(g2),
-                   course=wrap_2pi(math.atan2(gx, gy)) if g2 > 1e-12 else s.course,
-                   turn_rate=course_rate, t=t)
+    # dataclasses.replace(s, every field but vertical_speed), without its field walk
+    return type(s)(s.x + ax + wind.east * dt, s.y + ay + wind.north * dt,
+                   s.z + s.vertical_speed * dt, math.sqrt(g2),
+                   wrap_2pi(math.atan2(gx, gy)) if g2 > 1e-12 else s.course,
+                   s.vertical_speed, t, course_rate)

@@ -223,9 +223,10 @@ class PredictiveController(FormationController):
         """The leader projected to ``now`` and the ground turn rate it has then."""
         assert self._last is not None
         p, lim = self.params, self.limits
-        base = replace(self._last, turn_rate=self._turn_rate,
-                       vertical_speed=clamp(self._last.vertical_speed,
-                                            -lim.max_sink_rate, lim.max_climb_rate))
+        last = self._last  # dataclasses.replace(turn_rate=, vertical_speed=), inlined
+        base = type(last)(last.x, last.y, last.z, last.ground_speed, last.course,
+                          clamp(last.vertical_speed, -lim.max_sink_rate, lim.max_climb_rate),
+                          last.t, self._turn_rate)
         wind = self._wind
         def fly(s: LocalState, rate: float, t: float) -> LocalState:
             if wind is not None:  # in the air mass: the rate is the air heading's
@@ -283,8 +284,10 @@ class PredictiveController(FormationController):
         vx = s.ground_speed * math.sin(s.course) + de
         vy = s.ground_speed * math.cos(s.course) + dn
         v = math.hypot(vx, vy)
-        return replace(s, x=s.x + ie, y=s.y + in_, ground_speed=v,
-                       course=wrap_2pi(math.atan2(vx, vy)) if v > 1e-6 else s.course)
+        # dataclasses.replace(s, x=, y=, ground_speed=, course=), without its field walk
+        return type(s)(s.x + ie, s.y + in_, s.z, v,
+                       wrap_2pi(math.atan2(vx, vy)) if v > 1e-6 else s.course,
+                       s.vertical_speed, s.t, s.turn_rate)
 
     def leader_estimate(self, now: float) -> LocalState | None:
         if self._last is None or not math.isfinite(now) or now - self._last.t > \
