@@ -30,7 +30,7 @@ from typing import Any, cast
 
 import cantools
 from cantools.database.can import Database, Message, Signal
-from cantools.database.conversion import BaseConversion, IdentityConversion
+from cantools.database.conversion import BaseConversion, IdentityConversion, LinearConversion
 
 from supervisor.errors import ContractError, FrameError, os_error_text
 from supervisor.io import e2e
@@ -235,35 +235,41 @@ def compile_encoder(message: Message) -> FastEncoder | None:
     nbytes = int(message.length)
     if any(s.start + s.length > 8 * nbytes for s in signals):
         return None
-    names = frozenset(s.name for s in signals)
-    plan = []
-    for sig in signals:
+    # Generated straight-line code (as compile_decoder's), one block per signal: the
+    # checks in the order the signals come, cantools' LinearConversion.numeric_scaled_to_raw
+    # written out (the same arithmetic on the same constants), any other conversion called.
+    consts: dict[str, Any] = {"_names": frozenset(s.name for s in signals),
+                              "_to_bytes": int.to_bytes}
+    lines = [f"    if len(values) != {len(signals)} or values.keys() != _names:",
+             "        return None", "    word = 0"]
+    for k, sig in enumerate(signals):
         conv = sig.conversion
         tol = abs(conv.scale) * 1e-6
         lo = -math.inf if sig.minimum is None else sig.minimum - tol
         hi = math.inf if sig.maximum is None else sig.maximum + tol
         rlo, rhi = _raw_bounds(sig)
-        plan.append((sig.name, lo, hi, conv.numeric_scaled_to_raw, rlo, rhi,
-                     (1 << sig.length) - 1, sig.start))
-    to_bytes = int.to_bytes
-
-    def encode(values: Mapping[str, Any]) -> bytes | None:
-        if len(values) != len(names) or values.keys() != names:
-            return None
-        word = 0
-        for name, lo, hi, to_raw, rlo, rhi, mask, shift in plan:
-            v = values[name]
-            if type(v) is not float and type(v) is not int:
-                return None
-            if not lo <= v <= hi:
-                return None
-            raw = to_raw(v)
-            if type(raw) is not int or not rlo <= raw <= rhi:
-                return None
-            word |= (raw & mask) << shift
-        return to_bytes(word, nbytes, "little")
-
-    return encode
+        consts[f"_lo{k}"], consts[f"_hi{k}"] = lo, hi
+        lines += [f"    v = values[{sig.name!r}]",
+                  "    if type(v) is not float and type(v) is not int:",
+                  "        return None",
+                  f"    if not _lo{k} <= v <= _hi{k}:",
+                  "        return None"]
+        if type(conv) is LinearConversion and not conv.is_float:
+            consts[f"_off{k}"], consts[f"_scale{k}"] = conv.offset, conv.scale
+            lines.append(f"    raw = round((v - _off{k}) / _scale{k})")
+        else:
+            consts[f"_to_raw{k}"] = conv.numeric_scaled_to_raw
+            lines.append(f"    raw = _to_raw{k}(v)")
+        lines += [f"    if type(raw) is not int or not {rlo!r} <= raw <= {rhi!r}:",
+                  "        return None",
+                  f"    word |= (raw & {(1 << sig.length) - 1:#x}) << {sig.start}"]
+    lines.append(f"    return _to_bytes(word, {nbytes}, 'little')")
+    src = "def encode(values):\n" + "\n".join(lines) + "\n"
+    namespace: dict[str, Any] = dict(consts)
+    exec(compile(src, f"<encoder {message.name}>", "exec"), namespace)
+    fn: FastEncoder = namespace["encode"]
+    fn.__doc__ = src  # the generated source, for whoever inspects an encoder
+    return fn
 
 
 def e2e_timeout_s(message: Message) -> float:
