@@ -79,6 +79,7 @@ from supervisor.rules.source import (
 )
 
 _FLOAT, _SYMBOL = int(CLIPSType.FLOAT), int(CLIPSType.SYMBOL)
+_INTEGER, _STRING = int(CLIPSType.INTEGER), int(CLIPSType.STRING)
 log = logging.getLogger(__name__)
 
 RulesPath = Path | Sequence[Path]
@@ -189,6 +190,7 @@ class _Session:
         # symbols read back, by their bytes: decoding and interning each one every tick
         # costs more than the lookup
         self.symbols: dict[bytes, clips.Symbol] = {}
+        self.strings: dict[bytes, str] = {}  # the same for strings (rule reasons)
         # the RuleConfig object the ``config`` fact was last written from (frozen: the
         # same object gives the same slots, so a ``modify`` tick need not rebuild them)
         self.config_src: object = None
@@ -719,6 +721,7 @@ def _rows(s: _Session, template: str) -> list[tuple[Any, dict[str, Any]]]:
         tp = s.tpl_ptr[template] = s.tpl[template]._ptr()
     buf = s.value
     symbols = s.symbols
+    strings = s.strings
     out = []
     fact = lib.GetNextFactInTemplate(tp, ffi.NULL)
     while fact != ffi.NULL:
@@ -738,6 +741,16 @@ def _rows(s: _Session, template: str) -> list[tuple[Any, dict[str, Any]]]:
                         symbols.clear()
                     sym = symbols[raw] = clips.Symbol(raw.decode())
                 row[name] = sym
+            elif kind == _INTEGER:  # as clipspy's python_value converts them
+                row[name] = int(buf.integerValue.contents)
+            elif kind == _STRING:
+                raw = ffi.string(buf.lexemeValue.contents)
+                text = strings.get(raw)
+                if text is None:
+                    if len(strings) > 4096:  # bounded: reasons are made up by the rules
+                        strings.clear()
+                    text = strings[raw] = raw.decode()
+                row[name] = text
             else:
                 row[name] = python_value(env, buf)
         out.append((fact, row))
