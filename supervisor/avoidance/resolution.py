@@ -455,7 +455,9 @@ class CollisionAvoidance:
             if better is not None and better.is_finite():
                 s = better  # already projected by a better model: keep the data's age
             elif s.turn_rate != 0.0 and age > turn_cap:
-                s = replace(s.predict(s.t + turn_cap), turn_rate=0.0)
+                q = s.predict(s.t + turn_cap)  # then replace(q, turn_rate=0.0), inlined
+                s = type(q)(q.x, q.y, q.z, q.ground_speed, q.course, q.vertical_speed, q.t,
+                            0.0)
             ids.append(pid)
             states.append(s)
             ages.append(age)
