@@ -454,7 +454,7 @@ class Supervisor:
         # 100 ms still shows in one
         if health.in_bus_off or health.bus_off > self.counters["bus_off_seen"]:
             faults.add("bus_off")
-        tx_failures = self.io.counters["tx_failures"]
+        tx_failures = self.io.tx_failures
         if tx_failures > self.counters["tx_failures_seen"]:
             faults.add("tx_failing")
             self.counters["tx_failures_seen"] = tx_failures

@@ -150,13 +150,19 @@ class StateManager:
     # -- update -----------------------------------------------------------------------
     def update(self, now: float) -> None:
         """Pull new frames from the IO manager."""
-        status = self.io.latest("AP_Status")
-        if status is not None and status.seq != self._status_seq:
-            self._status_seq = status.seq
-            self._take_sample(status)
+        io = self.io
+        seq = io.seq  # a frame's seq is its count of accepted frames: equal, nothing new
+        if seq("AP_Status") != self._status_seq:
+            status = io.latest("AP_Status")
+            if status is not None and status.seq != self._status_seq:
+                self._status_seq = status.seq
+                self._take_sample(status)
+        peer_seq = self._peer_seq
         for peer_id, (pos_name, mot_name) in self._peer_names.items():
-            motion = self.io.latest(mot_name)
-            if motion is None or motion.seq == self._peer_seq.get(peer_id):
+            if seq(mot_name) == peer_seq.get(peer_id):
+                continue
+            motion = io.latest(mot_name)
+            if motion is None or motion.seq == peer_seq.get(peer_id):
                 continue
             position = self.io.latest(pos_name)
             if position is None or abs(motion.t - position.t) > SAMPLE_SKEW_S:
@@ -169,13 +175,17 @@ class StateManager:
             self._peer_pos_seq[peer_id] = position.seq
             self._take_peer(peer_id, position, motion, now)
         for peer_id, name in self._intent_names.items():
-            frame = self.io.latest(name)
+            if seq(name) == self._intent_seq.get(peer_id):
+                continue
+            frame = io.latest(name)
             if frame is None or frame.seq == self._intent_seq.get(peer_id):
                 continue
             self._intent_seq[peer_id] = frame.seq
             self._take_intent(peer_id, frame)
         for peer_id, name in self._config_names.items():
-            frame = self.io.latest(name)
+            if seq(name) == self._config_seq.get(peer_id):
+                continue
+            frame = io.latest(name)
             if frame is None or frame.seq == self._config_seq.get(peer_id):
                 continue
             self._config_seq[peer_id] = frame.seq

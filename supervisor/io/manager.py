@@ -235,6 +235,12 @@ class IOManager:
                          self._last_error, self._in_bus_off)
 
     @property
+    def tx_failures(self) -> int:
+        """Frames that could not be sent (``counters["tx_failures"]``, without building
+        every counter: the supervisor reads it every tick)."""
+        return self._stats["tx_failures"]
+
+    @property
     def counters(self) -> dict[str, int]:
         """Receive/transmit statistics; rejected frames as ``rx_bad_<kind>``, error frames
         also per class as ``rx_error_<class>`` (``rx_error_bus_off``, ...)."""
@@ -309,6 +315,11 @@ class IOManager:
         """The last accepted frame called ``name``, or None if none arrived yet."""
         fields = self._latest.get(name)
         return None if fields is None else _new_tuple(Received, fields)
+
+    def seq(self, name: str) -> int:
+        """How many frames called ``name`` were accepted (the ``seq`` of :meth:`latest`'s
+        frame; 0 before the first): a cheap "anything new?" test."""
+        return self._seq.get(name, 0)
 
     def age(self, name: str, now: float) -> float:
         """Seconds since frame ``name`` was last accepted (infinity if never)."""
