@@ -26,6 +26,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from types import CodeType
 from typing import Any, cast
 
 import cantools
@@ -86,6 +87,18 @@ def _adding_zero_is_exact(scale: float, offset: float) -> bool:
     if type(scale) is int:
         return True
     return scale >= sys.float_info.min  # positive, and no underflow to -0.0 for raw < 0
+
+
+_CODE: dict[tuple[str, str], CodeType] = {}
+
+
+def _compiled(src: str, filename: str) -> CodeType:
+    """``compile(src, filename, "exec")``, once per process for each generated source: every
+    IO manager loads the contract and builds the same codecs (the bench, a campaign, many)."""
+    code = _CODE.get((src, filename))
+    if code is None:
+        code = _CODE[(src, filename)] = compile(src, filename, "exec")
+    return code
 
 
 def _raw_bounds(sig: Signal) -> tuple[int, int]:
@@ -207,7 +220,7 @@ def compile_decoder(message: Message,
         return None
     src = "def decode(data):\n" + "\n".join(lines) + f"\n    return {{{', '.join(out)}}}\n"
     namespace: dict[str, Any] = dict(consts)
-    exec(compile(src, f"<decoder {message.name}>", "exec"), namespace)
+    exec(_compiled(src, f"<decoder {message.name}>"), namespace)
     fn: FastDecoder = namespace["decode"]
     fn.__doc__ = src  # the generated source, for whoever inspects a decoder
     return fn
@@ -266,7 +279,7 @@ def compile_encoder(message: Message) -> FastEncoder | None:
     lines.append(f"    return _to_bytes(word, {nbytes}, 'little')")
     src = "def encode(values):\n" + "\n".join(lines) + "\n"
     namespace: dict[str, Any] = dict(consts)
-    exec(compile(src, f"<encoder {message.name}>", "exec"), namespace)
+    exec(_compiled(src, f"<encoder {message.name}>"), namespace)
     fn: FastEncoder = namespace["encode"]
     fn.__doc__ = src  # the generated source, for whoever inspects an encoder
     return fn
