@@ -267,7 +267,9 @@ def compile_encoder(message: Message) -> FastEncoder | None:
                   "        return None",
                   f"    if not _lo{k} <= v <= _hi{k}:",
                   "        return None"]
-        if type(conv) is LinearConversion and not conv.is_float:
+        if type(conv) is IdentityConversion and not conv.is_float:
+            lines.append("    raw = round(v)")
+        elif type(conv) is LinearConversion and not conv.is_float:
             consts[f"_off{k}"], consts[f"_scale{k}"] = conv.offset, conv.scale
             lines.append(f"    raw = round((v - _off{k}) / _scale{k})")
         else:
@@ -356,6 +358,9 @@ class Contract:
     specs: dict[int, FrameSpec] = field(init=False)
     by_name: dict[str, Message] = field(init=False)
     _tx: dict[int, _TxState] = field(init=False, default_factory=dict)
+    #: name -> (CAN id, spec), for the send path
+    _named: dict[str, tuple[int, FrameSpec]] = field(init=False, default_factory=dict,
+                                                     repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.specs = {}
@@ -382,6 +387,7 @@ class Contract:
                 fast_encode=compile_encoder(m) if self.fast_decode else None,
             )
             self.by_name[m.name] = m
+            self._named[m.name] = (int(m.frame_id), self.specs[m.frame_id])
         missing = [n for n in REQUIRED_FRAMES if n not in self.by_name]
         if missing:
             raise ContractError(f"{self.path}: DBC lacks required frames: {', '.join(missing)}")
@@ -486,10 +492,11 @@ class Contract:
         Values are checked strictly (cantools raises for out-of-range values); the caller's
         job is to clamp to the contract's ranges first.
         """
-        m = self.by_name.get(name)
-        if m is None:
+        named = self._named.get(name)
+        if named is None:
             raise ContractError(f"{self.path}: no frame named {name!r}")
-        spec = self.specs[m.frame_id]
+        frame_id, spec = named
+        m = spec.message
         if spec.protected:
             values = {**values, "CRC": 0, "AliveCounter": 0}
         fast = spec.fast_encode(values) if spec.fast_encode is not None else None
@@ -501,10 +508,10 @@ class Contract:
             except Exception as exc:
                 raise ContractError(f"cannot encode {name}: {exc}") from exc
         if spec.protected:
-            tx = self._tx.setdefault(m.frame_id, _TxState())
-            e2e.protect(m.frame_id, data, tx.counter)
+            tx = self._tx.setdefault(frame_id, _TxState())
+            e2e.protect(frame_id, data, tx.counter)
             tx.counter = (tx.counter + 1) % e2e.COUNTER_MODULO
-        return int(m.frame_id), bytes(data)
+        return frame_id, bytes(data)
 
     def reset_receivers(self) -> None:
         """Forget all alive-counter state (after the bus was reopened)."""
@@ -520,7 +527,10 @@ class Contract:
     def clamp(self, name: str, values: dict[str, float]) -> dict[str, float]:
         """``values`` clamped into the DBC ranges of frame ``name``, for a sender whose
         physical values may stray past what the frame can carry (a state, not a command)."""
-        spec = self.specs[self.frame_id(name)]
+        named = self._named.get(name)
+        if named is None:
+            raise ContractError(f"{self.path}: no frame named {name!r}")
+        spec = named[1]
         out = dict(values)
         for sig, lo, hi in spec.ranges:
             if sig in out:
