@@ -790,8 +790,18 @@ def _modify(s: _Session, template: str, fact: Any, slots: dict[str, object]) -> 
         s.modifiers[template] = modifier
     if lib.FMSetFact(modifier, fact) != lib.FME_NO_ERROR:
         raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
+    put, encoded, buf = lib.FMPutSlot, s.encoded, s.value
     for name, value in slots.items():
-        ret = lib.FMPutSlot(modifier, _name(s, name), _value(s, value))
+        # _name and _value, inlined (the same conversions)
+        key = encoded.get(name)
+        if key is None:
+            key = encoded[name] = name.encode()
+        make = CLIPS_VALUES.get(type(value))
+        if make is None:
+            ret = put(modifier, key, clips_value(env, value=value))
+        else:
+            buf.value = make(env, value)
+            ret = put(modifier, key, buf)
         if ret != 0:
             lib.FMAbort(modifier)
             raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
