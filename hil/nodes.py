@@ -350,7 +350,7 @@ class RadioLink:
         self._seen: dict[int, int] = {}
         self._seen_intent: dict[int, int] = {}
         self._seen_config: dict[int, int] = {}
-        self._queue: list[_Pending] = []
+        self._queue: list[tuple[float, int, _Pending]] = []
         self._order = 0
         # each source's RADIO_ frame names (position, motion, intent, config)
         self._names: dict[int, tuple[str, str, str, str]] = {}
@@ -408,11 +408,14 @@ class RadioLink:
                 due = now + self.latency_s + (self.rng.uniform(0, self.jitter_s)
                                               if self.jitter_s else 0.0)
                 self._order += 1
-                heapq.heappush(self._queue, _Pending(
+                # heaped as (due, order, pending): the order _Pending's own (due, order)
+                # comparison gives (order is unique), compared as tuples in C
+                heapq.heappush(self._queue, (due, self._order, _Pending(
                     due, self._order, dest, src, position, motion, intent_values,
-                    config_values))
-        while self._queue and self._queue[0].due <= now + 1e-9:
-            p = heapq.heappop(self._queue)
+                    config_values)))
+        queue = self._queue
+        while queue and queue[0][0] <= now + 1e-9:
+            p = heapq.heappop(queue)[2]
             if self._blacked_out(p.due):
                 self.stats["blackout"] += 1
                 continue
