@@ -542,7 +542,7 @@ class RuleEngine:
         mode_times: dict[Mode, float] = {}
         for _, f in _rows(s, "mode-time"):
             try:
-                mode_times[Mode(str(f["mode"]))] = float(f["seconds"])
+                mode_times[_mode(str(f["mode"]))] = float(f["seconds"])
             except ValueError:
                 continue
         new_leader: int | None = None
@@ -725,7 +725,7 @@ def _rows(s: _Session, template: str) -> list[tuple[Any, dict[str, Any]]]:
     out = []
     fact = lib.GetNextFactInTemplate(tp, ffi.NULL)
     while fact != ffi.NULL:
-        row = {}
+        row: dict[str, Any] = {}
         for name, encoded in names:
             ret = lib.GetFactSlot(fact, encoded, buf)
             if ret != lib.GSE_NO_ERROR:
@@ -811,6 +811,22 @@ def _modify(s: _Session, template: str, fact: Any, slots: dict[str, object]) -> 
         raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
 
 
+_MODES = {m.value: m for m in Mode}
+_MODULES = {m.value: m for m in Module}
+
+
+def _mode(text: str) -> Mode:
+    """``Mode(text)`` (ValueError for an unknown one), by one dict lookup."""
+    mode = _MODES.get(text)
+    return Mode(text) if mode is None else mode
+
+
+def _module(text: str) -> Module:
+    """``Module(text)`` (ValueError for an unknown one), by one dict lookup."""
+    module = _MODULES.get(text)
+    return Module(text) if module is None else module
+
+
 def _opt(value: object) -> float | None:
     return None if isinstance(value, clips.Symbol) else float(value)  # type: ignore[arg-type]
 
@@ -822,7 +838,7 @@ def _decision(d: dict[str, Any], agent_enabled: bool, new_leader: int | None,
         Module.COLLISION_AVOIDANCE: float(d["w-collision-avoidance"]),
         Module.NAVIGATION: float(d["w-navigation"]),
     }
-    module = Module(str(d["module"]))
+    module = _module(str(d["module"]))
     if module in (Module.FORMATION, Module.COLLISION_AVOIDANCE, Module.NAVIGATION) and not any(
             weights.values()):
         weights[module] = 1.0
@@ -830,7 +846,7 @@ def _decision(d: dict[str, Any], agent_enabled: bool, new_leader: int | None,
     weights = {m: w / total for m, w in weights.items() if w > 0} if total > 0 else {}
     return Decision(
         module=module,
-        mode=Mode(str(d["mode"])),
+        mode=_mode(str(d["mode"])),
         in_control=str(d["in-control"]) == "TRUE",
         action=str(d["action"]),
         weights=weights,

@@ -35,6 +35,7 @@ from supervisor.timeouts import DEFAULTS, LOW_BATTERY_PERCENT, Timeouts
 #: Stands for "never" or "unknown and far": the value a non-finite age, time or distance
 #: becomes. Large enough to exceed every timeout, small enough for CLIPS to print and read.
 BIG = 1.0e9
+_isfinite = math.isfinite
 
 #: Roles of the own aircraft.
 ROLES = ("leader", "follower", "none")
@@ -383,8 +384,8 @@ class Sanitiser:
     def age(self, value: float, name: str) -> float:
         """An age/time/distance: non-finite or negative-infinite becomes BIG."""
         v = float(value)
-        if math.isfinite(v):
-            return min(v, BIG)
+        if _isfinite(v):
+            return BIG if v > BIG else v  # min(v, BIG), without the call
         self._bad(name)
         return BIG
 
