@@ -115,7 +115,7 @@ class LocalFrame:
         last = self._last[0]  # one tuple, replaced whole (atomic for other threads)
         if last is not None and last[0] is lat_deg and last[1] is lon_deg \
                 and last[2] is alt_m:  # the very same floats: the same answer
-            return last[3]  # type: ignore[no-any-return]
+            return last[3]
         x0, y0, z0, cos_lat0, sin_lat0, cos_lon0, sin_lon0 = self._ref
         lat = _radians(lat_deg)
         lon = _radians(lon_deg)
