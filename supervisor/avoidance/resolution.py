@@ -46,7 +46,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from supervisor.avoidance.cpa import FloatArray, cpa, cpa_arrays
+from supervisor.avoidance.cpa import REL_SPEED_EPS, FloatArray, cpa_arrays
 from supervisor.avoidance.fallback import OffboardTracker, TrackedPeer
 from supervisor.avoidance.params import AvoidanceParams
 from supervisor.errors import ConfigError
@@ -533,24 +533,40 @@ class CollisionAvoidance:
         silent: list[bool],
     ) -> _Assessment:
         n = len(states)
-        pos = np.empty((n, 3))
-        vel = np.empty((n, 3))
-        margin = np.empty(n)
+        pos_rows: list[tuple[float, float, float]] = []
+        vel_rows: list[tuple[float, float, float]] = []
+        margins: list[float] = []
         threats: list[Threat] = []
         rate = self.params.margin_per_second_of_age
         cap = self.params.age_margin_max
+        # own velocity once (the properties compute a sine or cosine per read)
+        ox, oy, oz = own.x, own.y, own.z
+        ove, ovn, ovs = own.ve, own.vn, own.vertical_speed
+        eps2 = REL_SPEED_EPS * REL_SPEED_EPS
         for i, (pid, s) in enumerate(zip(ids, states, strict=True)):
             age = ages[i]
             q = s.predict(now)
             m = own_margin + min(rate * max(0.0, age), cap)
-            dx, dy, dz = q.x - own.x, q.y - own.y, q.z - own.z
+            dx, dy, dz = q.x - ox, q.y - oy, q.z - oz
             dh = math.hypot(dx, dy)
             d = math.sqrt(dh * dh + dz * dz)
-            tcpa, dcpa = cpa(own, q)
+            qve, qvn, qvs = q.ve, q.vn, q.vertical_speed
+            # cpa(own, q), written out on the velocities read once
+            vx, vy, vz = qve - ove, qvn - ovn, qvs - ovs
+            vv = vx * vx + vy * vy + vz * vz
+            if vv < eps2:
+                tcpa, dcpa = 0.0, math.sqrt(dx * dx + dy * dy + dz * dz)
+            else:
+                tcpa = -(dx * vx + dy * vy + dz * vz) / vv
+                if tcpa <= 0.0:
+                    tcpa, dcpa = 0.0, math.sqrt(dx * dx + dy * dy + dz * dz)
+                else:
+                    cx, cy, cz = dx + vx * tcpa, dy + vy * tcpa, dz + vz * tcpa
+                    dcpa = math.sqrt(cx * cx + cy * cy + cz * cz)
             rel_speed = math.sqrt(
-                (q.ve - own.ve) ** 2
-                + (q.vn - own.vn) ** 2
-                + (q.vertical_speed - own.vertical_speed) ** 2
+                (qve - ove) ** 2
+                + (qvn - ovn) ** 2
+                + (qvs - ovs) ** 2
             )
             threats.append(
                 Threat(
@@ -565,9 +581,13 @@ class CollisionAvoidance:
                     silent[i],
                 )
             )
-            pos[i] = (q.x, q.y, q.z)
-            vel[i] = (q.ve, q.vn, q.vertical_speed)
-            margin[i] = m
+            pos_rows.append((q.x, q.y, q.z))
+            vel_rows.append((qve, qvn, qvs))
+            margins.append(m)
+        # the same float64 arrays the rows assigned into np.empty made
+        pos = np.array(pos_rows, dtype=np.float64).reshape(n, 3)
+        vel = np.array(vel_rows, dtype=np.float64).reshape(n, 3)
+        margin = np.array(margins, dtype=np.float64).reshape(n)
         return self._finish(own, ids, threats, pos, vel, margin)
 
     def _assess_vector(
