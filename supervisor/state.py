@@ -159,7 +159,7 @@ class StateManager:
                 self._take_sample(status)
         peer_seq = self._peer_seq
         for peer_id, (pos_name, mot_name) in self._peer_names.items():
-            if seq(mot_name) == peer_seq.get(peer_id):
+            if seq(mot_name) == peer_seq.get(peer_id, 0):  # 0: never heard
                 continue
             motion = io.latest(mot_name)
             if motion is None or motion.seq == peer_seq.get(peer_id):
@@ -175,7 +175,7 @@ class StateManager:
             self._peer_pos_seq[peer_id] = position.seq
             self._take_peer(peer_id, position, motion, now)
         for peer_id, name in self._intent_names.items():
-            if seq(name) == self._intent_seq.get(peer_id):
+            if seq(name) == self._intent_seq.get(peer_id, 0):
                 continue
             frame = io.latest(name)
             if frame is None or frame.seq == self._intent_seq.get(peer_id):
@@ -183,7 +183,7 @@ class StateManager:
             self._intent_seq[peer_id] = frame.seq
             self._take_intent(peer_id, frame)
         for peer_id, name in self._config_names.items():
-            if seq(name) == self._config_seq.get(peer_id):
+            if seq(name) == self._config_seq.get(peer_id, 0):
                 continue
             frame = io.latest(name)
             if frame is None or frame.seq == self._config_seq.get(peer_id):
