@@ -26,11 +26,12 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from types import CodeType
 from typing import Any, cast
 
 import cantools
 from cantools.database.can import Database, Message, Signal
-from cantools.database.conversion import BaseConversion, IdentityConversion
+from cantools.database.conversion import BaseConversion, IdentityConversion, LinearConversion
 
 from supervisor.errors import ContractError, FrameError, os_error_text
 from supervisor.io import e2e
@@ -86,6 +87,18 @@ def _adding_zero_is_exact(scale: float, offset: float) -> bool:
     if type(scale) is int:
         return True
     return scale >= sys.float_info.min  # positive, and no underflow to -0.0 for raw < 0
+
+
+_CODE: dict[tuple[str, str], CodeType] = {}
+
+
+def _compiled(src: str, filename: str) -> CodeType:
+    """``compile(src, filename, "exec")``, once per process for each generated source: every
+    IO manager loads the contract and builds the same codecs (the bench, a campaign, many)."""
+    code = _CODE.get((src, filename))
+    if code is None:
+        code = _CODE[(src, filename)] = compile(src, filename, "exec")
+    return code
 
 
 def _raw_bounds(sig: Signal) -> tuple[int, int]:
@@ -207,7 +220,7 @@ def compile_decoder(message: Message,
         return None
     src = "def decode(data):\n" + "\n".join(lines) + f"\n    return {{{', '.join(out)}}}\n"
     namespace: dict[str, Any] = dict(consts)
-    exec(compile(src, f"<decoder {message.name}>", "exec"), namespace)
+    exec(_compiled(src, f"<decoder {message.name}>"), namespace)
     fn: FastDecoder = namespace["decode"]
     fn.__doc__ = src  # the generated source, for whoever inspects a decoder
     return fn
@@ -235,35 +248,43 @@ def compile_encoder(message: Message) -> FastEncoder | None:
     nbytes = int(message.length)
     if any(s.start + s.length > 8 * nbytes for s in signals):
         return None
-    names = frozenset(s.name for s in signals)
-    plan = []
-    for sig in signals:
+    # Generated straight-line code (as compile_decoder's), one block per signal: the
+    # checks in the order the signals come, cantools' LinearConversion.numeric_scaled_to_raw
+    # written out (the same arithmetic on the same constants), any other conversion called.
+    consts: dict[str, Any] = {"_names": frozenset(s.name for s in signals),
+                              "_to_bytes": int.to_bytes}
+    lines = [f"    if len(values) != {len(signals)} or values.keys() != _names:",
+             "        return None", "    word = 0"]
+    for k, sig in enumerate(signals):
         conv = sig.conversion
         tol = abs(conv.scale) * 1e-6
         lo = -math.inf if sig.minimum is None else sig.minimum - tol
         hi = math.inf if sig.maximum is None else sig.maximum + tol
         rlo, rhi = _raw_bounds(sig)
-        plan.append((sig.name, lo, hi, conv.numeric_scaled_to_raw, rlo, rhi,
-                     (1 << sig.length) - 1, sig.start))
-    to_bytes = int.to_bytes
-
-    def encode(values: Mapping[str, Any]) -> bytes | None:
-        if len(values) != len(names) or values.keys() != names:
-            return None
-        word = 0
-        for name, lo, hi, to_raw, rlo, rhi, mask, shift in plan:
-            v = values[name]
-            if type(v) is not float and type(v) is not int:
-                return None
-            if not lo <= v <= hi:
-                return None
-            raw = to_raw(v)
-            if type(raw) is not int or not rlo <= raw <= rhi:
-                return None
-            word |= (raw & mask) << shift
-        return to_bytes(word, nbytes, "little")
-
-    return encode
+        consts[f"_lo{k}"], consts[f"_hi{k}"] = lo, hi
+        lines += [f"    v = values[{sig.name!r}]",
+                  "    if type(v) is not float and type(v) is not int:",
+                  "        return None",
+                  f"    if not _lo{k} <= v <= _hi{k}:",
+                  "        return None"]
+        if type(conv) is IdentityConversion and not conv.is_float:
+            lines.append("    raw = round(v)")
+        elif type(conv) is LinearConversion and not conv.is_float:
+            consts[f"_off{k}"], consts[f"_scale{k}"] = conv.offset, conv.scale
+            lines.append(f"    raw = round((v - _off{k}) / _scale{k})")
+        else:
+            consts[f"_to_raw{k}"] = conv.numeric_scaled_to_raw
+            lines.append(f"    raw = _to_raw{k}(v)")
+        lines += [f"    if type(raw) is not int or not {rlo!r} <= raw <= {rhi!r}:",
+                  "        return None",
+                  f"    word |= (raw & {(1 << sig.length) - 1:#x}) << {sig.start}"]
+    lines.append(f"    return _to_bytes(word, {nbytes}, 'little')")
+    src = "def encode(values):\n" + "\n".join(lines) + "\n"
+    namespace: dict[str, Any] = dict(consts)
+    exec(_compiled(src, f"<encoder {message.name}>"), namespace)
+    fn: FastEncoder = namespace["encode"]
+    fn.__doc__ = src  # the generated source, for whoever inspects an encoder
+    return fn
 
 
 def e2e_timeout_s(message: Message) -> float:
@@ -337,6 +358,9 @@ class Contract:
     specs: dict[int, FrameSpec] = field(init=False)
     by_name: dict[str, Message] = field(init=False)
     _tx: dict[int, _TxState] = field(init=False, default_factory=dict)
+    #: name -> (CAN id, spec), for the send path
+    _named: dict[str, tuple[int, FrameSpec]] = field(init=False, default_factory=dict,
+                                                     repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.specs = {}
@@ -363,6 +387,7 @@ class Contract:
                 fast_encode=compile_encoder(m) if self.fast_decode else None,
             )
             self.by_name[m.name] = m
+            self._named[m.name] = (int(m.frame_id), self.specs[m.frame_id])
         missing = [n for n in REQUIRED_FRAMES if n not in self.by_name]
         if missing:
             raise ContractError(f"{self.path}: DBC lacks required frames: {', '.join(missing)}")
@@ -467,10 +492,11 @@ class Contract:
         Values are checked strictly (cantools raises for out-of-range values); the caller's
         job is to clamp to the contract's ranges first.
         """
-        m = self.by_name.get(name)
-        if m is None:
+        named = self._named.get(name)
+        if named is None:
             raise ContractError(f"{self.path}: no frame named {name!r}")
-        spec = self.specs[m.frame_id]
+        frame_id, spec = named
+        m = spec.message
         if spec.protected:
             values = {**values, "CRC": 0, "AliveCounter": 0}
         fast = spec.fast_encode(values) if spec.fast_encode is not None else None
@@ -482,10 +508,10 @@ class Contract:
             except Exception as exc:
                 raise ContractError(f"cannot encode {name}: {exc}") from exc
         if spec.protected:
-            tx = self._tx.setdefault(m.frame_id, _TxState())
-            e2e.protect(m.frame_id, data, tx.counter)
+            tx = self._tx.setdefault(frame_id, _TxState())
+            e2e.protect(frame_id, data, tx.counter)
             tx.counter = (tx.counter + 1) % e2e.COUNTER_MODULO
-        return int(m.frame_id), bytes(data)
+        return frame_id, bytes(data)
 
     def reset_receivers(self) -> None:
         """Forget all alive-counter state (after the bus was reopened)."""
@@ -501,7 +527,10 @@ class Contract:
     def clamp(self, name: str, values: dict[str, float]) -> dict[str, float]:
         """``values`` clamped into the DBC ranges of frame ``name``, for a sender whose
         physical values may stray past what the frame can carry (a state, not a command)."""
-        spec = self.specs[self.frame_id(name)]
+        named = self._named.get(name)
+        if named is None:
+            raise ContractError(f"{self.path}: no frame named {name!r}")
+        spec = named[1]
         out = dict(values)
         for sig, lo, hi in spec.ranges:
             if sig in out:

@@ -79,6 +79,7 @@ from supervisor.rules.source import (
 )
 
 _FLOAT, _SYMBOL = int(CLIPSType.FLOAT), int(CLIPSType.SYMBOL)
+_INTEGER, _STRING = int(CLIPSType.INTEGER), int(CLIPSType.STRING)
 log = logging.getLogger(__name__)
 
 RulesPath = Path | Sequence[Path]
@@ -189,6 +190,10 @@ class _Session:
         # symbols read back, by their bytes: decoding and interning each one every tick
         # costs more than the lookup
         self.symbols: dict[bytes, clips.Symbol] = {}
+        self.strings: dict[bytes, str] = {}  # the same for strings (rule reasons)
+        # the RuleConfig object the ``config`` fact was last written from (frozen: the
+        # same object gives the same slots, so a ``modify`` tick need not rebuild them)
+        self.config_src: object = None
 
     def close(self) -> None:
         # Fact handles reference the environment's memory: drop them before it goes.
@@ -440,10 +445,11 @@ class RuleEngine:
         if entry is not None:
             fact, last = entry
             if self.update == "modify":
-                if slots == last and all(type(v) is type(last[n]) for n, v in slots.items()):
-                    return
+                # what differs in value or in type (1 and 1.0, a symbol and a string are
+                # equal in Python, not in CLIPS); nothing: the fact stays as it is
+                get = last.get
                 changed = {n: v for n, v in slots.items()
-                           if type(last.get(n)) is not type(v) or last.get(n) != v}
+                           if type(o := get(n)) is not type(v) or o != v}
                 if changed:
                     _modify(s, template, fact, changed)
                     table[key] = (fact, slots)
@@ -461,7 +467,10 @@ class RuleEngine:
         dt = 0.0 if self._prev_now is None else max(0.0, now - self._prev_now)
         self._prev_now = now
         self._set(s, s.single, "clock", "clock", {"now": now, "dt": dt, "tick": self._tick_count})
-        self._set(s, s.single, "config", "config", san.config(inp.config))
+        if inp.config is not s.config_src or self.update != "modify" \
+                or "config" not in s.single:
+            self._set(s, s.single, "config", "config", san.config(inp.config))
+            s.config_src = inp.config
         self._set(s, s.single, "own", "own", san.own(inp.own))
         self._set(s, s.single, "link", "link", san.link(inp.link))
         self._set(s, s.single, "succession", "succession",
@@ -534,7 +543,7 @@ class RuleEngine:
         mode_times: dict[Mode, float] = {}
         for _, f in _rows(s, "mode-time"):
             try:
-                mode_times[Mode(str(f["mode"]))] = float(f["seconds"])
+                mode_times[_mode(str(f["mode"]))] = float(f["seconds"])
             except ValueError:
                 continue
         new_leader: int | None = None
@@ -713,10 +722,11 @@ def _rows(s: _Session, template: str) -> list[tuple[Any, dict[str, Any]]]:
         tp = s.tpl_ptr[template] = s.tpl[template]._ptr()
     buf = s.value
     symbols = s.symbols
+    strings = s.strings
     out = []
     fact = lib.GetNextFactInTemplate(tp, ffi.NULL)
     while fact != ffi.NULL:
-        row = {}
+        row: dict[str, Any] = {}
         for name, encoded in names:
             ret = lib.GetFactSlot(fact, encoded, buf)
             if ret != lib.GSE_NO_ERROR:
@@ -732,6 +742,16 @@ def _rows(s: _Session, template: str) -> list[tuple[Any, dict[str, Any]]]:
                         symbols.clear()
                     sym = symbols[raw] = clips.Symbol(raw.decode())
                 row[name] = sym
+            elif kind == _INTEGER:  # as clipspy's python_value converts them
+                row[name] = int(buf.integerValue.contents)
+            elif kind == _STRING:
+                raw = ffi.string(buf.lexemeValue.contents)
+                text = strings.get(raw)
+                if text is None:
+                    if len(strings) > 4096:  # bounded: reasons are made up by the rules
+                        strings.clear()
+                    text = strings[raw] = raw.decode()
+                row[name] = text
             else:
                 row[name] = python_value(env, buf)
         out.append((fact, row))
@@ -771,8 +791,18 @@ def _modify(s: _Session, template: str, fact: Any, slots: dict[str, object]) -> 
         s.modifiers[template] = modifier
     if lib.FMSetFact(modifier, fact) != lib.FME_NO_ERROR:
         raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
+    put, encoded, buf = lib.FMPutSlot, s.encoded, s.value
     for name, value in slots.items():
-        ret = lib.FMPutSlot(modifier, _name(s, name), _value(s, value))
+        # _name and _value, inlined (the same conversions)
+        key = encoded.get(name)
+        if key is None:
+            key = encoded[name] = name.encode()
+        make = CLIPS_VALUES.get(type(value))
+        if make is None:
+            ret = put(modifier, key, clips_value(env, value=value))
+        else:
+            buf.value = make(env, value)
+            ret = put(modifier, key, buf)
         if ret != 0:
             lib.FMAbort(modifier)
             raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
@@ -780,6 +810,22 @@ def _modify(s: _Session, template: str, fact: Any, slots: dict[str, object]) -> 
     lib.FMAbort(modifier)  # the modifier holds the fact until reset: do not let it
     if done == ffi.NULL:
         raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
+
+
+_MODES = {m.value: m for m in Mode}
+_MODULES = {m.value: m for m in Module}
+
+
+def _mode(text: str) -> Mode:
+    """``Mode(text)`` (ValueError for an unknown one), by one dict lookup."""
+    mode = _MODES.get(text)
+    return Mode(text) if mode is None else mode
+
+
+def _module(text: str) -> Module:
+    """``Module(text)`` (ValueError for an unknown one), by one dict lookup."""
+    module = _MODULES.get(text)
+    return Module(text) if module is None else module
 
 
 def _opt(value: object) -> float | None:
@@ -793,7 +839,7 @@ def _decision(d: dict[str, Any], agent_enabled: bool, new_leader: int | None,
         Module.COLLISION_AVOIDANCE: float(d["w-collision-avoidance"]),
         Module.NAVIGATION: float(d["w-navigation"]),
     }
-    module = Module(str(d["module"]))
+    module = _module(str(d["module"]))
     if module in (Module.FORMATION, Module.COLLISION_AVOIDANCE, Module.NAVIGATION) and not any(
             weights.values()):
         weights[module] = 1.0
@@ -801,7 +847,7 @@ def _decision(d: dict[str, Any], agent_enabled: bool, new_leader: int | None,
     weights = {m: w / total for m, w in weights.items() if w > 0} if total > 0 else {}
     return Decision(
         module=module,
-        mode=Mode(str(d["mode"])),
+        mode=_mode(str(d["mode"])),
         in_control=str(d["in-control"]) == "TRUE",
         action=str(d["action"]),
         weights=weights,
