@@ -191,6 +191,11 @@ class Supervisor:
         #: where an uploaded route is kept across a restart (``[state] dir`` with a ground
         #: link: :mod:`supervisor.gcs.route_store`), and what identifies the mission file
         #: it replaces; at start a kept route that still checks replaces the file's
+        #: which formation and mission this aircraft was started with, broadcast as
+        #: ``SUP_OwnConfig``, and the peers that fly others (``supervisor.fleet.identity``):
+        #: the deployed files', before a kept upload replaces the mission below
+        self.config_id = ConfigId.of(self._plan, self.mission)
+        self.config_watch = ConfigWatch(self.config_id, config.aircraft_id)
         self._route_store: RouteStore | None = None
         self._mission_identity = ""
         #: the parts of the mission uploaded from the ground (route, fence, rally)
@@ -201,12 +206,7 @@ class Supervisor:
         self._heartbeat = Periodic(1.0 / config.heartbeat_hz)
         self._counters_due = Periodic(1.0)
         self._own_state_due = Periodic(1.0 / config.own_state_hz)
-        #: which formation and mission this aircraft was started with, broadcast as
-        #: ``SUP_OwnConfig``, and the peers that fly others (``supervisor.fleet.identity``)
-        self.config_id = ConfigId.of(self._plan, self.mission)
-        self.config_watch = ConfigWatch(self.config_id, config.aircraft_id)
         self._config_due = Periodic(1.0) if "SUP_OwnConfig" in io.contract.by_name else None
-        self._config_mismatch: set[int] = set()
         self._last_tick: float | None = None
         self._loiter_center: tuple[float, float] | None = None
         self._loiter_direction = 1  # of the failsafe loiter under way (_break_away)
@@ -341,9 +341,8 @@ class Supervisor:
         self._frame_ready()
         own = self.state.own
         faults: set[str] = set()
-        self._config_mismatch = self.config_watch.update(
-            {pid: c for pid, c in self.state.configs.items() if pid in self.state.peers})
-        if self._config_mismatch:
+        if self.config_watch.update(
+                {pid: c for pid, c in self.state.configs.items() if pid in self.state.peers}):
             faults.add("config_mismatch")
         self.counters["config_mismatch_seen"] = self.config_watch.counters["config_mismatch_seen"]
         own_age = self.state.own_age(now)

@@ -183,6 +183,7 @@ def test_a_supervisor_restarted_flies_the_route_uploaded_before(
     first = rig(v3, g.port, tmp_path)
     try:
         assert first.sup is not None
+        deployed = first.sup.config_id
         flight = in_formation_flight(first)
         flight.run(0.3)
         result, _ = upload(g, 2, route, lambda: flight.run(0.1))
@@ -199,6 +200,8 @@ def test_a_supervisor_restarted_flies_the_route_uploaded_before(
         assert sup.mission.waypoints == uploaded_wps
         assert sup.mission.geofence == FENCED.geofence
         assert sup.counters["route_restored"] == 1
+        # its heartbeat still names the deployed mission: its followers fly the same file
+        assert sup.config_id == deployed
         flight = in_formation_flight(second)
         flight.run(0.3)
         assert sup.route is not None and len(sup.route.mission.waypoints) == 3
