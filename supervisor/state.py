@@ -174,22 +174,25 @@ class StateManager:
             self._peer_seq[peer_id] = motion.seq
             self._peer_pos_seq[peer_id] = position.seq
             self._take_peer(peer_id, position, motion, now)
-        for peer_id, name in self._intent_names.items():
-            if seq(name) == self._intent_seq.get(peer_id, 0):
-                continue
-            frame = io.latest(name)
-            if frame is None or frame.seq == self._intent_seq.get(peer_id):
-                continue
-            self._intent_seq[peer_id] = frame.seq
+        for peer_id, frame in self._new_frames(self._intent_names, self._intent_seq):
             self._take_intent(peer_id, frame)
-        for peer_id, name in self._config_names.items():
-            if seq(name) == self._config_seq.get(peer_id, 0):
+        for peer_id, frame in self._new_frames(self._config_names, self._config_seq):
+            self.configs[peer_id] = ConfigId.from_values(frame.values)
+
+    def _new_frames(self, names: dict[int, str], seen: dict[int, int]
+                    ) -> list[tuple[int, Received]]:
+        """Each peer's frame of ``names`` that is new since the sequence number ``seen``
+        holds for it (updated): the cheap count first, then the frame itself."""
+        io, out = self.io, []
+        for peer_id, name in names.items():
+            if io.seq(name) == seen.get(peer_id, 0):
                 continue
             frame = io.latest(name)
-            if frame is None or frame.seq == self._config_seq.get(peer_id):
+            if frame is None or frame.seq == seen.get(peer_id):
                 continue
-            self._config_seq[peer_id] = frame.seq
-            self.configs[peer_id] = ConfigId.from_values(frame.values)
+            seen[peer_id] = frame.seq
+            out.append((peer_id, frame))
+        return out
 
     def _valid_time(self, tov_ms: int, received_at: float) -> float | None:
         """Supervisor time of a peer frame's ``TimeOfValidity`` (ms mod 65536) received at
