@@ -250,17 +250,9 @@ class RouteFollower:
         if (turn_rate is None or not math.isfinite(turn_rate) or turn_rate <= 1e-6
                 or j is None or self._prev is None):
             return acc
-        ax, ay = self._prev
-        bx, by, _ = self.points[i]
-        cx, cy, _ = self.points[j]
-        leg_in, leg_out = math.hypot(bx - ax, by - ay), math.hypot(cx - bx, cy - by)
-        if leg_in < 1.0 or leg_out < 1.0:
-            return acc
-        dchi = abs(math.remainder(math.atan2(cx - bx, cy - by) - math.atan2(bx - ax, by - ay),
-                                  2.0 * math.pi))
-        radius = max(own.ground_speed, 1.0) / turn_rate
-        lead = radius * math.tan(0.5 * min(dchi, self.params.max_flyby))
-        return max(acc, min(lead, 0.5 * leg_in, 0.5 * leg_out))
+        b, c = self.points[i], self.points[j]
+        return max(acc, self._lead(self._prev, (b[0], b[1]), (c[0], c[1]),
+                                   max(own.ground_speed, 1.0) / turn_rate))
 
     def update(self, own: LocalState, now: float, turn_rate: float | None = None) -> NavOutput:
         """Guidance for the aircraft state ``own`` at decision time ``now`` (s).
@@ -343,8 +335,8 @@ class RouteFollower:
         cx, cy, _ = self.points[j]
         if math.hypot(cx - bx, cy - by) < 1.0:
             return None
-        dist = math.hypot(bx - own.x, by - own.y) - self.switch_distance(own, turn_rate)
         lead = self.switch_distance(own, turn_rate)
+        dist = math.hypot(bx - own.x, by - own.y) - lead
         first = math.remainder(math.atan2(cx - bx, cy - by) - self._leg_course_raw(),
                                2.0 * math.pi)
         side = math.copysign(1.0, first) if first else 0.0
@@ -373,7 +365,9 @@ class RouteFollower:
     def _lead(self, a: tuple[float, float], b: tuple[float, float],
               c: tuple[float, float], radius: float) -> float:
         """The fly-by lead (m) at ``b`` between legs ``a``-``b`` and ``b``-``c`` at turn
-        ``radius`` (as :meth:`switch_distance`, without its acceptance radius)."""
+        ``radius``: ``R tan(dchi / 2)``, ``dchi`` capped at ``max_flyby``, capped at half of
+        either leg; 0 for a leg under 1 m (:meth:`switch_distance` adds the acceptance
+        radius)."""
         leg_in, leg_out = math.dist(a, b), math.dist(b, c)
         if leg_in < 1.0 or leg_out < 1.0:
             return 0.0
