@@ -213,7 +213,8 @@ def plan_fleet(path: str | Path) -> tuple[dict[str, str], list[str]]:
     if kind not in KINDS:
         raise FleetError(f"formation.kind: {kind!r} is not one of {', '.join(KINDS)}", src)
     base = Path(path).parent
-    area = load_area(base / _need(sv, "area", str, "survey", src))
+    area_path = base / _need(sv, "area", str, "survey", src)
+    area = load_area(area_path)
     alt = float(_need(sv, "alt", (int, float), "survey", src))
     overlap = float(sv.get("overlap", 0.2))
     sensor = _sensor(sv, src)
@@ -260,7 +261,6 @@ def plan_fleet(path: str | Path) -> tuple[dict[str, str], list[str]]:
                 "aircraft": [{"id": a.aircraft_id, "name": a.name, "channel": a.channel,
                               "role": a.role} for a in fleet]}
     files["fleet.json"] = json.dumps(manifest, indent=2) + "\n"
-    area_path = base / _need(sv, "area", str, "survey", src)
     files["area.toml"] = area_path.read_text(encoding="utf-8")
     files["bench.toml"] = bench_scenario(name, fleet[0].name, pm.mission, across,
                                          pattern_speed(limits))
