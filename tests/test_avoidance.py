@@ -1136,6 +1136,41 @@ def test_a_silent_follower_no_longer_gives_way_to_its_leader() -> None:
     assert th.silent and th.zone is Zone.PERSONAL
 
 
+def test_a_follower_fallen_silent_gives_way_no_more_long_before_it_is_a_silent_track() -> None:
+    """Peer 2 has not reported for 4 s while peer 3 is heard: its supervisor is dead and its
+    autopilot flies on its own, so it is not keeping out of the leader's way (the bench's
+    leader that counted on it came to 6 m of it). When both are 4 s old it is the link, and
+    a live follower still gives way."""
+    now = 12.0
+    own = st_(0, 0, c=NORTH, t=now)
+    ca = CollisionAvoidance(1, LIMITS, SUP)
+    ca.give_way = frozenset({2, 3})
+    late = st_(0, 45 - 20 * 4.0, c=NORTH, t=now - 4.0)  # 45 m ahead, flying with us
+    far = st_(300, 0, c=NORTH, t=now - 0.2)
+    th = {t.peer_id: t for t in ca.assess(own, {2: late, 3: far}, now)}
+    assert not th[2].silent and th[2].zone is Zone.PERSONAL
+    assert ca.counters["fallen_silent_ticks"] == 1
+    blackout = st_(300, -80, c=NORTH, t=now - 4.0)
+    th = {t.peer_id: t for t in ca.assess(own, {2: late, 3: blackout}, now)}
+    assert th[2].zone is Zone.SYNCHRONIZATION
+    assert ca.counters["fallen_silent_ticks"] == 1
+
+
+def test_a_silent_peer_keeps_the_better_models_projection() -> None:
+    """Past ``peer_coast_s`` a peer is a silent track, but the better model's projection
+    (the formation's leader estimate) still places it: a straight line from its last report
+    put a turning leader 40 m off, onto a follower, in a blackout."""
+    now = 12.0
+    own = st_(0, 0, c=NORTH, t=now)
+    ca = CollisionAvoidance(1, LIMITS, SUP)
+    last = st_(0, -240, c=NORTH, t=0.0)  # straight on: 0 m from us now
+    better = st_(-60, 10, c=WEST, t=now)  # where the leader estimate has it
+    (th,) = ca.assess(own, {2: last}, now, estimates={2: better})
+    assert th.silent and th.distance == pytest.approx(math.hypot(60.0, 10.0))
+    (th,) = ca.assess(own, {2: last}, now)
+    assert th.distance == pytest.approx(0.0, abs=1e-6)
+
+
 def test_a_dead_follower_flying_on_is_avoided_when_the_formation_turns() -> None:
     """Closed loop: the bench's dead follower. Peer 2 stops reporting at 5 s and its
     autopilot flies straight on; at 20 s the own aircraft's formation wish turns across its

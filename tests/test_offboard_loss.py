@@ -8,6 +8,7 @@ timeout along that path (``supervisor.avoidance.fallback``) instead of a straigh
 from __future__ import annotations
 
 import copy
+import itertools
 import json
 import math
 from typing import Any
@@ -15,13 +16,15 @@ from typing import Any
 import numpy as np
 import pytest
 
-from supervisor.avoidance import AvoidanceParams, CollisionAvoidance
+from supervisor.avoidance import AvoidanceParams, CollisionAvoidance, resolution
 from supervisor.avoidance.fallback import (
     CONTINUE_ERROR_MAX_M,
     ENTRY_LAGS_S,
     MODEL_ERROR_MAX_M,
     OffboardTrack,
+    fallen_silent,
     offboard_tracks,
+    reach_deviation,
 )
 from supervisor.formation.spec import FormationSpecError, parse_formation
 from supervisor.model import AircraftLimits, LocalState, OffboardLoss, Proposal, wrap_pi
@@ -42,6 +45,44 @@ def flown(track: OffboardTrack, t_end: float, wind: tuple[float, float] = (0.0, 
           ) -> np.ndarray:
     track.advance(t_end, *wind)
     return track.positions(np.arange(track.last.t, t_end, 0.5))
+
+
+# ---------------------------------------------------------------------- who fell silent
+
+
+def test_fallen_silent_is_silence_beyond_the_freshest_other_peer() -> None:
+    losses = {2: OffboardLoss("loiter", 1.0), 3: OffboardLoss("continue", 3.0)}
+    # the link's 0.8 s latency is in every age; peer 2 is 4 s older than peer 3
+    assert fallen_silent({2: 4.8, 3: 0.8}, losses) == {2: pytest.approx(3.0)}
+    # within its timeout plus the grace: not yet
+    assert fallen_silent({2: 2.7, 3: 0.8}, losses) == {}
+    # peer 3's autopilot waits 3 s before it flies on its own; an unknown one 1 s
+    assert fallen_silent({2: 0.8, 3: 4.8}, losses) == {}
+    assert fallen_silent({2: 0.8, 3: 5.9}, losses) == {3: pytest.approx(2.1)}
+    assert fallen_silent({2: 0.8, 9: 4.8}, losses) == {9: pytest.approx(3.0)}
+    # all silent together (a blackout, the own radio), or nobody to compare with: none
+    assert fallen_silent({2: 9.0, 3: 9.1}, losses) == {}
+    assert fallen_silent({2: 30.0}, losses) == {}
+    # two equally fresh peers are each other's freshest other
+    assert fallen_silent({2: 0.5, 3: 0.5, 4: 9.0}, {}) == {4: pytest.approx(7.5)}
+
+
+def test_reach_deviation_is_the_tightest_turn_off_the_straight_line() -> None:
+    w = LIMITS.max_turn_rate(20.0)
+    r = 20.0 / w
+    assert reach_deviation(20.0, w, 0.0) == 0.0
+    assert reach_deviation(20.0, w, -1.0) == 0.0
+    assert reach_deviation(0.0, w, 5.0) == 0.0
+    # small turns: about v w t^2 / 2 abeam
+    assert reach_deviation(20.0, w, 0.5) == pytest.approx(20.0 * w * 0.25 / 2, rel=0.05)
+    # a quarter turn: (v t - R, R)
+    t = 0.5 * math.pi / w
+    assert reach_deviation(20.0, w, t) == pytest.approx(math.hypot(20.0 * t - r, r))
+    # it only grows; past a half turn the turn stays a half turn
+    d = [reach_deviation(20.0, w, k * 0.5) for k in range(60)]
+    assert all(b >= a for a, b in itertools.pairwise(d))
+    t = 2.0 * math.pi / w
+    assert reach_deviation(20.0, w, t) == pytest.approx(math.hypot(20.0 * t, 2.0 * r))
 
 
 # ---------------------------------------------------------------------- the prediction
@@ -192,7 +233,26 @@ def test_a_neighbour_keeps_out_of_a_dead_followers_loiter(
     assert _closed_loop(True, lag, wind) > PARAMS.personal_space
 
 
-def test_without_the_formation_files_offboard_loss_the_neighbour_flies_into_it() -> None:
+@pytest.mark.parametrize("lag", [1.0, 2.5])
+@pytest.mark.parametrize("wind", [(0.0, 0.0), (5.0, 0.0)])
+def test_an_unknown_autopilot_is_kept_clear_of_by_what_it_can_reach(
+        lag: float, wind: tuple[float, float]) -> None:
+    """Without the formation file's entry nobody knows what the dead follower's autopilot
+    flies: its margin grows to everything it can have turned to since it took over
+    (``fallback.reach_deviation``), and the neighbour keeps out of its emergency space (and,
+    in still air, of its personal space too; a wind drifting the loiter onto it brings it to
+    14 m, against 1.1 m with only the straight line)."""
+    closest = _closed_loop(False, lag, wind)
+    assert closest > PARAMS.emergency_space
+    if wind == (0.0, 0.0):
+        assert closest > PARAMS.personal_space
+
+
+def test_without_the_reach_margin_an_unknown_autopilot_is_flown_into(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The same flight with only the straight line and its age margin: into personal space
+    (so the test above can fail)."""
+    monkeypatch.setattr(resolution, "reach_deviation", lambda *a: 0.0)
     assert _closed_loop(False, 1.75, (0.0, 0.0)) < PARAMS.personal_space
 
 

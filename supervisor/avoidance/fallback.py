@@ -51,6 +51,9 @@ FIELD_GAIN = 2.0
 #: run of ten losses), and then only for a moment, the avoidance more careful than it had
 #: to be.
 OFFBOARD_LOSS_GRACE_S = 1.0
+#: Command timeout (s) assumed for a peer whose autopilot the formation file does not
+#: describe (no ``offboard_loss`` entry).
+_DEFAULT_TIMEOUT_S = OffboardLoss().timeout_s
 #: Integration step of the simulated path (s).
 STEP_S = 0.25
 #: How fast (m/s since the command timeout) and how far (m) the margin added around a
@@ -181,6 +184,57 @@ class OffboardTrack:
                           wrap_2pi(course), 0.0, now, rate)
 
 
+def fallen_silent(ages: Mapping[int, float], losses: Mapping[int, OffboardLoss]
+                  ) -> dict[int, float]:
+    """The peers whose own supervisor fell silent, each with how long (s) its autopilot has
+    been flying on its own: silent for longer than its command timeout plus
+    :data:`OFFBOARD_LOSS_GRACE_S` more than the freshest *other* peer. ``ages`` are the ages
+    of the peers' last reports (the own aircraft not among them); a peer without an entry
+    in ``losses`` (an unknown autopilot) is taken to time out after the default
+    :class:`~supervisor.model.OffboardLoss` timeout.
+
+    Ages carry the link's latency alike, and when every peer falls silent at once it is the
+    own radio (or a blackout of all of them) and the others fly on in formation: then none
+    is returned. With a single peer there is no other to compare with: none either."""
+    if len(ages) < 2:
+        return {}
+    first = second = math.inf  # the two freshest ages
+    for a in ages.values():
+        if a < first:
+            first, second = a, first
+        elif a < second:
+            second = a
+    out: dict[int, float] = {}
+    for pid, age in ages.items():
+        loss = losses.get(pid)
+        timeout = loss.timeout_s if loss is not None else _DEFAULT_TIMEOUT_S
+        fresh = second if age == first else first
+        on_its_own = age - fresh - timeout
+        if on_its_own > OFFBOARD_LOSS_GRACE_S:
+            out[pid] = on_its_own
+    return out
+
+
+def reach_deviation(speed: float, turn_rate: float, on_its_own: float) -> float:
+    """How far (m) an aircraft flying at ``speed`` (m/s) that may turn either way at up to
+    ``turn_rate`` (rad/s) can be from the straight line on, ``on_its_own`` s after it stopped
+    holding its last targets: the distance from the straight-line point to the end of the
+    tightest turn, ``R (sin θ, 1 - cos θ)`` with ``R = v / ω`` and ``θ = ω t`` (at most a
+    half turn). The margin for a silent peer whose autopilot flies a plan nobody else knows
+    (``own_plan``, or no ``offboard_loss`` entry at all): on the bench such an aircraft
+    turned onto its next leg 4 s after its supervisor died and came to 3.9 m of its
+    neighbour, which was keeping clear of the straight line with the 1.5 m/s age margin."""
+    t = max(0.0, on_its_own)
+    v = max(0.0, speed)
+    if t == 0.0 or v == 0.0:
+        return 0.0
+    if turn_rate <= 1e-9:
+        return 0.0
+    r = v / turn_rate
+    theta = min(turn_rate * t, math.pi)
+    return math.hypot(v * t - r * math.sin(theta), r * (1.0 - math.cos(theta)))
+
+
 def offboard_tracks(last: LocalState, loss: OffboardLoss, limits: AircraftLimits
                     ) -> tuple[OffboardTrack, ...]:
     """The tracks to keep clear of for a peer last heard at ``last`` whose autopilot does
@@ -241,14 +295,9 @@ class OffboardTracker:
         out: dict[int, TrackedPeer] = {}
         if not self.losses or not len(times):
             return out
-        for pid, age in ages.items():
+        for pid in fallen_silent(ages, self.losses):
             loss = self.losses.get(pid)
-            if loss is None or age <= loss.timeout_s + OFFBOARD_LOSS_GRACE_S:
-                continue
-            # silent that much longer than the freshest other peer: the link's latency is
-            # in every age alike, and when the own radio fails they all grow together
-            fresh = min((a for q, a in ages.items() if q != pid), default=math.inf)
-            if age - fresh <= loss.timeout_s + OFFBOARD_LOSS_GRACE_S:
+            if loss is None:
                 continue
             last = peers[pid]
             known = self._tracks.get(pid)

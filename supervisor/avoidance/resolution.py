@@ -47,7 +47,12 @@ from enum import IntEnum
 import numpy as np
 
 from supervisor.avoidance.cpa import REL_SPEED_EPS, FloatArray, cpa_arrays
-from supervisor.avoidance.fallback import OffboardTracker, TrackedPeer
+from supervisor.avoidance.fallback import (
+    OffboardTracker,
+    TrackedPeer,
+    fallen_silent,
+    reach_deviation,
+)
 from supervisor.avoidance.params import AvoidanceParams
 from supervisor.errors import ConfigError
 from supervisor.model import (
@@ -221,6 +226,7 @@ class CollisionAvoidance:
             "silent_dropped_clear": 0,
             "silent_dropped_far": 0,
             "offboard_loss_tracked": 0,
+            "fallen_silent_ticks": 0,
             "emergency_ticks": 0,
             "personal_ticks": 0,
             "wish_conflict_ticks": 0,
@@ -241,6 +247,9 @@ class CollisionAvoidance:
         #: the predictable path their formation keeping relies on.
         self.give_way: frozenset[int] = frozenset()
         self._offboard = OffboardTracker(limits)
+        #: The peers whose supervisor fell silent this tick (``fallback.fallen_silent``),
+        #: with how long their autopilot has flown on its own (s): none of them gives way.
+        self._fallen: dict[int, float] = {}
 
     @property
     def offboard_losses(self) -> Mapping[int, OffboardLoss]:
@@ -262,6 +271,7 @@ class CollisionAvoidance:
         self._silent.clear()
         self._dropped.clear()
         self._offboard.reset()
+        self._fallen = {}
         self._last_heading = None
         self._last_time = -math.inf
 
@@ -396,6 +406,32 @@ class CollisionAvoidance:
             a.zones[i] = zone
         a.threats = _ranked(threats.values())
 
+    def _apply_unknown_plans(self, a: _Assessment, tracked: Mapping[int, TrackedPeer],
+                             now: float) -> None:
+        """Margins of the peers that fell silent flying a plan nobody here knows (their
+        autopilot's ``own_plan``, or no ``offboard_loss`` entry), grown to everything their
+        autopilot can have turned to since it took over (``fallback.reach_deviation`` at
+        their last speed and the airframe's bank limit), on top of the age margin: a straight
+        line is right only while the autopilot still holds the last targets."""
+        if not self._fallen:
+            return
+        threats = {th.peer_id: th for th in a.threats}
+        changed = False
+        for i, pid in enumerate(a.ids):
+            on_its_own = self._fallen.get(pid)
+            if on_its_own is None or pid in tracked:
+                continue
+            th = threats[pid]
+            speed = float(np.hypot(a.vel[i, 0], a.vel[i, 1]))
+            a.margin[i] += reach_deviation(speed, self.limits.max_turn_rate(speed), on_its_own)
+            zone = self._classify(pid, th.distance, th.tcpa, th.dcpa, float(a.margin[i]),
+                                  True, math.inf)
+            threats[pid] = replace(th, zone=zone)
+            a.zones[i] = zone
+            changed = True
+        if changed:
+            a.threats = _ranked(threats.values())
+
     def _note_far(self, a: _Assessment, now: float) -> None:
         for th in a.threats:
             if th.silent:
@@ -430,6 +466,10 @@ class CollisionAvoidance:
         silent: list[bool] = []
         if self._silent or self._dropped:
             self._forget_absent(peers)
+        self._fallen = fallen_silent({pid: now - s.t for pid, s in peers.items()
+                                      if pid != self.own_id}, self._offboard.losses)
+        if self._fallen:
+            self.counters["fallen_silent_ticks"] += 1
         tracked = self._tracked(own_now, peers, now, wind)
         fallbacks = {pid: tp.state for pid, tp in tracked.items()}
         for pid, s in peers.items():
@@ -443,8 +483,13 @@ class CollisionAvoidance:
                 track = self._silent_track(pid, s, own_now, age, own_margin, now, wind)
                 if track is None:
                     continue  # surely clear: dropped
+                # a better model's projection (the formation's leader estimate, an announced
+                # path) still stands once the peer is silent: starting a straight line from
+                # the last report instead made the leader jump 40 m onto a follower in a
+                # blackout, an emergency that did not exist
+                better = fallbacks.get(pid) or (estimates.get(pid) if estimates else None)
                 ids.append(pid)
-                states.append(fallbacks.get(pid, track))
+                states.append(better if better is not None and better.is_finite() else track)
                 ages.append(age)
                 silent.append(True)
                 continue
@@ -467,6 +512,7 @@ class CollisionAvoidance:
         else:
             a = self._assess_scalar(own_now, ids, states, now, own_margin, ages, silent)
         self._apply_paths(a, tracked, silent)
+        self._apply_unknown_plans(a, tracked, now)
         if self._silent:
             self._note_far(a, now)
         return a
@@ -494,10 +540,13 @@ class CollisionAvoidance:
         (25 m is inside 1.25 x (20 m + margin)), and avoidance would hold the formation off
         its slots half the time. A peer in
         :attr:`give_way` is never worse than watched until it is an emergency, unless it is
-        a silent track: a follower that no longer reports cannot be giving way either.
+        a silent track or has fallen silent (``fallback.fallen_silent``): a follower that no
+        longer reports cannot be giving way either (a leader that still counted on a
+        follower dead for 4 s let it fly into 6 m).
         """
         zone = self._zone(pid, d, tcpa, dcpa, margin, rel_speed)
-        if zone is Zone.PERSONAL and pid in self.give_way and not silent:
+        if zone is Zone.PERSONAL and pid in self.give_way and not silent \
+                and pid not in self._fallen:
             return Zone.SYNCHRONIZATION
         return zone
 
