@@ -75,9 +75,10 @@ def test_reach_deviation_is_the_tightest_turn_off_the_straight_line() -> None:
     assert reach_deviation(0.0, w, 5.0) == 0.0
     # small turns: about v w t^2 / 2 abeam
     assert reach_deviation(20.0, w, 0.5) == pytest.approx(20.0 * w * 0.25 / 2, rel=0.05)
-    # a quarter turn: (v t - R, R)
-    t = 0.5 * math.pi / w
-    assert reach_deviation(20.0, w, t) == pytest.approx(math.hypot(20.0 * t - r, r))
+    # the end of the tightest turn, 3 s into it: R (sin wt, 1 - cos wt) from v t straight on
+    t, th = 3.0, 3.0 * w
+    expected = math.hypot(20.0 * t - r * math.sin(th), r * (1.0 - math.cos(th)))
+    assert reach_deviation(20.0, w, t) == pytest.approx(expected)
     # it only grows; past a half turn the turn stays a half turn
     d = [reach_deviation(20.0, w, k * 0.5) for k in range(60)]
     assert all(b >= a for a, b in itertools.pairwise(d))
@@ -239,13 +240,10 @@ def test_an_unknown_autopilot_is_kept_clear_of_by_what_it_can_reach(
         lag: float, wind: tuple[float, float]) -> None:
     """Without the formation file's entry nobody knows what the dead follower's autopilot
     flies: its margin grows to everything it can have turned to since it took over
-    (``fallback.reach_deviation``), and the neighbour keeps out of its emergency space (and,
-    in still air, of its personal space too; a wind drifting the loiter onto it brings it to
-    14 m, against 1.1 m with only the straight line)."""
-    closest = _closed_loop(False, lag, wind)
-    assert closest > PARAMS.emergency_space
-    if wind == (0.0, 0.0):
-        assert closest > PARAMS.personal_space
+    (``fallback.reach_deviation``, its personal sphere only), and the neighbour keeps out of
+    its emergency space: 13-57 m, against 1.1-17 m with only the straight line. Knowing the
+    loiter (the test above) keeps it out of personal space too."""
+    assert _closed_loop(False, lag, wind) > PARAMS.emergency_space
 
 
 def test_without_the_reach_margin_an_unknown_autopilot_is_flown_into(
@@ -253,7 +251,7 @@ def test_without_the_reach_margin_an_unknown_autopilot_is_flown_into(
     """The same flight with only the straight line and its age margin: into personal space
     (so the test above can fail)."""
     monkeypatch.setattr(resolution, "reach_deviation", lambda *a: 0.0)
-    assert _closed_loop(False, 1.75, (0.0, 0.0)) < PARAMS.personal_space
+    assert _closed_loop(False, 1.0, (5.0, 0.0)) < PARAMS.emergency_space
 
 
 # ---------------------------------------------------------------------- the formation file

@@ -223,7 +223,13 @@ def reach_deviation(speed: float, turn_rate: float, on_its_own: float) -> float:
     half turn). The margin for a silent peer whose autopilot flies a plan nobody else knows
     (``own_plan``, or no ``offboard_loss`` entry at all): on the bench such an aircraft
     turned onto its next leg 4 s after its supervisor died and came to 3.9 m of its
-    neighbour, which was keeping clear of the straight line with the 1.5 m/s age margin."""
+    neighbour, which was keeping clear of the straight line with the 1.5 m/s age margin.
+    It grows the peer's personal sphere only (``CollisionAvoidance``): capped at 40 m and
+    added to the emergency sphere as well, it kept 18.6, 35.2 and 15.8 m on the bench's
+    three worst flights (weather_faults runs 62, 110, 116), at 25 m 0.3 m; growing the
+    personal sphere only, uncapped, 25.8, 32.5 and 11.8 m, and in the closed-loop test a
+    neighbour 80 m off a dead follower loitering into it came to 13-57 m (1.1-17 m with the
+    40 m cap)."""
     t = max(0.0, on_its_own)
     v = max(0.0, speed)
     if t == 0.0 or v == 0.0:
