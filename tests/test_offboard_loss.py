@@ -21,6 +21,7 @@ from supervisor.avoidance.fallback import (
     CONTINUE_ERROR_MAX_M,
     ENTRY_LAGS_S,
     MODEL_ERROR_MAX_M,
+    UNKNOWN_PLAN_MARGIN_MAX_M,
     OffboardTrack,
     fallen_silent,
     offboard_tracks,
@@ -78,12 +79,12 @@ def test_reach_deviation_is_the_tightest_turn_off_the_straight_line() -> None:
     # the end of the tightest turn, 3 s into it: R (sin wt, 1 - cos wt) from v t straight on
     t, th = 3.0, 3.0 * w
     expected = math.hypot(20.0 * t - r * math.sin(th), r * (1.0 - math.cos(th)))
+    assert expected < UNKNOWN_PLAN_MARGIN_MAX_M
     assert reach_deviation(20.0, w, t) == pytest.approx(expected)
-    # it only grows; past a half turn the turn stays a half turn
+    # it only grows, up to its cap
     d = [reach_deviation(20.0, w, k * 0.5) for k in range(60)]
     assert all(b >= a for a, b in itertools.pairwise(d))
-    t = 2.0 * math.pi / w
-    assert reach_deviation(20.0, w, t) == pytest.approx(math.hypot(20.0 * t, 2.0 * r))
+    assert d[-1] == UNKNOWN_PLAN_MARGIN_MAX_M
 
 
 # ---------------------------------------------------------------------- the prediction
@@ -234,24 +235,58 @@ def test_a_neighbour_keeps_out_of_a_dead_followers_loiter(
     assert _closed_loop(True, lag, wind) > PARAMS.personal_space
 
 
-@pytest.mark.parametrize("lag", [1.0, 2.5])
-@pytest.mark.parametrize("wind", [(0.0, 0.0), (5.0, 0.0)])
-def test_an_unknown_autopilot_is_kept_clear_of_by_what_it_can_reach(
-        lag: float, wind: tuple[float, float]) -> None:
-    """Without the formation file's entry nobody knows what the dead follower's autopilot
-    flies: its margin grows to everything it can have turned to since it took over
-    (``fallback.reach_deviation``, its personal sphere only), and the neighbour keeps out of
-    its emergency space: 13-57 m, against 1.1-17 m with only the straight line. Knowing the
-    loiter (the test above) keeps it out of personal space too."""
-    assert _closed_loop(False, lag, wind) > PARAMS.emergency_space
+def _own_plan_turn(turn_after: float, right: bool) -> float:
+    """Own aircraft 1 flies north 30 m right of follower 2, whose supervisor dies at 0 s and
+    whose autopilot flies its own plan: straight on, then, ``turn_after`` s later, a turn at
+    the bank limit onto its next leg, 90 deg to the ``right`` (across the own track) or to
+    the left. Nobody knows that plan (no ``offboard_loss`` entry). Peer 3 far ahead is heard
+    all along. The closest approach between 1 and 2."""
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    x, y, c, v = 30.0, 0.0, 0.0, 20.0
+    px, py, pc = 0.0, 0.0, 0.0
+    goal = math.pi / 2 if right else -math.pi / 2
+    dead_report = report(0.0, 0.0)
+    closest = math.inf
+    w = LIMITS.max_turn_rate(20.0)
+    for k in range(1, 300):
+        t = 0.1 * k
+        if t > turn_after:
+            pc += max(-w * 0.1, min(w * 0.1, wrap_pi(goal - pc)))
+        px += 20.0 * math.sin(pc) * 0.1
+        py += 20.0 * math.cos(pc) * 0.1
+        closest = min(closest, math.hypot(px - x, py - y))
+        own = LocalState(x, y, 100.0, v, c, 0.0, t)
+        live = report(-40.0, 20.0 * t + 200.0, t=t)
+        wish = Proposal(Mod.FORMATION, heading=0.0, altitude=100.0, speed=20.0, urgency=0.5)
+        out = ca.update(own, {2: dead_report, 3: live}, t, wish)
+        heading = out.proposal.heading if out.proposal is not None else 0.0
+        speed = out.proposal.speed if out.proposal is not None else 20.0
+        assert heading is not None and speed is not None
+        wo = LIMITS.max_turn_rate(v)
+        c += max(-wo * 0.1, min(wo * 0.1, wrap_pi(heading - c)))
+        v += max(-0.1, min(0.1, speed - v))
+        v = min(max(v, LIMITS.min_speed), LIMITS.max_speed)
+        x += v * math.sin(c) * 0.1
+        y += v * math.cos(c) * 0.1
+    return closest
 
 
-def test_without_the_reach_margin_an_unknown_autopilot_is_flown_into(
+@pytest.mark.parametrize("turn_after", [2.5, 4.0, 6.0])
+def test_a_dead_neighbour_turning_onto_its_own_next_leg_is_kept_clear_of(
+        turn_after: float) -> None:
+    """Its margin grows to everything its autopilot can have turned to since it took over
+    (``fallback.reach_deviation``): the own aircraft keeps out of its emergency space when
+    it turns across the own track, and is not pushed about when it turns away."""
+    assert _own_plan_turn(turn_after, right=True) > PARAMS.emergency_space
+    assert _own_plan_turn(turn_after, right=False) > PARAMS.personal_space
+
+
+def test_without_the_reach_margin_a_dead_neighbour_turning_across_is_flown_into(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    """The same flight with only the straight line and its age margin: into personal space
+    """The same flight with only the straight line and its age margin: into emergency space
     (so the test above can fail)."""
     monkeypatch.setattr(resolution, "reach_deviation", lambda *a: 0.0)
-    assert _closed_loop(False, 1.0, (5.0, 0.0)) < PARAMS.emergency_space
+    assert _own_plan_turn(4.0, right=True) < PARAMS.emergency_space
 
 
 # ---------------------------------------------------------------------- the formation file

@@ -54,6 +54,14 @@ OFFBOARD_LOSS_GRACE_S = 1.0
 #: Command timeout (s) assumed for a peer whose autopilot the formation file does not
 #: describe (no ``offboard_loss`` entry).
 _DEFAULT_TIMEOUT_S = OffboardLoss().timeout_s
+#: The cap (m) of :func:`reach_deviation`'s margin, which grows both spheres. Measured on the
+#: bench's six hardest weather-and-faults flights (runs 2, 4, 10, 62, 110 and 116 of the
+#: shipped campaign), the closest approach after the join: with 40 m 15.8-40.4 m; without
+#: the margin 10.6-40.4 m; uncapped 9.9-31.7 m (every neighbour soon "inside the emergency
+#: space" of a point the dead aircraft had long left, and a leader fleeing it turned into
+#: its own live follower); uncapped on the personal sphere only 7.4-32.5 m; 25 m let one
+#: neighbour come to 0.3 m 18 s into the silence.
+UNKNOWN_PLAN_MARGIN_MAX_M = 40.0
 #: Integration step of the simulated path (s).
 STEP_S = 0.25
 #: How fast (m/s since the command timeout) and how far (m) the margin added around a
@@ -224,12 +232,7 @@ def reach_deviation(speed: float, turn_rate: float, on_its_own: float) -> float:
     (``own_plan``, or no ``offboard_loss`` entry at all): on the bench such an aircraft
     turned onto its next leg 4 s after its supervisor died and came to 3.9 m of its
     neighbour, which was keeping clear of the straight line with the 1.5 m/s age margin.
-    It grows the peer's personal sphere only (``CollisionAvoidance``): capped at 40 m and
-    added to the emergency sphere as well, it kept 18.6, 35.2 and 15.8 m on the bench's
-    three worst flights (weather_faults runs 62, 110, 116), at 25 m 0.3 m; growing the
-    personal sphere only, uncapped, 25.8, 32.5 and 11.8 m, and in the closed-loop test a
-    neighbour 80 m off a dead follower loitering into it came to 13-57 m (1.1-17 m with the
-    40 m cap)."""
+    At most :data:`UNKNOWN_PLAN_MARGIN_MAX_M`."""
     t = max(0.0, on_its_own)
     v = max(0.0, speed)
     if t == 0.0 or v == 0.0:
@@ -238,7 +241,8 @@ def reach_deviation(speed: float, turn_rate: float, on_its_own: float) -> float:
         return 0.0
     r = v / turn_rate
     theta = min(turn_rate * t, math.pi)
-    return math.hypot(v * t - r * math.sin(theta), r * (1.0 - math.cos(theta)))
+    return min(UNKNOWN_PLAN_MARGIN_MAX_M,
+               math.hypot(v * t - r * math.sin(theta), r * (1.0 - math.cos(theta))))
 
 
 def offboard_tracks(last: LocalState, loss: OffboardLoss, limits: AircraftLimits

@@ -172,9 +172,6 @@ class _Assessment:
     #: index -> (H, K, 3) positions at the resolution's sample times of the peers tracked
     #: along a known path (``fallback``), one row per hypothesis: kept clear of every one
     paths: dict[int, FloatArray] = field(default_factory=dict)
-    #: index -> how far (m) a peer flying a plan nobody knows can have turned off its
-    #: straight line (``fallback.reach_deviation``): grows its personal sphere only
-    reach: dict[int, float] = field(default_factory=dict)
 
 
 def _ranked(threats: Iterable[Threat]) -> list[Threat]:
@@ -415,10 +412,7 @@ class CollisionAvoidance:
         autopilot's ``own_plan``, or no ``offboard_loss`` entry), grown to everything their
         autopilot can have turned to since it took over (``fallback.reach_deviation`` at
         their last speed and the airframe's bank limit), on top of the age margin: a straight
-        line is right only while the autopilot still holds the last targets. The personal
-        sphere grows, not the emergency one: where it may be is a reason to keep well clear,
-        not to flee it at any cost (fleeing a dead follower's growing emergency sphere, a
-        leader turned into its live one, to 10.5 m)."""
+        line is right only while the autopilot still holds the last targets."""
         if not self._fallen:
             return
         threats = {th.peer_id: th for th in a.threats}
@@ -429,10 +423,9 @@ class CollisionAvoidance:
                 continue
             th = threats[pid]
             speed = float(np.hypot(a.vel[i, 0], a.vel[i, 1]))
-            reach = a.reach[i] = reach_deviation(speed, self.limits.max_turn_rate(speed),
-                                                 on_its_own)
+            a.margin[i] += reach_deviation(speed, self.limits.max_turn_rate(speed), on_its_own)
             zone = self._classify(pid, th.distance, th.tcpa, th.dcpa, float(a.margin[i]),
-                                  True, math.inf, reach)
+                                  True, math.inf)
             threats[pid] = replace(th, zone=zone)
             a.zones[i] = zone
             changed = True
@@ -533,7 +526,6 @@ class CollisionAvoidance:
         margin: float,
         silent: bool = False,
         rel_speed: float = math.inf,
-        reach: float = 0.0,
     ) -> Zone:
         """Zone of a peer from its current distance and its CPA within the horizon.
 
@@ -552,19 +544,18 @@ class CollisionAvoidance:
         longer reports cannot be giving way either (a leader that still counted on a
         follower dead for 4 s let it fly into 6 m).
         """
-        zone = self._zone(pid, d, tcpa, dcpa, margin, rel_speed, reach)
+        zone = self._zone(pid, d, tcpa, dcpa, margin, rel_speed)
         if zone is Zone.PERSONAL and pid in self.give_way and not silent \
                 and pid not in self._fallen:
             return Zone.SYNCHRONIZATION
         return zone
 
     def _zone(
-        self, pid: int, d: float, tcpa: float, dcpa: float, margin: float, rel_speed: float,
-        reach: float = 0.0,
+        self, pid: int, d: float, tcpa: float, dcpa: float, margin: float, rel_speed: float
     ) -> Zone:
         p = self.params
         emergency = p.emergency_space + margin
-        personal = p.personal_space + margin + reach
+        personal = p.personal_space + margin
         if d < emergency:
             return Zone.EMERGENCY
         if d < personal:
@@ -576,7 +567,7 @@ class CollisionAvoidance:
                 personal *= _CLEAR_FACTOR
             if dcpa < emergency or (dcpa < personal and tcpa <= p.personal_horizon_s):
                 return Zone.PERSONAL
-        if d < p.watch_space + margin + reach:
+        if d < p.watch_space + margin:
             return Zone.SYNCHRONIZATION
         return Zone.FAR
 
@@ -806,8 +797,7 @@ class CollisionAvoidance:
         for i, pid in enumerate(a.ids):
             th = by_id[pid]
             if th.zone not in URGENCY and tcpa[i] <= p.personal_horizon_s and \
-                    dcpa[i] < min(p.personal_space + a.margin[i] + a.reach.get(i, 0.0),
-                                  th.dcpa):
+                    dcpa[i] < min(p.personal_space + a.margin[i], th.dcpa):
                 return pid
         return None
 
@@ -984,8 +974,7 @@ class CollisionAvoidance:
                     + (oy[:, :, None, :] - path[None, None, :, :, 1]) ** 2
                     + (oz[None, None, None, :] - path[None, None, :, :, 2]) ** 2).min(axis=2)
         r_e = (p.emergency_space + margin)[:, None]
-        reach = np.array([a.reach.get(i, 0.0) for i in watch])
-        r_p = (p.personal_space + margin + reach)[:, None]
+        r_p = (p.personal_space + margin)[:, None]
         pen_e = np.clip(r_e - dist, 0.0, None) / r_e
         pen_p = np.clip(r_p - dist, 0.0, None) / r_p
         dmin = dist.min(axis=-1)  # (nh, ns, P)
