@@ -1156,6 +1156,22 @@ def test_a_follower_fallen_silent_gives_way_no_more_long_before_it_is_a_silent_t
     assert ca.counters["fallen_silent_ticks"] == 1
 
 
+def test_a_follower_on_a_collision_course_is_not_counted_on_to_give_way() -> None:
+    """A live follower keeping its slot 15 m off is only watched by its leader; one
+    overtaking it from behind on a collision course (a miss inside emergency space within
+    the horizon) is a threat: a follower giving way would not be on it, and one whose
+    supervisor just died is not known to be dead for seconds more."""
+    own = st_(0, 0, c=NORTH)
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    ca.give_way = frozenset({2})
+    (th,) = ca.assess(own, {2: st_(15, 0, c=NORTH)}, 0.0)
+    assert th.zone is Zone.SYNCHRONIZATION
+    overtaking = st_(2, -40, v=28.0, c=NORTH)  # 8 m/s faster, 2 m abeam: 5 s to go
+    (th,) = ca.assess(own, {2: overtaking}, 0.0)
+    assert th.tcpa == pytest.approx(5.0) and th.zone is Zone.PERSONAL
+    assert ca.update(own, {2: overtaking}, 0.0).proposal is not None
+
+
 def test_a_silent_peer_keeps_the_better_models_projection() -> None:
     """Past ``peer_coast_s`` a peer is a silent track, but the better model's projection
     (the formation's leader estimate) still places it: a straight line from its last report

@@ -255,14 +255,15 @@ def test_faults_weather_and_timeouts_in_one_short_flight() -> None:
     assert sweep > math.radians(120.0)
     # aircraft 1 keeps out of the loiter's way (its formation file says aircraft 2's
     # autopilot loiters), then keeps its slot as it believes it (its GPS is 5 m north):
-    # about 5 m off once the loiter is behind
+    # about 5 m off once the loiter is behind (the leader keeps out of the dead follower's
+    # way too, as it no longer gives way, so the slot settles a second later than before)
     at = {(s.aircraft, s.t): s for s in res.samples}
     gap = min(math.hypot(s.x - at[1, s.t].x, s.y - at[1, s.t].y) for s in dead
               if (1, s.t) in at)
     assert gap > sc.personal_space
     assert any(s.mode == "collision_avoidance" for s in res.samples
                if s.aircraft == 1 and 20.0 <= s.t < 32.0)
-    late = [s for s in res.samples if s.aircraft == 1 and s.t >= 34.0]
+    late = [s for s in res.samples if s.aircraft == 1 and s.t >= 35.0]
     assert all(4.0 < math.hypot(s.err_along, s.err_cross) < 6.0 for s in late)
     m = compute_metrics(res)
     assert m["aircraft"]["3"]["formation_losses"] >= 1

@@ -412,16 +412,21 @@ class CollisionAvoidance:
         autopilot's ``own_plan``, or no ``offboard_loss`` entry), grown to everything their
         autopilot can have turned to since it took over (``fallback.reach_deviation`` at
         their last speed and the airframe's bank limit), on top of the age margin: a straight
-        line is right only while the autopilot still holds the last targets."""
+        line is right only while the autopilot still holds the last targets. Until the
+        peer is a silent track (``peer_coast_s``): the first seconds, when its neighbours
+        are closest, are what the margin is for; a margin around a straight line flown on
+        for longer marks nothing (on the bench a dead aircraft came to 11.7 m of its leader
+        while the line was 115 m off), and kept the re-formed formation 84 m from an old
+        leader that had only lost its radio."""
         if not self._fallen:
             return
         threats = {th.peer_id: th for th in a.threats}
         changed = False
         for i, pid in enumerate(a.ids):
             on_its_own = self._fallen.get(pid)
-            if on_its_own is None or pid in tracked:
-                continue
             th = threats[pid]
+            if on_its_own is None or pid in tracked or th.silent:
+                continue
             speed = float(np.hypot(a.vel[i, 0], a.vel[i, 1]))
             a.margin[i] += reach_deviation(speed, self.limits.max_turn_rate(speed), on_its_own)
             zone = self._classify(pid, th.distance, th.tcpa, th.dcpa, float(a.margin[i]),
@@ -542,11 +547,17 @@ class CollisionAvoidance:
         :attr:`give_way` is never worse than watched until it is an emergency, unless it is
         a silent track or has fallen silent (``fallback.fallen_silent``): a follower that no
         longer reports cannot be giving way either (a leader that still counted on a
-        follower dead for 4 s let it fly into 6 m).
+        follower dead for 4 s let it fly into 6 m). Nor on a collision course (a predicted
+        miss inside emergency space within the horizon): a follower giving way would not
+        be on one, and one whose supervisor died a second ago, overtaking its leader at
+        28 m/s, is not heard to be dead for 2 s more (the leader reacted 2 s before the
+        closest approach and came to 9.8 m).
         """
         zone = self._zone(pid, d, tcpa, dcpa, margin, rel_speed)
         if zone is Zone.PERSONAL and pid in self.give_way and not silent \
-                and pid not in self._fallen:
+                and pid not in self._fallen and not (
+                    dcpa < self.params.emergency_space + margin
+                    and tcpa <= self.params.horizon_s):
             return Zone.SYNCHRONIZATION
         return zone
 
