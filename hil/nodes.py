@@ -13,8 +13,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+import can
+
 from hil.gps import GpsError
 from supervisor.command import heading_deg
+from supervisor.errors import ContractError
 from supervisor.io.manager import IOManager
 from supervisor.state import GPS_WEEK_MS
 
@@ -322,6 +325,11 @@ class _Pending:
     motion: dict[str, float] = field(compare=False)
     intent: dict[str, float] | None = field(compare=False, default=None)
     config: dict[str, float] | None = field(compare=False, default=None)
+    #: the position and motion frames encoded once for every destination of one broadcast
+    #: (one dict shared by them), by the DBC of the destination's contract: None when they
+    #: cannot be encoded (each destination's ``send`` then counts and logs the failure)
+    frames: dict[object, tuple[can.Message, can.Message] | None] = field(
+        compare=False, default_factory=dict)
 
 
 class RadioLink:
@@ -395,6 +403,7 @@ class RadioLink:
             position, motion = dict(pos.values), dict(mot.values)
             intent_values = _payload(intent.values) if intent is not None else None
             config_values = _payload(config.values) if config is not None else None
+            frames: dict[object, tuple[can.Message, can.Message] | None] = {}
             for dest in self.nodes:
                 if dest == src:
                     continue
@@ -412,7 +421,7 @@ class RadioLink:
                 # comparison gives (order is unique), compared as tuples in C
                 heapq.heappush(self._queue, (due, self._order, _Pending(
                     due, self._order, dest, src, position, motion, intent_values,
-                    config_values)))
+                    config_values, frames)))
         queue = self._queue
         while queue and queue[0][0] <= now + 1e-9:
             p = heapq.heappop(queue)[2]
@@ -425,13 +434,42 @@ class RadioLink:
                 names = self._names[p.source] = (
                     *io.contract.peer_frame_names(p.source),
                     f"RADIO_PeerIntent{p.source:02d}", f"RADIO_PeerConfig{p.source:02d}")
-            io.send(names[0], p.position)
-            io.send(names[1], p.motion)
+            shared = _shared_frames(io, p, names[0], names[1])
+            if shared is None:
+                io.send(names[0], p.position)
+                io.send(names[1], p.motion)
+            else:
+                io.send_message(names[0], shared[0])
+                io.send_message(names[1], shared[1])
             if p.intent is not None:
                 io.send(names[2], p.intent)
             if p.config is not None:
                 io.send(names[3], p.config)
             self.stats["delivered"] += 1
+
+
+def _shared_frames(io: IOManager, p: _Pending, position: str, motion: str
+                   ) -> tuple[can.Message, can.Message] | None:
+    """The broadcast's ``position`` and ``motion`` frames as ``io``'s contract encodes them,
+    encoded for the first destination and shared by the others on the same DBC (bytes the
+    same: neither frame is protected, so no bus's counter is in them). Frames on the bench
+    bus are delivered by reference and never mutated, so one message serves every bus."""
+    contract = io.contract
+    key = contract.db
+    if key in p.frames:
+        return p.frames[key]
+    shared: tuple[can.Message, can.Message] | None = None
+    try:
+        ids = (contract.frame_id(position), contract.frame_id(motion))
+        if not any(contract.specs[i].protected for i in ids):
+            (pid, pdata), (mid, mdata) = (contract.encode(position, p.position),
+                                          contract.encode(motion, p.motion))
+            shared = (can.Message(arbitration_id=pid, data=pdata, is_extended_id=False),
+                      can.Message(arbitration_id=mid, data=mdata, is_extended_id=False))
+    except ContractError:
+        shared = None
+    p.frames[key] = shared
+    return shared
 
 
 def _payload(values: dict[str, float]) -> dict[str, float]:

@@ -342,3 +342,50 @@ def test_battery_drain_and_gps_fix_loss_reach_the_autopilots() -> None:
         seen.append([(a.gps_fix_lost, a.battery_drained) for a in aps.values()])
     assert seen == [[(False, 0.0), (False, 0.0)], [(True, 0.0), (True, 0.0)],
                     [(False, 0.0), (False, 10.0)], [(False, 0.0), (False, 40.0)]]
+
+
+def test_the_radio_relays_one_encoding_of_a_broadcast_to_every_destination() -> None:
+    """A broadcast's position and motion frames are encoded once and the same messages go
+    on every other bus, with the bytes each destination's own encoder would give and each
+    destination's transmit counter counting them."""
+    from hil.benchbus import BenchBus
+    from supervisor.io.bus import BusConfig
+    from supervisor.io.contract import Contract
+    from supervisor.io.manager import IOManager
+
+    t = {"now": 0.0}
+    nodes, taps, buses = {}, {}, []
+    sender = None
+    for i in (1, 2, 3):
+        bus = BenchBus(f"radio-share-{i}")
+        buses.append(bus)
+        taps[i] = BenchBus(f"radio-share-{i}")
+        nodes[i] = IOManager(Contract.load(), BusConfig("bench", f"radio-share-{i}"),
+                             clock=lambda: t["now"], threaded=False, bus=bus)
+        nodes[i].start()
+    try:
+        sender = IOManager(Contract.load(), BusConfig("bench", "radio-share-1"),
+                           clock=lambda: t["now"], threaded=False, bus=taps[1])
+        sender.start()
+        position = {"Latitude": 45.27, "Longitude": 27.96}
+        motion = {"Altitude": 300.0, "GroundSpeed": 20.0, "Course": 90.0,
+                  "TimeOfValidity": 1200}
+        assert sender.send("SUP_OwnPosition", position)
+        assert sender.send("SUP_OwnMotion", motion)
+        radio = RadioLink(nodes, latency_s=0.0, jitter_s=0.0, loss=0.0, range_m=1e4, seed=1)
+        radio.step(0.0, {})
+        got = {i: [taps[i].recv(0.0), taps[i].recv(0.0)] for i in (2, 3)}
+        assert got[2][0] is got[3][0] and got[2][1] is got[3][1]
+        reference = Contract.load()
+        for msg, name, source in zip(got[2], ("RADIO_PeerPosition01", "RADIO_PeerMotion01"),
+                                     ("SUP_OwnPosition", "SUP_OwnMotion"), strict=True):
+            received = nodes[1].latest(source)
+            assert received is not None
+            assert (msg.arbitration_id, bytes(msg.data)) == reference.encode(
+                name, dict(received.values))
+        assert nodes[2].counters["tx_frames"] == nodes[3].counters["tx_frames"] == 2
+    finally:
+        for io in [*nodes.values(), *([sender] if sender is not None else [])]:
+            io.shutdown()
+        for bus in [*taps.values(), *buses]:
+            bus.shutdown()

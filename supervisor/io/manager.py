@@ -343,11 +343,20 @@ class IOManager:
             self._stats["tx_failures"] += 1
             self._warn(f"encode:{name}", str(exc))
             return False
+        return self.send_message(name, can.Message(arbitration_id=frame_id, data=data,
+                                                   is_extended_id=False))
+
+    def send_message(self, name: str, msg: can.Message) -> bool:
+        """Send frame ``name`` already encoded as ``msg`` (counted and logged as
+        :meth:`send` does); False if it could not be sent.
+
+        For a sender that puts one unprotected frame on many buses (the bench's radio
+        relays a broadcast to every other aircraft): encoded once, not once per bus. A
+        protected frame's counter and CRC belong to its bus's contract: use :meth:`send`."""
         bus = self._bus
         if bus is None or not self._up:
             self._stats["tx_failures"] += 1
             return False
-        msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
         try:
             bus.send(msg, timeout=self.config.tx_timeout_s)
         except (can.CanError, OSError) as exc:
