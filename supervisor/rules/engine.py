@@ -62,6 +62,8 @@ from supervisor.errors import RuleError
 from supervisor.model import Mode, Module
 from supervisor.rules.decision import Decision, safe_default
 from supervisor.rules.facts import (
+    HEARD_SLOTS,
+    PEER_SLOTS,
     PROPOSING_MODULES,
     STATE_TEMPLATES,
     OperatorCommand,
@@ -175,8 +177,9 @@ class _Session:
         self.tpl = {t.name: t for t in env.templates() if not t.implied}
         # key -> (fact, slots last written)
         self.single: dict[str, tuple[Any, dict[str, object]]] = {}
-        self.peers: dict[int, tuple[Any, dict[str, object]]] = {}
-        self.heard: dict[int, tuple[Any, dict[str, object]]] = {}
+        # key -> (fact, its row: Sanitiser.peer_row, heard_row)
+        self.peers: dict[int, tuple[Any, tuple[object, ...]]] = {}
+        self.heard: dict[int, tuple[Any, tuple[object, ...]]] = {}
         self.proposals: dict[str, tuple[Any, dict[str, object]]] = {}
         self.modifiers: dict[str, Any] = {}
         self.builders: dict[str, Any] = {}
@@ -448,8 +451,8 @@ class RuleEngine:
                 # what differs in value or in type (1 and 1.0, a symbol and a string are
                 # equal in Python, not in CLIPS); nothing: the fact stays as it is
                 get = last.get
-                changed = {n: v for n, v in slots.items()
-                           if type(o := get(n)) is not type(v) or o != v}
+                changed = [(n, v) for n, v in slots.items()
+                           if type(o := get(n)) is not type(v) or o != v]
                 if changed:
                     _modify(s, template, fact, changed)
                     table[key] = (fact, slots)
@@ -457,7 +460,26 @@ class RuleEngine:
             _release_and_retract(s, fact)
         table[key] = (_assert(s, template, slots), slots)
 
-    def _drop(self, s: _Session, table: dict[Any, tuple[Any, dict[str, object]]], key: Any) -> None:
+    def _set_row(self, s: _Session, table: dict[Any, tuple[Any, Any]], key: Any,
+                 template: str, names: tuple[str, ...], row: tuple[object, ...]) -> None:
+        """:meth:`_set` for a fact given as a row of slots in ``names`` order whose slots
+        each always have one type (:meth:`Sanitiser.peer_row`): equal rows are the same
+        fact for CLIPS, so an unchanged one is found by one comparison, a changed one
+        without building a dict of its slots."""
+        entry = table.get(key)
+        if entry is not None:
+            fact, last = entry
+            if self.update == "modify":
+                if row != last:
+                    _modify(s, template, fact, [
+                        (n, v) for n, o, v in zip(names, last, row, strict=True)
+                        if type(o) is not type(v) or o != v])
+                    table[key] = (fact, row)
+                return
+            _release_and_retract(s, fact)
+        table[key] = (_assert(s, template, dict(zip(names, row, strict=True))), row)
+
+    def _drop(self, s: _Session, table: dict[Any, tuple[Any, Any]], key: Any) -> None:
         entry = table.pop(key, None)
         if entry is not None:
             _release_and_retract(s, entry[0])
@@ -481,12 +503,12 @@ class RuleEngine:
             self._set(s, s.single, "leader", "leader", san.leader(inp.leader))
         seen: set[int] = set()
         for p in inp.peers:
-            slots = san.peer(p)
+            row = san.peer_row(p)
             pid = int(p.id)
             if pid in seen:
                 raise RuleError(f"peer {pid} appears twice in one tick")
             seen.add(pid)
-            self._set(s, s.peers, pid, "peer", slots)
+            self._set_row(s, s.peers, pid, "peer", PEER_SLOTS, row)
         for pid in [k for k in s.peers if k not in seen]:
             self._drop(s, s.peers, pid)
         heard: set[int] = set()
@@ -495,7 +517,7 @@ class RuleEngine:
             if hid in heard:
                 raise RuleError(f"aircraft {hid} heard twice in one tick")
             heard.add(hid)
-            self._set(s, s.heard, hid, "heard", san.heard(h))
+            self._set_row(s, s.heard, hid, "heard", HEARD_SLOTS, san.heard_row(h))
         for hid in [k for k in s.heard if k not in heard]:
             self._drop(s, s.heard, hid)
         by_module: dict[str, Any] = {}
@@ -776,8 +798,10 @@ def _value(s: _Session, value: object) -> Any:
     return s.value
 
 
-def _modify(s: _Session, template: str, fact: Any, slots: dict[str, object]) -> None:
-    """``modify`` a fact through a FactModifier kept for its template.
+def _modify(s: _Session, template: str, fact: Any,
+            slots: Sequence[tuple[str, object]]) -> None:
+    """``modify`` a fact's ``slots`` (name, value pairs) through a FactModifier kept for its
+    template.
 
     clipspy shares one CLIPS FactModifier between all templates of an environment; moved
     between templates of different sizes it mis-counts memory (CLIPS then prints ENVRNMNT8
@@ -792,13 +816,17 @@ def _modify(s: _Session, template: str, fact: Any, slots: dict[str, object]) -> 
     if lib.FMSetFact(modifier, fact) != lib.FME_NO_ERROR:
         raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
     put, encoded, buf = lib.FMPutSlot, s.encoded, s.value
-    for name, value in slots.items():
-        # _name and _value, inlined (the same conversions)
+    for name, value in slots:
+        # _name and _value, inlined (the same conversions; a float, the common case, made
+        # directly)
         key = encoded.get(name)
         if key is None:
             key = encoded[name] = name.encode()
-        make = CLIPS_VALUES.get(type(value))
-        if make is None:
+        kind = type(value)
+        if kind is float:
+            buf.value = _create_float(env, value)
+            ret = put(modifier, key, buf)
+        elif (make := CLIPS_VALUES.get(kind)) is None:
             ret = put(modifier, key, clips_value(env, value=value))
         else:
             buf.value = make(env, value)
@@ -810,6 +838,9 @@ def _modify(s: _Session, template: str, fact: Any, slots: dict[str, object]) -> 
     lib.FMAbort(modifier)  # the modifier holds the fact until reset: do not let it
     if done == ffi.NULL:
         raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
+
+
+_create_float = lib.CreateFloat  # CLIPS_VALUES[float], without the lookup
 
 
 _MODES = {m.value: m for m in Mode}

@@ -200,6 +200,11 @@ STATE_TEMPLATES = ("agent", "leader-failsafe", "return-home", "operator-loiter",
 OUTPUT_TEMPLATES = ("claim", "decision", "request")
 HOST_TEMPLATE_NAMES = frozenset(INPUT_TEMPLATES + STATE_TEMPLATES + OUTPUT_TEMPLATES)
 
+#: The slots of a ``peer`` and of a ``heard`` fact in the order of
+#: :meth:`Sanitiser.peer_row` and :meth:`Sanitiser.heard_row`.
+PEER_SLOTS = ("id", "distance", "zone", "tcpa", "dcpa", "age")
+HEARD_SLOTS = ("id", "age", "config")
+
 #: Modules that make proposals, as their fact symbols.
 PROPOSING_MODULES = ("formation", "collision_avoidance", "navigation")
 
@@ -446,25 +451,31 @@ class Sanitiser:
 
     def peer(self, peer: PeerFacts) -> dict[str, object]:
         """Slots of a ``peer`` fact."""
+        return dict(zip(PEER_SLOTS, self.peer_row(peer), strict=True))
+
+    def peer_row(self, peer: PeerFacts) -> tuple[object, ...]:
+        """Slots of a ``peer`` fact as a tuple in :data:`PEER_SLOTS` order (the host's per
+        tick path: two facts per peer, every tick). Each slot always has the same type (int,
+        float or symbol), so two rows are equal exactly when CLIPS would hold the same."""
         zone = str(peer.zone)
         if zone not in _ZONES:
             raise RuleError(f"peer {peer.id}: unknown zone {zone!r}")
-        return {
-            "id": int(peer.id),
-            "distance": self.age(peer.distance, "peer.distance"),
-            "zone": _sym(zone),
-            "tcpa": self.age(peer.tcpa, "peer.tcpa"),
-            "dcpa": self.age(peer.dcpa, "peer.dcpa"),
-            "age": self.age(peer.age, "peer.age"),
-        }
+        age = self.age
+        return (int(peer.id), age(peer.distance, "peer.distance"), _sym(zone),
+                age(peer.tcpa, "peer.tcpa"), age(peer.dcpa, "peer.dcpa"),
+                age(peer.age, "peer.age"))
 
     def heard(self, heard: HeardFacts) -> dict[str, object]:
         """Slots of a ``heard`` fact."""
+        return dict(zip(HEARD_SLOTS, self.heard_row(heard), strict=True))
+
+    def heard_row(self, heard: HeardFacts) -> tuple[object, ...]:
+        """Slots of a ``heard`` fact as a tuple in :data:`HEARD_SLOTS` order (as
+        :meth:`peer_row`: each slot always of one type)."""
         config = str(heard.config)
         if config not in _CONFIG_VERDICTS:
             raise RuleError(f"heard {heard.id}: unknown config verdict {config!r}")
-        return {"id": int(heard.id), "age": self.age(heard.age, "heard.age"),
-                "config": _sym(config)}
+        return (int(heard.id), self.age(heard.age, "heard.age"), _sym(config))
 
     def link(self, link: LinkFacts) -> dict[str, object]:
         """Slots of the ``link`` fact."""
