@@ -745,19 +745,20 @@ def _rows(s: _Session, template: str) -> list[tuple[Any, dict[str, Any]]]:
     buf = s.value
     symbols = s.symbols
     strings = s.strings
+    string = ffi.string
     out = []
-    fact = lib.GetNextFactInTemplate(tp, ffi.NULL)
-    while fact != ffi.NULL:
+    fact = _next_in_template(tp, _NULL)
+    while fact != _NULL:
         row: dict[str, Any] = {}
         for name, encoded in names:
-            ret = lib.GetFactSlot(fact, encoded, buf)
-            if ret != lib.GSE_NO_ERROR:
+            ret = _get_fact_slot(fact, encoded, buf)
+            if ret != _GSE_NO_ERROR:
                 raise RuleError(f"cannot read {template}.{name} (error {ret})")
             kind = buf.header.type
             if kind == _FLOAT:
                 row[name] = float(buf.floatValue.contents)
             elif kind == _SYMBOL:
-                raw = ffi.string(buf.lexemeValue.contents)
+                raw = string(buf.lexemeValue.contents)
                 sym = symbols.get(raw)
                 if sym is None:
                     if len(symbols) > 4096:  # bounded: rules may make up symbols
@@ -767,7 +768,7 @@ def _rows(s: _Session, template: str) -> list[tuple[Any, dict[str, Any]]]:
             elif kind == _INTEGER:  # as clipspy's python_value converts them
                 row[name] = int(buf.integerValue.contents)
             elif kind == _STRING:
-                raw = ffi.string(buf.lexemeValue.contents)
+                raw = string(buf.lexemeValue.contents)
                 text = strings.get(raw)
                 if text is None:
                     if len(strings) > 4096:  # bounded: reasons are made up by the rules
@@ -777,8 +778,12 @@ def _rows(s: _Session, template: str) -> list[tuple[Any, dict[str, Any]]]:
             else:
                 row[name] = python_value(env, buf)
         out.append((fact, row))
-        fact = lib.GetNextFactInTemplate(tp, fact)
+        fact = _next_in_template(tp, fact)
     return out
+
+
+_next_in_template, _get_fact_slot = lib.GetNextFactInTemplate, lib.GetFactSlot
+_GSE_NO_ERROR = lib.GSE_NO_ERROR
 
 
 def _name(s: _Session, name: str) -> bytes:
@@ -813,9 +818,9 @@ def _modify(s: _Session, template: str, fact: Any,
     if modifier is None:
         modifier = lib.CreateFactModifier(env, ffi.NULL)
         s.modifiers[template] = modifier
-    if lib.FMSetFact(modifier, fact) != lib.FME_NO_ERROR:
+    if _fm_set_fact(modifier, fact) != _FME_NO_ERROR:
         raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
-    put, encoded, buf = lib.FMPutSlot, s.encoded, s.value
+    encoded, buf = s.encoded, s.value
     for name, value in slots:
         # _name and _value, inlined (the same conversions; a float, the common case, made
         # directly)
@@ -825,22 +830,28 @@ def _modify(s: _Session, template: str, fact: Any,
         kind = type(value)
         if kind is float:
             buf.value = _create_float(env, value)
-            ret = put(modifier, key, buf)
+            ret = _fm_put_slot(modifier, key, buf)
         elif (make := CLIPS_VALUES.get(kind)) is None:
-            ret = put(modifier, key, clips_value(env, value=value))
+            ret = _fm_put_slot(modifier, key, clips_value(env, value=value))
         else:
             buf.value = make(env, value)
-            ret = put(modifier, key, buf)
+            ret = _fm_put_slot(modifier, key, buf)
         if ret != 0:
             lib.FMAbort(modifier)
             raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
-    done = lib.FMModify(modifier)
-    lib.FMAbort(modifier)  # the modifier holds the fact until reset: do not let it
-    if done == ffi.NULL:
+    done = _fm_modify(modifier)
+    _fm_abort(modifier)  # the modifier holds the fact until reset: do not let it
+    if done == _NULL:
         raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
 
 
-_create_float = lib.CreateFloat  # CLIPS_VALUES[float], without the lookup
+# the CLIPS calls of the per-tick path, looked up once (an attribute of the cffi library is
+# looked up by name at every use)
+_create_float = lib.CreateFloat  # CLIPS_VALUES[float]
+_fm_set_fact, _fm_put_slot = lib.FMSetFact, lib.FMPutSlot
+_fm_modify, _fm_abort = lib.FMModify, lib.FMAbort
+_FME_NO_ERROR = lib.FME_NO_ERROR
+_NULL = ffi.NULL
 
 
 _MODES = {m.value: m for m in Mode}
