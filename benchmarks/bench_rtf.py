@@ -10,8 +10,10 @@ Baseline in the same run: the same aircraft with the flight dynamics alone (JSBS
 to the same schedule, no CAN, no supervisors), which bounds what the bench can reach; the
 ratio says what the supervisors and the CAN traffic cost on top.
 
-Each figure is the median of ``--repeat`` runs, after one short warm-up flight (the first
-run in a process pays for first-use costs the bench's steady state does not have).
+``ms/aircraft-s`` is wall time, ``CPU ms/ac-s`` the process's CPU time (what to compare on
+a shared machine). Each figure is the median of ``--repeat`` runs, after one short warm-up
+flight (the first run in a process pays for first-use costs the bench's steady state does
+not have).
 
 Run: ``.venv/bin/python benchmarks/bench_rtf.py [--sizes 3 10 50] [--duration 60] [--repeat 3]``
 """
@@ -48,16 +50,20 @@ def benches(n: int, duration: float) -> list[Bench]:
     return out
 
 
-def full_rtf(n: int, duration: float) -> float:
+def full_rtf(n: int, duration: float) -> tuple[float, float]:
+    """The full bench's real-time factor for ``n`` aircraft, and its CPU time per
+    aircraft-second (ms, this process's: unlike the wall time, not stretched by other work
+    on the machine)."""
     group = benches(n, duration)
     try:
         samples: list[Sample] = []
         steps = group[0].steps
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for k in range(steps + 1):
             for b in group:
                 b.step(k, samples)
-        return duration / (time.perf_counter() - t0)
+        cpu_ms = 1000.0 * (time.process_time() - c0) / (duration * n)
+        return duration / (time.perf_counter() - t0), cpu_ms
     finally:
         for b in group:
             b.shutdown()
@@ -88,13 +94,15 @@ def main() -> None:
     print(f"load average at start: {os.getloadavg()[0]:.2f} (2 cores; other work skews this)")
     full_rtf(3, 5.0)  # warm-up
     print(f"{'aircraft':>8} {'networks':>9} {'bench RTF':>10} {'FDM-only RTF':>13} "
-          f"{'ratio':>6} {'ms/aircraft-s':>14}  runs")
+          f"{'ratio':>6} {'ms/aircraft-s':>14} {'CPU ms/ac-s':>12}  runs")
     for n in args.sizes:
         runs = [full_rtf(n, args.duration) for _ in range(max(1, args.repeat))]
-        full = statistics.median(runs)
+        full = statistics.median(r for r, _ in runs)
+        cpu = statistics.median(c for _, c in runs)
         fdm = statistics.median(fdm_rtf(n, args.duration) for _ in range(max(1, args.repeat)))
         print(f"{n:>8} {len(split(n)):>9} {full:>9.1f}x {fdm:>12.1f}x {full / fdm:>6.2f} "
-              f"{1000.0 / (full * n):>14.2f}  {' '.join(f'{r:.1f}' for r in runs)}")
+              f"{1000.0 / (full * n):>14.2f} {cpu:>12.2f}  "
+              f"{' '.join(f'{r:.1f}' for r, _ in runs)}")
     print("target: bench RTF >= 50x for 3 aircraft")
 
 

@@ -34,6 +34,7 @@ class BenchBus(can.BusABC):
     def __init__(self, channel: str, can_filters: can.typechecking.CanFilters | None = None,
                  **kwargs: Any) -> None:
         self._queue: deque[can.Message] = deque()
+        self._accept: frozenset[int] | None = None  # see _apply_filters
         self._name = str(channel)
         self._peers = BenchBus._channels.setdefault(self._name, [])
         self._peers.append(self)
@@ -49,6 +50,24 @@ class BenchBus(can.BusABC):
             if peer is not self:
                 peer._queue.append(msg)
 
+    def _apply_filters(self, filters: can.typechecking.CanFilters | None) -> None:
+        """Keep the filters as a set of ids when every one of them takes one standard id
+        (``can_mask`` 0x7FF, ``extended`` False: the bench's acceptance filters), so that
+        :meth:`recv` tests a frame by one set lookup instead of python-can's loop over the
+        filters; the same frames pass."""
+        self._accept = None
+        if filters and all(f.get("extended") is False and f["can_mask"] == 0x7FF
+                           for f in filters):
+            self._accept = frozenset(f["can_id"] & 0x7FF for f in filters)
+
+    def _passes(self, msg: can.Message) -> bool:
+        """Whether ``msg`` passes the filters (``BusABC._matches_filters``)."""
+        accept = self._accept
+        if accept is None:
+            return self._matches_filters(msg)
+        # (can_id ^ id) & 0x7FF == 0 for a standard frame, as python-can computes it
+        return not msg.is_extended_id and (msg.arbitration_id & 0x7FF) in accept
+
     def recv(self, timeout: float | None = None) -> can.Message | None:
         """``BusABC.recv`` without its loop and clock reads at ``timeout=0`` (the bench's
         poll): the next frame that passes the filters, or None. Like ``BusABC.recv`` at
@@ -57,9 +76,10 @@ class BenchBus(can.BusABC):
             return super().recv(timeout)
         queue = self._queue
         filters = self._filters
+        passes = self._passes
         while queue:
             msg = queue.popleft()
-            if filters is None or self._matches_filters(msg):
+            if filters is None or passes(msg):
                 if not msg:
                     return None
                 if _LOG.isEnabledFor(self.RECV_LOGGING_LEVEL):
@@ -72,7 +92,7 @@ class BenchBus(can.BusABC):
         queue = self._queue
         while queue:
             msg = queue.popleft()
-            if self._filters is None or self._matches_filters(msg):
+            if self._filters is None or self._passes(msg):
                 return msg, True
         return None, False
 

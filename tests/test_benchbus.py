@@ -45,3 +45,32 @@ def test_filters_and_shutdown() -> None:
     with pytest.raises(can.CanOperationError):
         a.send(can.Message(arbitration_id=0x20, is_extended_id=False))
     assert "t3" not in BenchBus._channels
+
+
+@pytest.mark.parametrize("filters", [
+    [{"can_id": 0x100, "can_mask": 0x7FF, "extended": False},
+     {"can_id": 0x210, "can_mask": 0x7FF, "extended": False}],  # the bench's: an id set
+    [{"can_id": 0x100, "can_mask": 0x7FF}],  # extended frames pass too: python-can's loop
+    [{"can_id": 0x100, "can_mask": 0x700, "extended": False}],
+])
+def test_filters_pass_the_frames_python_can_passes(filters: can.typechecking.CanFilters
+                                                   ) -> None:
+    """Whether kept as an id set or not, the filters pass what ``BusABC._matches_filters``
+    passes: standard and extended frames, ids that match only in their low 11 bits."""
+    a, b = BenchBus("t4"), BenchBus("t4", can_filters=filters)
+    try:
+        frames = [can.Message(arbitration_id=i, data=b"\x01", is_extended_id=ext)
+                  for i in (0x100, 0x101, 0x1FF, 0x210, 0x900, 0x10100, 0x10210)
+                  for ext in (False, True) if ext or i < 0x800]
+        assert (b._accept is not None) == (filters[0] == {"can_id": 0x100, "can_mask": 0x7FF,
+                                                          "extended": False})
+        expected = [m for m in frames if b._matches_filters(m)]
+        for m in frames:
+            a.send(m)
+        got = []
+        while (m := b.recv(0.0)) is not None:
+            got.append(m)
+        assert got == expected and got
+    finally:
+        a.shutdown()
+        b.shutdown()
