@@ -91,6 +91,8 @@ def test_leader_silenced_for_good_one_successor_leads_the_rest() -> None:
     others = [i for i in successors if i != new]
     assert all(counters[i].get("leader_elections", 0) == 0 for i in others)
     assert all(counters[i].get("leader_changes", 0) == 1 for i in others)
-    # the formation re-forms on it
-    late = [s for s in res.samples if s.aircraft in others and s.t >= 50.0]
+    # the formation re-forms on it (by 55 s: the new leader keeps clear of a follower
+    # rejoining on a collision course with it instead of counting on it to give way, and
+    # the follower's rejoin takes some 5 s longer)
+    late = [s for s in res.samples if s.aircraft in others and s.t >= 55.0]
     assert late and all(math.hypot(s.err_along, s.err_cross) < 10.0 for s in late)
