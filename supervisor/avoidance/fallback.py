@@ -249,8 +249,8 @@ def offboard_tracks(last: LocalState, loss: OffboardLoss, limits: AircraftLimits
                     ) -> tuple[OffboardTrack, ...]:
     """The tracks to keep clear of for a peer last heard at ``last`` whose autopilot does
     ``loss``: one per :data:`ENTRY_LAGS_S` for a loiter, one for ``continue``, none for
-    ``own_plan`` (a route only that aircraft knows: the straight track and its margin
-    stand)."""
+    ``own_plan`` (a route only that aircraft knows: the straight track stands, its margin
+    grown by :func:`reach_deviation`)."""
     if loss.action == "loiter":
         return tuple(OffboardTrack(last, loss, limits, lag) for lag in ENTRY_LAGS_S)
     if loss.action == "continue":

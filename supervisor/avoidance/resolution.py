@@ -406,8 +406,8 @@ class CollisionAvoidance:
             a.zones[i] = zone
         a.threats = _ranked(threats.values())
 
-    def _apply_unknown_plans(self, a: _Assessment, tracked: Mapping[int, TrackedPeer],
-                             now: float) -> None:
+    def _apply_unknown_plans(self, a: _Assessment,
+                             tracked: Mapping[int, TrackedPeer]) -> None:
         """Margins of the peers that fell silent flying a plan nobody here knows (their
         autopilot's ``own_plan``, or no ``offboard_loss`` entry), grown to everything their
         autopilot can have turned to since it took over (``fallback.reach_deviation`` at
@@ -517,7 +517,7 @@ class CollisionAvoidance:
         else:
             a = self._assess_scalar(own_now, ids, states, now, own_margin, ages, silent)
         self._apply_paths(a, tracked, silent)
-        self._apply_unknown_plans(a, tracked, now)
+        self._apply_unknown_plans(a, tracked)
         if self._silent:
             self._note_far(a, now)
         return a
