@@ -297,7 +297,8 @@ class CollisionAvoidance:
 
         A peer silent for longer than ``peer_coast_s`` stays a hazard as a *silent track*
         (``Threat.silent``): dead-reckoned straight at its last course and speed, holding
-        its altitude, with the age margin it had (at most ``max_age_margin``). It is dropped
+        its altitude (or where ``estimates`` or its autopilot's offboard-loss track has it),
+        with the age margin it had (at most ``max_age_margin``). It is dropped
         once surely clear: when the own aircraft is outside everything the peer can have
         reached (a fixed wing at most ``max_speed`` through the air, drifting with ``wind``)
         plus personal space, for the whole horizon, and moving away; or when the track has
