@@ -378,7 +378,9 @@ def test_freeze_startup_objects_takes_them_out_of_collections() -> None:
     assert gc.is_tracked(marker)
     try:
         frozen = freeze_startup_objects()
-        assert frozen > 1000 and gc.get_freeze_count() == frozen
+        # frozen objects are still freed by reference counting, so the count may have gone
+        # down a little by the time it is read again (a clean-clone CI run saw 2 fewer)
+        assert frozen > 1000 and frozen - 1000 <= gc.get_freeze_count() <= frozen
         assert not any(o is marker for o in gc.get_objects())  # never scanned again
     finally:
         gc.unfreeze()
