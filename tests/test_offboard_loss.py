@@ -194,6 +194,26 @@ def test_a_silent_loitering_peer_is_tracked_only_while_another_is_heard() -> Non
     assert th[2].distance == pytest.approx(straight)
 
 
+def _own_step(ca: CollisionAvoidance, own: tuple[float, float, float, float],
+              dead_report: LocalState, t: float) -> tuple[float, float, float, float]:
+    """One 0.1 s step of own aircraft 1 (x, y, course, speed) wishing to fly north at
+    20 m/s, with peer 2 last heard at ``dead_report`` and peer 3 heard far ahead all along:
+    it flies avoidance's proposal, if any, at the bank and speed-change limits."""
+    x, y, c, v = own
+    state = LocalState(x, y, 100.0, v, c, 0.0, t)
+    live = report(-40.0, 20.0 * t + 200.0, t=t)
+    wish = Proposal(Mod.FORMATION, heading=0.0, altitude=100.0, speed=20.0, urgency=0.5)
+    out = ca.update(state, {2: dead_report, 3: live}, t, wish)
+    heading = out.proposal.heading if out.proposal is not None else 0.0
+    speed = out.proposal.speed if out.proposal is not None else 20.0
+    assert heading is not None and speed is not None
+    w = LIMITS.max_turn_rate(v)
+    c += max(-w * 0.1, min(w * 0.1, wrap_pi(heading - c)))
+    v += max(-0.1, min(0.1, speed - v))
+    v = min(max(v, LIMITS.min_speed), LIMITS.max_speed)
+    return x + v * math.sin(c) * 0.1, y + v * math.cos(c) * 0.1, c, v
+
+
 def _closed_loop(known: bool, lag: float, wind: tuple[float, float]) -> float:
     """Own aircraft 1 flies its slot north, 80 m right of and 30 m behind follower 2, whose
     supervisor dies at 0 s: its autopilot loiters right-hand (the truth: the model flown
@@ -210,19 +230,7 @@ def _closed_loop(known: bool, lag: float, wind: tuple[float, float]) -> float:
         truth.advance(t + 0.1, we, wn)
         p = truth.positions(np.array([t]))[0]
         closest = min(closest, math.hypot(p[0] - x, p[1] - y))
-        own = LocalState(x, y, 100.0, v, c, 0.0, t)
-        live = report(-40.0, 20.0 * t + 200.0, t=t)
-        wish = Proposal(Mod.FORMATION, heading=0.0, altitude=100.0, speed=20.0, urgency=0.5)
-        out = ca.update(own, {2: dead_report, 3: live}, t, wish)
-        heading = out.proposal.heading if out.proposal is not None else 0.0
-        speed = out.proposal.speed if out.proposal is not None else 20.0
-        assert heading is not None and speed is not None
-        w = LIMITS.max_turn_rate(v)
-        c += max(-w * 0.1, min(w * 0.1, wrap_pi(heading - c)))
-        v += max(-0.1, min(0.1, speed - v))
-        v = min(max(v, LIMITS.min_speed), LIMITS.max_speed)
-        x += v * math.sin(c) * 0.1
-        y += v * math.cos(c) * 0.1
+        x, y, c, v = _own_step(ca, (x, y, c, v), dead_report, t)
     return closest
 
 
@@ -255,19 +263,7 @@ def _own_plan_turn(turn_after: float, right: bool) -> float:
         px += 20.0 * math.sin(pc) * 0.1
         py += 20.0 * math.cos(pc) * 0.1
         closest = min(closest, math.hypot(px - x, py - y))
-        own = LocalState(x, y, 100.0, v, c, 0.0, t)
-        live = report(-40.0, 20.0 * t + 200.0, t=t)
-        wish = Proposal(Mod.FORMATION, heading=0.0, altitude=100.0, speed=20.0, urgency=0.5)
-        out = ca.update(own, {2: dead_report, 3: live}, t, wish)
-        heading = out.proposal.heading if out.proposal is not None else 0.0
-        speed = out.proposal.speed if out.proposal is not None else 20.0
-        assert heading is not None and speed is not None
-        wo = LIMITS.max_turn_rate(v)
-        c += max(-wo * 0.1, min(wo * 0.1, wrap_pi(heading - c)))
-        v += max(-0.1, min(0.1, speed - v))
-        v = min(max(v, LIMITS.min_speed), LIMITS.max_speed)
-        x += v * math.sin(c) * 0.1
-        y += v * math.cos(c) * 0.1
+        x, y, c, v = _own_step(ca, (x, y, c, v), dead_report, t)
     return closest
 
 
