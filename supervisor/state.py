@@ -33,6 +33,7 @@ from supervisor.io.manager import IOManager, Received
 from supervisor.logs import RateLimitedLogger
 from supervisor.model import AircraftLimits, GeoState, LocalState, wrap_pi
 from supervisor.plausibility import Envelope, implausible
+from supervisor.posfilter import PositionFilter, PositionFilterParams
 
 log = logging.getLogger("supervisor.state")
 
@@ -45,6 +46,7 @@ MAX_PEERS = 16
 FAILING_AFTER = 10  # consecutive untrusted states (1 s at 10 Hz) before a peer is reported
 CONFIRM_START = 2  # agreeing states that start a peer's track
 CONFIRM_RESTART = 3  # agreeing states that replace a track they contradict
+_A, _E2 = 6_378_137.0, 6.694_379_990_14e-3  # WGS84 semi-major axis (m), eccentricity squared
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,6 +87,18 @@ def _local(frame: LocalFrame, geo: GeoState, turn_rate: float = 0.0) -> LocalSta
                       turn_rate)
 
 
+def _shifted(geo: GeoState, east: float, north: float) -> GeoState:
+    """``geo`` moved by a few metres east and north (WGS84 radii of curvature at its
+    latitude: exact to well under a millimetre over the filter's corrections)."""
+    s = math.sin(math.radians(geo.lat_deg))
+    w = math.sqrt(1.0 - _E2 * s * s)
+    meridian, normal = _A * (1.0 - _E2) / (w * w * w), _A / w
+    lat = geo.lat_deg + math.degrees(north / meridian)
+    lon = geo.lon_deg + math.degrees(east / (normal * math.cos(math.radians(geo.lat_deg))))
+    return GeoState(lat, lon, geo.alt_m, geo.ground_speed, geo.course, geo.vertical_speed,
+                    geo.t_valid)
+
+
 class StateManager:
     """Keeps own and peer states from an ``IOManager``'s latest frames.
 
@@ -96,7 +110,8 @@ class StateManager:
 
     def __init__(self, io: IOManager, own_id: int, limits: AircraftLimits,
                  frame: LocalFrame | None = None, envelope: Envelope | None = None,
-                 home_store: HomeStore | None = None) -> None:
+                 home_store: HomeStore | None = None,
+                 position_filter: PositionFilterParams | None = None) -> None:
         self.io = io
         self.own_id = own_id
         self.limits = limits
@@ -115,6 +130,8 @@ class StateManager:
         self._failures: dict[int, Counter[str]] = {}
         self._failing: set[int] = set()
         self._limited = RateLimitedLogger(log, interval_s=30.0)
+        #: the own position smoothed with the own velocity (``supervisor.posfilter``)
+        self.position_filter = PositionFilter(position_filter)
         self._status_seq = 0
         self._peer_seq: dict[int, int] = {}
         self._peer_pos_seq: dict[int, int] = {}
@@ -230,22 +247,27 @@ class StateManager:
             self.frame = self._origin(geo, bool(int(s["Armed"])))
         prev = self.own
         turn_rate = 0.0
+        local = _local(self.frame, geo)
         if prev is not None:
             dt = (tow - prev.gps_tow_ms) % GPS_WEEK_MS / 1000.0
-            local_new = _local(self.frame, geo)
             if dt <= 0.0:
                 self.counters["telemetry_repeated_time"] += 1
                 return
-            jump = math.hypot(local_new.x - prev.local.x, local_new.y - prev.local.y)
+            jump = math.hypot(local.x - prev.local.x, local.y - prev.local.y)
             if jump > 2.0 * self.limits.max_speed * dt + 30.0:
                 self.counters["telemetry_position_jump"] += 1
                 return
             if dt < 2.0:
                 turn_rate = wrap_pi(geo.course - prev.geo.course) / dt
+        fx, fy = self.position_filter.update(tow / 1000.0, local.x, local.y, geo.ground_speed,
+                                             geo.course)
+        if fx != local.x or fy != local.y:
+            geo = _shifted(geo, fx - local.x, fy - local.y)
         self._tow_ref = (status.t, tow)
         self.own = OwnTelemetry(
             geo=geo,
-            local=_local(self.frame, geo, turn_rate),
+            local=LocalState(fx, fy, local.z, local.ground_speed, local.course,
+                             local.vertical_speed, local.t, turn_rate),
             airspeed=att["Airspeed"], roll=math.radians(att["Roll"]),
             pitch=math.radians(att["Pitch"]), heading=math.radians(att["TrueHeading"]),
             battery_percent=s["BatteryPercent"], battery_voltage=s["BatteryVoltage"],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import random
 import time
 from collections.abc import Iterator
 
@@ -327,3 +328,29 @@ def test_a_peer_that_keeps_failing_is_reported_once(rig: Rig,
     rig.step()
     assert rig.sm.failing_peers == frozenset()
     assert any("plausible again" in r.getMessage() for r in caplog.records)
+
+
+
+def test_own_position_is_smoothed_and_its_geo_agrees(rig: Rig) -> None:
+    """Noisy fixes, 10 Hz, flying east at the reported 21.5 m/s: the own position (local and
+    geodetic, which is what the aircraft broadcasts) is the filtered one, well inside the
+    fixes' noise (``supervisor.posfilter``)."""
+    rng = random.Random(3)
+    m_per_deg_lon = 111_320.0 * math.cos(math.radians(LAT))
+    raw = filt = 0.0
+    for k in range(100):
+        east = 2.15 * k  # 21.5 m/s for 0.1 s; the first fix (the origin) is exact
+        ne, nn = (rng.gauss(0.0, 3.0), rng.gauss(0.0, 3.0)) if k else (0.0, 0.0)
+        rig.telemetry(lat=LAT + nn / 111_320.0, lon=LON + (east + ne) / m_per_deg_lon,
+                      tow=TOW0 + 100 * k)
+        rig.step()
+        rig.t += 0.1
+        own, frame = rig.sm.own, rig.sm.frame
+        assert own is not None and frame is not None
+        back = frame.to_local(own.geo)
+        assert math.hypot(back.x - own.local.x, back.y - own.local.y) < 0.01
+        if k >= 30:
+            raw += ne ** 2 + nn ** 2
+            filt += (own.local.x - east) ** 2 + own.local.y ** 2
+    assert math.sqrt(filt / 70) < 0.35 * math.sqrt(raw / 70)
+    assert sum(rig.sm.counters.values()) == 0
