@@ -72,6 +72,7 @@ from supervisor.navigation.plan import ALT_RANGE_M, GeofenceSpec, Home, LoiterSp
 from supervisor.navigation.route_intent import TURN_EPS, route_intent
 from supervisor.navigation.virtual_leader import VirtualLeader
 from supervisor.periodic import Periodic
+from supervisor.posfilter import PositionFilterParams
 from supervisor.rules import (
     Decision,
     HeardFacts,
@@ -177,7 +178,9 @@ class Supervisor:
         elif self.mission is not None:
             frame = self.mission.frame()
         store = HomeStore(config.state_dir) if config.state_dir and frame is None else None
-        self.state = StateManager(io, config.aircraft_id, config.limits, frame, home_store=store)
+        self.state = StateManager(io, config.aircraft_id, config.limits, frame, home_store=store,
+                                  position_filter=PositionFilterParams(
+                                      tau_s=config.position_tau_s))
         # fault name -> its SUP_Status signal, from the DBC (supervisor.faults)
         self.fault_signals = fault_signals(io.contract.by_name["SUP_Status"])
         self.engine = engine or RuleEngine(rules_dir(config))

@@ -84,6 +84,9 @@ class Config:
     state_dir: Path | None = None
     #: the MAVLink ground link (``[gcs]``, off by default)
     gcs: GcsSettings = field(default_factory=GcsSettings)
+    #: the time constant (s) the own position follows the autopilot's fixes with, smoothed
+    #: with its velocity (``[state] position_tau_s``, ``supervisor.posfilter``; 0: raw fixes)
+    position_tau_s: float = 1.0
 
 
 _SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], bool]]] = {
@@ -107,7 +110,7 @@ _SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], bool]]] = {
     "avoidance": {"params": (dict, False)},
     "failsafe": {"loiter_radius_m": ((int, float), False), "loiter_direction": (str, False),
                  "altitude_m": ((int, float), False)},
-    "state": {"dir": (str, False)},
+    "state": {"dir": (str, False), "position_tau_s": ((int, float), False)},
     "gcs": {"enabled": (bool, False), "url": (str, False), "system_id": (int, False),
             "key_file": (str, False), "rates": (dict, False),
             "max_messages_per_tick": (int, False), "max_commands_per_tick": (int, False),
@@ -336,6 +339,7 @@ def parse_config(data: dict[str, Any], source: Path, *,
     failsafe = _failsafe(r)
     gcs = _gcs(r, aircraft_id if isinstance(aircraft_id, int) else 0, loop_hz)
     state_dir = r.path("state", "dir", must_be_dir=True)
+    position_tau_s = r.number("state", "position_tau_s", 1.0, 0.0, 10.0)
     if state_dir is None and state_directory:
         state_dir = Path(state_directory)
         if not state_dir.is_dir():
@@ -351,7 +355,7 @@ def parse_config(data: dict[str, Any], source: Path, *,
                                      *LOW_BATTERY_RANGE), home=home,
         params={"formation": r.get("formation", "params", {}),
                 "avoidance": r.get("avoidance", "params", {})},
-        failsafe=failsafe, state_dir=state_dir, gcs=gcs,
+        failsafe=failsafe, state_dir=state_dir, gcs=gcs, position_tau_s=position_tau_s,
     )
 
 

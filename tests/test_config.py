@@ -90,6 +90,7 @@ def test_valid_config_loads_with_paths_relative_to_the_file(good: Path) -> None:
     assert cfg.limits.max_bank == pytest.approx(math.radians(30))  # degrees in, radians inside
     assert cfg.timeouts.leader_stale_s == 1.5
     assert cfg.home == (45.27, 27.96, 300.0)
+    assert cfg.position_tau_s == 1.0  # the own position filter's default
 
 
 def test_relative_paths_do_not_depend_on_the_working_directory(
@@ -154,6 +155,7 @@ def test_broken_config_names_every_problem_once(tmp_path: Path) -> None:
      "limits:"),
     ('aircraft = 3\n', "aircraft: must be a table"),
     pytest.param('[aircraft]\nname = "a"\nid = 1\n[can]\noptions = 3\n', "can.options"),
+    ('[aircraft]\nname = "a"\nid = 1\n[state]\nposition_tau_s = -1\n', "state.position_tau_s"),
 ])
 def test_each_bad_field_is_named(tmp_path: Path, text: str, field: str) -> None:
     probs = _problems(tmp_path, text)
@@ -298,3 +300,11 @@ def test_formation_drone_selects_the_entry(good: Path) -> None:
         assert me is not None and me.name == "2" and me.aircraft_id == 1
     finally:
         sup.shutdown()
+
+
+def test_position_filter_time_constant_reaches_the_state_manager(good: Path) -> None:
+    """``[state] position_tau_s`` sets the own position filter; 0 takes the raw fixes."""
+    good.write_text(GOOD + "\n[state]\nposition_tau_s = 0\n")
+    cfg = load_config(good)
+    assert cfg.position_tau_s == 0.0
+    assert _supervisor(good).state.position_filter.params.tau_s == 0.0
