@@ -129,6 +129,10 @@ class Rig:
         if rules_dir is not None:
             raw["rules"] = {"dir": str(rules_dir)}
         raw.update(extra or {})  # more config sections ([gcs] in test_gcs.py)
+        # the test's aircraft turn at once (``Flight.follow_commands``) and report exact
+        # fixes: no position filter to smooth them (``supervisor.posfilter``; its mean of two
+        # velocities is for a real turn, and lagged a step's instant turn by 0.5 m)
+        raw["state"] = {"position_tau_s": 0.0, **raw.get("state", {})}
         self.config = parse_config(raw, Path("<fullpath test>"))
         self.io = IOManager(Contract.load(), BusConfig("virtual", channel), clock=self.clock,
                             threaded=False)
