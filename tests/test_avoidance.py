@@ -27,6 +27,7 @@ from supervisor.avoidance import (
     cpa,
     cpa_many,
 )
+from supervisor.avoidance.fallback import LAGGING_S, lagging
 from supervisor.errors import ConfigError
 from supervisor.model import (
     AircraftLimits,
@@ -1167,9 +1168,38 @@ def test_a_follower_on_a_collision_course_is_not_counted_on_to_give_way() -> Non
     (th,) = ca.assess(own, {2: st_(15, 0, c=NORTH)}, 0.0)
     assert th.zone is Zone.SYNCHRONIZATION
     overtaking = st_(2, -40, v=28.0, c=NORTH)  # 8 m/s faster, 2 m abeam: 5 s to go
-    (th,) = ca.assess(own, {2: overtaking}, 0.0)
+    (th,) = ca.assess(own, {2: overtaking}, 0.0)  # a lone peer: nothing to compare it with
     assert th.tcpa == pytest.approx(5.0) and th.zone is Zone.PERSONAL
     assert ca.update(own, {2: overtaking}, 0.0).proposal is not None
+
+
+def test_a_follower_on_a_collision_course_heard_like_the_others_gives_way() -> None:
+    """With another peer to compare with, a follower on a collision course is counted on to
+    give way while it is heard as recently as the others (on a 3 s link the leader dodging
+    every predicted miss of its followers threw the formation into disorder), and is a
+    threat once its report lags the freshest other's by more than ``LAGGING_S``."""
+    now = 10.0
+    own = st_(0, 0, c=NORTH, t=now)
+    ca = CollisionAvoidance(1, LIMITS, PARAMS)
+    ca.give_way = frozenset({2, 3})
+    neighbour = st_(-40, -20, c=NORTH, t=now - 3.0)  # a 3 s link, both heard alike
+
+    def overtaking(age: float) -> LocalState:  # 8 m/s faster, 2 m abeam: 5 s to go now
+        return st_(2, -40 - 28.0 * age, v=28.0, c=NORTH, t=now - age)
+
+    th = {t.peer_id: t for t in ca.assess(own, {2: overtaking(3.0), 3: neighbour}, now)}
+    assert th[2].tcpa == pytest.approx(5.0, abs=0.01) and th[2].zone is Zone.SYNCHRONIZATION
+    lag = LAGGING_S + 0.5
+    th = {t.peer_id: t for t in ca.assess(own, {2: overtaking(3.0 + lag), 3: neighbour}, now)}
+    assert th[2].zone is Zone.PERSONAL
+
+
+def test_lagging_compares_with_the_freshest_other_peer() -> None:
+    assert lagging({}) == frozenset()
+    assert lagging({2: 9.0}) == frozenset({2})  # a pair cannot tell
+    assert lagging({2: 3.1, 3: 3.3, 4: 3.0}) == frozenset()
+    assert lagging({2: 4.5, 3: 3.3, 4: 3.0}) == frozenset({2})
+    assert lagging({2: 0.2, 3: 1.4}) == frozenset({3})
 
 
 def test_a_silent_peer_keeps_the_better_models_projection() -> None:

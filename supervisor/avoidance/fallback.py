@@ -51,6 +51,11 @@ FIELD_GAIN = 2.0
 #: run of ten losses), and then only for a moment, the avoidance more careful than it had
 #: to be.
 OFFBOARD_LOSS_GRACE_S = 1.0
+#: A peer whose last report is this much older (s) than the freshest other peer's is
+#: *lagging*: five frames of a 5 Hz link missed in a row, the first sign that its supervisor
+#: may have died (``lagging``). Every peer's data carries the link's latency alike, so on a
+#: 3 s link a peer heard as recently as the others lags no more than on a 0.1 s one.
+LAGGING_S = 1.0
 #: Command timeout (s) assumed for a peer whose autopilot the formation file does not
 #: describe (no ``offboard_loss`` entry).
 _DEFAULT_TIMEOUT_S = OffboardLoss().timeout_s
@@ -221,6 +226,24 @@ def fallen_silent(ages: Mapping[int, float], losses: Mapping[int, OffboardLoss]
         if on_its_own > OFFBOARD_LOSS_GRACE_S:
             out[pid] = on_its_own
     return out
+
+
+def lagging(ages: Mapping[int, float], lag_s: float = LAGGING_S) -> frozenset[int]:
+    """The peers whose last report is more than ``lag_s`` older than the freshest *other*
+    peer's (``ages``: the ages of the peers' last reports, the own aircraft not among them).
+    A follower that is not lagging is heard like the rest of the formation, alive and
+    giving way; one that is may have just died. With a single peer there is no other to
+    compare with, and it is taken as lagging: a pair cannot tell."""
+    if len(ages) < 2:
+        return frozenset(ages)
+    first = second = math.inf  # the two freshest ages
+    for a in ages.values():
+        if a < first:
+            first, second = a, first
+        elif a < second:
+            second = a
+    return frozenset(pid for pid, age in ages.items()
+                     if age - (second if age == first else first) > lag_s)
 
 
 def reach_deviation(speed: float, turn_rate: float, on_its_own: float) -> float:

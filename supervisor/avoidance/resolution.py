@@ -51,6 +51,7 @@ from supervisor.avoidance.fallback import (
     OffboardTracker,
     TrackedPeer,
     fallen_silent,
+    lagging,
     reach_deviation,
 )
 from supervisor.avoidance.params import AvoidanceParams
@@ -250,6 +251,9 @@ class CollisionAvoidance:
         #: The peers whose supervisor fell silent this tick (``fallback.fallen_silent``),
         #: with how long their autopilot has flown on its own (s): none of them gives way.
         self._fallen: dict[int, float] = {}
+        #: The peers heard later than the rest this tick (``fallback.lagging``): only such a
+        #: follower on a collision course is not counted on to give way.
+        self._lagging: frozenset[int] = frozenset()
 
     @property
     def offboard_losses(self) -> Mapping[int, OffboardLoss]:
@@ -272,6 +276,7 @@ class CollisionAvoidance:
         self._dropped.clear()
         self._offboard.reset()
         self._fallen = {}
+        self._lagging = frozenset()
         self._last_heading = None
         self._last_time = -math.inf
 
@@ -472,8 +477,9 @@ class CollisionAvoidance:
         silent: list[bool] = []
         if self._silent or self._dropped:
             self._forget_absent(peers)
-        self._fallen = fallen_silent({pid: now - s.t for pid, s in peers.items()
-                                      if pid != self.own_id}, self._offboard.losses)
+        report_ages = {pid: now - s.t for pid, s in peers.items() if pid != self.own_id}
+        self._fallen = fallen_silent(report_ages, self._offboard.losses)
+        self._lagging = lagging(report_ages) if self.give_way else frozenset()
         if self._fallen:
             self.counters["fallen_silent_ticks"] += 1
         tracked = self._tracked(own_now, peers, now, wind)
@@ -548,16 +554,19 @@ class CollisionAvoidance:
         :attr:`give_way` is never worse than watched until it is an emergency, unless it is
         a silent track or has fallen silent (``fallback.fallen_silent``): a follower that no
         longer reports cannot be giving way either (a leader that still counted on a
-        follower dead for 4 s let it fly into 6 m). Nor on a collision course (a predicted
-        miss inside emergency space within the horizon): a follower giving way would not
-        be on one, and one whose supervisor died a second ago, overtaking its leader at
-        28 m/s, is not heard to be dead for 2 s more (the leader reacted 2 s before the
-        closest approach and came to 9.8 m).
+        follower dead for 4 s let it fly into 6 m). Nor one on a collision course (a
+        predicted miss inside emergency space within the horizon) that is heard later than
+        the rest of the formation (``fallback.lagging``): one whose supervisor died a second
+        ago, overtaking its leader at 28 m/s, is not heard to be dead for 2 s more (the
+        leader reacted 2 s before the closest approach and came to 9.8 m). A follower
+        heard like the others is alive and giving way: on a 3 s link the leader dodging
+        every predicted miss of its followers on 3 s old data threw the formation into
+        disorder and two followers to 5.3 m (``v3_delay3``).
         """
         zone = self._zone(pid, d, tcpa, dcpa, margin, rel_speed)
         if zone is Zone.PERSONAL and pid in self.give_way and not silent \
                 and pid not in self._fallen and not (
-                    dcpa < self.params.emergency_space + margin
+                    pid in self._lagging and dcpa < self.params.emergency_space + margin
                     and tcpa <= self.params.horizon_s):
             return Zone.SYNCHRONIZATION
         return zone
