@@ -197,6 +197,19 @@ class OffboardTrack:
                           wrap_2pi(course), 0.0, now, rate)
 
 
+def _against_freshest_other(ages: Mapping[int, float]) -> list[tuple[int, float, float]]:
+    """Each peer of ``ages`` (at least two) with its age and the freshest age among the
+    *other* peers: what :func:`fallen_silent` and :func:`lagging` compare, since every age
+    carries the link's latency alike."""
+    first = second = math.inf  # the two freshest ages
+    for a in ages.values():
+        if a < first:
+            first, second = a, first
+        elif a < second:
+            second = a
+    return [(pid, age, second if age == first else first) for pid, age in ages.items()]
+
+
 def fallen_silent(ages: Mapping[int, float], losses: Mapping[int, OffboardLoss]
                   ) -> dict[int, float]:
     """The peers whose own supervisor fell silent, each with how long (s) its autopilot has
@@ -211,17 +224,10 @@ def fallen_silent(ages: Mapping[int, float], losses: Mapping[int, OffboardLoss]
     is returned. With a single peer there is no other to compare with: none either."""
     if len(ages) < 2:
         return {}
-    first = second = math.inf  # the two freshest ages
-    for a in ages.values():
-        if a < first:
-            first, second = a, first
-        elif a < second:
-            second = a
     out: dict[int, float] = {}
-    for pid, age in ages.items():
+    for pid, age, fresh in _against_freshest_other(ages):
         loss = losses.get(pid)
         timeout = loss.timeout_s if loss is not None else _DEFAULT_TIMEOUT_S
-        fresh = second if age == first else first
         on_its_own = age - fresh - timeout
         if on_its_own > OFFBOARD_LOSS_GRACE_S:
             out[pid] = on_its_own
@@ -236,14 +242,8 @@ def lagging(ages: Mapping[int, float], lag_s: float = LAGGING_S) -> frozenset[in
     compare with, and it is taken as lagging: a pair cannot tell."""
     if len(ages) < 2:
         return frozenset(ages)
-    first = second = math.inf  # the two freshest ages
-    for a in ages.values():
-        if a < first:
-            first, second = a, first
-        elif a < second:
-            second = a
-    return frozenset(pid for pid, age in ages.items()
-                     if age - (second if age == first else first) > lag_s)
+    return frozenset(pid for pid, age, fresh in _against_freshest_other(ages)
+                     if age - fresh > lag_s)
 
 
 def reach_deviation(speed: float, turn_rate: float, on_its_own: float) -> float:
