@@ -24,6 +24,7 @@ _A = _ELL.semimajor_axis
 _B = _ELL.semiminor_axis
 _A2 = _ELL.semimajor_axis**2
 _B_OVER_A2 = (_ELL.semiminor_axis / _ELL.semimajor_axis) ** 2
+_E2 = 1.0 - _B_OVER_A2  # first eccentricity squared
 _radians, _cos, _sin, _hypot = np.radians, np.cos, np.sin, np.hypot
 
 FloatOrArray = float | npt.NDArray[np.float64]
@@ -57,6 +58,21 @@ def ecef_to_lla(x: FloatOrArray, y: FloatOrArray, z: FloatOrArray
     """ECEF metres to geodetic WGS84 (degrees, metres); arrays broadcast."""
     x, y, z = _broadcast(x, y, z)
     return pymap3d.ecef2geodetic(x, y, z, ell=_ELL, deg=True)
+
+
+def shifted(geo: GeoState, east: float, north: float) -> GeoState:
+    """``geo`` moved by a few metres east and north, along the meridian and prime-vertical
+    radii of curvature at its latitude and height (exact to well under a millimetre over
+    tens of metres): the own position filter's correction, without a round trip through the
+    local frame."""
+    s = math.sin(math.radians(geo.lat_deg))
+    w = math.sqrt(1.0 - _E2 * s * s)
+    h = geo.alt_m  # the radii at the fix's height, not on the ellipsoid (0.15 mm in 3 m at 300 m)
+    meridian, normal = _A * (1.0 - _E2) / (w * w * w) + h, _A / w + h
+    lat = geo.lat_deg + math.degrees(north / meridian)
+    lon = geo.lon_deg + math.degrees(east / (normal * math.cos(math.radians(geo.lat_deg))))
+    return GeoState(lat, lon, geo.alt_m, geo.ground_speed, geo.course, geo.vertical_speed,
+                    geo.t_valid)
 
 
 @dataclass(frozen=True, slots=True)

@@ -55,10 +55,6 @@ class PositionFilter:
         self.restarts = 0
         self._last: tuple[float, float, float, float, float] | None = None  # t, x, y, ve, vn
 
-    def reset(self) -> None:
-        """Forget the filter's state: the next fix is taken as it is."""
-        self._last = None
-
     def update(self, t: float, x: float, y: float, ground_speed: float, course: float
                ) -> tuple[float, float]:
         """The filtered position for the fix ``(x, y)`` valid at ``t`` (s) with its ground

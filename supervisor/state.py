@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 from supervisor.fleet.identity import ConfigId
 from supervisor.formation.intent import Intent, intent_from_values
-from supervisor.geodesy import LocalFrame
+from supervisor.geodesy import LocalFrame, shifted
 from supervisor.home import MAX_HOME_DISTANCE_M, HomeStore
 from supervisor.io.manager import IOManager, Received
 from supervisor.logs import RateLimitedLogger
@@ -46,7 +46,6 @@ MAX_PEERS = 16
 FAILING_AFTER = 10  # consecutive untrusted states (1 s at 10 Hz) before a peer is reported
 CONFIRM_START = 2  # agreeing states that start a peer's track
 CONFIRM_RESTART = 3  # agreeing states that replace a track they contradict
-_A, _E2 = 6_378_137.0, 6.694_379_990_14e-3  # WGS84 semi-major axis (m), eccentricity squared
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,18 +84,6 @@ def _local(frame: LocalFrame, geo: GeoState, turn_rate: float = 0.0) -> LocalSta
     s = frame.to_local(geo, turn_rate)
     return LocalState(s.x, s.y, geo.alt_m, s.ground_speed, s.course, s.vertical_speed, s.t,
                       turn_rate)
-
-
-def _shifted(geo: GeoState, east: float, north: float) -> GeoState:
-    """``geo`` moved by a few metres east and north (WGS84 radii of curvature at its
-    latitude: exact to well under a millimetre over the filter's corrections)."""
-    s = math.sin(math.radians(geo.lat_deg))
-    w = math.sqrt(1.0 - _E2 * s * s)
-    meridian, normal = _A * (1.0 - _E2) / (w * w * w), _A / w
-    lat = geo.lat_deg + math.degrees(north / meridian)
-    lon = geo.lon_deg + math.degrees(east / (normal * math.cos(math.radians(geo.lat_deg))))
-    return GeoState(lat, lon, geo.alt_m, geo.ground_speed, geo.course, geo.vertical_speed,
-                    geo.t_valid)
 
 
 class StateManager:
@@ -262,7 +249,7 @@ class StateManager:
         fx, fy = self.position_filter.update(tow / 1000.0, local.x, local.y, geo.ground_speed,
                                              geo.course)
         if fx != local.x or fy != local.y:
-            geo = _shifted(geo, fx - local.x, fy - local.y)
+            geo = shifted(geo, fx - local.x, fy - local.y)
         self._tow_ref = (status.t, tow)
         self.own = OwnTelemetry(
             geo=geo,

@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from supervisor.geodesy import LocalFrame, ecef_to_lla, lla_to_ecef
+from supervisor.geodesy import LocalFrame, ecef_to_lla, lla_to_ecef, shifted
 from supervisor.model import GeoState, LocalState
 
 A = 6378137.0  # WGS84 semi-major axis (m), defining constant
@@ -278,3 +278,15 @@ def test_states_round_trip_through_the_frame() -> None:
 def test_frame_rejects_bad_reference(lat: float, lon: float, alt: float, word: str) -> None:
     with pytest.raises(ValueError, match=word):
         LocalFrame(lat, lon, alt)
+
+
+@pytest.mark.parametrize("lat", [-70.0, 0.0, 45.27, 80.0])
+def test_shifted_moves_a_fix_by_metres_as_the_local_frame_measures_them(lat: float) -> None:
+    frame = LocalFrame(lat, 27.96, 300.0)
+    geo = GeoState(lat, 27.96, 300.0, 20.0, 1.0, 0.0, 5.0)
+    moved = shifted(geo, 25.0, -30.0)
+    e, n, _ = frame.to_enu(moved.lat_deg, moved.lon_deg, moved.alt_m)
+    assert float(e) == pytest.approx(25.0, abs=1e-3)
+    assert float(n) == pytest.approx(-30.0, abs=1e-3)
+    assert (moved.alt_m, moved.ground_speed, moved.course, moved.t_valid) == (300.0, 20.0, 1.0,
+                                                                              5.0)
