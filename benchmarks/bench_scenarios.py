@@ -33,27 +33,24 @@ from hil.scenario import SCENARIO_DIR, load_scenario
 def fly_one(path: str, out: str) -> dict[str, Any]:
     """Fly one scenario file; its figures (or its error)."""
     from hil.cli.cmd_fly import fly_scenario
+    from hil.sweep import Variant, row
 
     t0 = time.perf_counter()
     try:
         sc = load_scenario(path)
-        m = fly_scenario(sc, Path(out) / sc.name, plots=False, quiet=True)
+        run_dir = Path(out) / sc.name
+        m = fly_scenario(sc, run_dir, plots=False, quiet=True)
     except Exception as exc:  # a scenario that cannot be flown is a finding too
         return {"name": Path(path).stem, "error": f"{type(exc).__name__}: {exc}".splitlines()[0]}
-    followers = [a for a in m["aircraft"].values() if a.get("phases")]
-
-    def worst(phase: str) -> float:
-        vals = [a["phases"].get(phase, {}).get("rms") for a in followers]
-        vals = [v for v in vals if v is not None and math.isfinite(v)]
-        return max(vals) if vals else math.nan
-
+    # the worst follower's figures, as campaigns and sweeps judge a flight (hil.sweep.row:
+    # an aircraft killed for good counts in the losses, not in the slot error)
+    r = row(Variant(sc, sc.seed, None, sc.algorithm, run_dir), m)
     return {"name": sc.name, "duration_s": sc.duration_s,
-            "min_sep": m.get("min_separation_after_join_m", math.inf),
+            "min_sep": r["min_sep_after_join"],
             "at_s": m.get("min_separation_after_join_at_s"),
             "pair": m.get("min_separation_after_join_pair"),
-            "emergency": sc.emergency_space,
-            "losses": sum(int(a.get("formation_losses") or 0) for a in m["aircraft"].values()),
-            "straight": worst("straight"), "turn": worst("turn"),
+            "emergency": sc.emergency_space, "losses": r["losses"],
+            "straight": r["straight_rms"], "turn": r["turn_rms"],
             "wall_s": time.perf_counter() - t0}
 
 
