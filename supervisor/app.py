@@ -44,6 +44,7 @@ from supervisor.formation.intent import (
     intent_values,
     within,
 )
+from supervisor.formation.joinlayer import layer_altitude, layer_band
 from supervisor.formation.spec import DroneSpec, FormationSpec
 from supervisor.formation.turns import SPEED_RESERVE, course_rate_limit, leader_turn_limit
 from supervisor.formation.virtual import make_virtual_leader
@@ -188,6 +189,7 @@ class Supervisor:
         self.avoidance = CollisionAvoidance(config.aircraft_id, config.limits, setup.avoidance)
         self.route: RouteFollower | None = None
         self.geofence: Geofence | None = None
+        self._set_altitude_band()
         self.leader_id: int | None = self._initial_leader()
         self.agent_enabled = True
         self.counters: Counter[str] = Counter()
@@ -223,6 +225,13 @@ class Supervisor:
         self._home_target: tuple[float, float, float | None] | None = None
         self._hold: Proposal | None = None
         self._lead_hold: Proposal | None = None
+        #: the altitude offset (m) this aircraft flies as a leader it became without hearing
+        #: its leader (a succession, a split in a blackout): its join layer in the formation
+        #: it flew in, so the leaders of a split formation, blind to each other, are stacked
+        #: apart (0: none)
+        self._lead_layer = 0.0
+        #: where a layer may go (``joinlayer.layer_band``): the avoidance floor, the fence
+        self._layer_band = (-math.inf, math.inf)
         self.wind = WindEstimator()
         self._paced_heading: float | None = None
         self._wind_sample_t: float | None = None
@@ -322,6 +331,7 @@ class Supervisor:
         if frame is not None and self.mission is not None and self.route is None:
             self.route = RouteFollower(self.mission, frame, self.config.limits)
             self.geofence = Geofence.from_mission(self.mission, frame, z_amsl=True)
+            self._set_altitude_band()
             if self.virtual and self._plan is not None:
                 self._virtual_leader = make_virtual_leader(self.mission, self._plan,
                                                            self.config.limits, frame)
@@ -421,6 +431,9 @@ class Supervisor:
                     self._route_turning = True
             elif self._lead_hold is not None and self.role == "leader":
                 nav = self._lead_hold
+            if nav is not None and self._lead_layer and nav.altitude is not None:
+                nav = replace(nav, altitude=layer_altitude(nav.altitude, self._lead_layer,
+                                                           self._layer_band))
             if nav is not None:
                 proposals[Module.NAVIGATION] = self._paced(nav, own_now, now, wind)
         breach = None
@@ -569,6 +582,26 @@ class Supervisor:
                 self.counters["slot_errors"] += 1
                 log.warning("no turn-rate limit for formation %s: %s", led.name, exc)
 
+    def _set_altitude_band(self) -> None:
+        """Tell the formation controller where its join layer may go: above the avoidance's
+        ``min_altitude`` and the geofence's floor, below its ceiling (local z is AMSL)."""
+        floors = [self.avoidance.params.min_altitude]
+        ceiling = None
+        if self.geofence is not None:
+            floors.append(self.geofence.floor_m)
+            ceiling = self.geofence.ceiling_m
+        known = [f for f in floors if f is not None]
+        floor = max(known) if known else None
+        self.controller.set_altitude_band(floor, ceiling)
+        self._layer_band = layer_band(floor, ceiling)
+
+    def _own_slot(self) -> SlotGeometry | None:
+        """This aircraft's slot in the formation it flies now (None: it has none)."""
+        me = self._me()
+        if me is None or self.formation is None or me.name not in self.formation.slots:
+            return None
+        return self._slot_geometry(me.name)
+
     def _slot_geometry(self, name: str) -> SlotGeometry | None:
         try:
             return self.formation.slot_geometry(name) if self.formation else None
@@ -645,9 +678,10 @@ class Supervisor:
         if d.rank_first is not None:
             self._rank_first(d.rank_first)
         if d.new_leader_id is not None and d.new_leader_id != self.leader_id:
-            why = d.leader_reason or ("the operator's change-leader"
-                                      if d.rank_first == d.new_leader_id else d.reason)
-            self._change_leader(d.new_leader_id, why)
+            operator = d.rank_first == d.new_leader_id
+            why = d.leader_reason or ("the operator's change-leader" if operator
+                                      else d.reason)
+            self._change_leader(d.new_leader_id, why, blind=not operator)
 
     def _track_operator_loiter(self, d: Decision, own: LocalState | None,
                                ground_ops: Sequence[OperatorCommand]) -> None:
@@ -801,10 +835,12 @@ class Supervisor:
             return
         self._order = [aircraft_id, *(i for i in self._order if i != aircraft_id)]
 
-    def _change_leader(self, new_id: int, why: str) -> None:
+    def _change_leader(self, new_id: int, why: str, *, blind: bool = False) -> None:
         """Follow ``new_id`` (or lead, if it is this aircraft), in the formation derived for
         it. A leader that gives up the lead drops its leader hold and becomes a follower;
-        either way the formation controller starts afresh on the new leader."""
+        either way the formation controller starts afresh on the new leader. ``blind``: the
+        change is a succession (the leader is not heard), not the operator's; an aircraft
+        that so takes the lead flies its join layer (``_lead_layer``)."""
         formation = None if self.virtual else self._formation_for(new_id)
         if formation is None:
             self.counters["leader_change_rejected"] += 1
@@ -815,17 +851,21 @@ class Supervisor:
         me = self.config.aircraft_id
         was_leading = self.role == "leader"
         old = self.leader_id
+        slot = self._own_slot()  # in the formation flown until now
         self.leader_id = new_id
         self.formation = formation
         self.counters["leader_changes"] += 1
         if new_id == me:
             self.counters["leader_elections"] += 1
             log.warning("aircraft %s: takes the lead from %s: %s", me, old, why)
-            self._take_the_lead()
+            layered = blind and slot is not None and self.controller.flies_join_layers
+            self._lead_layer = slot.join_layer if layered and slot is not None else 0.0
+            self._take_the_lead(slot.up if layered and slot is not None else 0.0)
         else:
             if was_leading:
                 self.counters["leader_yields"] += 1
                 self._lead_hold = None
+                self._lead_layer = 0.0
             log.warning("aircraft %s: %s leader %s (was %s): %s", me,
                         "yields the lead and follows" if was_leading else "follows", new_id,
                         old, why)
@@ -908,19 +948,23 @@ class Supervisor:
                                      own.airspeed if own is not None else None)
         return Command(heading, cmd.altitude, speed, cmd.in_control)
 
-    def _take_the_lead(self) -> None:
+    def _take_the_lead(self, up: float = 0.0) -> None:
         """This aircraft became the leader (succession or operator). Without a mission of
         its own it flies on what the formation was flying (the failsafe's hold of the lost
-        leader's last heading, altitude and speed, or its own state), so the followers
-        re-form around a predictable leader instead of one whose autopilot keeps whatever
-        target it had last."""
+        leader's last heading, altitude and speed, or its own state, less its slot's
+        height ``up`` above the leader), so the followers re-form around a predictable
+        leader instead of one whose autopilot keeps whatever target it had last. Its join
+        layer, if it took the lead blind, is added to this (``_lead_layer``) and measured
+        from its slot: the hold is at the formation's height, so the slot's is added."""
+        if self._lead_layer:
+            self._lead_layer += up
         if self.route is not None:
             return
         ref = self._hold
         own = self.state.own
         if ref is None and own is not None:
-            ref = Proposal(Module.NAVIGATION, heading=own.local.course, altitude=own.local.z,
-                           speed=own.local.ground_speed)
+            ref = Proposal(Module.NAVIGATION, heading=own.local.course,
+                           altitude=own.local.z - up, speed=own.local.ground_speed)
         if ref is None:
             return
         speed = ref.speed if ref.speed is not None else self.config.limits.cruise_speed
@@ -930,8 +974,9 @@ class Supervisor:
             urgency=0.5, mode=Mode.NAVIGATION, reason="new leader: flying on the formation's "
             "last heading, altitude and speed")
         log.warning("taking the lead with no mission: holding heading %.0f deg, altitude "
-                    "%.0f m, %.1f m/s", math.degrees(ref.heading or 0.0), ref.altitude or 0.0,
-                    speed)
+                    "%.0f m%s, %.1f m/s", math.degrees(ref.heading or 0.0), ref.altitude or 0.0,
+                    f" {self._lead_layer:+.0f} m (its join layer: blind to the others)"
+                    if self._lead_layer else "", speed)
 
     def _change_formation(self, index: int) -> None:
         """The operator's "change formation": ``index`` into the thesis's templates

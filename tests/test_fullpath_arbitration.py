@@ -620,6 +620,8 @@ def test_operator_change_leader_to_self_takes_the_lead(rig_factory: Any,
     flight.run(15.0)  # turning onto the route at the formation's pace
     st = flight.status()
     assert st["LeaderId"] == 1 and st["Role"] == ROLE_LEADER
+    # the operator's choice: not blind, no join layer (the route's altitude)
+    assert rig.sup is not None and rig.sup._lead_layer == 0.0
     assert_status(st, module=Module.NAVIGATION, mode=Mode.NAVIGATION, state=SupState.ACTIVE)
     f = flight.last
     assert f is not None and f.in_control
@@ -661,6 +663,16 @@ def test_self_elected_leader_yields_when_the_old_leader_is_heard_again(
     assert st["LeaderId"] == 1 and st["Role"] == ROLE_LEADER
     flight.run(2.0)
     assert flight.status()["LeaderId"] == 1
+    # blind to the others, it leads on its join layer (above or below the formation), so
+    # the leaders of a split formation are stacked apart
+    sup = rig.sup
+    assert sup is not None and sup.my_name is not None
+    slot = v3.slot_geometry(sup.my_name)
+    assert abs(slot.join_layer) >= 10.0
+    f = flight.last
+    assert f is not None and f.in_control
+    assert f.command["TargetAltitude"] == pytest.approx(ALT + slot.up + slot.join_layer,
+                                                        abs=0.5)
     flight.heard = {0, 2}
     flight.run(0.3)  # fresh, not yet confirmed
     assert flight.status()["LeaderId"] == 1
@@ -670,7 +682,7 @@ def test_self_elected_leader_yields_when_the_old_leader_is_heard_again(
     sup = rig.sup
     assert sup is not None and sup.formation is v3  # the flight plan's formation, slots too
     assert sup.counters["leader_elections"] == 1 and sup.counters["leader_yields"] == 1
-    assert sup._lead_hold is None
+    assert sup._lead_hold is None and sup._lead_layer == 0.0
     f = flight.last
     assert f is not None and f.in_control
     assert_status(st, module=Module.FORMATION, mode=Mode.MAINTAIN)

@@ -98,6 +98,19 @@ class FormationController(ABC):
         """The leader's announced path (:mod:`supervisor.formation.intent`) for the next
         ``update``, None when none is believed; ignored by algorithms that use none."""
 
+    @property
+    def flies_join_layers(self) -> bool:
+        """Whether a follower away from its slot flies its join layer
+        (:mod:`supervisor.formation.joinlayer`); the supervisor then also puts an aircraft
+        that takes the lead blind (a succession) on its layer."""
+        return False
+
+    def set_altitude_band(self, low: float | None, high: float | None  # noqa: B027
+                          ) -> None:
+        """Altitudes (local ``z``, m; None: no limit) a join layer must stay within: the
+        geofence's floor and ceiling, the avoidance's ``min_altitude``. They limit only the
+        layer, never the slot's own height; ignored by algorithms that fly no layers."""
+
     @abstractmethod
     def update(self, own: LocalState, leader: LocalState | None, slot: SlotGeometry,
                now: float, *, wind: Wind | None = None) -> FormationOutput:
@@ -130,7 +143,8 @@ def slot_is_finite(slot: SlotGeometry) -> bool:
     return all(
         math.isfinite(v)
         for v in (slot.along, slot.cross, slot.up, slot.distance_min, slot.distance_max,
-                  slot.steering_factor, slot.desired_distance)
+                  slot.steering_factor, slot.desired_distance, slot.join_layer,
+                  slot.join_merge)
     )
 
 

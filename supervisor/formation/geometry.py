@@ -20,6 +20,13 @@ class SlotGeometry:
     right side, the thesis algorithm is in maintain mode. ``steering_factor`` and
     ``desired_distance`` are the thesis's own parameters (Listing A.1), used by the ``thesis``
     algorithm only.
+
+    ``join_layer`` is the height (m, from the slot) of this follower's *join layer*: where it
+    flies while it is away from its slot, so that a follower rejoining across the formation
+    passes above its neighbours' slots (and the other joiners' layers) instead of through
+    them. ``join_merge`` is the horizontal distance (m) from the slot inside which it leaves
+    the layer for the slot's own height (blended out between twice that and that). Both 0:
+    no join layer.
     """
 
     along: float
@@ -29,6 +36,8 @@ class SlotGeometry:
     distance_max: float
     steering_factor: float = 0.0
     desired_distance: float = 0.0
+    join_layer: float = 0.0
+    join_merge: float = 0.0
 
     @property
     def horizontal_distance(self) -> float:

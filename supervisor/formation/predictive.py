@@ -28,7 +28,11 @@ Per update:
    slot's intercept point at the fastest ground speed on that course (thesis §4.3: head for
    the leader faster than it).
 6. *Altitude.* Leader altitude extrapolated with its (limited) vertical speed, plus the slot
-   offset, plus ``altitude_lead_s`` of the climb to cancel the autopilot's lag.
+   offset, plus ``altitude_lead_s`` of the climb to cancel the autopilot's lag. Away from
+   the slot (not in maintain mode, horizontally farther than the slot's ``join_merge``) the
+   follower flies its join layer (:mod:`supervisor.formation.joinlayer`), blended out
+   between twice the merge distance and the merge distance: a follower rejoining across
+   the formation passes above its neighbours (``join_layers``, on by default).
 7. *Data age.* ``margin = margin_gain * V_leader * age`` grows with age and lowers the
    intercept angle, the extra closing speed and the urgency; after ``stale_after_s`` the
    output is flagged stale (still dead-reckoned, urgency halved); after ``lost_after_s``
@@ -59,6 +63,7 @@ from supervisor.formation.base import (
 )
 from supervisor.formation.geometry import SlotGeometry
 from supervisor.formation.intent import AnnouncedPath, within
+from supervisor.formation.joinlayer import layer_altitude, layer_band
 from supervisor.model import (
     AircraftLimits,
     G,
@@ -91,6 +96,7 @@ class PredictiveParams:
     turn_extrapolation_s: float = 5.0
     intent_lead_s: float = 0.5
     gust_dead_reckoning: bool = True
+    join_layers: bool = True
     intent_max_offset_m: float = 3.0
     stale_after_s: float = 2.0
     lost_after_s: float = 10.0
@@ -139,6 +145,21 @@ class PredictiveController(FormationController):
         self._gusts: deque[tuple[float, float, float]] = deque()
         self._mode = Mode.UNATTENDED
         self._path: AnnouncedPath | None = None
+        self._band: tuple[float, float] = (-math.inf, math.inf)
+
+    def set_altitude_band(self, low: float | None, high: float | None) -> None:
+        """The join layer stays a margin inside these (None: no limit; ``layer_band``)."""
+        self._band = layer_band(low, high)
+
+    @property
+    def flies_join_layers(self) -> bool:
+        return self.params.join_layers
+
+    @property
+    def altitude_band(self) -> tuple[float, float]:
+        """Where the join layer may go (local ``z``, m): ``set_altitude_band``'s limits less
+        the margin, ``-inf``/``inf`` where there is none."""
+        return self._band
 
     @property
     def flies_in_air_mass(self) -> bool:
@@ -376,6 +397,9 @@ class PredictiveController(FormationController):
         speed = clamp(speed, lo, hi)
         vs = clamp(lead.vertical_speed, -lim.max_sink_rate, lim.max_climb_rate)
         altitude = lead.z + slot.up + vs * p.altitude_lead_s
+        if p.join_layers and slot.join_layer and slot.join_merge > 0.0 \
+                and self._mode != Mode.MAINTAIN:
+            altitude = self._on_layer(altitude, slot, dist)
 
         if not all(math.isfinite(v) for v in (heading, speed, altitude)):
             self._mode = Mode.UNATTENDED
@@ -398,6 +422,14 @@ class PredictiveController(FormationController):
         proposal = Proposal(Module.FORMATION, heading=wrap_2pi(heading), altitude=altitude,
                             speed=speed, urgency=urgency, mode=mode, reason=why)
         return FormationOutput(proposal, *errors, age, stale, margin, limited)
+
+    def _on_layer(self, altitude: float, slot: SlotGeometry, dist: float) -> float:
+        """The slot's height ``altitude`` moved onto the join layer, ``dist`` m (horizontally)
+        from the slot: fully beyond twice the merge distance, not at all inside it, and
+        never past the altitude band (which only limits the layer: a slot outside the band
+        is the leader's to fix)."""
+        share = clamp((dist - slot.join_merge) / slot.join_merge, 0.0, 1.0)
+        return layer_altitude(altitude, slot.join_layer * share, self._band)
 
 
 def _intercept_time(rx: float, ry: float, vx: float, vy: float, speed: float) -> float:

@@ -26,6 +26,7 @@ from typing import Any
 
 from supervisor.errors import FormationError, os_error_text
 from supervisor.formation.geometry import SlotGeometry
+from supervisor.formation.joinlayer import join_layers
 from supervisor.model import OFFBOARD_LOSS_ACTIONS, OffboardLoss
 
 #: Name a slot is relative to when the formation has a virtual leader (``has_leader: false``).
@@ -139,6 +140,9 @@ class FormationSpec:
     _positions: dict[str, tuple[float, float, float]] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
+    _layers: dict[str, tuple[float, float]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
     # -- queries ------------------------------------------------------------------------------
 
@@ -216,14 +220,26 @@ class FormationSpec:
         s = self.slots[name]
         along, cross, up = self.position(name)
         dist = math.hypot(along, cross)
+        layer, merge = self.join_layer(name)
         if s.relative_to == self.leader_name:
             return SlotGeometry(along, cross, up, s.distance_min, s.distance_max,
-                                s.steering_factor, s.desired_distance)
+                                s.steering_factor, s.desired_distance, layer, merge)
         own = s.distance
         dmin = max(0.0, dist - (own - s.distance_min))
         dmax = dist + (s.distance_max - own)
         return SlotGeometry(along, cross, up, dmin, dmax, _side_factor(cross, s.steering_factor),
-                            dist)
+                            dist, layer, merge)
+
+    def join_layer(self, name: str) -> tuple[float, float]:
+        """Follower ``name``'s join layer: its height above its slot and the horizontal
+        distance from the slot inside which it leaves it (:mod:`.joinlayer`)."""
+        if not self._layers:
+            followers = [d.name for d in self.followers() if d.name in self.slots]
+            positions = {n: self.position(n) for n in followers}
+            positions[self.leader_name] = (0.0, 0.0, 0.0)
+            radii = {d.name: d.personal_space for d in self.followers()}
+            self._layers.update(join_layers(positions, followers, radii))
+        return self._layers.get(name, (0.0, 0.0))
 
     # -- transformations -----------------------------------------------------------------------
 
