@@ -1,6 +1,7 @@
 ;;; failsafe.clp - what to do when data is late, wrong or missing.
 ;;;
-;;; Stale leader (follower in formation): hold the leader's last heading for hold-s, then
+;;; Stale leader (follower in formation): hold the leader's last heading (at the follower's
+;;; hold-altitude: its slot's height and join layer off the leader's level) for hold-s, then
 ;;; loiter for loiter-s, then return home (ArduPilot's plane follower holds, then returns
 ;;; home). Fresh leader data during hold or loiter ends the chain; return home is latched
 ;;; until the operator's "resume". Own telemetry stale: stop commanding (the autopilot falls
@@ -63,7 +64,7 @@
 (defrule hold-leader-heading
   (logical
     (leader-failsafe (stage hold))
-    (leader (heading ?h) (altitude ?alt) (speed ?v)))
+    (leader (heading ?h) (hold-altitude ?alt) (speed ?v)))
   =>
   (assert (claim (priority 600) (source hold-leader-heading)
                  (module failsafe) (mode failsafe) (in-control TRUE) (action hold_heading)

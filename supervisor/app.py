@@ -595,6 +595,21 @@ class Supervisor:
         self.controller.set_altitude_band(floor, ceiling)
         self._layer_band = layer_band(floor, ceiling)
 
+    def _blind_altitude(self, leader_altitude: float) -> float:
+        """Where a follower holding on with its leader unheard (the stale-leader hold) flies:
+        its slot's height below or above ``leader_altitude`` and, when the controller flies
+        join layers, its layer on top (within the altitude band). The leader flies on
+        blind too and may well still be turning; stacked, the followers cannot meet it
+        or each other (campaign run 101: a blackout in a turn, the leader turning through
+        the inner follower's held course, 13.2 m)."""
+        slot = self._own_slot()
+        if slot is None:
+            return leader_altitude
+        base = leader_altitude + slot.up
+        if not self.controller.flies_join_layers:
+            return base
+        return layer_altitude(base, slot.join_layer, self._layer_band)
+
     def _own_slot(self) -> SlotGeometry | None:
         """This aircraft's slot in the formation it flies now (None: it has none)."""
         me = self._me()
@@ -635,10 +650,8 @@ class Supervisor:
                 and leader is not None:
             leader_facts = LeaderFacts(
                 id=self.leader_id if self.leader_id is not None else NO_LEADER,
-                age=leader_age,
-                heading=leader.course if leader else math.nan,
-                altitude=leader.z if leader else math.nan,
-                speed=leader.ground_speed if leader else math.nan)
+                age=leader_age, heading=leader.course, altitude=leader.z,
+                speed=leader.ground_speed, hold_altitude=self._blind_altitude(leader.z))
         peer_facts = [PeerFacts(id=t.peer_id, distance=t.distance, zone=t.zone, tcpa=t.tcpa,
                                 dcpa=t.dcpa, age=t.age) for t in threats]
         heard = [HeardFacts(pid, now - p.local.t, self.config_watch.verdict(pid))
@@ -954,15 +967,19 @@ class Supervisor:
         leader's last heading, altitude and speed, or its own state, less its slot's
         height ``up`` above the leader), so the followers re-form around a predictable
         leader instead of one whose autopilot keeps whatever target it had last. Its join
-        layer, if it took the lead blind, is added to this (``_lead_layer``) and measured
-        from its slot: the hold is at the formation's height, so the slot's is added."""
+        layer, if it took the lead blind, is added to its route's or its own state's
+        altitude (``_lead_layer``, measured from its slot: those are at the formation's
+        height, so the slot's is added too); a stale-leader hold is already at the height
+        the rules give a blind follower (the leader fact's ``hold-altitude``)."""
         if self._lead_layer:
             self._lead_layer += up
         if self.route is not None:
             return
         ref = self._hold
         own = self.state.own
-        if ref is None and own is not None:
+        if ref is not None:
+            self._lead_layer = 0.0  # the hold already flies where the rule puts a blind one
+        elif own is not None:
             ref = Proposal(Module.NAVIGATION, heading=own.local.course,
                            altitude=own.local.z - up, speed=own.local.ground_speed)
         if ref is None:
@@ -1024,7 +1041,8 @@ class Supervisor:
         lim = self.config.limits
         if d.action == "hold_heading":
             if any(v is not None for v in (d.heading, d.altitude, d.speed)):
-                # the rule says what to hold (shipped: the leader's last report)
+                # the rule says what to hold (shipped: the leader's last report, at the
+                # leader fact's hold altitude: this follower's slot and join layer)
                 self._hold = Proposal(Module.FAILSAFE, heading=d.heading, altitude=d.altitude,
                                       speed=d.speed, reason=d.reason)
             elif self._hold is None:

@@ -769,11 +769,18 @@ def test_leader_stale_holds_heading_then_loiters_then_returns_home(
             assert f.status["ActiveModule"] == MODULE_CODES[Module.FORMATION], (t, f.status)
     held = phase(t_hold, t_loiter)
     assert held
+    sup = rig.sup
+    assert sup is not None and sup.my_name is not None
+    slot = v3.slot_geometry(sup.my_name)
+    assert abs(slot.join_layer) >= 10.0
     for t, f in held:
-        # the leader's last heading, altitude and speed, exactly as it last broadcast them
+        # the leader's last heading and speed, exactly as it last broadcast them, at its
+        # altitude plus the slot's height and the follower's join layer: blind to the
+        # leader, the followers are stacked off its level
         assert f.in_control, t
         assert f.heading == pytest.approx(10.0, abs=0.02), (t, f.command)
-        assert f.command["TargetAltitude"] == pytest.approx(310.0, abs=0.2)
+        assert f.command["TargetAltitude"] == pytest.approx(310.0 + slot.up + slot.join_layer,
+                                                            abs=0.2)
         assert f.command["TargetSpeed"] == pytest.approx(21.0, abs=0.02)
     loitering = phase(t_loiter, t_home)
     assert loitering

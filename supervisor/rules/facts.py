@@ -107,6 +107,8 @@ HOST_TEMPLATES = r"""
   (slot age (type FLOAT))                 ; s since its last broadcast
   (slot heading (type FLOAT))             ; rad, last known true heading
   (slot altitude (type FLOAT))            ; m, last known
+  (slot hold-altitude (type FLOAT))       ; m, where this follower holds while it is unheard:
+                                          ; altitude + its slot's height + its join layer
   (slot speed (type FLOAT)))              ; m/s, last known
 
 (deftemplate peer "Another aircraft (the leader is also a peer)."
@@ -271,13 +273,19 @@ class OwnFacts:
 
 @dataclass(frozen=True, slots=True)
 class LeaderFacts:
-    """The leader's last broadcast: who, how old, and what it last said."""
+    """The leader's last broadcast: who, how old, and what it last said; and
+    ``hold_altitude``, where this follower flies while the leader is not heard (the
+    stale-leader hold): the leader's altitude plus the follower's slot height and, when its
+    formation algorithm flies them, its join layer (``supervisor.formation.joinlayer``),
+    so that followers blind to a leader that may still be turning are stacked off its
+    level. None: ``altitude``."""
 
     id: int
     age: float
     heading: float = 0.0
     altitude: float = 0.0
     speed: float = 0.0
+    hold_altitude: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -446,6 +454,9 @@ class Sanitiser:
                 age = BIG
                 v = 0.0
             out[name] = v
+        hold = leader.hold_altitude
+        hold = None if hold is None else self.finite(hold, "leader.hold_altitude")
+        out["hold-altitude"] = out["altitude"] if hold is None else hold
         out["age"] = age
         return out
 
