@@ -25,7 +25,11 @@ _B = _ELL.semiminor_axis
 _A2 = _ELL.semimajor_axis**2
 _B_OVER_A2 = (_ELL.semiminor_axis / _ELL.semimajor_axis) ** 2
 _E2 = 1.0 - _B_OVER_A2  # first eccentricity squared
-_radians, _cos, _sin, _hypot = np.radians, np.cos, np.sin, np.hypot
+# The scalar path's functions. math's sin, cos and radians give the very bits numpy's give
+# on a float64 (checked on this project's platforms by tests/test_geodesy.py), at a twentieth
+# of the cost of a numpy call on one number; hypot stays numpy's (libm's): math.hypot uses
+# its own algorithm and differs from it in the last bit for about one pair in 200.
+_radians, _cos, _sin, _hypot = math.radians, math.cos, math.sin, np.hypot
 
 FloatOrArray = float | npt.NDArray[np.float64]
 
@@ -102,8 +106,10 @@ class LocalFrame:
         x0, y0, z0 = pymap3d.geodetic2ecef(self.lat0_deg, self.lon0_deg, self.alt0_m,
                                            ell=_ELL, deg=True)
         lat0, lon0 = np.radians(self.lat0_deg), np.radians(self.lon0_deg)
-        object.__setattr__(self, "_ref", (x0, y0, z0, np.cos(lat0), np.sin(lat0),
-                                          np.cos(lon0), np.sin(lon0)))
+        # as Python floats (the same values): the scalar path's arithmetic on them is then
+        # plain float arithmetic, IEEE double as numpy's float64 is, without numpy's overhead
+        object.__setattr__(self, "_ref", tuple(float(v) for v in (
+            x0, y0, z0, np.cos(lat0), np.sin(lat0), np.cos(lon0), np.sin(lon0))))
         object.__setattr__(self, "_last", [None])
 
     def __getstate__(self) -> tuple[float, float, float]:
@@ -126,8 +132,10 @@ class LocalFrame:
     def _scalar_enu(self, lat_deg: float, lon_deg: float, alt_m: float
                     ) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
         """:meth:`to_enu` of one point: pymap3d's ``geodetic2enu`` step for step (the same
-        numpy functions on the same values, so the same bits), with the reference point's
-        part computed once per frame and the last answer reused for the same point."""
+        operations on the same values, so the same bits: math's sin, cos and radians for
+        numpy's, which agree bit for bit, numpy's hypot), in Python floats, with the
+        reference point's part computed once per frame and the last answer reused for the
+        same point."""
         last = self._last[0]  # one tuple, replaced whole (atomic for other threads)
         if last is not None and last[0] is lat_deg and last[1] is lon_deg \
                 and last[2] is alt_m:  # the very same floats: the same answer
@@ -137,7 +145,7 @@ class LocalFrame:
         lon = _radians(lon_deg)
         cos_lat = _cos(lat)
         sin_lat = _sin(lat)
-        n = _A2 / _hypot(_A * cos_lat, _B * sin_lat)
+        n = _A2 / float(_hypot(_A * cos_lat, _B * sin_lat))
         u = (n + alt_m) * cos_lat * _cos(lon) - x0
         v = (n + alt_m) * cos_lat * _sin(lon) - y0
         w = (n * _B_OVER_A2 + alt_m) * sin_lat - z0

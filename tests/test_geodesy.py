@@ -290,3 +290,26 @@ def test_shifted_moves_a_fix_by_metres_as_the_local_frame_measures_them(lat: flo
     assert float(n) == pytest.approx(-30.0, abs=1e-3)
     assert (moved.alt_m, moved.ground_speed, moved.course, moved.t_valid) == (300.0, 20.0, 1.0,
                                                                               5.0)
+
+
+def test_scalar_path_matches_pymap3d_on_random_points() -> None:
+    """The one-point path (Python floats, math's trigonometry) against pymap3d's own
+    ``geodetic2enu`` on random frames and points: under a micrometre (on this project's
+    platforms the very same bits), and plain floats out."""
+    import random
+
+    import pymap3d
+
+    rng = random.Random(14)
+    ell = pymap3d.Ellipsoid.from_name("wgs84")
+    for _ in range(2000):
+        frame = LocalFrame(rng.uniform(-89.0, 89.0), rng.uniform(-180.0, 180.0),
+                           rng.uniform(-100.0, 3000.0))
+        lat = min(90.0, max(-90.0, frame.lat0_deg + rng.uniform(-0.5, 0.5)))
+        lon = frame.lon0_deg + rng.uniform(-0.5, 0.5)
+        alt = rng.uniform(-100.0, 5000.0)
+        got = frame.to_enu(lat, lon, alt)
+        want = pymap3d.geodetic2enu(lat, lon, alt, frame.lat0_deg, frame.lon0_deg,
+                                    frame.alt0_m, ell=ell, deg=True)
+        assert all(type(v) is float for v in got)
+        assert max(abs(g - float(w)) for g, w in zip(got, want, strict=True)) < 1e-6
