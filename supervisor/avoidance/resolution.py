@@ -163,16 +163,54 @@ class _Silent:
 
 @dataclass(slots=True)
 class _Assessment:
+    """One tick's assessment: the peers projected to now, their margins and zones.
+
+    The positions and velocities are numpy arrays only when something asks for them
+    (:attr:`pos`, :attr:`vel`): with a few peers most ticks resolve nothing, and building
+    the arrays cost more than the rest of the assessment. The scalar path gives them as
+    rows (``rows``, each ``(x, y, z, ve, vn, vs)``) and its margins as a list of floats;
+    the vector path gives arrays. Either way the arrays hold the same float64 values.
+    """
+
     own: LocalState
     threats: list[Threat]
     ids: list[int]
-    pos: FloatArray  # (n, 3) peers projected to now
-    vel: FloatArray  # (n, 3)
-    margin: FloatArray  # (n,)
+    #: each peer's ``(x, y, z, ve, vn, vs)`` projected to now (scalar path), or None
+    rows: list[tuple[float, float, float, float, float, float]] | None
+    margin: list[float] | FloatArray  # (n,): a list on the scalar path
     zones: list[Zone]
     #: index -> (H, K, 3) positions at the resolution's sample times of the peers tracked
     #: along a known path (``fallback``), one row per hypothesis: kept clear of every one
     paths: dict[int, FloatArray] = field(default_factory=dict)
+    _pos: FloatArray | None = None  # (n, 3) peers projected to now
+    _vel: FloatArray | None = None  # (n, 3)
+
+    @property
+    def pos(self) -> FloatArray:
+        """(n, 3) the peers' positions projected to now."""
+        if self._pos is None:
+            self._arrays()
+        assert self._pos is not None
+        return self._pos
+
+    @property
+    def vel(self) -> FloatArray:
+        """(n, 3) the peers' velocities."""
+        if self._vel is None:
+            self._arrays()
+        assert self._vel is not None
+        return self._vel
+
+    def margins(self) -> FloatArray:
+        """(n,) the margins as an array (the same float64 values)."""
+        return np.asarray(self.margin, dtype=np.float64)
+
+    def _arrays(self) -> None:
+        rows = self.rows or []
+        n = len(self.ids)
+        # the same float64 arrays the rows assigned into np.empty made
+        self._pos = np.array([r[:3] for r in rows], dtype=np.float64).reshape(n, 3)
+        self._vel = np.array([r[3:] for r in rows], dtype=np.float64).reshape(n, 3)
 
 
 def _ranked(threats: Iterable[Threat]) -> list[Threat]:
@@ -602,9 +640,7 @@ class CollisionAvoidance:
         ages: list[float],
         silent: list[bool],
     ) -> _Assessment:
-        n = len(states)
-        pos_rows: list[tuple[float, float, float]] = []
-        vel_rows: list[tuple[float, float, float]] = []
+        rows: list[tuple[float, float, float, float, float, float]] = []
         margins: list[float] = []
         threats: list[Threat] = []
         rate = self.params.margin_per_second_of_age
@@ -651,14 +687,10 @@ class CollisionAvoidance:
                     silent[i],
                 )
             )
-            pos_rows.append((q.x, q.y, q.z))
-            vel_rows.append((qve, qvn, qvs))
+            rows.append((q.x, q.y, q.z, qve, qvn, qvs))
             margins.append(m)
-        # the same float64 arrays the rows assigned into np.empty made
-        pos = np.array(pos_rows, dtype=np.float64).reshape(n, 3)
-        vel = np.array(vel_rows, dtype=np.float64).reshape(n, 3)
-        margin = np.array(margins, dtype=np.float64).reshape(n)
-        return self._finish(own, ids, threats, pos, vel, margin)
+        zones = [th.zone for th in threats]
+        return _Assessment(own, _ranked(threats), ids, rows, margins, zones)
 
     def _assess_vector(
         self,
@@ -723,19 +755,8 @@ class CollisionAvoidance:
             )
             for i, pid in enumerate(ids)
         ]
-        return self._finish(own, ids, threats, pos, vel, margin)
-
-    @staticmethod
-    def _finish(
-        own: LocalState,
-        ids: list[int],
-        threats: list[Threat],
-        pos: FloatArray,
-        vel: FloatArray,
-        margin: FloatArray,
-    ) -> _Assessment:
         zones = [th.zone for th in threats]
-        return _Assessment(own, _ranked(threats), ids, pos, vel, margin, zones)
+        return _Assessment(own, _ranked(threats), ids, None, margin, zones, _pos=pos, _vel=vel)
 
     # ------------------------------------------------------------------ update
 
@@ -890,7 +911,7 @@ class CollisionAvoidance:
         # Watched peers: everything not FAR.
         watch = [i for i, zone in enumerate(a.zones) if zone is not Zone.FAR]
         threat_idx = [i for i in watch if a.zones[i] in URGENCY]
-        pos, vel, margin = a.pos[watch], a.vel[watch], a.margin[watch]
+        pos, vel, margin = a.pos[watch], a.vel[watch], a.margins()[watch]
         wids = [a.ids[i] for i in watch]
         is_threat = np.array([a.zones[i] in URGENCY for i in watch])
 
