@@ -352,9 +352,9 @@ def test_no_garbage_collection_inside_a_tick(monkeypatch: pytest.MonkeyPatch,
     seen: list[bool] = []
 
     class Probe(engine_module.Sanitiser):
-        def own(self, own: OwnFacts) -> dict[str, object]:
+        def own_row(self, own: OwnFacts) -> tuple[object, ...]:
             seen.append(gc.isenabled())  # inside the tick, before the rules run
-            return super().own(own)
+            return super().own_row(own)
 
     monkeypatch.setattr(engine_module, "Sanitiser", Probe)
     assert gc.isenabled()

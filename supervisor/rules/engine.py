@@ -62,7 +62,10 @@ from supervisor.errors import RuleError
 from supervisor.model import Mode, Module
 from supervisor.rules.decision import Decision, safe_default
 from supervisor.rules.facts import (
+    CLOCK_SLOTS,
     HEARD_SLOTS,
+    LINK_SLOTS,
+    OWN_SLOTS,
     PEER_SLOTS,
     PROPOSING_MODULES,
     STATE_TEMPLATES,
@@ -176,7 +179,9 @@ class _Session:
         self.loaded = loaded
         self.tpl = {t.name: t for t in env.templates() if not t.implied}
         # key -> (fact, slots last written)
-        self.single: dict[str, tuple[Any, dict[str, object]]] = {}
+        #: the single input facts and their last slots (a dict, or a row for those written
+        #: by ``_set_row``: clock, own, link)
+        self.single: dict[str, tuple[Any, Any]] = {}
         # key -> (fact, its row: Sanitiser.peer_row, heard_row)
         self.peers: dict[int, tuple[Any, tuple[object, ...]]] = {}
         self.heard: dict[int, tuple[Any, tuple[object, ...]]] = {}
@@ -441,7 +446,7 @@ class RuleEngine:
         return decision
 
     # ------------------------------------------------------------------ input facts
-    def _set(self, s: _Session, table: dict[Any, tuple[Any, dict[str, object]]], key: Any,
+    def _set(self, s: _Session, table: dict[Any, tuple[Any, Any]], key: Any,
              template: str, slots: dict[str, object]) -> None:
         """Write one input fact: modify what changed, or retract and assert (``replace``)."""
         entry = table.get(key)
@@ -488,13 +493,13 @@ class RuleEngine:
         now = san.age(inp.now, "now")
         dt = 0.0 if self._prev_now is None else max(0.0, now - self._prev_now)
         self._prev_now = now
-        self._set(s, s.single, "clock", "clock", {"now": now, "dt": dt, "tick": self._tick_count})
+        self._set_row(s, s.single, "clock", "clock", CLOCK_SLOTS, (now, dt, self._tick_count))
         if inp.config is not s.config_src or self.update != "modify" \
                 or "config" not in s.single:
             self._set(s, s.single, "config", "config", san.config(inp.config))
             s.config_src = inp.config
-        self._set(s, s.single, "own", "own", san.own(inp.own))
-        self._set(s, s.single, "link", "link", san.link(inp.link))
+        self._set_row(s, s.single, "own", "own", OWN_SLOTS, san.own_row(inp.own))
+        self._set_row(s, s.single, "link", "link", LINK_SLOTS, san.link_row(inp.link))
         self._set(s, s.single, "succession", "succession",
                   {"order": [int(i) for i in inp.succession]})
         if inp.leader is None:

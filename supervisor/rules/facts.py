@@ -204,6 +204,12 @@ HOST_TEMPLATE_NAMES = frozenset(INPUT_TEMPLATES + STATE_TEMPLATES + OUTPUT_TEMPL
 #: :meth:`Sanitiser.peer_row` and :meth:`Sanitiser.heard_row`.
 PEER_SLOTS = ("id", "distance", "zone", "tcpa", "dcpa", "age")
 HEARD_SLOTS = ("id", "age", "config")
+#: The slots of the ``own``, ``link`` and ``clock`` facts in the order of
+#: :meth:`Sanitiser.own_row`, :meth:`Sanitiser.link_row` and the engine's clock row.
+OWN_SLOTS = ("id", "role", "in-formation", "telemetry-age", "x", "y", "z", "speed", "course",
+             "altitude", "battery-percent", "geofence-breach")
+LINK_SLOTS = ("peers-heard", "worst-age", "bus-ok")
+CLOCK_SLOTS = ("now", "dt", "tick")
 
 #: Modules that make proposals, as their fact symbols.
 PROPOSING_MODULES = ("formation", "collision_avoidance", "navigation")
@@ -415,26 +421,26 @@ class Sanitiser:
 
     def own(self, own: OwnFacts) -> dict[str, object]:
         """Slots of the ``own`` fact."""
+        return dict(zip(OWN_SLOTS, self.own_row(own), strict=True))
+
+    def own_row(self, own: OwnFacts) -> tuple[object, ...]:
+        """Slots of the ``own`` fact as a tuple in :data:`OWN_SLOTS` order (every tick:
+        as :meth:`peer_row`, each slot always of one type, so equal rows are equal facts)."""
         if own.role not in ROLES:
             raise RuleError(f"own.role must be one of {', '.join(ROLES)}, got {own.role!r}")
         age = self.age(own.telemetry_age, "own.telemetry_age")
-        kin: dict[str, float] = {}
+        kin: list[float] = []
         for name in ("x", "y", "z", "speed", "course", "altitude"):
-            v = self.finite(getattr(own, name), f"own.{name}")
-            if v is None:
+            v = getattr(own, name)
+            v = float(v)  # self.finite, inlined on the good path
+            if not _isfinite(v):
+                self._bad(f"own.{name}")
                 age = BIG
                 v = 0.0
-            kin[name] = v
+            kin.append(v)
         battery = self.finite(own.battery_percent, "own.battery_percent")
-        return {
-            "id": int(own.aircraft_id),
-            "role": _sym(own.role),
-            "in-formation": _bool(own.in_formation),
-            "telemetry-age": age,
-            **kin,
-            "battery-percent": -1.0 if battery is None else battery,
-            "geofence-breach": _bool(own.geofence_breach),
-        }
+        return (int(own.aircraft_id), _sym(own.role), _bool(own.in_formation), age, *kin,
+                -1.0 if battery is None else battery, _bool(own.geofence_breach))
 
     def leader(self, leader: LeaderFacts) -> dict[str, object]:
         """Slots of the ``leader`` fact."""
@@ -479,11 +485,13 @@ class Sanitiser:
 
     def link(self, link: LinkFacts) -> dict[str, object]:
         """Slots of the ``link`` fact."""
-        return {
-            "peers-heard": int(link.peers_heard),
-            "worst-age": self.age(link.worst_age, "link.worst_age"),
-            "bus-ok": _bool(link.bus_ok),
-        }
+        return dict(zip(LINK_SLOTS, self.link_row(link), strict=True))
+
+    def link_row(self, link: LinkFacts) -> tuple[object, ...]:
+        """Slots of the ``link`` fact as a tuple in :data:`LINK_SLOTS` order (as
+        :meth:`peer_row`: each slot always of one type)."""
+        return (int(link.peers_heard), self.age(link.worst_age, "link.worst_age"),
+                _bool(link.bus_ok))
 
     def proposal(self, module: str, p: Proposal | None) -> dict[str, object]:
         """Slots of the ``proposal`` fact of ``module`` (``p`` None: no opinion)."""
