@@ -55,6 +55,8 @@ from supervisor.avoidance.fallback import (
     reach_deviation,
 )
 from supervisor.avoidance.params import AvoidanceParams
+from supervisor.avoidance.penetration import penetration_cost
+from supervisor.avoidance.turns import turn_sines
 from supervisor.errors import ConfigError
 from supervisor.model import (
     AircraftLimits,
@@ -79,9 +81,7 @@ URGENCY = {Zone.EMERGENCY: 1.0, Zone.PERSONAL: 0.5}
 _ZONE_RANK = {Zone.EMERGENCY: 0, Zone.PERSONAL: 1, Zone.SYNCHRONIZATION: 2, Zone.FAR: 3}
 
 # Cost weights of the resolution (dimensionless; penetrations are fractions of a radius).
-_W_EMERGENCY = 100.0  # mean emergency-space penetration over the horizon
-_W_EMERGENCY_MIN = 200.0  # deepest emergency-space penetration
-_W_PERSONAL = 10.0  # mean personal-space penetration
+# (the penetration weights are supervisor.avoidance.penetration's)
 _W_HEADING = 1.0  # (heading - preferred)^2 / pi^2
 _W_SPEED = 0.3  # ((speed - preferred) / speed range)^2
 _W_PREVIOUS = 0.3  # (heading - last output)^2 / pi^2: no chatter between ticks
@@ -985,14 +985,13 @@ class CollisionAvoidance:
             dturn = np.remainder(psi_t - psi0 + math.pi, 2.0 * math.pi) - math.pi  # (nh, ns)
         omega = p.turn_rate_fraction * lim.max_turn_rate(rate_speed)
         tm = self._mid_times
-        psi = psi0 + np.sign(dturn)[..., None] * np.minimum(
-            omega * tm, np.abs(dturn)[..., None]
-        )  # (nh, ns, K)
+        # sin and cos of psi0 + sign(dturn) * min(omega t, |dturn|), (nh, ns, K)
+        sin_psi, cos_psi = turn_sines(psi0, dturn, omega * tm)
         ramp = p.speed_change_rate * tm
         vk = va0 + np.clip(va_t[..., None] - va0, -ramp, ramp)  # (nh, ns, K)
         dt = p.step_s
-        ox = own.x + np.cumsum(np.sin(psi) * vk, axis=-1) * dt
-        oy = own.y + np.cumsum(np.cos(psi) * vk, axis=-1) * dt
+        ox = own.x + np.cumsum(sin_psi * vk, axis=-1) * dt
+        oy = own.y + np.cumsum(cos_psi * vk, axis=-1) * dt
         if wind is not None:  # carried by the air mass
             ox = ox + we * self._times
             oy = oy + wn * self._times
@@ -1007,24 +1006,17 @@ class CollisionAvoidance:
         ddx = ox[:, :, None, :] - px[None, None]
         ddy = oy[:, :, None, :] - py[None, None]
         ddz = oz[None, None, None, :] - pz[None, None]
-        dist = np.sqrt(ddx * ddx + ddy * ddy + ddz * ddz)
+        d2 = ddx * ddx + ddy * ddy + ddz * ddz  # squared distances
         for j, i in enumerate(watch):  # peers along a known path: clear of every hypothesis
             path = a.paths.get(i)
-            if path is not None:
-                dist[:, :, j, :] = np.sqrt(
+            if path is not None:  # the nearest hypothesis (sqrt is monotonic: the same one)
+                d2[:, :, j, :] = (
                     (ox[:, :, None, :] - path[None, None, :, :, 0]) ** 2
                     + (oy[:, :, None, :] - path[None, None, :, :, 1]) ** 2
                     + (oz[None, None, None, :] - path[None, None, :, :, 2]) ** 2).min(axis=2)
         r_e = (p.emergency_space + margin)[:, None]
         r_p = (p.personal_space + margin)[:, None]
-        pen_e = np.clip(r_e - dist, 0.0, None) / r_e
-        pen_p = np.clip(r_p - dist, 0.0, None) / r_p
-        dmin = dist.min(axis=-1)  # (nh, ns, P)
-        cost = (
-            _W_EMERGENCY * pen_e.mean(axis=-1)
-            + _W_PERSONAL * pen_p.mean(axis=-1)
-            + _W_EMERGENCY_MIN * np.clip(r_e[:, 0] - dmin, 0.0, None) / r_e[:, 0]
-        ).sum(axis=-1)
+        cost, dmin = penetration_cost(d2, r_e, r_p)  # (nh, ns), (nh, ns, P)
 
         # Passing side of each candidate w.r.t. each watched peer (reciprocal, see module doc).
         rx = pos[:, 0] - own.x
