@@ -193,6 +193,8 @@ class _Session:
         # and python_value copies it out, so the host need not allocate one per slot.
         self.value = ffi.new("CLIPSValue *")
         self.encoded: dict[str, bytes] = {}
+        #: a row template's slot names, encoded (``_modify_row``), by the names tuple
+        self.row_keys: dict[tuple[str, ...], tuple[bytes, ...]] = {}
         # template pointers, looked up once (a reload builds a new session)
         self.tpl_ptr: dict[str, Any] = {}
         # symbols read back, by their bytes: decoding and interning each one every tick
@@ -476,9 +478,7 @@ class RuleEngine:
             fact, last = entry
             if self.update == "modify":
                 if row != last:
-                    _modify(s, template, fact, [
-                        (n, v) for n, o, v in zip(names, last, row, strict=True)
-                        if type(o) is not type(v) or o != v])
+                    _modify_row(s, template, fact, names, last, row)
                     table[key] = (fact, row)
                 return
             _release_and_retract(s, fact)
@@ -843,6 +843,45 @@ def _modify(s: _Session, template: str, fact: Any,
             ret = _fm_put_slot(modifier, key, buf)
         if ret != 0:
             lib.FMAbort(modifier)
+            raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
+    done = _fm_modify(modifier)
+    _fm_abort(modifier)  # the modifier holds the fact until reset: do not let it
+    if done == _NULL:
+        raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
+
+
+def _modify_row(s: _Session, template: str, fact: Any, names: tuple[str, ...],
+                last: tuple[object, ...], row: tuple[object, ...]) -> None:
+    """:func:`_modify` of the slots of ``row`` (in ``names`` order) that differ from
+    ``last`` in value or in type, found and put in one pass (the per-tick path of every
+    peer and heard fact: no list of changes in between, the names encoded once per
+    tuple of names). The same CLIPS calls in the same order as :func:`_modify` makes."""
+    env = s.env._env
+    modifier = s.modifiers.get(template)
+    if modifier is None:
+        modifier = lib.CreateFactModifier(env, ffi.NULL)
+        s.modifiers[template] = modifier
+    if _fm_set_fact(modifier, fact) != _FME_NO_ERROR:
+        raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
+    keys = s.row_keys.get(names)
+    if keys is None:
+        keys = s.row_keys[names] = tuple(_name(s, n) for n in names)
+    buf = s.value
+    for key, o, value in zip(keys, last, row, strict=True):
+        kind = type(value)
+        if type(o) is kind and o == value:
+            continue
+        if kind is float:
+            buf.value = _create_float(env, value)
+            ret = _fm_put_slot(modifier, key, buf)
+        elif (make := CLIPS_VALUES.get(kind)) is None:
+            ret = _fm_put_slot(modifier, key, clips_value(env, value=value))
+        else:
+            buf.value = make(env, value)
+            ret = _fm_put_slot(modifier, key, buf)
+        if ret != 0:
+            lib.FMAbort(modifier)
+            name = names[keys.index(key)]
             raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
     done = _fm_modify(modifier)
     _fm_abort(modifier)  # the modifier holds the fact until reset: do not let it
