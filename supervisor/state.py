@@ -155,15 +155,16 @@ class StateManager:
     def update(self, now: float) -> None:
         """Pull new frames from the IO manager."""
         io = self.io
-        seq = io.seq  # a frame's seq is its count of accepted frames: equal, nothing new
-        if seq("AP_Status") != self._status_seq:
+        # a frame's seq is its count of accepted frames: equal, nothing new
+        seq = io.seqs.get  # io.seq, without a method call per frame (16 peers x 3 frames)
+        if seq("AP_Status", 0) != self._status_seq:
             status = io.latest("AP_Status")
             if status is not None and status.seq != self._status_seq:
                 self._status_seq = status.seq
                 self._take_sample(status)
         peer_seq = self._peer_seq
         for peer_id, (pos_name, mot_name) in self._peer_names.items():
-            if seq(mot_name) == peer_seq.get(peer_id, 0):  # 0: never heard
+            if seq(mot_name, 0) == peer_seq.get(peer_id, 0):  # 0: never heard
                 continue
             motion = io.latest(mot_name)
             if motion is None or motion.seq == peer_seq.get(peer_id):
@@ -188,8 +189,9 @@ class StateManager:
         """Each peer's frame of ``names`` that is new since the sequence number ``seen``
         holds for it (updated): the cheap count first, then the frame itself."""
         io, out = self.io, []
+        seq = io.seqs.get
         for peer_id, name in names.items():
-            if io.seq(name) == seen.get(peer_id, 0):
+            if seq(name, 0) == seen.get(peer_id, 0):
                 continue
             frame = io.latest(name)
             if frame is None or frame.seq == seen.get(peer_id):

@@ -20,8 +20,9 @@ import logging
 import threading
 import time
 from collections import Counter, deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import NamedTuple
 
 import can
@@ -120,6 +121,7 @@ class IOManager:
         # accepted frames per name (their sum is rx_frames); every name from the start, so
         # the receive thread never grows the dict while counters reads it
         self._seq: dict[str, int] = dict.fromkeys(contract.by_name, 0)
+        self._seq_view: Mapping[str, int] = MappingProxyType(self._seq)
         self._events: dict[str, deque[Received]] = {
             n: deque(maxlen=EVENT_QUEUE_LEN) for n in event_frames
         }
@@ -320,6 +322,12 @@ class IOManager:
         """How many frames called ``name`` were accepted (the ``seq`` of :meth:`latest`'s
         frame; 0 before the first): a cheap "anything new?" test."""
         return self._seq.get(name, 0)
+
+    @property
+    def seqs(self) -> Mapping[str, int]:
+        """:meth:`seq` of every frame of the contract, as a live read-only mapping (for a
+        reader that checks many frames every tick: one ``get`` each, no method call)."""
+        return self._seq_view
 
     def age(self, name: str, now: float) -> float:
         """Seconds since frame ``name`` was last accepted (infinity if never)."""

@@ -466,10 +466,16 @@ class Sanitiser:
         zone = str(peer.zone)
         if zone not in _ZONES:
             raise RuleError(f"peer {peer.id}: unknown zone {zone!r}")
+        d, tcpa, dcpa, a = (float(peer.distance), float(peer.tcpa), float(peer.dcpa),
+                            float(peer.age))
+        if _isfinite(d) and _isfinite(tcpa) and _isfinite(dcpa) and _isfinite(a):
+            # :meth:`age` of each, inlined on the good path (several peers, every tick)
+            return (int(peer.id), BIG if d > BIG else d, _sym(zone),
+                    BIG if tcpa > BIG else tcpa, BIG if dcpa > BIG else dcpa,
+                    BIG if a > BIG else a)
         age = self.age
-        return (int(peer.id), age(peer.distance, "peer.distance"), _sym(zone),
-                age(peer.tcpa, "peer.tcpa"), age(peer.dcpa, "peer.dcpa"),
-                age(peer.age, "peer.age"))
+        return (int(peer.id), age(d, "peer.distance"), _sym(zone), age(tcpa, "peer.tcpa"),
+                age(dcpa, "peer.dcpa"), age(a, "peer.age"))
 
     def heard(self, heard: HeardFacts) -> dict[str, object]:
         """Slots of a ``heard`` fact."""
