@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -101,6 +102,19 @@ READ_PROPERTIES: tuple[str, ...] = (
     "battery/capacity-j",
 )
 """Every property :meth:`JSBSimAircraft.state` reads."""
+
+
+def _readers(fdm: jsbsim.FGFDMExec, names: tuple[str, ...]) -> dict[str, Callable[[], float]]:
+    """Each property's node's ``get_double_value``, by name (``check_properties`` has
+    already refused a model without one of them)."""
+    manager = fdm.get_property_manager()
+    out: dict[str, Callable[[], float]] = {}
+    for name in names:
+        node = manager.get_node(name)
+        if node is None:
+            raise PropertyError(f"{MODEL}: property {name!r} has no node")
+        out[name] = node.get_double_value
+    return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -246,6 +260,10 @@ class JSBSimAircraft:
         lifecycle.track(self, f"JSBSim aircraft {model} at {lat:.5f},{lon:.5f}")
         try:
             check_properties(fdm, WRITTEN_PROPERTIES + READ_PROPERTIES, model)
+            # each read property's node, looked up once: fdm[name] finds the node by its
+            # path at every read (the bench reads 17 a step per aircraft); the node's own
+            # get_double_value is the same read (JSBSim's GetPropertyValue is exactly that)
+            self._read: dict[str, Callable[[], float]] = _readers(fdm, READ_PROPERTIES)
             fdm.set_dt(dt)
             self._start(lat, lon, alt, heading, speed, wind, turb, int(seed),
                         bank_limit, climb_limit, v_min, v_max)
@@ -386,40 +404,44 @@ class JSBSimAircraft:
         self._pending += seconds
         steps = int(self._pending / self._dt + 1e-9)
         self._pending -= steps * self._dt
-        p0 = fdm["battery/power-w"]
+        read = self._read
+        power = read["battery/power-w"]
+        p0 = power()
         run = fdm.run
         for _ in range(steps):
             run()
-        self._energy_j += 0.5 * (p0 + fdm["battery/power-w"]) * steps * self._dt
-        if not math.isfinite(fdm["position/h-sl-meters"]) or not math.isfinite(
-                fdm["velocities/vtrue-fps"]):
+        self._energy_j += 0.5 * (p0 + power()) * steps * self._dt
+        if not math.isfinite(read["position/h-sl-meters"]()) or not math.isfinite(
+                read["velocities/vtrue-fps"]()):
             raise SimulationError(f"{MODEL}: flight dynamics diverged at t={self.time_s:.2f} s")
 
     def state(self) -> AircraftTruth:
         """The aircraft's true state now."""
-        fdm = self._require()
-        vn = fdm["velocities/v-north-fps"] * FT
-        ve = fdm["velocities/v-east-fps"] * FT
+        self._require()  # the nodes live as long as the instance
+        read = self._read
+        vn = read["velocities/v-north-fps"]() * FT
+        ve = read["velocities/v-east-fps"]() * FT
         return AircraftTruth(
-            t=float(fdm["simulation/sim-time-sec"]) - self._t0,
-            lat_deg=fdm["position/lat-geod-deg"],
-            lon_deg=fdm["position/long-gc-deg"],
-            alt_m=fdm["position/h-sl-meters"],
+            t=float(read["simulation/sim-time-sec"]()) - self._t0,
+            lat_deg=read["position/lat-geod-deg"](),
+            lon_deg=read["position/long-gc-deg"](),
+            alt_m=read["position/h-sl-meters"](),
             ground_speed=math.hypot(vn, ve),
             course=wrap_2pi(math.atan2(ve, vn)),
-            vertical_speed=-fdm["velocities/v-down-fps"] * FT,
-            airspeed=fdm["velocities/vtrue-fps"] * FT,
-            roll=fdm["attitude/phi-rad"],
-            pitch=fdm["attitude/theta-rad"],
-            heading=wrap_2pi(fdm["attitude/psi-rad"]),
-            throttle=fdm["fcs/throttle-pos-norm"],
+            vertical_speed=-read["velocities/v-down-fps"]() * FT,
+            airspeed=read["velocities/vtrue-fps"]() * FT,
+            roll=read["attitude/phi-rad"](),
+            pitch=read["attitude/theta-rad"](),
+            heading=wrap_2pi(read["attitude/psi-rad"]()),
+            throttle=read["fcs/throttle-pos-norm"](),
             battery_percent=max(0.0, 100.0 * (1.0 - self._energy_j / self._capacity_j)),
-            stalled=fdm["aero/alpha-deg"] > STALL_ALPHA_DEG,
+            stalled=read["aero/alpha-deg"]() > STALL_ALPHA_DEG,
         )
 
     def shutdown(self) -> None:
         """Release the JSBSim instance (idempotent)."""
         self._fdm = None
+        self._read = {}  # its nodes go with it
         lifecycle.untrack(self)
 
     def __enter__(self) -> JSBSimAircraft:
