@@ -32,3 +32,17 @@ def test_a_turn_reaches_its_heading_and_holds_it() -> None:
     sin_psi, _ = turn_sines(0.0, np.array([[0.35]]), w)
     assert np.array_equal(sin_psi[0, 0, :3], np.sin(w[:3]))
     assert np.all(sin_psi[0, 0, 3:] == math.sin(0.35))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_unique_speeds_is_np_unique(seed: int) -> None:
+    from supervisor.avoidance.resolution import unique_speeds
+
+    rng = np.random.default_rng(seed)
+    lo, hi = sorted(rng.uniform(12.0, 30.0, 2))
+    samples = lo + (hi - lo) * np.linspace(0.0, 1.0, int(rng.integers(1, 6)))
+    current = float(rng.choice([lo, hi, rng.uniform(lo, hi), samples[0]]))
+    preferred = float(rng.choice([current, hi, rng.uniform(lo, hi)]))
+    want = np.unique(np.concatenate((samples, [current, preferred])))
+    got = unique_speeds(samples, current, preferred)
+    assert got.dtype == want.dtype and np.array_equal(got, want)

@@ -213,6 +213,14 @@ class _Assessment:
         self._vel = np.array([r[3:] for r in rows], dtype=np.float64).reshape(n, 3)
 
 
+def unique_speeds(samples: FloatArray, current: float, preferred: float) -> FloatArray:
+    """``np.unique`` of the speed samples and the current and preferred speeds: each once,
+    ascending (the same array: these are finite, positive speeds, so sorting a set of them
+    is what np.unique does). Without np.unique's own overhead, and without its first call
+    importing ``numpy.ma`` in the middle of a flight (about 40 ms, once per process)."""
+    return np.array(sorted({*samples.tolist(), current, preferred}), dtype=np.float64)
+
+
 def _ranked(threats: Iterable[Threat]) -> list[Threat]:
     """Threats worst first: by zone, then distance, then peer id (deterministic)."""
     return sorted(threats, key=lambda th: (_ZONE_RANK[th.zone], th.distance, th.peer_id))
@@ -949,9 +957,8 @@ class CollisionAvoidance:
         pref_h = np.clip(pref_speed, lo, hi)  # (nh,)
         cur_h = np.clip(gs_now, lo, hi)
         if wind is None:  # the same speeds along every course: each once, as a row
-            row = np.unique(
-                np.concatenate((lo[0] + (hi[0] - lo[0]) * self._speed_frac, [cur_h[0], pref_h[0]]))
-            )
+            row = unique_speeds(lo[0] + (hi[0] - lo[0]) * self._speed_frac,
+                                float(cur_h[0]), float(pref_h[0]))
             speeds = np.broadcast_to(row, (len(heads), len(row)))  # (nh, ns)
         else:
             cols = [lo[:, None] + (hi - lo)[:, None] * self._speed_frac[None, :], cur_h[:, None]]
