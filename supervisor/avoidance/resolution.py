@@ -55,6 +55,8 @@ from supervisor.avoidance.fallback import (
     reach_deviation,
 )
 from supervisor.avoidance.params import AvoidanceParams
+from supervisor.avoidance.penetration import penetration_cost
+from supervisor.avoidance.turns import turn_sines
 from supervisor.errors import ConfigError
 from supervisor.model import (
     AircraftLimits,
@@ -79,9 +81,7 @@ URGENCY = {Zone.EMERGENCY: 1.0, Zone.PERSONAL: 0.5}
 _ZONE_RANK = {Zone.EMERGENCY: 0, Zone.PERSONAL: 1, Zone.SYNCHRONIZATION: 2, Zone.FAR: 3}
 
 # Cost weights of the resolution (dimensionless; penetrations are fractions of a radius).
-_W_EMERGENCY = 100.0  # mean emergency-space penetration over the horizon
-_W_EMERGENCY_MIN = 200.0  # deepest emergency-space penetration
-_W_PERSONAL = 10.0  # mean personal-space penetration
+# (the penetration weights are supervisor.avoidance.penetration's)
 _W_HEADING = 1.0  # (heading - preferred)^2 / pi^2
 _W_SPEED = 0.3  # ((speed - preferred) / speed range)^2
 _W_PREVIOUS = 0.3  # (heading - last output)^2 / pi^2: no chatter between ticks
@@ -163,16 +163,62 @@ class _Silent:
 
 @dataclass(slots=True)
 class _Assessment:
+    """One tick's assessment: the peers projected to now, their margins and zones.
+
+    The positions and velocities are numpy arrays only when something asks for them
+    (:attr:`pos`, :attr:`vel`): with a few peers most ticks resolve nothing, and building
+    the arrays cost more than the rest of the assessment. The scalar path gives them as
+    rows (``rows``, each ``(x, y, z, ve, vn, vs)``) and its margins as a list of floats;
+    the vector path gives arrays. Either way the arrays hold the same float64 values.
+    """
+
     own: LocalState
     threats: list[Threat]
     ids: list[int]
-    pos: FloatArray  # (n, 3) peers projected to now
-    vel: FloatArray  # (n, 3)
-    margin: FloatArray  # (n,)
+    #: each peer's ``(x, y, z, ve, vn, vs)`` projected to now (scalar path), or None
+    rows: list[tuple[float, float, float, float, float, float]] | None
+    margin: list[float] | FloatArray  # (n,): a list on the scalar path
     zones: list[Zone]
     #: index -> (H, K, 3) positions at the resolution's sample times of the peers tracked
     #: along a known path (``fallback``), one row per hypothesis: kept clear of every one
     paths: dict[int, FloatArray] = field(default_factory=dict)
+    _pos: FloatArray | None = None  # (n, 3) peers projected to now
+    _vel: FloatArray | None = None  # (n, 3)
+
+    @property
+    def pos(self) -> FloatArray:
+        """(n, 3) the peers' positions projected to now."""
+        if self._pos is None:
+            self._arrays()
+        assert self._pos is not None
+        return self._pos
+
+    @property
+    def vel(self) -> FloatArray:
+        """(n, 3) the peers' velocities."""
+        if self._vel is None:
+            self._arrays()
+        assert self._vel is not None
+        return self._vel
+
+    def margins(self) -> FloatArray:
+        """(n,) the margins as an array (the same float64 values)."""
+        return np.asarray(self.margin, dtype=np.float64)
+
+    def _arrays(self) -> None:
+        rows = self.rows or []
+        n = len(self.ids)
+        # the same float64 arrays the rows assigned into np.empty made
+        self._pos = np.array([r[:3] for r in rows], dtype=np.float64).reshape(n, 3)
+        self._vel = np.array([r[3:] for r in rows], dtype=np.float64).reshape(n, 3)
+
+
+def unique_speeds(samples: FloatArray, current: float, preferred: float) -> FloatArray:
+    """``np.unique`` of the speed samples and the current and preferred speeds: each once,
+    ascending (the same array: these are finite, positive speeds, so sorting a set of them
+    is what np.unique does). Without np.unique's own overhead, and without its first call
+    importing ``numpy.ma`` in the middle of a flight (about 40 ms, once per process)."""
+    return np.array(sorted({*samples.tolist(), current, preferred}), dtype=np.float64)
 
 
 def _ranked(threats: Iterable[Threat]) -> list[Threat]:
@@ -602,9 +648,7 @@ class CollisionAvoidance:
         ages: list[float],
         silent: list[bool],
     ) -> _Assessment:
-        n = len(states)
-        pos_rows: list[tuple[float, float, float]] = []
-        vel_rows: list[tuple[float, float, float]] = []
+        rows: list[tuple[float, float, float, float, float, float]] = []
         margins: list[float] = []
         threats: list[Threat] = []
         rate = self.params.margin_per_second_of_age
@@ -651,14 +695,10 @@ class CollisionAvoidance:
                     silent[i],
                 )
             )
-            pos_rows.append((q.x, q.y, q.z))
-            vel_rows.append((qve, qvn, qvs))
+            rows.append((q.x, q.y, q.z, qve, qvn, qvs))
             margins.append(m)
-        # the same float64 arrays the rows assigned into np.empty made
-        pos = np.array(pos_rows, dtype=np.float64).reshape(n, 3)
-        vel = np.array(vel_rows, dtype=np.float64).reshape(n, 3)
-        margin = np.array(margins, dtype=np.float64).reshape(n)
-        return self._finish(own, ids, threats, pos, vel, margin)
+        zones = [th.zone for th in threats]
+        return _Assessment(own, _ranked(threats), ids, rows, margins, zones)
 
     def _assess_vector(
         self,
@@ -723,19 +763,8 @@ class CollisionAvoidance:
             )
             for i, pid in enumerate(ids)
         ]
-        return self._finish(own, ids, threats, pos, vel, margin)
-
-    @staticmethod
-    def _finish(
-        own: LocalState,
-        ids: list[int],
-        threats: list[Threat],
-        pos: FloatArray,
-        vel: FloatArray,
-        margin: FloatArray,
-    ) -> _Assessment:
         zones = [th.zone for th in threats]
-        return _Assessment(own, _ranked(threats), ids, pos, vel, margin, zones)
+        return _Assessment(own, _ranked(threats), ids, None, margin, zones, _pos=pos, _vel=vel)
 
     # ------------------------------------------------------------------ update
 
@@ -890,7 +919,7 @@ class CollisionAvoidance:
         # Watched peers: everything not FAR.
         watch = [i for i, zone in enumerate(a.zones) if zone is not Zone.FAR]
         threat_idx = [i for i in watch if a.zones[i] in URGENCY]
-        pos, vel, margin = a.pos[watch], a.vel[watch], a.margin[watch]
+        pos, vel, margin = a.pos[watch], a.vel[watch], a.margins()[watch]
         wids = [a.ids[i] for i in watch]
         is_threat = np.array([a.zones[i] in URGENCY for i in watch])
 
@@ -928,9 +957,8 @@ class CollisionAvoidance:
         pref_h = np.clip(pref_speed, lo, hi)  # (nh,)
         cur_h = np.clip(gs_now, lo, hi)
         if wind is None:  # the same speeds along every course: each once, as a row
-            row = np.unique(
-                np.concatenate((lo[0] + (hi[0] - lo[0]) * self._speed_frac, [cur_h[0], pref_h[0]]))
-            )
+            row = unique_speeds(lo[0] + (hi[0] - lo[0]) * self._speed_frac,
+                                float(cur_h[0]), float(pref_h[0]))
             speeds = np.broadcast_to(row, (len(heads), len(row)))  # (nh, ns)
         else:
             cols = [lo[:, None] + (hi - lo)[:, None] * self._speed_frac[None, :], cur_h[:, None]]
@@ -964,14 +992,13 @@ class CollisionAvoidance:
             dturn = np.remainder(psi_t - psi0 + math.pi, 2.0 * math.pi) - math.pi  # (nh, ns)
         omega = p.turn_rate_fraction * lim.max_turn_rate(rate_speed)
         tm = self._mid_times
-        psi = psi0 + np.sign(dturn)[..., None] * np.minimum(
-            omega * tm, np.abs(dturn)[..., None]
-        )  # (nh, ns, K)
+        # sin and cos of psi0 + sign(dturn) * min(omega t, |dturn|), (nh, ns, K)
+        sin_psi, cos_psi = turn_sines(psi0, dturn, omega * tm)
         ramp = p.speed_change_rate * tm
         vk = va0 + np.clip(va_t[..., None] - va0, -ramp, ramp)  # (nh, ns, K)
         dt = p.step_s
-        ox = own.x + np.cumsum(np.sin(psi) * vk, axis=-1) * dt
-        oy = own.y + np.cumsum(np.cos(psi) * vk, axis=-1) * dt
+        ox = own.x + np.cumsum(sin_psi * vk, axis=-1) * dt
+        oy = own.y + np.cumsum(cos_psi * vk, axis=-1) * dt
         if wind is not None:  # carried by the air mass
             ox = ox + we * self._times
             oy = oy + wn * self._times
@@ -986,24 +1013,17 @@ class CollisionAvoidance:
         ddx = ox[:, :, None, :] - px[None, None]
         ddy = oy[:, :, None, :] - py[None, None]
         ddz = oz[None, None, None, :] - pz[None, None]
-        dist = np.sqrt(ddx * ddx + ddy * ddy + ddz * ddz)
+        d2 = ddx * ddx + ddy * ddy + ddz * ddz  # squared distances
         for j, i in enumerate(watch):  # peers along a known path: clear of every hypothesis
             path = a.paths.get(i)
-            if path is not None:
-                dist[:, :, j, :] = np.sqrt(
+            if path is not None:  # the nearest hypothesis (sqrt is monotonic: the same one)
+                d2[:, :, j, :] = (
                     (ox[:, :, None, :] - path[None, None, :, :, 0]) ** 2
                     + (oy[:, :, None, :] - path[None, None, :, :, 1]) ** 2
                     + (oz[None, None, None, :] - path[None, None, :, :, 2]) ** 2).min(axis=2)
         r_e = (p.emergency_space + margin)[:, None]
         r_p = (p.personal_space + margin)[:, None]
-        pen_e = np.clip(r_e - dist, 0.0, None) / r_e
-        pen_p = np.clip(r_p - dist, 0.0, None) / r_p
-        dmin = dist.min(axis=-1)  # (nh, ns, P)
-        cost = (
-            _W_EMERGENCY * pen_e.mean(axis=-1)
-            + _W_PERSONAL * pen_p.mean(axis=-1)
-            + _W_EMERGENCY_MIN * np.clip(r_e[:, 0] - dmin, 0.0, None) / r_e[:, 0]
-        ).sum(axis=-1)
+        cost, dmin = penetration_cost(d2, r_e, r_p)  # (nh, ns), (nh, ns, P)
 
         # Passing side of each candidate w.r.t. each watched peer (reciprocal, see module doc).
         rx = pos[:, 0] - own.x

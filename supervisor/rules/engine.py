@@ -62,7 +62,10 @@ from supervisor.errors import RuleError
 from supervisor.model import Mode, Module
 from supervisor.rules.decision import Decision, safe_default
 from supervisor.rules.facts import (
+    CLOCK_SLOTS,
     HEARD_SLOTS,
+    LINK_SLOTS,
+    OWN_SLOTS,
     PEER_SLOTS,
     PROPOSING_MODULES,
     STATE_TEMPLATES,
@@ -176,7 +179,9 @@ class _Session:
         self.loaded = loaded
         self.tpl = {t.name: t for t in env.templates() if not t.implied}
         # key -> (fact, slots last written)
-        self.single: dict[str, tuple[Any, dict[str, object]]] = {}
+        #: the single input facts and their last slots (a dict, or a row for those written
+        #: by ``_set_row``: clock, own, link)
+        self.single: dict[str, tuple[Any, Any]] = {}
         # key -> (fact, its row: Sanitiser.peer_row, heard_row)
         self.peers: dict[int, tuple[Any, tuple[object, ...]]] = {}
         self.heard: dict[int, tuple[Any, tuple[object, ...]]] = {}
@@ -188,6 +193,8 @@ class _Session:
         # and python_value copies it out, so the host need not allocate one per slot.
         self.value = ffi.new("CLIPSValue *")
         self.encoded: dict[str, bytes] = {}
+        #: a row template's slot names, encoded (``_modify_row``), by the names tuple
+        self.row_keys: dict[tuple[str, ...], tuple[bytes, ...]] = {}
         # template pointers, looked up once (a reload builds a new session)
         self.tpl_ptr: dict[str, Any] = {}
         # symbols read back, by their bytes: decoding and interning each one every tick
@@ -441,7 +448,7 @@ class RuleEngine:
         return decision
 
     # ------------------------------------------------------------------ input facts
-    def _set(self, s: _Session, table: dict[Any, tuple[Any, dict[str, object]]], key: Any,
+    def _set(self, s: _Session, table: dict[Any, tuple[Any, Any]], key: Any,
              template: str, slots: dict[str, object]) -> None:
         """Write one input fact: modify what changed, or retract and assert (``replace``)."""
         entry = table.get(key)
@@ -471,9 +478,7 @@ class RuleEngine:
             fact, last = entry
             if self.update == "modify":
                 if row != last:
-                    _modify(s, template, fact, [
-                        (n, v) for n, o, v in zip(names, last, row, strict=True)
-                        if type(o) is not type(v) or o != v])
+                    _modify_row(s, template, fact, names, last, row)
                     table[key] = (fact, row)
                 return
             _release_and_retract(s, fact)
@@ -488,13 +493,13 @@ class RuleEngine:
         now = san.age(inp.now, "now")
         dt = 0.0 if self._prev_now is None else max(0.0, now - self._prev_now)
         self._prev_now = now
-        self._set(s, s.single, "clock", "clock", {"now": now, "dt": dt, "tick": self._tick_count})
+        self._set_row(s, s.single, "clock", "clock", CLOCK_SLOTS, (now, dt, self._tick_count))
         if inp.config is not s.config_src or self.update != "modify" \
                 or "config" not in s.single:
             self._set(s, s.single, "config", "config", san.config(inp.config))
             s.config_src = inp.config
-        self._set(s, s.single, "own", "own", san.own(inp.own))
-        self._set(s, s.single, "link", "link", san.link(inp.link))
+        self._set_row(s, s.single, "own", "own", OWN_SLOTS, san.own_row(inp.own))
+        self._set_row(s, s.single, "link", "link", LINK_SLOTS, san.link_row(inp.link))
         self._set(s, s.single, "succession", "succession",
                   {"order": [int(i) for i in inp.succession]})
         if inp.leader is None:
@@ -838,6 +843,45 @@ def _modify(s: _Session, template: str, fact: Any,
             ret = _fm_put_slot(modifier, key, buf)
         if ret != 0:
             lib.FMAbort(modifier)
+            raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
+    done = _fm_modify(modifier)
+    _fm_abort(modifier)  # the modifier holds the fact until reset: do not let it
+    if done == _NULL:
+        raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
+
+
+def _modify_row(s: _Session, template: str, fact: Any, names: tuple[str, ...],
+                last: tuple[object, ...], row: tuple[object, ...]) -> None:
+    """:func:`_modify` of the slots of ``row`` (in ``names`` order) that differ from
+    ``last`` in value or in type, found and put in one pass (the per-tick path of every
+    peer and heard fact: no list of changes in between, the names encoded once per
+    tuple of names). The same CLIPS calls in the same order as :func:`_modify` makes."""
+    env = s.env._env
+    modifier = s.modifiers.get(template)
+    if modifier is None:
+        modifier = lib.CreateFactModifier(env, ffi.NULL)
+        s.modifiers[template] = modifier
+    if _fm_set_fact(modifier, fact) != _FME_NO_ERROR:
+        raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
+    keys = s.row_keys.get(names)
+    if keys is None:
+        keys = s.row_keys[names] = tuple(_name(s, n) for n in names)
+    buf = s.value
+    for key, o, value in zip(keys, last, row, strict=True):
+        kind = type(value)
+        if type(o) is kind and o == value:
+            continue
+        if kind is float:
+            buf.value = _create_float(env, value)
+            ret = _fm_put_slot(modifier, key, buf)
+        elif (make := CLIPS_VALUES.get(kind)) is None:
+            ret = _fm_put_slot(modifier, key, clips_value(env, value=value))
+        else:
+            buf.value = make(env, value)
+            ret = _fm_put_slot(modifier, key, buf)
+        if ret != 0:
+            lib.FMAbort(modifier)
+            name = names[keys.index(key)]
             raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
     done = _fm_modify(modifier)
     _fm_abort(modifier)  # the modifier holds the fact until reset: do not let it
