@@ -13,7 +13,7 @@ from supervisor.app import Supervisor
 from supervisor.config import parse_config
 from supervisor.formation import PredictiveController, make_controller
 from supervisor.formation.geometry import SlotGeometry
-from supervisor.formation.joinlayer import join_layers, layer_altitude, layer_band
+from supervisor.formation.joinlayer import MIN_MERGE_M, join_layers, layer_altitude, layer_band
 from supervisor.formation.templates import make_formation
 from supervisor.io.contract import Contract
 from supervisor.io.manager import IOManager
@@ -30,8 +30,8 @@ LEAD = LocalState(0.0, 0.0, 300.0, 20.0, 0.0, 0.0, 0.0)
 def test_flat_v_alternates_above_and_below_a_personal_space_apart() -> None:
     pos = {"L": (0.0, 0.0, 0.0), "a": (-30.0, 30.0, 0.0), "b": (-30.0, -30.0, 0.0)}
     out = join_layers(pos, ["a", "b"], {"a": 20.0, "b": 20.0})
-    assert out["a"] == pytest.approx((20.0, D - 20.0))
-    assert out["b"] == pytest.approx((-20.0, D - 20.0))
+    assert out["a"] == pytest.approx((20.0, 0.5 * (D - 20.0)))
+    assert out["b"] == pytest.approx((-20.0, 0.5 * (D - 20.0)))
 
 
 def test_stacked_slots_layers_clear_the_highest_and_lowest_slot() -> None:
@@ -42,15 +42,30 @@ def test_stacked_slots_layers_clear_the_highest_and_lowest_slot() -> None:
     assert out["a"][0] == pytest.approx(25.0 - 15.0)
     assert out["b"][0] == pytest.approx(-20.0 + 10.0)
     assert out["c"][0] == pytest.approx(25.0 - 5.0)
-    # nearest other position 40 m: merge at 40 - 10 m
-    assert out["a"][1] == pytest.approx(30.0)
+    # nearest other position 40 m: merge at half of 40 - 10 m
+    assert out["a"][1] == pytest.approx(15.0)
 
 
-def test_close_slots_merge_at_half_the_nearest_distance_and_no_radius_no_layer() -> None:
+def test_close_slots_still_merge_and_no_radius_no_layer() -> None:
     pos = {"L": (0.0, 0.0, 0.0), "a": (-10.0, 10.0, 0.0)}
     layer, merge = join_layers(pos, ["a"], {"a": 20.0})["a"]
-    assert layer == 20.0 and merge == pytest.approx(0.5 * math.hypot(10.0, 10.0))
+    assert layer == 20.0 and merge == MIN_MERGE_M
     assert join_layers(pos, ["a"], {"a": 0.0})["a"] == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("spacing", [25.0, 30.0, 40.0, 60.0])
+def test_within_personal_space_of_another_slot_a_joiner_is_on_its_full_layer(
+        spacing: float) -> None:
+    """Wherever a follower can be horizontally within personal space of another slot, its
+    own slot is at least twice the merge distance away; at its slot's height it is at
+    least halfway between a radius and the nearest distance from every other slot."""
+    r = 20.0
+    pos = {"L": (0.0, 0.0, 0.0), "a": (-spacing, spacing, 0.0),
+           "b": (-spacing, -spacing, 0.0)}
+    merge = join_layers(pos, ["a", "b"], {"a": r, "b": r})["a"][1]
+    nearest = math.hypot(spacing, spacing)
+    assert 2.0 * merge <= nearest - r + 1e-9
+    assert nearest - merge >= r
 
 
 def test_formation_spec_gives_each_slot_its_layer() -> None:
@@ -58,7 +73,7 @@ def test_formation_spec_gives_each_slot_its_layer() -> None:
     names = [d.name for d in spec.followers()]
     layers = [spec.slot_geometry(n).join_layer for n in names]
     assert sorted(layers) == [-20.0, 20.0]
-    assert all(spec.slot_geometry(n).join_merge > 10.0 for n in names)
+    assert all(spec.slot_geometry(n).join_merge == pytest.approx(10.0) for n in names)
 
 
 def own_at(dx: float, dy: float, z: float = 300.0) -> LocalState:

@@ -20,6 +20,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
+#: The smallest merge distance (m): slots closer together than a personal-space radius
+#: (which the pre-flight check refuses anyway) still merge onto their height.
+MIN_MERGE_M = 2.0
 #: How far (m) a layer stays inside the altitude band (:func:`layer_band`): the autopilot's
 #: altitude hold overshoots a few metres in a climb or descent.
 LAYER_BAND_MARGIN_M = 5.0
@@ -33,9 +36,14 @@ def join_layers(positions: Mapping[str, tuple[float, float, float]],
 
     ``positions`` holds every drone's ``(along, cross, up)`` from the leader (the leader,
     real or virtual, at the origin and included); ``followers`` is the followers in file
-    order; ``personal_space`` their radii. The merge distance is the distance to the nearest
-    other position less a personal-space radius (so a follower is on its full layer while
-    within personal space of any other slot), at least half that nearest distance.
+    order; ``personal_space`` their radii. The merge distance is half of the distance to the
+    nearest other position less a personal-space radius (at least :data:`MIN_MERGE_M`): a
+    follower is then on its full layer (at least twice the merge distance from its slot)
+    wherever it can be within personal space of another slot horizontally, and at its
+    slot's height (within the merge distance) only where it is more than halfway between
+    a radius and the nearest distance from every other. (The nearest distance less a
+    radius, tried first, let a follower rejoining 30 m slots come down beside its leader:
+    campaign run 203, 15.7 m.)
     """
     top = max((p[2] for p in positions.values()), default=0.0)
     bottom = min((p[2] for p in positions.values()), default=0.0)
@@ -49,7 +57,7 @@ def join_layers(positions: Mapping[str, tuple[float, float, float]],
             out[name] = (0.0, 0.0)
             continue
         layer = (top + radius if k % 2 == 0 else bottom - radius) - u
-        merge = max(nearest - radius, 0.5 * nearest)
+        merge = max(0.5 * (nearest - radius), MIN_MERGE_M)
         out[name] = (layer, merge)
     return out
 
