@@ -236,10 +236,18 @@ def leg_turn_limits(sc: Scenario, formation: FormationSpec,
 #: How long each flight model's autopilot takes to bring its heading round to a steady turn's
 #: target (s), the ``heading_lead_s`` the predictive follower is set to, as an integrator
 #: sets it for the autopilot on board: the JSBSim aircraft's heading hold trails a 4.3 deg/s
-#: turn by about 2.7 s; the point mass's heading lag is 1 s. With the JSBSim one at the
-#: supervisor's default of 1 s every follower turned a few degrees late (v3 turn RMS 2.9 m
+#: turn by about 2.7 s at 20 m/s; the point mass's heading lag is 1 s. With the JSBSim one at
+#: the supervisor's default of 1 s every follower turned a few degrees late (v3 turn RMS 2.9 m
 #: against 0.8 m; a 25 m V under link stress 16.5 m against 2.3 m).
-HEADING_LAG_S = {"jsbsim": 2.5, "pointmass": 1.0}
+HEADING_LAG_S = {"jsbsim": 2.7, "pointmass": 1.0}
+
+#: The airspeed (m/s) each flight model's ``HEADING_LAG_S`` holds at (the follower's
+#: ``heading_lead_speed``), 0 where the lag does not depend on speed. The JSBSim autopilot
+#: banks 0.8 deg per degree of heading error, so it trails a turn by V / (0.8 g): an outer
+#: follower at 22 m/s by 10 % more than its leader at 20 (with one fixed lead it flew
+#: 1.1 m wide and 0.85 m behind its slot through a 90 deg turn). The point mass asks for a
+#: turn rate of heading error over 1 s, whatever its speed.
+HEADING_LAG_SPEED = {"jsbsim": 20.0, "pointmass": 0.0}
 
 
 def supervisor_config_data(sc: Scenario, name: str, aircraft_id: int, channel: str,
@@ -249,6 +257,8 @@ def supervisor_config_data(sc: Scenario, name: str, aircraft_id: int, channel: s
     formation: dict[str, Any] = {"algorithm": algorithm}
     if algorithm == "predictive":
         formation["params"] = {"heading_lead_s": HEADING_LAG_S[sc.fdm]}
+        if HEADING_LAG_SPEED[sc.fdm] > 0.0:
+            formation["params"]["heading_lead_speed"] = HEADING_LAG_SPEED[sc.fdm]
     return {
         "aircraft": {"name": name, "id": aircraft_id, "home": [sc.lat, sc.lon, sc.alt]},
         "can": {"interface": "virtual", "channel": channel},

@@ -271,11 +271,14 @@ def test_faults_weather_and_timeouts_in_one_short_flight() -> None:
 
 def test_each_flight_model_s_supervisors_lead_its_autopilot_s_heading_lag() -> None:
     """The bench sets the predictive follower's heading_lead_s to its autopilot's lag, as an
-    integrator does (the thesis baseline takes no such setting)."""
-    from hil.bench import HEADING_LAG_S, supervisor_config
+    integrator does, and for the JSBSim autopilot (whose lag grows with airspeed) the speed
+    that lag holds at (the thesis baseline takes no such setting)."""
+    from hil.bench import HEADING_LAG_S, HEADING_LAG_SPEED, supervisor_config
 
-    for fdm, lag in (("jsbsim", 2.5), ("pointmass", 1.0)):
+    for fdm, lag, speed in (("jsbsim", 2.7, 20.0), ("pointmass", 1.0, None)):
         sc = load_scenario("v3").with_(fdm=fdm)
         cfg = supervisor_config(sc, "2", 1, "unused", "predictive")
         assert cfg.params["formation"]["heading_lead_s"] == lag == HEADING_LAG_S[fdm]
+        assert cfg.params["formation"].get("heading_lead_speed") == speed
+        assert HEADING_LAG_SPEED[fdm] == (speed or 0.0)
         assert supervisor_config(sc, "2", 1, "unused", "thesis").params["formation"] == {}

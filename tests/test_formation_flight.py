@@ -19,9 +19,11 @@ from supervisor.formation import (
 )
 from supervisor.formation.base import slot_errors
 from supervisor.formation.geometry import SlotGeometry
+from supervisor.formation.predictive import PredictiveParams
 from supervisor.formation.thesis import orientation
 from supervisor.geodesy import LocalFrame, lla_to_ecef
 from supervisor.model import AircraftLimits, GeoState, LocalState, Mode, Module, wrap_2pi
+from supervisor.wind import Wind
 
 LIM = AircraftLimits()
 D = math.hypot(30.0, 30.0)
@@ -299,6 +301,47 @@ def test_predictive_leader_turning_through_the_followers_side(slot: SlotGeometry
     lead_angle = math.remainder(p.heading - slot_course, 2 * math.pi)
     assert lead_angle == pytest.approx(omega * ctrl.params.heading_lead_s, abs=0.02)
     assert out.slot_error < 0.5 and p.mode == Mode.MAINTAIN
+
+
+def test_predictive_heading_lead_grows_with_the_follower_s_airspeed() -> None:
+    """A bank-from-heading-error autopilot trails a turn by an error that grows with its
+    airspeed: with ``heading_lead_speed`` set, the outside follower (faster than its leader)
+    leads the turn by more than ``heading_lead_s``, the inside one by less, each in
+    proportion to its speed; without it both lead by ``heading_lead_s``. In wind the scale
+    is the airspeed, not the ground speed."""
+    omega, v, lead_s = 0.12, 20.0, 2.0
+    reports = [broadcast(turning_leader(0.2 * k, omega, v)) for k in range(25)]
+    now = reports[-1].t
+    truth = turning_leader(now, omega, v)
+
+    def lead(slot: SlotGeometry, params: PredictiveParams) -> tuple[float, float]:
+        v_fwd, v_lat = v - omega * slot.cross, omega * slot.along
+        speed = math.hypot(v_fwd, v_lat)
+        slot_course = wrap_2pi(truth.course + math.atan2(v_lat, v_fwd))
+        own = at_slot(truth, slot, course=slot_course, speed=speed)
+        ctrl = PredictiveController(LIM, params)
+        out = feed(ctrl, own, reports, slot)
+        assert out.proposal.heading is not None
+        return math.remainder(out.proposal.heading - slot_course, 2 * math.pi), speed
+
+    fixed = PredictiveParams(heading_lead_s=lead_s)
+    scaled = PredictiveParams(heading_lead_s=lead_s, heading_lead_speed=v)
+    for slot in (RIGHT_SLOT, LEFT_SLOT):
+        angle, _ = lead(slot, fixed)
+        assert angle == pytest.approx(omega * lead_s, abs=0.02)
+    inner, v_in = lead(RIGHT_SLOT, scaled)
+    outer, v_out = lead(LEFT_SLOT, scaled)
+    assert v_in < v < v_out
+    assert inner == pytest.approx(omega * lead_s * v_in / v, abs=0.02)
+    assert outer == pytest.approx(omega * lead_s * v_out / v, abs=0.02)
+    assert inner < omega * lead_s < outer
+    # in wind the scale is the airspeed: 25 m/s over the ground in a 5 m/s tailwind is 20
+    ctrl = PredictiveController(LIM, scaled)
+    own = LocalState(0.0, 0.0, 100.0, 25.0, 0.0, 0.0, 0.0)
+    assert ctrl._heading_lead(own, Wind(east=0.0, north=5.0)) == pytest.approx(lead_s)
+    assert ctrl._heading_lead(own, None) == pytest.approx(lead_s * 25.0 / v)
+    with pytest.raises(ConfigError, match="heading_lead_speed"):
+        PredictiveParams(heading_lead_speed=-1.0)
 
 
 def test_predictive_dead_reckons_three_second_old_data_in_a_constant_turn() -> None:

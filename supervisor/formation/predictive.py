@@ -91,6 +91,7 @@ class PredictiveParams:
     max_intercept_angle: float = math.radians(45.0)
     speed_gain: float = 0.3
     heading_lead_s: float = 1.0
+    heading_lead_speed: float = 0.0
     altitude_lead_s: float = 2.0
     turn_rate_tau_s: float = 0.2
     turn_extrapolation_s: float = 5.0
@@ -115,7 +116,7 @@ class PredictiveParams:
             v = getattr(self, name)
             require(math.isfinite(v) and v > 0.0, f"{name} {v!r} must be > 0")
         for name in ("heading_lead_s", "altitude_lead_s", "turn_rate_tau_s", "xtrack_lead_s",
-                     "intent_lead_s",
+                     "intent_lead_s", "heading_lead_speed",
                      "turn_extrapolation_s", "maintain_fraction", "margin_gain"):
             v = getattr(self, name)
             require(math.isfinite(v) and v >= 0.0, f"{name} {v!r} must be >= 0")
@@ -372,7 +373,7 @@ class PredictiveController(FormationController):
         e_ct_rate = own.ground_speed * math.sin(own.course - chi)
         corr = clamp(math.atan(p.xtrack_gain * (e_ct + p.xtrack_lead_s * e_ct_rate)),
                      -intercept, intercept)
-        heading = chi - corr + w_ff * p.heading_lead_s
+        heading = chi - corr + w_ff * self._heading_lead(own, wind)
 
         v_own_along = own.ground_speed * math.cos(own.course - chi)
         e_pred = e_at + (v_own_along - v_slot) * p.lookahead_s
@@ -422,6 +423,22 @@ class PredictiveController(FormationController):
         proposal = Proposal(Module.FORMATION, heading=wrap_2pi(heading), altitude=altitude,
                             speed=speed, urgency=urgency, mode=mode, reason=why)
         return FormationOutput(proposal, *errors, age, stale, margin, limited)
+
+    def _heading_lead(self, own: LocalState, wind: Wind | None) -> float:
+        """How far ahead of the turn the heading target is put (s): ``heading_lead_s``,
+        scaled with this aircraft's airspeed over ``heading_lead_speed`` when that is set.
+
+        A heading hold banks in proportion to its heading error, and a steady turn at rate
+        ``w`` needs a bank of ``atan(V w / g)``: the error it trails the turn by, over
+        ``w``, grows with the airspeed ``V``. A follower on the outside of a turn flies
+        faster than its leader and one inside slower, so one fixed lead leaves the outer
+        one turning too late (it flies wide, and a wide slot is faster: behind its slot
+        too) and the inner one too early. The scale is kept within 0.5-2."""
+        p = self.params
+        if p.heading_lead_speed <= 0.0:
+            return p.heading_lead_s
+        v = air_heading(own, wind)[0] if wind is not None else own.ground_speed
+        return p.heading_lead_s * clamp(v / p.heading_lead_speed, 0.5, 2.0)
 
     def _on_layer(self, altitude: float, slot: SlotGeometry, dist: float) -> float:
         """The slot's height ``altitude`` moved onto the join layer, ``dist`` m (horizontally)
