@@ -381,6 +381,7 @@ class Supervisor:
 
         # 1. the modules
         formation_out = None
+        slot: SlotGeometry | None = None
         proposals: dict[Module, Proposal] = {}
         if own_now is not None and self.role == "follower" and self.formation is not None:
             me = self._me()
@@ -446,7 +447,7 @@ class Supervisor:
 
         # 2. the rules
         inp = self._tick_input(now, own_now, own_age, leader, leader_age, threats, proposals,
-                               breach is not None, ground_ops)
+                               breach is not None, ground_ops, slot)
         decision = self.engine.tick(inp)
         if decision.fallback:
             faults.add("rules_fallback")
@@ -595,14 +596,17 @@ class Supervisor:
         self.controller.set_altitude_band(floor, ceiling)
         self._layer_band = layer_band(floor, ceiling)
 
-    def _blind_altitude(self, leader_altitude: float) -> float:
+    def _blind_altitude(self, leader_altitude: float,
+                        slot: SlotGeometry | None = None) -> float:
         """Where a follower holding on with its leader unheard (the stale-leader hold) flies:
         its slot's height below or above ``leader_altitude`` and, when the controller flies
         join layers, its layer on top (within the altitude band). The leader flies on
         blind too and may well still be turning; stacked, the followers cannot meet it
         or each other (campaign run 101: a blackout in a turn, the leader turning through
-        the inner follower's held course, 13.2 m)."""
-        slot = self._own_slot()
+        the inner follower's held course, 13.2 m). ``slot`` is this aircraft's, when the
+        tick's formation step has it already."""
+        if slot is None:
+            slot = self._own_slot()
         if slot is None:
             return leader_altitude
         base = leader_altitude + slot.up
@@ -629,7 +633,8 @@ class Supervisor:
                     leader: LocalState | None, leader_age: float,
                     threats: Sequence[Threat],
                     proposals: dict[Module, Proposal], breach: bool,
-                    ground_ops: Sequence[OperatorCommand] = ()) -> TickInput:
+                    ground_ops: Sequence[OperatorCommand] = (),
+                    slot: SlotGeometry | None = None) -> TickInput:
         telem = self.state.own
         own_facts = OwnFacts(
             aircraft_id=self.config.aircraft_id, role=self.role,
@@ -651,7 +656,7 @@ class Supervisor:
             leader_facts = LeaderFacts(
                 id=self.leader_id if self.leader_id is not None else NO_LEADER,
                 age=leader_age, heading=leader.course, altitude=leader.z,
-                speed=leader.ground_speed, hold_altitude=self._blind_altitude(leader.z))
+                speed=leader.ground_speed, hold_altitude=self._blind_altitude(leader.z, slot))
         peer_facts = [PeerFacts(id=t.peer_id, distance=t.distance, zone=t.zone, tcpa=t.tcpa,
                                 dcpa=t.dcpa, age=t.age) for t in threats]
         heard = [HeardFacts(pid, now - p.local.t, self.config_watch.verdict(pid))

@@ -205,6 +205,27 @@ def test_non_finite_inputs_never_reach_clips(caplog: pytest.LogCaptureFixture) -
     assert len(warned) == 1
 
 
+@pytest.mark.parametrize(("hold", "expect", "sanitised"), [
+    (130.0, 130.0, 0),   # the supervisor's hold height: slot offset and layer on the leader
+    (None, 100.0, 0),    # none given: the leader's own altitude
+    (math.nan, 100.0, 1),  # non-finite: counted, and the leader's own altitude again
+    (math.inf, 100.0, 1),
+])
+def test_stale_leader_hold_flies_the_hold_altitude_or_the_leader_s(
+        hold: float | None, expect: float, sanitised: int) -> None:
+    """A follower whose leader went stale holds the leader's heading at the fact's
+    ``hold-altitude``; a missing or non-finite one falls back to the leader's altitude
+    (never NaN into CLIPS, never a crash) and is counted."""
+    leader = LeaderFacts(1, 6.0, heading=0.7, altitude=100.0, speed=20.0, hold_altitude=hold)
+    with RuleEngine(RULES) as engine:
+        d = engine.tick(TickInput(now=10.0, own=OwnFacts(aircraft_id=2), leader=leader,
+                                  peers=[], proposals=list(ALL)))
+        assert engine.faults.sanitised_values == sanitised
+    assert d.action == "hold_heading" and d.module == Module.FAILSAFE
+    assert d.altitude == pytest.approx(expect)
+    assert d.heading == pytest.approx(0.7)
+
+
 # ------------------------------------------------------------------ broken rules
 def test_runtime_error_falls_back_and_is_logged_once(
         rules_copy: Path, caplog: pytest.LogCaptureFixture) -> None:
