@@ -48,7 +48,7 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NoReturn
 
 import clips
 from clips._clips import ffi, lib
@@ -808,10 +808,8 @@ def _value(s: _Session, value: object) -> Any:
     return s.value
 
 
-def _modify(s: _Session, template: str, fact: Any,
-            slots: Sequence[tuple[str, object]]) -> None:
-    """``modify`` a fact's ``slots`` (name, value pairs) through a FactModifier kept for its
-    template.
+def _modifier(s: _Session, template: str, fact: Any) -> Any:
+    """The FactModifier kept for ``template``, set to ``fact``.
 
     clipspy shares one CLIPS FactModifier between all templates of an environment; moved
     between templates of different sizes it mis-counts memory (CLIPS then prints ENVRNMNT8
@@ -825,29 +823,59 @@ def _modify(s: _Session, template: str, fact: Any,
         s.modifiers[template] = modifier
     if _fm_set_fact(modifier, fact) != _FME_NO_ERROR:
         raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
-    encoded, buf = s.encoded, s.value
+    return modifier
+
+
+def _put(s: _Session, modifier: Any, template: str, name: str, key: Any,
+         value: object) -> None:
+    """Put one slot into ``modifier`` (``key``: the slot's encoded name), as
+    :func:`_value` converts it; a float, the common case, made directly."""
+    env, buf = s.env._env, s.value
+    kind = type(value)
+    if kind is float:
+        buf.value = _create_float(env, value)
+        ret = _fm_put_slot(modifier, key, buf)
+    elif (make := CLIPS_VALUES.get(kind)) is None:
+        ret = _fm_put_slot(modifier, key, clips_value(env, value=value))
+    else:
+        buf.value = make(env, value)
+        ret = _fm_put_slot(modifier, key, buf)
+    if ret != 0:
+        _put_failed(modifier, template, name, value, ret)
+
+
+def _put_failed(modifier: Any, template: str, name: str, value: object, ret: int) -> NoReturn:
+    """Abandon the modification and say which slot could not be put."""
+    lib.FMAbort(modifier)
+    raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
+
+
+def _commit(s: _Session, template: str, modifier: Any) -> None:
+    """Make the modification; the modifier is let go of the fact either way (it would
+    hold it until reset)."""
+    done = _fm_modify(modifier)
+    _fm_abort(modifier)
+    if done == _NULL:
+        raise RuleError(f"cannot modify {template} fact (error {lib.FMError(s.env._env)})")
+
+
+def _modify(s: _Session, template: str, fact: Any,
+            slots: Sequence[tuple[str, object]]) -> None:
+    """``modify`` a fact's ``slots`` (name, value pairs) through the FactModifier kept for
+    its template (:func:`_modifier`)."""
+    modifier = _modifier(s, template, fact)
+    encoded, env, buf = s.encoded, s.env._env, s.value
     for name, value in slots:
-        # _name and _value, inlined (the same conversions; a float, the common case, made
-        # directly)
-        key = encoded.get(name)
+        key = encoded.get(name)  # _name, inlined
         if key is None:
             key = encoded[name] = name.encode()
-        kind = type(value)
-        if kind is float:
+        if type(value) is float:  # as in _modify_row
             buf.value = _create_float(env, value)
-            ret = _fm_put_slot(modifier, key, buf)
-        elif (make := CLIPS_VALUES.get(kind)) is None:
-            ret = _fm_put_slot(modifier, key, clips_value(env, value=value))
+            if (ret := _fm_put_slot(modifier, key, buf)) != 0:
+                _put_failed(modifier, template, name, value, ret)
         else:
-            buf.value = make(env, value)
-            ret = _fm_put_slot(modifier, key, buf)
-        if ret != 0:
-            lib.FMAbort(modifier)
-            raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
-    done = _fm_modify(modifier)
-    _fm_abort(modifier)  # the modifier holds the fact until reset: do not let it
-    if done == _NULL:
-        raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
+            _put(s, modifier, template, name, key, value)
+    _commit(s, template, modifier)
 
 
 def _modify_row(s: _Session, template: str, fact: Any, names: tuple[str, ...],
@@ -856,37 +884,22 @@ def _modify_row(s: _Session, template: str, fact: Any, names: tuple[str, ...],
     ``last`` in value or in type, found and put in one pass (the per-tick path of every
     peer and heard fact: no list of changes in between, the names encoded once per
     tuple of names). The same CLIPS calls in the same order as :func:`_modify` makes."""
-    env = s.env._env
-    modifier = s.modifiers.get(template)
-    if modifier is None:
-        modifier = lib.CreateFactModifier(env, ffi.NULL)
-        s.modifiers[template] = modifier
-    if _fm_set_fact(modifier, fact) != _FME_NO_ERROR:
-        raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
+    modifier = _modifier(s, template, fact)
     keys = s.row_keys.get(names)
     if keys is None:
         keys = s.row_keys[names] = tuple(_name(s, n) for n in names)
-    buf = s.value
-    for key, o, value in zip(keys, last, row, strict=True):
+    env, buf = s.env._env, s.value
+    for name, key, o, value in zip(names, keys, last, row, strict=True):
         kind = type(value)
         if type(o) is kind and o == value:
             continue
-        if kind is float:
+        if kind is float:  # _put, inlined for a float (the common case): no call per slot
             buf.value = _create_float(env, value)
-            ret = _fm_put_slot(modifier, key, buf)
-        elif (make := CLIPS_VALUES.get(kind)) is None:
-            ret = _fm_put_slot(modifier, key, clips_value(env, value=value))
+            if (ret := _fm_put_slot(modifier, key, buf)) != 0:
+                _put_failed(modifier, template, name, value, ret)
         else:
-            buf.value = make(env, value)
-            ret = _fm_put_slot(modifier, key, buf)
-        if ret != 0:
-            lib.FMAbort(modifier)
-            name = names[keys.index(key)]
-            raise RuleError(f"cannot set {template}.{name} to {value!r} (error {ret})")
-    done = _fm_modify(modifier)
-    _fm_abort(modifier)  # the modifier holds the fact until reset: do not let it
-    if done == _NULL:
-        raise RuleError(f"cannot modify {template} fact (error {lib.FMError(env)})")
+            _put(s, modifier, template, name, key, value)
+    _commit(s, template, modifier)
 
 
 # the CLIPS calls of the per-tick path, looked up once (an attribute of the cffi library is
