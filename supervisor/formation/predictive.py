@@ -16,8 +16,9 @@ Per update:
 3. *Heading.* Course of the slot's track, minus a continuous cross-track correction
    ``atan(k*(e_ct + T*de_ct/dt))`` capped at ``max_intercept_angle`` (the rate term, the
    error ``xtrack_lead_s`` ahead, damps the autopilot heading loop's lag), plus the leader's
-   turn rate times ``heading_lead_s`` (the autopilot's heading-loop lag) so the follower
-   rolls with the leader instead of after it.
+   turn rate times ``heading_lead_s`` (the autopilot's heading-loop lag; with
+   ``heading_lead_speed`` set, scaled with the follower's airspeed, as a bank-from-heading-
+   error autopilot's lag is) so the follower rolls with the leader instead of after it.
 4. *Speed.* Slot ground speed minus ``speed_gain`` times the along-track error projected
    ``lookahead_s`` ahead with the current closing rate; limited so the turn stays within the
    bank limit (``V <= g tan(bank_max)/w``) and to the ground speeds the airspeed range gives
