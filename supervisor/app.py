@@ -596,15 +596,14 @@ class Supervisor:
         self.controller.set_altitude_band(floor, ceiling)
         self._layer_band = layer_band(floor, ceiling)
 
-    def _blind_altitude(self, leader_altitude: float,
-                        slot: SlotGeometry | None = None) -> float:
+    def _blind_altitude(self, leader_altitude: float, slot: SlotGeometry | None) -> float:
         """Where a follower holding on with its leader unheard (the stale-leader hold) flies:
         its slot's height below or above ``leader_altitude`` and, when the controller flies
         join layers, its layer on top (within the altitude band). The leader flies on
         blind too and may well still be turning; stacked, the followers cannot meet it
         or each other (campaign run 101: a blackout in a turn, the leader turning through
-        the inner follower's held course, 13.2 m). ``slot`` is this aircraft's, when the
-        tick's formation step has it already."""
+        the inner follower's held course, 13.2 m). ``slot`` is this aircraft's from the
+        tick's formation step, None when that step had none (no own state yet)."""
         if slot is None:
             slot = self._own_slot()
         if slot is None:
@@ -633,8 +632,8 @@ class Supervisor:
                     leader: LocalState | None, leader_age: float,
                     threats: Sequence[Threat],
                     proposals: dict[Module, Proposal], breach: bool,
-                    ground_ops: Sequence[OperatorCommand] = (),
-                    slot: SlotGeometry | None = None) -> TickInput:
+                    ground_ops: Sequence[OperatorCommand],
+                    slot: SlotGeometry | None) -> TickInput:
         telem = self.state.own
         own_facts = OwnFacts(
             aircraft_id=self.config.aircraft_id, role=self.role,

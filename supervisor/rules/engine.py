@@ -828,19 +828,9 @@ def _modifier(s: _Session, template: str, fact: Any) -> Any:
 
 def _put(s: _Session, modifier: Any, template: str, name: str, key: Any,
          value: object) -> None:
-    """Put one slot into ``modifier`` (``key``: the slot's encoded name), as
-    :func:`_value` converts it; a float, the common case, made directly."""
-    env, buf = s.env._env, s.value
-    kind = type(value)
-    if kind is float:
-        buf.value = _create_float(env, value)
-        ret = _fm_put_slot(modifier, key, buf)
-    elif (make := CLIPS_VALUES.get(kind)) is None:
-        ret = _fm_put_slot(modifier, key, clips_value(env, value=value))
-    else:
-        buf.value = make(env, value)
-        ret = _fm_put_slot(modifier, key, buf)
-    if ret != 0:
+    """Put one slot into ``modifier`` (``key``: the slot's encoded name), converted by
+    :func:`_value`. (The per-tick loops put a float, the common case, themselves.)"""
+    if (ret := _fm_put_slot(modifier, key, _value(s, value))) != 0:
         _put_failed(modifier, template, name, value, ret)
 
 
