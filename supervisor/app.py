@@ -522,7 +522,7 @@ class Supervisor:
             path = tracker.path(pid, s, now)
             if path is not None:
                 out[pid] = path
-        for k in ("intent_contradicted", "intent_pairs"):
+        for k in ("intent_contradicted", "intent_pairs", "intent_withdrawn", "intent_unsettled"):
             self.counters[k] = tracker.counters[k]
         return out
 

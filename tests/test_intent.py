@@ -18,6 +18,7 @@ from supervisor.formation.intent import (
     AnnouncedPath,
     AnnouncedTurn,
     Intent,
+    IntentParams,
     IntentTracker,
     fly_announced,
     intent_from_values,
@@ -94,7 +95,9 @@ def _feed(tr: IntentTracker, course_of, intent_of, t_end: float, dt: float = 0.2
         c = course_of(t)
         s = LocalState(s.x + 20.0 * math.sin(c) * dt, s.y + 20.0 * math.cos(c) * dt, 300.0,
                        20.0, c, 0.0, t, (c - course_of(t - dt)) / dt)
-        tr.intent(1, intent_of(t))
+        intent = intent_of(t)
+        if intent is not None:
+            tr.intent(1, intent)
         tr.observe(1, s, now=t + 0.1)
         t = round(t + dt, 6)
 
@@ -141,6 +144,92 @@ def test_a_leader_that_announced_a_turn_and_flew_straight_is_distrusted() -> Non
     last = LocalState(0.0, 240.0, 300.0, 20.0, 0.0, 0.0, 12.0)
     assert tr.path(1, last, 12.1) is None
     assert not tr.distrusted(1, 12.1 + tr.params.distrust_s + 100.0)
+
+
+def test_a_leader_that_stops_announcing_is_not_held_to_what_it_announced() -> None:
+    """A leader steered off its plan (its collision avoidance) stops announcing: the states
+    it sends without intent are not checked against the turn it announced before, and once
+    it has announced nothing for ``withdrawn_s`` that turn is dropped, so its announcements
+    when it resumes are checked afresh. One lost intent is not a withdrawal."""
+    def away(t: float) -> float:  # the announced right turn, then 4 s of escape to the left
+        return _honest_course(t) if t < 8.0 or t >= 12.0 else math.radians(-40.0)
+
+    def silent(t: float) -> Intent | None:
+        return None if 8.0 <= t < 12.0 else _intent(t)
+
+    tr = IntentTracker()
+    _feed(tr, away, silent, 20.0)
+    assert tr.counters["intent_contradicted"] == 0
+    assert tr.counters["intent_withdrawn"] == 1
+    assert tr.counters["intent_unmatched"] == 20
+    # the same escape announced through (the intent kept coming): a contradiction
+    tr = IntentTracker()
+    _feed(tr, away, _intent, 20.0)
+    assert tr.counters["intent_contradicted"] == 1
+    # withdrawn, then announcing the rest of the turn again but flying straight on: checked
+    # afresh from its new reports, failed, and not believed (not distrusted either: an
+    # aircraft just back on its plan may still be settling onto it)
+    tr = IntentTracker()
+    _feed(tr, lambda t: _honest_course(t) if t < 8.0 else math.radians(-40.0), silent, 17.0)
+    assert tr.counters["intent_withdrawn"] == 1
+    assert tr.counters["intent_unsettled"] >= 1
+    assert tr.counters["intent_contradicted"] == 0
+    assert not tr._peers[1].verified
+    last = tr._peers[1].pairs[-1][0]
+    assert tr.path(1, last, 17.1) is None
+    # settling back within a second and a half of announcing again: believed once checked
+    def back(t: float) -> float:
+        return _honest_course(t) if t < 8.0 or t >= 13.0 else math.radians(-40.0)
+
+    tr = IntentTracker()
+    _feed(tr, back, silent, 20.0)
+    assert tr.counters["intent_contradicted"] == 0
+    assert tr._peers[1].verified
+    # one report in a few without its intent (lost): nothing dropped, the check goes on
+    tr = IntentTracker()
+    _feed(tr, lambda t: 0.0, lambda t: None if round(t / 0.2) % 4 == 3 else _intent(t), 12.0)
+    assert tr.counters["intent_withdrawn"] == 0
+    assert tr.counters["intent_contradicted"] == 1
+
+
+@pytest.mark.parametrize("bias_deg", [-6.0, 6.0])
+def test_a_turn_flown_and_held_settles_though_the_heading_estimate_is_off(
+        bias_deg: float) -> None:
+    """The receiver's estimate of the sender's heading (through its own wind estimate) a few
+    degrees off: the turn's end is timed from the heading before it, so once it is flown the
+    path settles (straight on again, not a phantom rest of the turn for the whole next leg)
+    and the leader holding its heading is not taken for one that stopped turning."""
+    bias = math.radians(bias_deg)
+    tr = IntentTracker()
+    _feed(tr, lambda t: _honest_course(t) + bias, _intent, 60.0)
+    assert tr.counters["intent_contradicted"] == 0
+    turn = tr._peers[1].intent.turn
+    assert turn is not None
+    # the command's 90 deg at 5 deg/s from 2 s, timed from the biased heading
+    assert turn.t_end == pytest.approx(2.0 + (90.0 - bias_deg) / 5.0, abs=0.01)
+    last = tr._peers[1].pairs[-1][0]
+    assert tr.path(1, last, 60.1) is None
+
+
+def test_the_checks_widen_with_the_sender_s_course_scatter() -> None:
+    """Turbulence swings an honest leader's course by a few degrees either way: the angle
+    checks widen by twice the RMS scatter of its course about the paths it flew as
+    announced (learnt from its first reports), so its gusts are not taken for lies, while a
+    liar is still caught."""
+    def gusty(t: float) -> float:  # the honest turn, swung +-5 deg with a 6 s period
+        return _honest_course(t) + math.radians(5.0) * math.sin(2.0 * math.pi * t / 6.0)
+
+    fixed = IntentTracker(IntentParams(noise_gate=0.0))  # the checks not widened
+    _feed(fixed, gusty, _intent, 40.0)
+    assert fixed.counters["intent_contradicted"] == 1  # taken for a liar
+    tr = IntentTracker()
+    _feed(tr, gusty, _intent, 40.0)
+    assert tr.counters["intent_contradicted"] == 0
+    assert math.degrees(math.sqrt(tr._peers[1].noise2)) == pytest.approx(4.75, abs=1.0)
+    # the same gusts, a turn announced right and flown left: caught
+    liar = IntentTracker()
+    _feed(liar, lambda t: -gusty(t), _intent, 8.0)
+    assert liar.counters["intent_contradicted"] == 1
 
 
 def test_predictive_feeds_an_announced_turn_forward_before_it_shows() -> None:

@@ -52,11 +52,20 @@ _SETTLED = math.radians(0.5)
 @dataclass(frozen=True, slots=True)
 class AnnouncedTurn:
     """A turn: commanded from ``t_start`` (supervisor time, s) at ``rate`` (rad/s, + right)
-    until the heading is ``heading`` (rad, true)."""
+    until the heading is ``heading`` (rad, true).
+
+    ``t_end``: when the command reaches ``heading``, as the receiver timed it (not sent:
+    the turn's length over its rate from the heading the sender flew before it; NaN while
+    not known). Once known, the command's progress is judged by time, not by how far the
+    sender's heading as the receiver estimates it (through its own wind estimate, a few
+    degrees off in a strong wind) is short of ``heading``: without it a turn flown and held
+    looked a few degrees short for the whole of the next leg, unfinished.
+    """
 
     t_start: float
     rate: float
     heading: float
+    t_end: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)
@@ -166,6 +175,11 @@ def _lagged_turn(s: LocalState, intent: Intent, wind: Wind | None,
         return _Lagged(turn.t_start, 0.0, turn.t_start + delta / abs(w), w, tau)
     # under way: the lag built up since the command started (settled from straight)
     e = w * tau * (1.0 - math.exp(-(s.t - turn.t_start) / tau))
+    if not math.isnan(turn.t_end):  # the command's end timed: its progress by the clock
+        if s.t >= turn.t_end:  # ended: the lag it left dies out
+            e_end = w * tau * (1.0 - math.exp(-max(turn.t_end - turn.t_start, 0.0) / tau))
+            return _Lagged(s.t, e_end * math.exp(-(s.t - turn.t_end) / tau), s.t, w, tau)
+        return _Lagged(s.t, e, turn.t_end, w, tau)
     delta = ((turn.heading - (psi + e)) * sign) % (2.0 * math.pi)
     if delta > 2.0 * math.pi - _OVERSHOOT - abs(e):  # the command has reached its end
         rest = wrap_pi(turn.heading - psi)
@@ -243,6 +257,21 @@ class IntentParams:
     ``settle_lags``: a path is handed out only from this long before its turn starts until
     ``settle_lags`` lags after its command ended: straight on, the states alone are as good
     (their filtered turn rate follows the small wobbles a straight path has not).
+    ``withdrawn_s``: states that keep coming without their intent for this long mean the
+    sender has withdrawn what it announced (a leader stops announcing while its supervisor
+    steers it off its plan or route: collision avoidance, a hold); what it announced before
+    is dropped, and it is checked again before it is believed; for ``check_before_s`` and
+    ``settle_lags`` lags after it announces again, a check that fails only restarts the
+    checking (its aircraft may still be settling back onto what it announces: an autopilot
+    slewing back to its plan turns the other way for a few seconds), it is not distrusted.
+    ``noise_gate``, ``noise_cap``, ``noise_alpha``: turbulence swings a sender's course
+    (and so the heading the receiver infers from it) by degrees either way over the
+    seconds of a check. Every angle check is widened by ``noise_gate`` times the RMS
+    difference between the sender's course and the straight paths it flew as announced (a
+    running mean over about ``1 / noise_alpha`` checks, each difference counted up to
+    ``noise_cap``; learnt in straight flight only, so a liar's divergence in a turn does
+    not widen its own gate), the way an EKF's innovation gate is set in standard
+    deviations of its innovations. In calm air the RMS is a fraction of a degree.
     """
 
     lag_s: float = 1.0
@@ -258,6 +287,10 @@ class IntentParams:
     min_check_turn: float = math.radians(4.0)
     use_before_s: float = 2.0
     settle_lags: float = 1.5
+    withdrawn_s: float = 0.5
+    noise_gate: float = 2.0
+    noise_cap: float = math.radians(6.0)
+    noise_alpha: float = 0.02
 
 
 @dataclass(slots=True)
@@ -267,7 +300,11 @@ class _Peer:
     distrust_until: float = -math.inf
     verified: bool = False  # a check passed since the start or the last contradiction
     last_t: float = -math.inf  # the last state observed
+    last_state: LocalState | None = None  # the last state observed with its intent
+    unannounced_since: float = math.nan  # first of the latest run of states without intent
     settled: float = math.nan  # start time of the last announced turn found settled
+    noise2: float = 0.0  # mean square of the course's difference from honest paths (rad²)
+    lenient_until: float = -math.inf  # a failed check only restarts the checking until
 
 
 @dataclass(frozen=True, slots=True)
@@ -290,7 +327,9 @@ class IntentTracker:
     trusted state (every tick; repeats are ignored), then :meth:`path` for a fresh,
     consistent announced path or None. ``counters``: ``intent_pairs`` (states with their
     intent), ``intent_contradicted`` (a sender did not do what it announced: distrusted),
-    ``intent_unmatched`` (a state whose intent never came: fallback).
+    ``intent_unmatched`` (a state whose intent never came: fallback, not checked),
+    ``intent_withdrawn`` (states without intent for ``withdrawn_s``: its earlier intent
+    dropped), ``intent_unsettled`` (a check failed while settling after a withdrawal).
     """
 
     def __init__(self, params: IntentParams | None = None) -> None:
@@ -316,41 +355,83 @@ class IntentTracker:
                 and turn.t_start >= intent.t - 0.01 and prev.turn.t_start < turn.t_start
                 and _same_turn(prev.turn, turn)):
             intent = replace(intent, turn=replace(turn, t_start=prev.turn.t_start))
+            turn = intent.turn
+        # the same turn again: its timed end goes with it
+        if (turn is not None and prev is not None and prev.turn is not None
+                and not math.isnan(prev.turn.t_end) and math.isnan(turn.t_end)
+                and abs(turn.t_start - prev.turn.t_start) < 0.01
+                and _same_turn(prev.turn, turn)):
+            intent = replace(intent, turn=replace(turn, t_end=prev.turn.t_end))
         p.intent = intent
 
     def observe(self, peer_id: int, state: LocalState, now: float,
                 wind: Wind | None = None) -> None:
         """``state``: the peer's latest trusted state. Checks it against the path of the
         pair from ``check_after_s``..``check_before_s`` before it, then pairs it with the
-        intent of its time of validity, if that has come."""
+        intent of its time of validity, if that has come (a state without one is not
+        checked: ``withdrawn_s``)."""
         p, q = self._peer(peer_id), self.params
         self._wind = wind
         if state.t <= p.last_t + 1e-6:
             return
         p.last_t = state.t
+        intent = p.intent
+        if intent is not None and intent.t < state.t - 0.005:
+            # No intent of this state's time: lost, or the sender announces nothing now. A
+            # state it made no claim for is not held against what it claimed before (a
+            # leader steered off its plan by its collision avoidance stops announcing);
+            # kept up for ``withdrawn_s``, what it announced before is dropped.
+            self.counters["intent_unmatched"] += 1
+            if math.isnan(p.unannounced_since):
+                p.unannounced_since = state.t
+            if state.t - p.unannounced_since >= q.withdrawn_s - 1e-6 and p.pairs:
+                p.pairs.clear()
+                p.verified = False
+                p.lenient_until = math.inf  # from when it announces again: settle_s
+                self.counters["intent_withdrawn"] += 1
+            return
+        p.unannounced_since = math.nan
+        before, p.last_state = p.last_state, state
+        if intent is not None:
+            intent = p.intent = _timed(intent, before, state, wind)
         # the oldest pair in the window predicts furthest: the strictest check
         ref = next((pr for pr in p.pairs
                     if q.check_after_s <= state.t - pr[0].t <= q.check_before_s), None)
         if ref is not None and now >= p.distrust_until:
-            why = self._contradiction(ref, state, wind)
+            why, dc = self._contradiction(ref, state, wind, min(math.sqrt(p.noise2),
+                                                                 q.noise_cap))
             p.verified = why is None
-            if why is not None:
+            if why is None:
+                if _straight(ref[1].turn, ref[0].t, state.t, q):
+                    # the course's scatter about an honest straight path: its gust noise
+                    # (not learnt in turns, where a liar's divergence would widen the gate)
+                    p.noise2 += q.noise_alpha * (min(dc, q.noise_cap) ** 2 - p.noise2)
+            elif state.t < p.lenient_until:
+                # announcing again after a withdrawal, before its aircraft has settled back
+                # on what it announces (an autopilot slewing back to its plan): not believed
+                # until a check passes, not distrusted
+                p.pairs.clear()
+                self.counters["intent_unsettled"] += 1
+            else:
                 p.distrust_until = now + q.distrust_s
                 p.pairs.clear()
                 self.counters["intent_contradicted"] += 1
                 self._limited.warning(("contradicted", peer_id), "peer %d did not fly what it "
                                       "announced (%s): its intent is not used for %.0f s",
                                       peer_id, why, q.distrust_s, now=now)
-        intent = p.intent
         if intent is not None and abs(intent.t - state.t) < 0.005:
             p.pairs.append((state, intent))
             self.counters["intent_pairs"] += 1
-        elif intent is not None and intent.t < state.t:
-            self.counters["intent_unmatched"] += 1
+            if p.lenient_until == math.inf:  # announcing again after a withdrawal
+                p.lenient_until = state.t + q.check_before_s + q.settle_lags * q.lag_s
 
     def _contradiction(self, ref: tuple[LocalState, Intent], state: LocalState,
-                       wind: Wind | None) -> str | None:
+                       wind: Wind | None, noise: float) -> tuple[str | None, float]:
+        """Why ``state`` contradicts the path of ``ref`` (None: it does not), and the
+        course's difference from that path (rad). ``noise``: the sender's course scatter
+        about its honest paths (rad); ``noise_gate`` times it widens every angle check."""
         q = self.params
+        allow = q.noise_gate * noise
         s0, intent = ref
         turn = intent.turn
         seg = _lagged_turn(s0, intent, wind, q.lag_s) if turn is not None else None
@@ -366,26 +447,26 @@ class IntentTracker:
             a = max(s0.t, seg.t0)
             expected = seg.turned(a, state.t) * sign if state.t > a else 0.0
             measured = wrap_pi(_heading(state, wind) - _heading(s0, wind)) * sign
-            if measured < -q.wrong_way_rate * dt and expected > q.wrong_way_rate * dt:
+            if measured < -q.wrong_way_rate * dt - allow and expected > q.wrong_way_rate * dt:
                 return (f"turned {'left' if turn.rate > 0 else 'right'} "
                         f"{math.degrees(abs(measured)):.1f} deg in {dt:.1f} s, announced "
-                        f"{'right' if turn.rate > 0 else 'left'}")
+                        f"{'right' if turn.rate > 0 else 'left'}"), math.nan
             if state.t < seg.t_end and state.t > turn.t_start + q.lag_s + q.check_after_s \
                     and expected > q.min_check_turn and \
-                    measured < q.min_rate_fraction * expected:
+                    measured < q.min_rate_fraction * expected - allow:
                 return (f"turned {math.degrees(measured * sign):.1f} deg in {dt:.1f} s, "
-                        f"announced {math.degrees(expected * sign):.1f} deg")
+                        f"announced {math.degrees(expected * sign):.1f} deg"), math.nan
         pred = fly_announced(s0, intent, state.t, wind, q.lag_s)
         dc = abs(wrap_pi(pred.course - state.course))
         dt = state.t - s0.t
         dp = math.hypot(pred.x - state.x, pred.y - state.y)
         tol = q.position_tol + q.position_tol_per_s * dt
-        if dc > q.course_tol:
+        if dc > q.course_tol + allow:
             return (f"course {math.degrees(state.course):.0f} deg, announced "
-                    f"{math.degrees(pred.course):.0f} deg {dt:.1f} s before")
+                    f"{math.degrees(pred.course):.0f} deg {dt:.1f} s before"), dc
         if dp > tol:
-            return f"{dp:.0f} m off the path announced {dt:.1f} s before"
-        return None
+            return f"{dp:.0f} m off the path announced {dt:.1f} s before", dc
+        return None, dc
 
     def distrusted(self, peer_id: int, now: float) -> bool:
         """Whether ``peer_id``'s intent is not believed at ``now`` (it contradicted one)."""
@@ -422,6 +503,37 @@ class IntentTracker:
     def forget(self, peer_id: int) -> None:
         """Drop what is known of ``peer_id`` (a leader change)."""
         self._peers.pop(peer_id, None)
+
+
+def _straight(turn: AnnouncedTurn | None, a: float, b: float, q: IntentParams) -> bool:
+    """Whether the announced path from ``a`` to ``b`` is straight: no turn, a turn not yet
+    begun, or one timed to have ended and settled (``settle_lags`` lags) before ``a``."""
+    if turn is None or b < turn.t_start:
+        return True
+    return not math.isnan(turn.t_end) and a > turn.t_end + q.settle_lags * q.lag_s
+
+
+#: How long before a turn's start the state it is timed from may be (s): one report or two.
+_TIMED_FROM_S = 1.0
+
+
+def _timed(intent: Intent, before: LocalState | None, state: LocalState,
+           wind: Wind | None) -> Intent:
+    """``intent`` with its turn's command end timed (:attr:`AnnouncedTurn.t_end`) when
+    ``state`` is the first report at or after the turn's start and ``before``, the report
+    just before it, is at most ``_TIMED_FROM_S`` before the start: the turn's length from
+    ``before``'s heading over its rate. Unchanged otherwise (a turn first heard under way
+    keeps the heading-based estimate)."""
+    turn = intent.turn
+    if (turn is None or turn.rate == 0.0 or not math.isnan(turn.t_end) or before is None
+            or not before.t < turn.t_start <= state.t + 1e-6
+            or turn.t_start - before.t > _TIMED_FROM_S):
+        return intent
+    sign = math.copysign(1.0, turn.rate)
+    delta = ((turn.heading - _heading(before, wind)) * sign) % (2.0 * math.pi)
+    if delta > 2.0 * math.pi - _OVERSHOOT:  # already there, or just past: nothing to turn
+        delta = 0.0
+    return replace(intent, turn=replace(turn, t_end=turn.t_start + delta / abs(turn.rate)))
 
 
 def _same_turn(a: AnnouncedTurn, b: AnnouncedTurn) -> bool:
