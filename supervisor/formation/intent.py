@@ -52,20 +52,11 @@ _SETTLED = math.radians(0.5)
 @dataclass(frozen=True, slots=True)
 class AnnouncedTurn:
     """A turn: commanded from ``t_start`` (supervisor time, s) at ``rate`` (rad/s, + right)
-    until the heading is ``heading`` (rad, true).
-
-    ``t_end``: when the command reaches ``heading``, as the receiver timed it (not sent:
-    the turn's length over its rate from the heading the sender flew before it; NaN while
-    not known). Once known, the command's progress is judged by time, not by how far the
-    sender's heading as the receiver estimates it (through its own wind estimate, a few
-    degrees off in a strong wind) is short of ``heading``: without it a turn flown and held
-    looked a few degrees short for the whole of the next leg, unfinished.
-    """
+    until the heading is ``heading`` (rad, true)."""
 
     t_start: float
     rate: float
     heading: float
-    t_end: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)
@@ -175,11 +166,6 @@ def _lagged_turn(s: LocalState, intent: Intent, wind: Wind | None,
         return _Lagged(turn.t_start, 0.0, turn.t_start + delta / abs(w), w, tau)
     # under way: the lag built up since the command started (settled from straight)
     e = w * tau * (1.0 - math.exp(-(s.t - turn.t_start) / tau))
-    if not math.isnan(turn.t_end):  # the command's end timed: its progress by the clock
-        if s.t >= turn.t_end:  # ended: the lag it left dies out
-            e_end = w * tau * (1.0 - math.exp(-max(turn.t_end - turn.t_start, 0.0) / tau))
-            return _Lagged(s.t, e_end * math.exp(-(s.t - turn.t_end) / tau), s.t, w, tau)
-        return _Lagged(s.t, e, turn.t_end, w, tau)
     delta = ((turn.heading - (psi + e)) * sign) % (2.0 * math.pi)
     if delta > 2.0 * math.pi - _OVERSHOOT - abs(e):  # the command has reached its end
         rest = wrap_pi(turn.heading - psi)
@@ -300,7 +286,6 @@ class _Peer:
     distrust_until: float = -math.inf
     verified: bool = False  # a check passed since the start or the last contradiction
     last_t: float = -math.inf  # the last state observed
-    last_state: LocalState | None = None  # the last state observed with its intent
     unannounced_since: float = math.nan  # first of the latest run of states without intent
     settled: float = math.nan  # start time of the last announced turn found settled
     noise2: float = 0.0  # mean square of the course's difference from honest paths (rad²)
@@ -355,13 +340,6 @@ class IntentTracker:
                 and turn.t_start >= intent.t - 0.01 and prev.turn.t_start < turn.t_start
                 and _same_turn(prev.turn, turn)):
             intent = replace(intent, turn=replace(turn, t_start=prev.turn.t_start))
-            turn = intent.turn
-        # the same turn again: its timed end goes with it
-        if (turn is not None and prev is not None and prev.turn is not None
-                and not math.isnan(prev.turn.t_end) and math.isnan(turn.t_end)
-                and abs(turn.t_start - prev.turn.t_start) < 0.01
-                and _same_turn(prev.turn, turn)):
-            intent = replace(intent, turn=replace(turn, t_end=prev.turn.t_end))
         p.intent = intent
 
     def observe(self, peer_id: int, state: LocalState, now: float,
@@ -391,9 +369,6 @@ class IntentTracker:
                 self.counters["intent_withdrawn"] += 1
             return
         p.unannounced_since = math.nan
-        before, p.last_state = p.last_state, state
-        if intent is not None:
-            intent = p.intent = _timed(intent, before, state, wind)
         # the oldest pair in the window predicts furthest: the strictest check
         ref = next((pr for pr in p.pairs
                     if q.check_after_s <= state.t - pr[0].t <= q.check_before_s), None)
@@ -402,7 +377,7 @@ class IntentTracker:
                                                                  q.noise_cap))
             p.verified = why is None
             if why is None:
-                if _straight(ref[1].turn, ref[0].t, state.t, q):
+                if _straight(ref[1].turn, state.t, p.settled):
                     # the course's scatter about an honest straight path: its gust noise
                     # (not learnt in turns, where a liar's divergence would widen the gate)
                     p.noise2 += q.noise_alpha * (min(dc, q.noise_cap) ** 2 - p.noise2)
@@ -505,35 +480,10 @@ class IntentTracker:
         self._peers.pop(peer_id, None)
 
 
-def _straight(turn: AnnouncedTurn | None, a: float, b: float, q: IntentParams) -> bool:
-    """Whether the announced path from ``a`` to ``b`` is straight: no turn, a turn not yet
-    begun, or one timed to have ended and settled (``settle_lags`` lags) before ``a``."""
-    if turn is None or b < turn.t_start:
-        return True
-    return not math.isnan(turn.t_end) and a > turn.t_end + q.settle_lags * q.lag_s
-
-
-#: How long before a turn's start the state it is timed from may be (s): one report or two.
-_TIMED_FROM_S = 1.0
-
-
-def _timed(intent: Intent, before: LocalState | None, state: LocalState,
-           wind: Wind | None) -> Intent:
-    """``intent`` with its turn's command end timed (:attr:`AnnouncedTurn.t_end`) when
-    ``state`` is the first report at or after the turn's start and ``before``, the report
-    just before it, is at most ``_TIMED_FROM_S`` before the start: the turn's length from
-    ``before``'s heading over its rate. Unchanged otherwise (a turn first heard under way
-    keeps the heading-based estimate)."""
-    turn = intent.turn
-    if (turn is None or turn.rate == 0.0 or not math.isnan(turn.t_end) or before is None
-            or not before.t < turn.t_start <= state.t + 1e-6
-            or turn.t_start - before.t > _TIMED_FROM_S):
-        return intent
-    sign = math.copysign(1.0, turn.rate)
-    delta = ((turn.heading - _heading(before, wind)) * sign) % (2.0 * math.pi)
-    if delta > 2.0 * math.pi - _OVERSHOOT:  # already there, or just past: nothing to turn
-        delta = 0.0
-    return replace(intent, turn=replace(turn, t_end=turn.t_start + delta / abs(turn.rate)))
+def _straight(turn: AnnouncedTurn | None, b: float, settled: float) -> bool:
+    """Whether the announced path up to ``b`` is straight: no turn, a turn not yet begun, or
+    one found flown and settled (``settled``: the start of the last such turn)."""
+    return turn is None or b < turn.t_start or abs(turn.t_start - settled) < 0.01
 
 
 def _same_turn(a: AnnouncedTurn, b: AnnouncedTurn) -> bool:
