@@ -117,6 +117,10 @@ def _fly(s: LocalState, rate: float, wind: Wind | None, t: float) -> LocalState:
     return replace(s, turn_rate=rate).predict(t)
 
 
+#: A state and an intent this close in time (s) are of the same time of validity (both
+#: carry it in whole milliseconds).
+_SAME_TOV_S = 0.005
+
 #: Integration step (s) of a lagged turn along the announced path.
 _STEP_S = 0.25
 
@@ -289,7 +293,7 @@ class _Peer:
     unannounced_since: float = math.nan  # first of the latest run of states without intent
     settled: float = math.nan  # start time of the last announced turn found settled
     noise2: float = 0.0  # mean square of the course's difference from honest paths (rad²)
-    lenient_until: float = -math.inf  # a failed check only restarts the checking until
+    lenient_until: float = -math.inf  # till then a failed check only restarts the checks
 
 
 @dataclass(frozen=True, slots=True)
@@ -354,7 +358,7 @@ class IntentTracker:
             return
         p.last_t = state.t
         intent = p.intent
-        if intent is not None and intent.t < state.t - 0.005:
+        if intent is not None and intent.t < state.t - _SAME_TOV_S:
             # No intent of this state's time: lost, or the sender announces nothing now. A
             # state it made no claim for is not held against what it claimed before (a
             # leader steered off its plan by its collision avoidance stops announcing);
@@ -365,7 +369,7 @@ class IntentTracker:
             if state.t - p.unannounced_since >= q.withdrawn_s - 1e-6 and p.pairs:
                 p.pairs.clear()
                 p.verified = False
-                p.lenient_until = math.inf  # from when it announces again: settle_s
+                p.lenient_until = math.inf  # set when it announces again (below)
                 self.counters["intent_withdrawn"] += 1
             return
         p.unannounced_since = math.nan
@@ -373,8 +377,8 @@ class IntentTracker:
         ref = next((pr for pr in p.pairs
                     if q.check_after_s <= state.t - pr[0].t <= q.check_before_s), None)
         if ref is not None and now >= p.distrust_until:
-            why, dc = self._contradiction(ref, state, wind, min(math.sqrt(p.noise2),
-                                                                 q.noise_cap))
+            # (noise2 is a mean of squares each capped at noise_cap: its root is too)
+            why, dc = self._contradiction(ref, state, wind, math.sqrt(p.noise2))
             p.verified = why is None
             if why is None:
                 if _straight(ref[1].turn, state.t, p.settled):
@@ -394,7 +398,7 @@ class IntentTracker:
                 self._limited.warning(("contradicted", peer_id), "peer %d did not fly what it "
                                       "announced (%s): its intent is not used for %.0f s",
                                       peer_id, why, q.distrust_s, now=now)
-        if intent is not None and abs(intent.t - state.t) < 0.005:
+        if intent is not None and abs(intent.t - state.t) < _SAME_TOV_S:
             p.pairs.append((state, intent))
             self.counters["intent_pairs"] += 1
             if p.lenient_until == math.inf:  # announcing again after a withdrawal
@@ -461,7 +465,7 @@ class IntentTracker:
             return None
         s, intent = p.pairs[-1]
         q = self.params
-        if abs(s.t - state.t) > 0.005 or now - s.t > q.fresh_s:
+        if abs(s.t - state.t) > _SAME_TOV_S or now - s.t > q.fresh_s:
             return None
         if intent.turn is None or intent.turn.t_start > now + q.use_before_s:
             return None  # straight on: nothing the states do not tell as well
