@@ -407,6 +407,65 @@ def test_predictive_joins_from_afar_faster_than_the_leader() -> None:
     assert ahead.proposal.speed == pytest.approx(LIM.min_speed)
 
 
+def _speed_behind(params: PredictiveParams, behind: float, own_speed: float = 20.0) -> float:
+    """The commanded speed of a follower ``behind`` metres behind its slot of a leader flying
+    straight north at 20 m/s, flying ``own_speed`` on the slot's course."""
+    ctrl = PredictiveController(LIM, params)
+    lead = LocalState(0, 0, 100, 20, 0, 0, 0.0)
+    slot = at_slot(lead, RIGHT_SLOT)
+    own = LocalState(slot.x, slot.y - behind, slot.z, own_speed, 0.0, 0.0, 0.0)
+    p = ctrl.update(own, lead, RIGHT_SLOT, 0.0).proposal
+    assert p.speed is not None
+    return p.speed
+
+
+def test_predictive_speed_loop_is_stiffer_near_the_slot() -> None:
+    """Within ``near_slot_m`` the along error is closed with ``near_speed_gain`` over
+    ``near_lookahead_s``; beyond twice that with ``speed_gain`` over ``lookahead_s`` (a
+    follower joining, rejoining or coming back from an escape closes as gently as it
+    always did); in between the two are blended, so the command is continuous."""
+    p = PredictiveParams()
+    assert _speed_behind(p, 1.0) == pytest.approx(20.0 + p.near_speed_gain * 1.0)
+    # closing at 0.5 m/s: the error is projected near_lookahead_s ahead, not lookahead_s
+    assert _speed_behind(p, 1.0, 20.5) == pytest.approx(
+        20.0 - p.near_speed_gain * (-1.0 + 0.5 * p.near_lookahead_s))
+    far = 2.0 * p.near_slot_m + 1.0
+    assert _speed_behind(p, far) == pytest.approx(20.0 + p.speed_gain * far)
+    half = 1.5 * p.near_slot_m  # halfway through the blend
+    gain = 0.5 * (p.speed_gain + p.near_speed_gain)
+    assert _speed_behind(p, half) == pytest.approx(20.0 + gain * half)
+    edge = [_speed_behind(p, d) for d in (2.0 * p.near_slot_m - 1e-6, 2.0 * p.near_slot_m)]
+    assert edge[0] == pytest.approx(edge[1], abs=1e-5)
+    plain = PredictiveParams(near_slot_m=0.0)  # off: one law everywhere
+    assert _speed_behind(plain, 1.0) == pytest.approx(20.0 + plain.speed_gain * 1.0)
+    for bad in ("near_slot_m", "near_speed_gain", "near_lookahead_s"):
+        with pytest.raises(ConfigError, match=bad):
+            PredictiveParams(**{bad: -1.0})
+
+
+def test_predictive_closes_the_last_decimetres_in_seconds() -> None:
+    """A follower left 0.5 m behind its slot after a turn, on an autopilot whose speed
+    follows its command a second late: within 10 cm in under 8 s with the near-slot loop,
+    while the gentle loop alone still has more than that after 8 s."""
+    def settle(params: PredictiveParams) -> float:
+        ctrl = PredictiveController(LIM, params)
+        e, v, dt = -0.5, 20.0, 0.1
+        for k in range(400):
+            t = k * dt
+            lead = LocalState(0, 20.0 * t, 100, 20, 0, 0, t)
+            slot = at_slot(lead, RIGHT_SLOT)
+            own = LocalState(slot.x, slot.y + e, slot.z, v, 0.0, 0.0, t)
+            cmd = ctrl.update(own, lead, RIGHT_SLOT, t).proposal.speed
+            assert cmd is not None
+            v += (cmd - v) * dt / 1.0  # the autopilot's speed hold, first order
+            e += (v - 20.0) * dt
+            if abs(e) < 0.1 and abs(v - 20.0) < 0.05:
+                return t
+        return math.inf
+    assert settle(PredictiveParams()) < 8.0
+    assert settle(PredictiveParams(near_slot_m=0.0)) > 8.0
+
+
 def test_predictive_cross_track_correction_is_capped() -> None:
     ctrl = PredictiveController(LIM)
     lead = LocalState(0, 0, 100, 20, 0, 0, 0.0)

@@ -20,9 +20,14 @@ Per update:
    ``heading_lead_speed`` set, scaled with the follower's airspeed, as a bank-from-heading-
    error autopilot's lag is) so the follower rolls with the leader instead of after it.
 4. *Speed.* Slot ground speed minus ``speed_gain`` times the along-track error projected
-   ``lookahead_s`` ahead with the current closing rate; limited so the turn stays within the
-   bank limit (``V <= g tan(bank_max)/w``) and to the ground speeds the airspeed range gives
-   on that course in the wind estimate (:func:`supervisor.wind.ground_speed_bounds`): a
+   ``lookahead_s`` ahead with the current closing rate; near the slot (within
+   ``near_slot_m``, blended back over as much again) a stiffer ``near_speed_gain`` over a
+   shorter ``near_lookahead_s``, which closes the last decimetres an autopilot's speed
+   hold leaves after a turn in seconds rather than tens of seconds, while a follower far
+   from its slot (joining, rejoining, escaping) closes as gently as before. Limited so the
+   turn stays within the bank limit (``V <= g tan(bank_max)/w``) and to the ground speeds
+   the airspeed range gives on that course in the wind estimate
+   (:func:`supervisor.wind.ground_speed_bounds`): a
    ground speed clamped to the *airspeed* range holds a follower 8 m/s short of its slot
    in an 8 m/s tailwind and makes it overrun into a headwind.
 5. *From afar* (farther than ``join_distance`` behind): blend toward a pursuit of the
@@ -91,6 +96,9 @@ class PredictiveParams:
     xtrack_lead_s: float = 1.5
     max_intercept_angle: float = math.radians(45.0)
     speed_gain: float = 0.3
+    near_speed_gain: float = 0.7
+    near_lookahead_s: float = 1.5
+    near_slot_m: float = 3.0
     heading_lead_s: float = 1.0
     heading_lead_speed: float = 0.0
     altitude_lead_s: float = 2.0
@@ -111,13 +119,15 @@ class PredictiveParams:
     urgency: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("lookahead_s", "xtrack_gain", "speed_gain", "stale_after_s",
+        for name in ("lookahead_s", "xtrack_gain", "speed_gain", "near_speed_gain",
+                     "stale_after_s",
                      "intent_max_offset_m",
                      "lost_after_s", "join_distance", "maintain_tolerance", "margin_ref"):
             v = getattr(self, name)
             require(math.isfinite(v) and v > 0.0, f"{name} {v!r} must be > 0")
         for name in ("heading_lead_s", "altitude_lead_s", "turn_rate_tau_s", "xtrack_lead_s",
-                     "intent_lead_s", "heading_lead_speed",
+                     "intent_lead_s", "heading_lead_speed", "near_slot_m",
+                     "near_lookahead_s",
                      "turn_extrapolation_s", "maintain_fraction", "margin_gain"):
             v = getattr(self, name)
             require(math.isfinite(v) and v >= 0.0, f"{name} {v!r} must be >= 0")
@@ -377,10 +387,15 @@ class PredictiveController(FormationController):
         heading = chi - corr + w_ff * self._heading_lead(own, wind)
 
         v_own_along = own.ground_speed * math.cos(own.course - chi)
-        e_pred = e_at + (v_own_along - v_slot) * p.lookahead_s
-        speed = v_slot - p.speed_gain * e_pred
-
         dist = math.hypot(dx, dy)
+        gain, ahead = p.speed_gain, p.lookahead_s
+        if p.near_slot_m > 0.0 and dist < 2.0 * p.near_slot_m:
+            near = min(2.0 - dist / p.near_slot_m, 1.0)  # 1 within near_slot_m, 0 at twice
+            gain += near * (p.near_speed_gain - gain)
+            ahead += near * (p.near_lookahead_s - ahead)
+        e_pred = e_at + (v_own_along - v_slot) * ahead
+        speed = v_slot - gain * e_pred
+
         if dist > p.join_distance and e_at < 0.0:
             blend = min((dist - p.join_distance) / p.join_distance, 1.0)
             v_fast = ground_speed_bounds(chi, wind, lim)[1]
