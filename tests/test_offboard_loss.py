@@ -344,3 +344,36 @@ def test_a_bad_offboard_loss_is_named(loss: Any, problem: str) -> None:
     probs = _problems(_doc(copy.deepcopy(loss)))
     assert len(probs) == 1, probs
     assert probs[0].startswith("f.json: ") and problem in probs[0], probs
+
+
+@pytest.mark.parametrize("start", [(80.0, -30.0), (60.0, -10.0), (40.0, -40.0), (100.0, -50.0)])
+def test_no_passing_side_is_held_against_a_loiter(start: tuple[float, float]) -> None:
+    """A passing side is taken from a peer's velocity now; a loitering peer's turns round,
+    so a side committed on it would make the escape chase it round (the bench's dead
+    follower: proposals of 0, 340, 320 then 120 deg from one tick to the next). Against a
+    peer tracked along its loiter no side is committed and the proposal does not swing."""
+    truth = OffboardTrack(report(0.0, 0.0), LOITER, LIMITS, 1.75)
+    ca = _ca()
+    x, y = start
+    c, v = 0.0, 20.0
+    dead_report = report(0.0, 0.0)
+    last: float | None = None
+    proposals = 0
+    for k in range(1, 400):
+        t = 0.1 * k
+        truth.advance(t + 0.1, 0.0, 0.0)
+        state = LocalState(x, y, 100.0, v, c, 0.0, t)
+        live = report(-40.0, 20.0 * t + 200.0, t=t)
+        wish = Proposal(Mod.FORMATION, heading=0.0, altitude=100.0, speed=20.0, urgency=0.5)
+        out = ca.update(state, {2: dead_report, 3: live}, t, wish)
+        heading = out.proposal.heading if out.proposal is not None else None
+        if heading is not None and any(th.peer_id == 2 and th.zone.name != "FAR"
+                                       for th in out.threats[:1]):
+            proposals += 1
+            assert not out.resolution.startswith("pass-"), (t, out.resolution)
+            if last is not None:
+                assert abs(wrap_pi(heading - last)) < math.radians(90.0), (t, heading, last)
+        last = heading
+        x, y, c, v = _own_step(ca, (x, y, c, v), dead_report, t)
+    assert proposals > 10  # the loiter was a threat: the escape was exercised
+    assert ca.counters["side_switches"] == 0
