@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from supervisor.avoidance import AvoidanceParams, CollisionAvoidance, resolution
+from supervisor.avoidance import AvoidanceOutput, AvoidanceParams, CollisionAvoidance, resolution
 from supervisor.avoidance.fallback import (
     CONTINUE_ERROR_MAX_M,
     ENTRY_LAGS_S,
@@ -194,16 +194,30 @@ def test_a_silent_loitering_peer_is_tracked_only_while_another_is_heard() -> Non
     assert th[2].distance == pytest.approx(straight)
 
 
-def _own_step(ca: CollisionAvoidance, own: tuple[float, float, float, float],
-              dead_report: LocalState, t: float) -> tuple[float, float, float, float]:
-    """One 0.1 s step of own aircraft 1 (x, y, course, speed) wishing to fly north at
-    20 m/s, with peer 2 last heard at ``dead_report`` and peer 3 heard far ahead all along:
-    it flies avoidance's proposal, if any, at the bank and speed-change limits."""
+def _own_output(ca: CollisionAvoidance, own: tuple[float, float, float, float],
+                dead_report: LocalState, t: float) -> AvoidanceOutput:
+    """Avoidance's output at ``t`` for own aircraft 1 (x, y, course, speed) wishing to fly
+    north at 20 m/s, with peer 2 last heard at ``dead_report`` and peer 3 heard far ahead
+    all along."""
     x, y, c, v = own
     state = LocalState(x, y, 100.0, v, c, 0.0, t)
     live = report(-40.0, 20.0 * t + 200.0, t=t)
     wish = Proposal(Mod.FORMATION, heading=0.0, altitude=100.0, speed=20.0, urgency=0.5)
-    out = ca.update(state, {2: dead_report, 3: live}, t, wish)
+    return ca.update(state, {2: dead_report, 3: live}, t, wish)
+
+
+def _own_step(ca: CollisionAvoidance, own: tuple[float, float, float, float],
+              dead_report: LocalState, t: float) -> tuple[float, float, float, float]:
+    """One 0.1 s step of own aircraft 1 (:func:`_own_output`): it flies avoidance's
+    proposal, if any, at the bank and speed-change limits."""
+    return _fly_output(own, _own_output(ca, own, dead_report, t))
+
+
+def _fly_output(own: tuple[float, float, float, float],
+                out: AvoidanceOutput) -> tuple[float, float, float, float]:
+    """Own aircraft 1 (x, y, course, speed) 0.1 s on, flying ``out``'s proposal (none:
+    north at 20 m/s) at the bank and speed-change limits."""
+    x, y, c, v = own
     heading = out.proposal.heading if out.proposal is not None else 0.0
     speed = out.proposal.speed if out.proposal is not None else 20.0
     assert heading is not None and speed is not None
@@ -352,28 +366,22 @@ def test_no_passing_side_is_held_against_a_loiter(start: tuple[float, float]) ->
     so a side committed on it would make the escape chase it round (the bench's dead
     follower: proposals of 0, 340, 320 then 120 deg from one tick to the next). Against a
     peer tracked along its loiter no side is committed and the proposal does not swing."""
-    truth = OffboardTrack(report(0.0, 0.0), LOITER, LIMITS, 1.75)
     ca = _ca()
-    x, y = start
-    c, v = 0.0, 20.0
+    own = (start[0], start[1], 0.0, 20.0)
     dead_report = report(0.0, 0.0)
     last: float | None = None
     proposals = 0
     for k in range(1, 400):
         t = 0.1 * k
-        truth.advance(t + 0.1, 0.0, 0.0)
-        state = LocalState(x, y, 100.0, v, c, 0.0, t)
-        live = report(-40.0, 20.0 * t + 200.0, t=t)
-        wish = Proposal(Mod.FORMATION, heading=0.0, altitude=100.0, speed=20.0, urgency=0.5)
-        out = ca.update(state, {2: dead_report, 3: live}, t, wish)
+        out = _own_output(ca, own, dead_report, t)
         heading = out.proposal.heading if out.proposal is not None else None
-        if heading is not None and any(th.peer_id == 2 and th.zone.name != "FAR"
-                                       for th in out.threats[:1]):
+        if heading is not None and out.threats[0].peer_id == 2 \
+                and out.threats[0].zone.name != "FAR":
             proposals += 1
             assert not out.resolution.startswith("pass-"), (t, out.resolution)
             if last is not None:
                 assert abs(wrap_pi(heading - last)) < math.radians(90.0), (t, heading, last)
         last = heading
-        x, y, c, v = _own_step(ca, (x, y, c, v), dead_report, t)
+        own = _fly_output(own, out)
     assert proposals > 10  # the loiter was a threat: the escape was exercised
     assert ca.counters["side_switches"] == 0

@@ -1033,13 +1033,11 @@ class CollisionAvoidance:
         cross = rx * fvy - ry * fvx
         scale = np.hypot(rx, ry) * np.hypot(fvx, fvy)
         side = np.where(np.abs(cross) > _SIDE_EPS * scale, -np.sign(cross), 0.0)
-        for j, i in enumerate(watch):
-            if i in a.paths:
-                # flying a known curved path (a dead follower's loiter): the side of its
-                # velocity now says nothing of the side it will be passed on, and a side
-                # committed on it swung the escape between headings 180 deg apart as the
-                # loiter turned (its paths already hold the trajectories clear of it)
-                side[:, :, j] = 0.0
+        # A peer flying a known curved path (a dead follower's loiter): the side of its
+        # velocity now says nothing of the side it will be passed on, and a side committed
+        # on it swung the escape between headings 180 deg apart as the loiter turned (its
+        # paths already hold the trajectories clear of it): none.
+        side[:, :, [j for j, i in enumerate(watch) if i in a.paths]] = 0.0
         colocated = np.hypot(rx, ry) < 1e-3 * (p.emergency_space + margin)
 
         # Right-of-way rule for converging threats: pass them on the right (each turns right).
@@ -1098,7 +1096,7 @@ class CollisionAvoidance:
         first = a.threats[0]
         jfirst = wids.index(first.peer_id)
         s_first = int(chosen_side[jfirst])
-        if colocated[jfirst] or a.ids.index(first.peer_id) in a.paths:
+        if colocated[jfirst] or watch[jfirst] in a.paths:
             turn = float(dpsi[ih])
             label = "turn-right" if turn > 0 else "turn-left" if turn < 0 else "hold"
         else:

@@ -469,7 +469,7 @@ class IntentTracker:
             return None
         if intent.turn is None or intent.turn.t_start > now + q.use_before_s:
             return None  # straight on: nothing the states do not tell as well
-        if abs(intent.turn.t_start - p.settled) < 0.01:
+        if _settled(intent.turn, p.settled):
             return None  # found settled once: not handed out again (no toggling in gusts)
         lagged = _lagged_turn(s, intent, self._wind, q.lag_s)  # air heading: not the course
         if lagged is not None and (now > lagged.t_end + q.settle_lags * lagged.tau or (
@@ -484,10 +484,16 @@ class IntentTracker:
         self._peers.pop(peer_id, None)
 
 
+def _settled(turn: AnnouncedTurn, settled: float) -> bool:
+    """Whether ``turn`` is the one found flown and settled (``settled``: the start of the
+    last such turn)."""
+    return abs(turn.t_start - settled) < 0.01
+
+
 def _straight(turn: AnnouncedTurn | None, b: float, settled: float) -> bool:
     """Whether the announced path up to ``b`` is straight: no turn, a turn not yet begun, or
-    one found flown and settled (``settled``: the start of the last such turn)."""
-    return turn is None or b < turn.t_start or abs(turn.t_start - settled) < 0.01
+    one found flown and settled (:func:`_settled`)."""
+    return turn is None or b < turn.t_start or _settled(turn, settled)
 
 
 def _same_turn(a: AnnouncedTurn, b: AnnouncedTurn) -> bool:
